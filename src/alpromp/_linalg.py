@@ -1,0 +1,107 @@
+"""Numerically robust small linear algebra: Cholesky with minimal jitter, batched small solves.
+
+The batched routines work on stacks of small symmetric positive-definite matrices, which is
+what acquisition over thousands of candidates needs (``C x J x R`` matrices of size 7 x 7).
+LAPACK called once per 7 x 7 matrix is dominated by call overhead, so these routines loop over
+the (tiny) matrix indices and vectorise over the (huge) stack instead. Matrices are held in
+"index-major" layout ``(n, n, N)`` so that every entry ``A[i, j]`` is a contiguous vector.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import linalg
+
+_JITTERS = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4)
+
+
+def symmetrize(a: np.ndarray) -> np.ndarray:
+    """``(a + a^T) / 2`` over the last two axes."""
+    return 0.5 * (a + np.swapaxes(a, -1, -2))
+
+
+def robust_cholesky(a: np.ndarray, name: str = "matrix") -> np.ndarray:
+    """Lower Cholesky factor of a symmetric PSD matrix, adding jitter only when needed.
+
+    Jitter is relative to the mean diagonal and grows from 0 through ``1e-12`` to ``1e-4``.
+
+    Raises
+    ------
+    ValueError
+        If the matrix is not finite or not positive semi-definite even with jitter.
+    """
+    a = symmetrize(np.asarray(a, dtype=float))
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains NaN or inf")
+    scale = max(float(np.mean(np.diag(a))), np.finfo(float).tiny)
+    eye = np.eye(a.shape[0])
+    for jitter in _JITTERS:
+        try:
+            return linalg.cholesky(a + jitter * scale * eye, lower=True, check_finite=False)
+        except linalg.LinAlgError:
+            continue
+    raise ValueError(f"{name} is not positive definite")
+
+
+def mahalanobis_chol(chol: np.ndarray, diff: np.ndarray) -> np.ndarray:
+    """Mahalanobis distances ``sqrt(diff^T (L L^T)^{-1} diff)`` for rows of ``diff`` ``(..., n)``."""
+    flat = diff.reshape(-1, diff.shape[-1]).T
+    sol = linalg.solve_triangular(chol, flat, lower=True, check_finite=False)
+    return np.sqrt(np.einsum("ij,ij->j", sol, sol)).reshape(diff.shape[:-1])
+
+
+def to_index_major(a: np.ndarray) -> np.ndarray:
+    """``(N, n, n)`` or ``(N, n)`` stack to ``(n, n, N)`` / ``(n, N)`` contiguous layout."""
+    return np.ascontiguousarray(np.moveaxis(a, 0, -1))
+
+
+def batched_cholesky(a: np.ndarray, jitter: float = 1e-12) -> np.ndarray:
+    """Lower Cholesky factors of a stack ``(n, n, N)`` of SPD matrices (index-major layout).
+
+    A relative ``jitter`` times the mean diagonal is added to each matrix; pivots that would be
+    non-positive are clamped to a tiny positive value so that no NaN can escape (the affected
+    matrices are numerically singular, and densities computed from them are then very small).
+    """
+    n = a.shape[0]
+    scale = np.einsum("ii...->...", a) / n
+    floor = np.maximum(scale, np.finfo(float).tiny) * max(jitter, 1e-15)
+    lower = np.zeros_like(a)
+    for j in range(n):
+        s = a[j, j] + jitter * scale - np.einsum("k...,k...->...", lower[j, :j], lower[j, :j])
+        d = np.sqrt(np.maximum(s, floor))
+        lower[j, j] = d
+        if j + 1 < n:
+            rest = a[j + 1 :, j] - np.einsum("ik...,k...->i...", lower[j + 1 :, :j], lower[j, :j])
+            lower[j + 1 :, j] = rest / d
+    return lower
+
+
+def batched_solve_lower(lower: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve ``L x = b`` for stacks: ``lower`` ``(n, n, N)``, ``b`` ``(n, N)`` -> ``(n, N)``."""
+    n = lower.shape[0]
+    x = np.empty_like(b)
+    for i in range(n):
+        x[i] = (b[i] - np.einsum("k...,k...->...", lower[i, :i], x[:i])) / lower[i, i]
+    return x
+
+
+def batched_solve_spd(lower: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve ``(L L^T) x = b`` given the Cholesky factor; ``b`` ``(n, N)`` or ``(n, m, N)``."""
+    n = lower.shape[0]
+    y = np.empty_like(b)
+    for i in range(n):
+        y[i] = (b[i] - np.einsum("k...,k...->...", lower[i, :i], y[:i])) / lower[i, i]
+    x = np.empty_like(b)
+    for i in range(n - 1, -1, -1):
+        x[i] = (y[i] - np.einsum("k...,k...->...", lower[i + 1 :, i], x[i + 1 :])) / lower[i, i]
+    return x
+
+
+def batched_gaussian_logpdf(diff: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """``log N(diff; 0, cov)`` for stacks: ``diff`` ``(n, N)``, ``cov`` ``(n, n, N)`` -> ``(N,)``."""
+    n = cov.shape[0]
+    lower = batched_cholesky(cov)
+    sol = batched_solve_lower(lower, diff)
+    maha2 = np.einsum("i...,i...->...", sol, sol)
+    logdet = 2.0 * np.sum(np.log(np.einsum("ii...->i...", lower)), axis=0)
+    return -0.5 * (maha2 + logdet + n * np.log(2.0 * np.pi))

@@ -1,0 +1,45 @@
+"""Input checks shared by the public API: clear ``ValueError`` messages, never deep numpy errors."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def as_finite_array(x: object, name: str, ndim: int | None = None) -> np.ndarray:
+    """Convert ``x`` to a float array, checking dimensionality and finiteness.
+
+    Raises
+    ------
+    ValueError
+        If ``x`` is not numeric, has the wrong number of dimensions, or holds NaN or inf.
+    """
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric array: {exc}") from None
+    if ndim is not None and arr.ndim != ndim:
+        raise ValueError(f"{name} must be {ndim}-dimensional, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return arr
+
+
+def check_times(times: object, n_samples: int, name: str = "times") -> np.ndarray:
+    """Validate a time vector of length ``n_samples``: finite and strictly increasing."""
+    t = as_finite_array(times, name, ndim=1)
+    if t.shape[0] != n_samples:
+        raise ValueError(f"{name} has {t.shape[0]} entries but the trajectory has {n_samples}")
+    if np.any(np.diff(t) <= 0):
+        i = int(np.argmax(np.diff(t) <= 0))
+        raise ValueError(f"{name} must be strictly increasing (at index {i + 1})")
+    return t
+
+
+def check_contexts(contexts: object, name: str = "contexts") -> np.ndarray:
+    """Validate planar contexts; returns an array of shape ``(C, 3)`` (a single context is promoted)."""
+    c = as_finite_array(contexts, name)
+    if c.ndim == 1:
+        c = c[None, :]
+    if c.ndim != 2 or c.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (C, 3) for (x, y, yaw), got {np.shape(contexts)}")
+    return c

@@ -1,0 +1,204 @@
+"""Planar object contexts and the context-to-state mapping ``g`` (Sec. III-D of the paper).
+
+A context :math:`\\eta = (x, y, \\psi)` places the object frame at ``(x, y, object_height)`` in
+the robot base frame, rotated by the yaw :math:`\\psi` about the base z axis. Given an
+end-effector pose in the object frame, :math:`g` composes it with the object pose:
+:math:`{}^0T_{ee} = {}^0T_{obj} \\cdot {}^{obj}T_{ee}`.
+
+For the pose convention of :mod:`alpromp.poses` this composition is *affine* in the object-frame
+pose :math:`y = (p, q)`:
+
+.. math::
+    g_\\eta(y) = A_\\eta y + b_\\eta, \\quad
+    A_\\eta = \\begin{pmatrix} R_z(\\psi) & 0 \\\\ 0 & L(q_\\psi) \\end{pmatrix}, \\quad
+    b_\\eta = (x, y, h, 0, 0, 0, 0)
+
+with :math:`L(q_\\psi)` the quaternion left-multiplication matrix. A Gaussian
+:math:`N(\\mu, \\Sigma)` over grasp poses in the object frame is therefore mapped *exactly* to
+:math:`N(A_\\eta \\mu + b_\\eta, A_\\eta \\Sigma A_\\eta^T)` in the base frame: the position block
+is rotated, the orientation block transformed by the quaternion product's linear map, and the
+cross-covariance by both.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.mixture import GaussianMixture
+
+from alpromp._validation import check_contexts
+from alpromp.poses import (
+    align_hemisphere,
+    check_poses,
+    compose,
+    invert,
+    quat_left_matrix,
+    yaw_quaternion,
+)
+
+
+def wrap_yaw(yaw: object) -> np.ndarray:
+    """Wrap angles to ``[-pi, pi)``."""
+    return (np.asarray(yaw, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def object_poses(contexts: object, object_height: float = 0.0) -> np.ndarray:
+    """Object poses ``(C, 7)`` in the base frame for contexts ``(C, 3)``."""
+    c = check_contexts(contexts)
+    pos = np.column_stack([c[:, 0], c[:, 1], np.full(len(c), float(object_height))])
+    return np.concatenate([pos, yaw_quaternion(c[:, 2])], axis=1)
+
+
+def context_affine(contexts: object, object_height: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The affine map ``(A, b)`` of ``g`` for each context: ``A`` ``(C, 7, 7)``, ``b`` ``(C, 7)``."""
+    c = check_contexts(contexts)
+    n = len(c)
+    cos, sin = np.cos(c[:, 2]), np.sin(c[:, 2])
+    a = np.zeros((n, 7, 7))
+    a[:, 0, 0], a[:, 0, 1], a[:, 1, 0], a[:, 1, 1] = cos, -sin, sin, cos
+    a[:, 2, 2] = 1.0
+    a[:, 3:, 3:] = quat_left_matrix(yaw_quaternion(c[:, 2]))
+    b = np.zeros((n, 7))
+    b[:, 0], b[:, 1], b[:, 2] = c[:, 0], c[:, 1], float(object_height)
+    return a, b
+
+
+def to_object_frame(poses: object, contexts: object, object_height: float = 0.0) -> np.ndarray:
+    """Express base-frame poses ``(C, 7)`` in the object frames of contexts ``(C, 3)``."""
+    poses = check_poses(np.atleast_2d(poses), "poses")
+    return compose(invert(object_poses(contexts, object_height)), poses)
+
+
+def to_base_frame(poses: object, contexts: object, object_height: float = 0.0) -> np.ndarray:
+    """Express object-frame poses in the base frame (the mapping ``g``), broadcasting."""
+    return compose(object_poses(contexts, object_height), np.asarray(poses, dtype=float))
+
+
+class GraspPoseGMM:
+    """Gaussian mixture over grasp poses in the object frame (Eq. ``ee_gmm``).
+
+    Fitted with :class:`sklearn.mixture.GaussianMixture` on the final end-effector poses of the
+    demonstrations, expressed in each demonstration's object frame, with quaternion signs
+    aligned to one hemisphere. The number of components ``R`` is chosen by BIC (or AIC) among
+    ``1 .. min(max_components, n_samples)``.
+
+    Parameters
+    ----------
+    max_components : int
+        Largest number of components tried (default 4).
+    reg_covar : float
+        Added to each component covariance's diagonal (default 1e-4, i.e. 1 cm in position).
+    criterion : {"bic", "aic"}
+        Model-selection criterion.
+    object_height : float
+        Height of the object frame origin in the base frame, see :mod:`alpromp.context`.
+    seed : int
+        Seed of the mixture's initialisation.
+
+    Attributes
+    ----------
+    weights_ : ndarray (R,)
+    means_ : ndarray (R, 7)
+    covariances_ : ndarray (R, 7, 7)
+    n_components_ : int
+    """
+
+    def __init__(
+        self,
+        max_components: int = 4,
+        reg_covar: float = 1e-4,
+        criterion: str = "bic",
+        object_height: float = 0.0,
+        seed: int = 0,
+    ) -> None:
+        self.max_components = max_components
+        self.reg_covar = reg_covar
+        self.criterion = criterion
+        self.object_height = object_height
+        self.seed = seed
+
+    def fit(self, grasp_poses: object, contexts: object) -> GraspPoseGMM:
+        """Fit from base-frame grasp poses ``(N, 7)`` and their contexts ``(N, 3)``."""
+        poses = check_poses(np.atleast_2d(grasp_poses), "grasp_poses")
+        ctx = check_contexts(contexts)
+        if len(ctx) != len(poses):
+            raise ValueError(f"{len(poses)} grasp poses but {len(ctx)} contexts")
+        return self.fit_object_frame(to_object_frame(poses, ctx, self.object_height))
+
+    def fit_object_frame(self, poses: object) -> GraspPoseGMM:
+        """Fit from grasp poses ``(N, 7)`` already expressed in the object frame."""
+        if self.criterion not in ("bic", "aic"):
+            raise ValueError(f"criterion must be 'bic' or 'aic', got {self.criterion!r}")
+        x = check_poses(np.atleast_2d(poses), "grasp poses")
+        if len(x) < 1:
+            raise ValueError("the grasp GMM needs at least one grasp pose")
+        x = align_hemisphere(x, x[0, 3:])
+        best, best_score = None, np.inf
+        for r in range(1, min(int(self.max_components), len(x)) + 1):
+            gmm = GaussianMixture(
+                n_components=r, covariance_type="full", reg_covar=self.reg_covar,
+                n_init=2, random_state=self.seed,
+            )
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                gmm.fit(x)
+            score = gmm.bic(x) if self.criterion == "bic" else gmm.aic(x)
+            if score < best_score:
+                best, best_score = gmm, score
+        self.weights_ = best.weights_.copy()
+        self.means_ = best.means_.copy()
+        self.covariances_ = best.covariances_.copy()
+        self.n_components_ = int(best.n_components)
+        return self
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "means_"):
+            raise ValueError("the grasp GMM is not fitted yet")
+
+    def in_base_frame(self, contexts: object) -> tuple[np.ndarray, np.ndarray]:
+        """Components mapped to the base frame for each context.
+
+        Returns
+        -------
+        means : ndarray, shape (C, R, 7)
+            :math:`\\tilde\\mu^r = A_\\eta \\mu^r + b_\\eta`.
+        covs : ndarray, shape (C, R, 7, 7)
+            :math:`\\tilde\\Sigma^r = A_\\eta \\Sigma^r A_\\eta^T`.
+        """
+        self._check_fitted()
+        a, b = context_affine(contexts, self.object_height)
+        means = np.einsum("cij,rj->cri", a, self.means_) + b[:, None, :]
+        covs = np.einsum("cij,rjk,clk->cril", a, self.covariances_, a, optimize=True)
+        return means, covs
+
+    def to_dict(self) -> dict:
+        """JSON-safe dictionary of parameters and fitted state."""
+        out = {
+            "params": {
+                "max_components": self.max_components,
+                "reg_covar": self.reg_covar,
+                "criterion": self.criterion,
+                "object_height": self.object_height,
+                "seed": self.seed,
+            }
+        }
+        if hasattr(self, "means_"):
+            out.update(
+                weights=self.weights_.tolist(),
+                means=self.means_.tolist(),
+                covariances=self.covariances_.tolist(),
+            )
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> GraspPoseGMM:
+        """Inverse of :meth:`to_dict`."""
+        gmm = cls(**data["params"])
+        if "means" in data:
+            gmm.weights_ = np.asarray(data["weights"], dtype=float)
+            gmm.means_ = np.asarray(data["means"], dtype=float)
+            gmm.covariances_ = np.asarray(data["covariances"], dtype=float)
+            gmm.n_components_ = len(gmm.weights_)
+        return gmm

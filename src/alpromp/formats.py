@@ -1,0 +1,1045 @@
+"""Demonstration files: CSV, NumPy ``.npz`` and HDF5 import/export with validation.
+
+A demonstration is a trajectory of end-effector poses in the robot base frame, ``times`` of
+shape ``(T,)`` (seconds, strictly increasing) and ``poses`` of shape ``(T, 7)``, plus an
+optional planar object context ``(x, y, yaw)`` and a JSON-safe metadata dict. In memory poses
+always follow the package convention (``docs/architecture.md``): position ``(x, y, z)`` then a
+unit quaternion in **scalar-first** order ``(qw, qx, qy, qz)``. Files may store the quaternion
+scalar-last (``xyzw``, as ROS tf does); every format records which order it uses, and the
+readers convert at the boundary.
+
+Formats
+-------
+CSV (one file per demonstration)
+    Optional comment lines starting with ``#`` before the data::
+
+        # context: 0.55,-0.10,1.5708
+        # metadata: {"operator": "alice", "robot": "iiwa7"}
+        t,x,y,z,qw,qx,qy,qz
+        0.0,0.40,0.00,0.50,0.0,1.0,0.0,0.0
+        0.1,0.41,0.00,0.49,0.0,1.0,0.0,0.0
+        ...
+
+    The header names the eight columns; ``t`` (or ``time``) is the time stamp in seconds,
+    ``x, y, z`` the position in metres and ``qw, qx, qy, qz`` the quaternion components. The
+    columns may appear in any order, so the quaternion order is explicit in the header:
+    ``t,x,y,z,qw,qx,qy,qz`` is scalar-first, ``t,x,y,z,qx,qy,qz,qw`` is scalar-last (ROS).
+    A file without a header is accepted only when ``quat_order`` is given; its columns are then
+    ``t, x, y, z`` followed by the quaternion in that order. ``# context: x,y,yaw`` gives the
+    object context (metres, radians), ``# metadata: {...}`` a JSON object. Other comment lines
+    are ignored. Values are written with ``repr`` precision, so a round trip is exact.
+
+NumPy ``.npz``
+    One demonstration: arrays ``times`` ``(T,)``, ``poses`` ``(T, 7)``, ``quat_order`` (a
+    string, ``"wxyz"`` or ``"xyzw"``), optionally ``context`` ``(3,)`` and ``metadata`` (a
+    JSON string). Several demonstrations: the same arrays under the prefixes ``demo_0000/``,
+    ``demo_0001/``, ... (e.g. ``demo_0003/poses``), plus an optional top-level
+    ``infeasible_contexts`` ``(n, 3)``. Files are read with ``allow_pickle=False``.
+
+HDF5 (via h5py), the layout common in robot-learning datasets
+    One group per demonstration, ``demo_0000``, ``demo_0001``, ... (at the root or inside a
+    ``data`` group), each with datasets ``time`` ``(T,)`` and ``poses`` ``(T, 7)``; the
+    ``poses`` dataset carries the attribute ``quat_order``. Group attributes: ``context``
+    ``(3,)`` (absent when unknown), ``metadata`` (a JSON string) and ``num_samples``. The file
+    attributes ``format = "alpromp-demos"`` and ``format_version`` identify the layout, and
+    ``infeasible_contexts`` ``(n, 3)`` may list contexts labelled infeasible.
+
+Validation on import
+--------------------
+Every reader validates what it loads and raises :class:`DemoFormatError` (a ``ValueError``)
+whose message names the file, the row or demonstration and the problem: wrong column count or
+shape, unparsable or non-finite values, time not strictly increasing, fewer than
+``min_length`` samples, a zero quaternion or one whose norm deviates from 1 by more than
+``quat_tol`` (smaller drift is renormalised), a malformed context. Yaw is wrapped to
+``[-pi, pi)``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from alpromp.poses import wxyz_to_xyzw, xyzw_to_wxyz
+
+__all__ = [
+    "QUAT_ORDERS",
+    "DemoFormatError",
+    "Demonstration",
+    "validate_demonstration",
+    "parse_context",
+    "read_csv",
+    "write_csv",
+    "read_npz",
+    "write_npz",
+    "read_hdf5",
+    "write_hdf5",
+    "read_demos",
+    "read_demo",
+    "write_demos",
+    "guess_format",
+]
+
+#: The two quaternion orders a file may use.
+QUAT_ORDERS = ("wxyz", "xyzw")
+
+#: Default tolerance on ``| ||q|| - 1 |`` below which a quaternion is renormalised.
+QUAT_TOL = 1e-2
+
+HDF5_FORMAT = "alpromp-demos"
+FORMAT_VERSION = 1
+
+
+_CSV_TIME = ("t", "time")
+_CSV_COLUMNS = {
+    "wxyz": ("t", "x", "y", "z", "qw", "qx", "qy", "qz"),
+    "xyzw": ("t", "x", "y", "z", "qx", "qy", "qz", "qw"),
+}
+
+
+class DemoFormatError(ValueError):
+    """A demonstration file (or array) is malformed or fails validation.
+
+    The message names the file, the row or demonstration where applicable, and the problem.
+    """
+
+
+@dataclass
+class Demonstration:
+    """One demonstration in the package convention.
+
+    Field names match ``alpromp.sim.Demo`` (``times``, ``poses``, ``context``), so either can
+    be passed wherever a demonstration is expected.
+
+    Parameters
+    ----------
+    times : ndarray of shape (T,)
+        Strictly increasing time stamps in seconds.
+    poses : ndarray of shape (T, 7)
+        End-effector poses in the base frame, ``(x, y, z, qw, qx, qy, qz)``.
+    context : ndarray of shape (3,) or None
+        Object context ``(x, y, yaw)`` or ``None`` when unknown.
+    metadata : dict
+        JSON-safe free-form information (operator, robot, source file, ...).
+    """
+
+    times: np.ndarray
+    poses: np.ndarray
+    context: np.ndarray | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.times = np.asarray(self.times, dtype=float)
+        self.poses = np.asarray(self.poses, dtype=float)
+        if self.context is not None:
+            self.context = np.asarray(self.context, dtype=float)
+        self.metadata = dict(self.metadata or {})
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples ``T``."""
+        return int(self.times.shape[0])
+
+    @classmethod
+    def from_any(cls, demo: Any) -> Demonstration:
+        """Build from any object with ``times``, ``poses`` and optionally ``context``/``metadata``.
+
+        Parameters
+        ----------
+        demo : object
+            A :class:`Demonstration`, an ``alpromp.sim.Demo`` or anything duck-typed alike.
+
+        Returns
+        -------
+        Demonstration
+        """
+        if isinstance(demo, cls):
+            return demo
+        try:
+            times, poses = demo.times, demo.poses
+        except AttributeError as exc:
+            raise TypeError(
+                f"expected a demonstration with 'times' and 'poses', got {type(demo).__name__}"
+            ) from exc
+        context = getattr(demo, "context", None)
+        metadata = getattr(demo, "metadata", None)
+        if not isinstance(metadata, Mapping):
+            metadata = {}
+        return cls(times, poses, context, dict(metadata))
+
+    def equals(self, other: Demonstration, *, atol: float = 0.0) -> bool:
+        """Whether two demonstrations hold the same data (within ``atol``)."""
+        other = Demonstration.from_any(other)
+        if self.times.shape != other.times.shape or self.poses.shape != other.poses.shape:
+            return False
+        if (self.context is None) != (other.context is None):
+            return False
+        ok = np.allclose(self.times, other.times, atol=atol, rtol=0) and np.allclose(
+            self.poses, other.poses, atol=atol, rtol=0
+        )
+        if self.context is not None:
+            ok = ok and np.allclose(self.context, other.context, atol=atol, rtol=0)
+        return bool(ok and self.metadata == other.metadata)
+
+
+# --------------------------------------------------------------------------------------------
+# validation
+# --------------------------------------------------------------------------------------------
+
+
+def _check_quat_order(quat_order: str | None, *, allow_none: bool = False) -> str | None:
+    if quat_order is None and allow_none:
+        return None
+    if isinstance(quat_order, bytes):
+        quat_order = quat_order.decode()
+    if quat_order not in QUAT_ORDERS:
+        raise ValueError(f"quat_order must be one of {QUAT_ORDERS}, got {quat_order!r}")
+    return quat_order
+
+
+def _to_wxyz(poses: np.ndarray, quat_order: str) -> np.ndarray:
+    if quat_order == "wxyz":
+        return poses
+    return np.concatenate([poses[:, :3], xyzw_to_wxyz(poses[:, 3:])], axis=1)
+
+
+def _from_wxyz(poses: np.ndarray, quat_order: str) -> np.ndarray:
+    if quat_order == "wxyz":
+        return poses
+    return np.concatenate([poses[:, :3], wxyz_to_xyzw(poses[:, 3:])], axis=1)
+
+
+def _wrap_yaw(yaw: float) -> float:
+    wrapped = (yaw + math.pi) % (2.0 * math.pi) - math.pi
+    return -math.pi if wrapped >= math.pi else wrapped
+
+
+def parse_context(value: Any, *, source: str = "context") -> np.ndarray:
+    """Parse and validate a planar context ``(x, y, yaw)``.
+
+    Parameters
+    ----------
+    value : str or array-like
+        ``"x,y,yaw"`` (commas and/or whitespace) or three numbers.
+    source : str
+        Where the value came from, for error messages.
+
+    Returns
+    -------
+    ndarray of shape (3,)
+        The context with yaw wrapped to ``[-pi, pi)``.
+
+    Raises
+    ------
+    DemoFormatError
+        If the value is not three finite numbers.
+    """
+    if isinstance(value, str):
+        parts = [p for p in value.replace(",", " ").split() if p]
+        try:
+            arr = np.array([float(p) for p in parts], dtype=float)
+        except ValueError:
+            raise DemoFormatError(
+                f"{source}: cannot parse context {value!r}; expected 'x,y,yaw'"
+            ) from None
+    else:
+        try:
+            arr = np.asarray(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise DemoFormatError(f"{source}: context must be three numbers x,y,yaw") from None
+    if arr.shape != (3,):
+        raise DemoFormatError(f"{source}: context must have 3 values (x, y, yaw), got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise DemoFormatError(f"{source}: context has non-finite values {arr.tolist()}")
+    return np.array([arr[0], arr[1], _wrap_yaw(float(arr[2]))])
+
+
+def validate_demonstration(
+    times: Any,
+    poses: Any,
+    context: Any = None,
+    metadata: Mapping[str, Any] | None = None,
+    *,
+    quat_order: str = "wxyz",
+    source: str = "<array>",
+    row_name: Callable[[int], str] | None = None,
+    min_length: int = 2,
+    quat_tol: float = QUAT_TOL,
+) -> Demonstration:
+    """Validate raw arrays and return a :class:`Demonstration` in the package convention.
+
+    Parameters
+    ----------
+    times : array-like of shape (T,)
+        Time stamps in seconds; must be finite and strictly increasing.
+    poses : array-like of shape (T, 7)
+        Positions and quaternions, quaternion in ``quat_order``.
+    context : array-like of shape (3,), str or None
+        Object context ``(x, y, yaw)``.
+    metadata : mapping or None
+        JSON-safe metadata.
+    quat_order : {"wxyz", "xyzw"}
+        Quaternion order of ``poses``; the result is always ``wxyz``.
+    source : str
+        Name of the file or object, used in error messages.
+    row_name : callable or None
+        Maps a sample index to a description for messages (e.g. ``"line 7"``); default
+        ``"sample i"``.
+    min_length : int
+        Minimum number of samples.
+    quat_tol : float
+        Quaternions with ``| ||q|| - 1 | <= quat_tol`` are renormalised; larger deviations
+        (and zero quaternions) are rejected.
+
+    Returns
+    -------
+    Demonstration
+
+    Raises
+    ------
+    DemoFormatError
+        On any validation failure; the message names ``source``, the row and the problem.
+    """
+    quat_order = _check_quat_order(quat_order)
+    row = row_name or (lambda i: f"sample {i}")
+    try:
+        times = np.array(times, dtype=float)
+        poses = np.array(poses, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise DemoFormatError(f"{source}: values are not numeric ({exc})") from None
+    if times.ndim == 2 and times.shape[1] == 1:
+        times = times[:, 0]
+    if times.ndim != 1:
+        raise DemoFormatError(f"{source}: times must have shape (T,), got {times.shape}")
+    if poses.ndim != 2 or poses.shape[1] != 7:
+        raise DemoFormatError(
+            f"{source}: poses must have shape (T, 7) (x, y, z and a quaternion), got {poses.shape}"
+        )
+    if poses.shape[0] != times.shape[0]:
+        raise DemoFormatError(f"{source}: {times.shape[0]} time stamps but {poses.shape[0]} poses")
+    n = times.shape[0]
+    if n < min_length:
+        raise DemoFormatError(f"{source}: too few samples: {n} (at least {min_length} required)")
+    bad_t = np.flatnonzero(~np.isfinite(times))
+    if bad_t.size:
+        i = int(bad_t[0])
+        raise DemoFormatError(f"{source}, {row(i)}: non-finite time {times[i]!r}")
+    bad_p = np.argwhere(~np.isfinite(poses))
+    if bad_p.size:
+        i, j = (int(v) for v in bad_p[0])
+        name = _CSV_COLUMNS[quat_order][1 + j]
+        raise DemoFormatError(f"{source}, {row(i)}: non-finite value in column {name}")
+    dt = np.diff(times)
+    bad_dt = np.flatnonzero(dt <= 0)
+    if bad_dt.size:
+        i = int(bad_dt[0]) + 1
+        raise DemoFormatError(
+            f"{source}, {row(i)}: time {times[i]!r} is not strictly greater than the "
+            f"previous time {times[i - 1]!r} (time must be strictly increasing)"
+        )
+    poses = _to_wxyz(poses, quat_order).copy()
+    norms = np.linalg.norm(poses[:, 3:], axis=1)
+    zero = np.flatnonzero(norms < 1e-12)
+    if zero.size:
+        raise DemoFormatError(f"{source}, {row(int(zero[0]))}: zero quaternion")
+    drift = np.abs(norms - 1.0)
+    big = np.flatnonzero(drift > quat_tol)
+    if big.size:
+        i = int(big[0])
+        raise DemoFormatError(
+            f"{source}, {row(i)}: quaternion is not unit (norm {norms[i]:.6g}, deviation "
+            f"{drift[i]:.3g} > tolerance {quat_tol:g})"
+        )
+    # Renormalise only rows that drift measurably, so already-unit data round-trips exactly.
+    fix = drift > 1e-12
+    poses[fix, 3:] /= norms[fix, None]
+    if context is not None:
+        context = parse_context(context, source=f"{source}: context")
+    meta = dict(metadata or {})
+    try:
+        json.dumps(meta, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise DemoFormatError(f"{source}: metadata is not JSON-serialisable ({exc})") from None
+    return Demonstration(times, poses, context, meta)
+
+
+# --------------------------------------------------------------------------------------------
+# CSV
+# --------------------------------------------------------------------------------------------
+
+
+def _parse_header(cells: list[str], source: str, lineno: int) -> tuple[list[int], str]:
+    """Map header cells to a permutation into (t, x, y, z, q*) and the quaternion order."""
+    names = [c.strip().lower() for c in cells]
+    names = ["t" if n in _CSV_TIME else n for n in names]
+    expected = set(_CSV_COLUMNS["wxyz"])
+    if len(names) != 8:
+        raise DemoFormatError(
+            f"{source}, line {lineno}: header has {len(names)} columns, expected 8 "
+            f"(t,x,y,z,qw,qx,qy,qz or t,x,y,z,qx,qy,qz,qw)"
+        )
+    unknown = [n for n in names if n not in expected]
+    if unknown or len(set(names)) != 8:
+        raise DemoFormatError(
+            f"{source}, line {lineno}: header {','.join(cells)!r} must name the columns "
+            f"t, x, y, z, qw, qx, qy, qz exactly once each"
+            + (f" (unknown: {', '.join(unknown)})" if unknown else "")
+        )
+    q_seen = [n for n in names if n.startswith("q")]
+    if q_seen == ["qw", "qx", "qy", "qz"]:
+        order = "wxyz"
+    elif q_seen == ["qx", "qy", "qz", "qw"]:
+        order = "xyzw"
+    else:
+        raise DemoFormatError(
+            f"{source}, line {lineno}: quaternion columns must appear in the order "
+            f"qw,qx,qy,qz or qx,qy,qz,qw, got {','.join(q_seen)}"
+        )
+    # Permutation to the canonical (t, x, y, z, qw, qx, qy, qz) columns.
+    perm = [names.index(c) for c in _CSV_COLUMNS["wxyz"]]
+    return perm, order
+
+
+def read_csv(
+    path: str | Path,
+    *,
+    quat_order: str | None = None,
+    min_length: int = 2,
+    quat_tol: float = QUAT_TOL,
+) -> Demonstration:
+    """Read one demonstration from a CSV file (format in the module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+    quat_order : {"wxyz", "xyzw"} or None
+        Quaternion order. Required for a file without a header; for a file with a header the
+        header decides, and a conflicting value raises.
+    min_length : int
+        Minimum number of samples.
+    quat_tol : float
+        Renormalisation tolerance, see :func:`validate_demonstration`.
+
+    Returns
+    -------
+    Demonstration
+        In the package convention (quaternion ``wxyz``).
+
+    Raises
+    ------
+    DemoFormatError
+        If the file is malformed or fails validation.
+    """
+    path = Path(path)
+    quat_order = _check_quat_order(quat_order, allow_none=True)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise DemoFormatError(f"{source}: no such file") from None
+    except UnicodeDecodeError:
+        raise DemoFormatError(f"{source}: not a UTF-8 text file") from None
+    except OSError as exc:
+        raise DemoFormatError(f"{source}: cannot read ({exc.strerror})") from None
+
+    context = None
+    metadata: dict[str, Any] = {}
+    perm: list[int] | None = None
+    file_order: str | None = None
+    rows: list[list[float]] = []
+    linenos: list[int] = []
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line:
+            continue
+        if line.startswith("#"):
+            body = line[1:].strip()
+            key, sep, value = body.partition(":")
+            key = key.strip().lower()
+            if not sep:
+                continue
+            if key == "context":
+                context = parse_context(value.strip(), source=f"{source}, line {lineno}")
+            elif key == "metadata":
+                try:
+                    metadata = json.loads(value)
+                except json.JSONDecodeError as exc:
+                    raise DemoFormatError(
+                        f"{source}, line {lineno}: metadata is not valid JSON ({exc.msg})"
+                    ) from None
+                if not isinstance(metadata, dict):
+                    raise DemoFormatError(
+                        f"{source}, line {lineno}: metadata must be a JSON object"
+                    )
+            continue
+        cells = [c.strip() for c in line.split(",")]
+        if perm is None and any(_is_name(c) for c in cells):
+            perm, file_order = _parse_header(cells, source, lineno)
+            if quat_order is not None and quat_order != file_order:
+                raise DemoFormatError(
+                    f"{source}, line {lineno}: header gives quaternion order {file_order} "
+                    f"but quat_order={quat_order} was requested"
+                )
+            continue
+        if perm is None:
+            if quat_order is None:
+                raise DemoFormatError(
+                    f"{source}, line {lineno}: no header line; the quaternion order is "
+                    f"ambiguous; add a header (t,x,y,z,qw,qx,qy,qz or t,x,y,z,qx,qy,qz,qw) "
+                    f"or pass quat_order"
+                )
+            file_order = quat_order
+            perm = list(range(8)) if quat_order == "wxyz" else [0, 1, 2, 3, 7, 4, 5, 6]
+        if len(cells) != 8:
+            raise DemoFormatError(f"{source}, line {lineno}: expected 8 columns, got {len(cells)}")
+        try:
+            values = [float(c) for c in cells]
+        except ValueError:
+            bad = next(c for c in cells if not _is_float(c))
+            raise DemoFormatError(f"{source}, line {lineno}: not a number: {bad!r}") from None
+        rows.append([values[k] for k in perm])
+        linenos.append(lineno)
+    if perm is None:
+        raise DemoFormatError(f"{source}: no data rows")
+    data = np.array(rows, dtype=float).reshape(-1, 8)
+    return validate_demonstration(
+        data[:, 0],
+        data[:, 1:],
+        context,
+        metadata,
+        quat_order="wxyz",  # already permuted to canonical order
+        source=source,
+        row_name=lambda i: f"line {linenos[i]}",
+        min_length=min_length,
+        quat_tol=quat_tol,
+    )
+
+
+def _is_float(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _is_name(s: str) -> bool:
+    return not _is_float(s)
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v))
+
+
+def write_csv(path: str | Path, demo: Any, *, quat_order: str = "wxyz") -> Path:
+    """Write one demonstration as CSV (format in the module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file (parent directories are created).
+    demo : Demonstration or compatible
+        The demonstration (poses in the package ``wxyz`` convention).
+    quat_order : {"wxyz", "xyzw"}
+        Quaternion order to write; the header records it.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    quat_order = _check_quat_order(quat_order)
+    demo = Demonstration.from_any(demo)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    poses = _from_wxyz(np.asarray(demo.poses, dtype=float), quat_order)
+    lines = []
+    if demo.context is not None:
+        lines.append("# context: " + ",".join(_fmt(v) for v in demo.context))
+    if demo.metadata:
+        lines.append("# metadata: " + json.dumps(demo.metadata, sort_keys=True))
+    lines.append(",".join(_CSV_COLUMNS[quat_order]))
+    for t, p in zip(demo.times, poses, strict=True):
+        lines.append(",".join([_fmt(t), *(_fmt(v) for v in p)]))
+    _atomic_write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+# --------------------------------------------------------------------------------------------
+# NPZ
+# --------------------------------------------------------------------------------------------
+
+
+def _str_value(arr: np.ndarray) -> str:
+    val = arr.item() if isinstance(arr, np.ndarray) else arr
+    return val.decode() if isinstance(val, bytes) else str(val)
+
+
+def _demo_from_mapping(
+    get: Callable[[str], Any],
+    has: Callable[[str], bool],
+    *,
+    source: str,
+    quat_order: str | None,
+    min_length: int,
+    quat_tol: float,
+) -> Demonstration:
+    tkey = "times" if has("times") else ("time" if has("time") else None)
+    if tkey is None or not has("poses"):
+        raise DemoFormatError(f"{source}: missing 'times' or 'poses' array")
+    order = quat_order
+    if has("quat_order"):
+        stored = _str_value(get("quat_order"))
+        if stored not in QUAT_ORDERS:
+            raise DemoFormatError(f"{source}: unknown quat_order {stored!r}")
+        if quat_order is not None and quat_order != stored:
+            raise DemoFormatError(
+                f"{source}: file gives quaternion order {stored} but quat_order={quat_order} "
+                f"was requested"
+            )
+        order = stored
+    if order is None:
+        raise DemoFormatError(
+            f"{source}: the quaternion order is not recorded in the file; pass quat_order"
+        )
+    context = get("context") if has("context") else None
+    metadata: dict[str, Any] = {}
+    if has("metadata"):
+        try:
+            metadata = json.loads(_str_value(get("metadata")))
+        except (json.JSONDecodeError, ValueError):
+            raise DemoFormatError(f"{source}: metadata is not a valid JSON string") from None
+        if not isinstance(metadata, dict):
+            raise DemoFormatError(f"{source}: metadata must be a JSON object")
+    return validate_demonstration(
+        get(tkey),
+        get("poses"),
+        context,
+        metadata,
+        quat_order=order,
+        source=source,
+        min_length=min_length,
+        quat_tol=quat_tol,
+    )
+
+
+def read_npz(
+    path: str | Path,
+    *,
+    quat_order: str | None = None,
+    min_length: int = 2,
+    quat_tol: float = QUAT_TOL,
+) -> list[Demonstration]:
+    """Read one or several demonstrations from a ``.npz`` file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The archive (layout in the module docstring).
+    quat_order : {"wxyz", "xyzw"} or None
+        Needed only when the file does not record its quaternion order.
+    min_length, quat_tol
+        See :func:`validate_demonstration`.
+
+    Returns
+    -------
+    list of Demonstration
+
+    Raises
+    ------
+    DemoFormatError
+        If the file is not a valid archive or a demonstration fails validation.
+    """
+    path = Path(path)
+    quat_order = _check_quat_order(quat_order, allow_none=True)
+    source = str(path)
+    try:
+        archive = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise DemoFormatError(f"{source}: no such file") from None
+    except (OSError, ValueError) as exc:
+        raise DemoFormatError(f"{source}: not a readable .npz archive ({exc})") from None
+    if not isinstance(archive, np.lib.npyio.NpzFile):
+        raise DemoFormatError(f"{source}: not an .npz archive (a single .npy array)")
+    with archive:
+        keys = set(archive.files)
+        kwargs = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
+
+        def load(key: str) -> Any:
+            try:
+                return archive[key]
+            except ValueError as exc:  # object arrays need pickle
+                raise DemoFormatError(f"{source}: array {key!r} cannot be loaded ({exc})") from None
+
+        if "poses" in keys:
+            return [_demo_from_mapping(load, keys.__contains__, source=source, **kwargs)]
+        prefixes = sorted({k.split("/", 1)[0] for k in keys if "/" in k})
+        if not prefixes:
+            raise DemoFormatError(
+                f"{source}: no demonstrations found (expected 'times'/'poses' arrays or "
+                f"'demo_0000/...' groups)"
+            )
+        demos = []
+        for prefix in prefixes:
+            demos.append(
+                _demo_from_mapping(
+                    lambda k, p=prefix: load(f"{p}/{k}"),
+                    lambda k, p=prefix: f"{p}/{k}" in keys,
+                    source=f"{source}, {prefix}",
+                    **kwargs,
+                )
+            )
+        return demos
+
+
+def _npz_arrays(demo: Demonstration, quat_order: str) -> dict[str, np.ndarray]:
+    out = {
+        "times": np.asarray(demo.times, dtype=float),
+        "poses": _from_wxyz(np.asarray(demo.poses, dtype=float), quat_order),
+        "quat_order": np.array(quat_order),
+    }
+    if demo.context is not None:
+        out["context"] = np.asarray(demo.context, dtype=float)
+    if demo.metadata:
+        out["metadata"] = np.array(json.dumps(demo.metadata, sort_keys=True))
+    return out
+
+
+def write_npz(
+    path: str | Path,
+    demos: Any,
+    *,
+    quat_order: str = "wxyz",
+    infeasible_contexts: Any = None,
+) -> Path:
+    """Write demonstrations to a ``.npz`` archive.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file.
+    demos : Demonstration or sequence of Demonstration
+        A single demonstration is written with the flat layout, a sequence with
+        ``demo_XXXX/`` prefixes.
+    quat_order : {"wxyz", "xyzw"}
+        Quaternion order to write (recorded in the file).
+    infeasible_contexts : array-like of shape (n, 3) or None
+        Contexts labelled infeasible (multi-demo layout only).
+
+    Returns
+    -------
+    Path
+    """
+    quat_order = _check_quat_order(quat_order)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays: dict[str, np.ndarray]
+    if isinstance(demos, Sequence):
+        arrays = {"format_version": np.array(FORMAT_VERSION)}
+        for i, d in enumerate(demos):
+            for k, v in _npz_arrays(Demonstration.from_any(d), quat_order).items():
+                arrays[f"demo_{i:04d}/{k}"] = v
+        if infeasible_contexts is not None and len(infeasible_contexts):
+            arrays["infeasible_contexts"] = np.asarray(infeasible_contexts, float).reshape(-1, 3)
+    else:
+        arrays = _npz_arrays(Demonstration.from_any(demos), quat_order)
+    tmp = path.with_name(f".{path.name}.tmp.npz")
+    np.savez(tmp, **arrays)
+    tmp.replace(path)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# HDF5
+# --------------------------------------------------------------------------------------------
+
+
+def read_hdf5(
+    path: str | Path,
+    *,
+    quat_order: str | None = None,
+    min_length: int = 2,
+    quat_tol: float = QUAT_TOL,
+) -> list[Demonstration]:
+    """Read demonstrations from an HDF5 file (layout in the module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+        The HDF5 file.
+    quat_order : {"wxyz", "xyzw"} or None
+        Needed only when a ``poses`` dataset has no ``quat_order`` attribute.
+    min_length, quat_tol
+        See :func:`validate_demonstration`.
+
+    Returns
+    -------
+    list of Demonstration
+        Ordered by group name.
+
+    Raises
+    ------
+    DemoFormatError
+        If the file is not HDF5, has no demonstration groups, or a demonstration fails
+        validation.
+    """
+    import h5py
+
+    path = Path(path)
+    quat_order = _check_quat_order(quat_order, allow_none=True)
+    source = str(path)
+    if not path.exists():
+        raise DemoFormatError(f"{source}: no such file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise DemoFormatError(f"{source}: not a readable HDF5 file ({exc})") from None
+    with f:
+        root = f["data"] if "data" in f and isinstance(f["data"], h5py.Group) else f
+        names = sorted(k for k in root if isinstance(root[k], h5py.Group))
+        if not names:
+            raise DemoFormatError(f"{source}: no demonstration groups (expected demo_0000, ...)")
+        demos = []
+        for name in names:
+            g = root[name]
+            src = f"{source}, group {g.name}"
+
+            def get(key: str, g: h5py.Group = g, src: str = src) -> Any:
+                if key == "quat_order":
+                    return g["poses"].attrs["quat_order"]
+                if key in ("context", "metadata"):
+                    return g.attrs[key]
+                obj = g[key]
+                if not isinstance(obj, h5py.Dataset):
+                    raise DemoFormatError(f"{src}: {key!r} is not a dataset")
+                return obj[()]
+
+            def has(key: str, g: h5py.Group = g) -> bool:
+                if key == "quat_order":
+                    return "poses" in g and "quat_order" in g["poses"].attrs
+                if key in ("context", "metadata"):
+                    return key in g.attrs
+                return key in g
+
+            demos.append(
+                _demo_from_mapping(
+                    get,
+                    has,
+                    source=src,
+                    quat_order=quat_order,
+                    min_length=min_length,
+                    quat_tol=quat_tol,
+                )
+            )
+        return demos
+
+
+def write_hdf5(
+    path: str | Path,
+    demos: Any,
+    *,
+    quat_order: str = "wxyz",
+    infeasible_contexts: Any = None,
+    attrs: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write demonstrations to an HDF5 file, one group ``demo_XXXX`` per demonstration.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file (replaced atomically).
+    demos : Demonstration or sequence of Demonstration
+        The demonstrations.
+    quat_order : {"wxyz", "xyzw"}
+        Quaternion order of the ``poses`` datasets (recorded as their attribute).
+    infeasible_contexts : array-like of shape (n, 3) or None
+        Contexts labelled infeasible, stored as a file attribute.
+    attrs : mapping or None
+        Extra file attributes (strings or numbers).
+
+    Returns
+    -------
+    Path
+    """
+    import h5py
+
+    quat_order = _check_quat_order(quat_order)
+    if not isinstance(demos, Sequence):
+        demos = [demos]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with h5py.File(tmp, "w") as f:
+        f.attrs["format"] = HDF5_FORMAT
+        f.attrs["format_version"] = FORMAT_VERSION
+        for k, v in (attrs or {}).items():
+            f.attrs[k] = v
+        if infeasible_contexts is not None and len(infeasible_contexts):
+            f.attrs["infeasible_contexts"] = np.asarray(infeasible_contexts, float).reshape(-1, 3)
+        for i, d in enumerate(demos):
+            d = Demonstration.from_any(d)
+            g = f.create_group(f"demo_{i:04d}")
+            g.create_dataset("time", data=np.asarray(d.times, dtype=float))
+            ds = g.create_dataset("poses", data=_from_wxyz(np.asarray(d.poses, float), quat_order))
+            ds.attrs["quat_order"] = quat_order
+            g.attrs["num_samples"] = d.n_samples
+            if d.context is not None:
+                g.attrs["context"] = np.asarray(d.context, dtype=float)
+            g.attrs["metadata"] = json.dumps(d.metadata, sort_keys=True)
+    tmp.replace(path)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# dispatch
+# --------------------------------------------------------------------------------------------
+
+_EXTENSIONS = {
+    ".csv": "csv",
+    ".txt": "csv",
+    ".npz": "npz",
+    ".h5": "hdf5",
+    ".hdf5": "hdf5",
+    ".hdf": "hdf5",
+}
+
+
+def guess_format(path: str | Path) -> str:
+    """Format name (``"csv"``, ``"npz"`` or ``"hdf5"``) from a file extension or directory.
+
+    Raises
+    ------
+    DemoFormatError
+        If the extension is unknown.
+    """
+    path = Path(path)
+    if path.is_dir():
+        return "csv"
+    fmt = _EXTENSIONS.get(path.suffix.lower())
+    if fmt is None:
+        raise DemoFormatError(
+            f"{path}: unknown demonstration file type {path.suffix!r} (use .csv, .npz, .h5/.hdf5)"
+        )
+    return fmt
+
+
+def read_demos(
+    path: str | Path,
+    *,
+    fmt: str | None = None,
+    quat_order: str | None = None,
+    min_length: int = 2,
+    quat_tol: float = QUAT_TOL,
+) -> list[Demonstration]:
+    """Read all demonstrations from a file (or a directory of ``demo_*.csv`` files).
+
+    Parameters
+    ----------
+    path : str or Path
+        File or directory.
+    fmt : {"csv", "npz", "hdf5"} or None
+        Format; guessed from the extension when ``None``.
+    quat_order, min_length, quat_tol
+        See the format readers.
+
+    Returns
+    -------
+    list of Demonstration
+    """
+    path = Path(path)
+    fmt = fmt or guess_format(path)
+    kwargs = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
+    if fmt == "csv":
+        if path.is_dir():
+            files = sorted(path.glob("demo_*.csv"))
+            if not files:
+                raise DemoFormatError(f"{path}: directory holds no demo_*.csv files")
+            return [read_csv(p, **kwargs) for p in files]
+        return [read_csv(path, **kwargs)]
+    if fmt == "npz":
+        return read_npz(path, **kwargs)
+    if fmt == "hdf5":
+        return read_hdf5(path, **kwargs)
+    raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
+
+
+def read_demo(path: str | Path, **kwargs: Any) -> Demonstration:
+    """Read exactly one demonstration; see :func:`read_demos` for the parameters.
+
+    Raises
+    ------
+    DemoFormatError
+        If the file holds zero or several demonstrations.
+    """
+    demos = read_demos(path, **kwargs)
+    if len(demos) != 1:
+        raise DemoFormatError(f"{path}: expected one demonstration, found {len(demos)}")
+    return demos[0]
+
+
+def write_demos(
+    path: str | Path,
+    demos: Iterable[Any],
+    *,
+    fmt: str | None = None,
+    quat_order: str = "wxyz",
+    infeasible_contexts: Any = None,
+) -> list[Path]:
+    """Write demonstrations in the given format.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file (``npz``, ``hdf5``) or directory (``csv``: ``demo_0000.csv``, ... and
+        ``infeasible.csv`` when there are infeasible contexts).
+    demos : iterable of Demonstration
+        The demonstrations.
+    fmt : {"csv", "npz", "hdf5"} or None
+        Format; guessed from the extension when ``None`` (no extension means ``csv``).
+    quat_order : {"wxyz", "xyzw"}
+        Quaternion order in the written files.
+    infeasible_contexts : array-like of shape (n, 3) or None
+        Contexts labelled infeasible.
+
+    Returns
+    -------
+    list of Path
+        The written files.
+    """
+    path = Path(path)
+    demos = [Demonstration.from_any(d) for d in demos]
+    if fmt is None:
+        fmt = "csv" if path.suffix == "" else guess_format(path)
+    if fmt == "csv":
+        path.mkdir(parents=True, exist_ok=True)
+        out = [
+            write_csv(path / f"demo_{i:04d}.csv", d, quat_order=quat_order)
+            for i, d in enumerate(demos)
+        ]
+        if infeasible_contexts is not None and len(infeasible_contexts):
+            ctx = np.asarray(infeasible_contexts, dtype=float).reshape(-1, 3)
+            text = "x,y,yaw\n" + "".join(",".join(_fmt(v) for v in c) + "\n" for c in ctx)
+            _atomic_write_text(path / "infeasible.csv", text)
+            out.append(path / "infeasible.csv")
+        return out
+    if fmt == "npz":
+        return [
+            write_npz(path, demos, quat_order=quat_order, infeasible_contexts=infeasible_contexts)
+        ]
+    if fmt == "hdf5":
+        return [
+            write_hdf5(path, demos, quat_order=quat_order, infeasible_contexts=infeasible_contexts)
+        ]
+    raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")

@@ -1,0 +1,292 @@
+"""Incremental library (mixture) of ProMPs learned from demonstrations (Sec. III-B).
+
+Each new demonstration is turned into a weight vector :math:`w` by ridge regression. Its
+Mahalanobis distance (Eq. ``mahalanobis``) to every ProMP :math:`j` is compared with that
+ProMP's threshold :math:`\\delta_j`; the demonstration joins the closest ProMP with
+:math:`d(w, \\theta_j) \\le \\delta_j`, otherwise it founds a new ProMP with mean :math:`w` and
+covariance :math:`\\gamma I`.
+
+Thresholds (Eq. ``mad_filter``): draw ``n_threshold_samples`` weights from ProMP :math:`j`,
+compute their distances :math:`d_i`, median :math:`M_j` and median absolute deviation
+:math:`MAD_j`, and take :math:`\\delta_j = \\max\\{d_i : (d_i - M_j) / MAD_j < \\beta\\}`.
+(For a Gaussian's own samples, :math:`d_i` follows the chi distribution with :math:`dn`
+degrees of freedom.) A fixed ``threshold`` can be given instead.
+
+Updates of ProMP :math:`j` with :math:`N` demonstrations :math:`w_1..w_N` (the new one included):
+
+.. math::
+    \\mu_w = \\frac1N \\sum_i w_i, \\qquad
+    \\Sigma_w = \\lambda \\Sigma_0 + \\frac{1 - \\lambda}{N} \\sum_i (w_i - \\mu_w)(w_i - \\mu_w)^T
+
+where :math:`\\Sigma_0` is the previous estimate (the MAP estimate under an inverse-Wishart prior,
+as in Wilbers et al. 2017); before the first update :math:`\\Sigma_0 = \\sigma I`.
+
+Quaternion handling: for pose states (``d = 7``), each demonstration's quaternions are made
+continuous in time and flipped, as a whole, into the hemisphere of the library's reference
+quaternion (the first sample of the first demonstration), so that weights are comparable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from alpromp.basis import DEFAULT_N_BASIS
+from alpromp.poses import POSE_DIM, check_unit_quaternions, make_continuous
+from alpromp.promp import DEFAULT_NOISE, DEFAULT_RIDGE, ProMP, check_trajectory, fit_weights
+
+DEFAULT_GAMMA = 1e-2
+DEFAULT_SIGMA = 1e-3
+DEFAULT_LAMBDA = 0.5
+DEFAULT_BETA = 3.0
+
+
+@dataclass(frozen=True)
+class AddResult:
+    """What happened to a demonstration added to the library.
+
+    Attributes
+    ----------
+    promp_index : int
+        Index of the ProMP that took the demonstration.
+    is_new : bool
+        Whether that ProMP was created for it.
+    distance : float
+        Mahalanobis distance of the demonstration to the closest ProMP *before* the update
+        (``inf`` for the very first demonstration).
+    """
+
+    promp_index: int
+    is_new: bool
+    distance: float
+
+
+def mad_threshold(distances: np.ndarray, beta: float = DEFAULT_BETA) -> float:
+    """Largest distance not flagged as an outlier by the MAD rule (Eq. ``mad_filter``)."""
+    d = np.asarray(distances, dtype=float)
+    median = np.median(d)
+    mad = np.median(np.abs(d - median))
+    if mad <= 0:
+        return float(np.max(d))
+    return float(np.max(d[(d - median) / mad < beta]))
+
+
+class ProMPLibrary:
+    """A library of ProMPs grown one demonstration at a time.
+
+    Parameters
+    ----------
+    n_basis, width, ridge, noise
+        Basis, ridge regulariser and observation noise of every ProMP (see :class:`ProMP`).
+    gamma : float
+        Covariance scale :math:`\\gamma` of a new ProMP, :math:`\\Sigma_w = \\gamma I` (default 1e-2).
+    sigma : float
+        Initial prior :math:`\\Sigma_0 = \\sigma I` of the MAP update (default 1e-3).
+    map_weight : float
+        :math:`\\lambda \\in [0, 1]`, weight of the prior in the MAP update (default 0.5).
+    beta : float
+        MAD outlier cut-off :math:`\\beta` (default 3).
+    n_threshold_samples : int
+        Weight samples per ProMP for its threshold (default 1000).
+    threshold : float or None
+        A fixed threshold :math:`\\delta` for all ProMPs instead of the MAD rule.
+    seed : int
+        Seed of the threshold sampling (each ProMP uses its own stream, derived from
+        ``(seed, promp index, demonstrations in it)``, so results do not depend on call order).
+
+    Attributes
+    ----------
+    promps_ : list of ProMP
+    weights_ : list of ndarray, each (N_j, d * n_basis)
+        Weight vectors of the demonstrations in each ProMP.
+    thresholds_ : list of float
+    assignments_ : list of int
+        ProMP index of each demonstration, in the order added.
+    """
+
+    def __init__(
+        self,
+        n_basis: int = DEFAULT_N_BASIS,
+        width: float | None = None,
+        ridge: float = DEFAULT_RIDGE,
+        noise: float = DEFAULT_NOISE,
+        gamma: float = DEFAULT_GAMMA,
+        sigma: float = DEFAULT_SIGMA,
+        map_weight: float = DEFAULT_LAMBDA,
+        beta: float = DEFAULT_BETA,
+        n_threshold_samples: int = 1000,
+        threshold: float | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.n_basis = n_basis
+        self.width = width
+        self.ridge = ridge
+        self.noise = noise
+        self.gamma = gamma
+        self.sigma = sigma
+        self.map_weight = map_weight
+        self.beta = beta
+        self.n_threshold_samples = n_threshold_samples
+        self.threshold = threshold
+        self.seed = seed
+
+    def get_params(self) -> dict:
+        """Constructor parameters (scikit-learn style, JSON-safe)."""
+        return {k: getattr(self, k) for k in (
+            "n_basis", "width", "ridge", "noise", "gamma", "sigma", "map_weight", "beta",
+            "n_threshold_samples", "threshold", "seed",
+        )}
+
+    def _check_params(self) -> None:
+        for name in ("gamma", "sigma"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if not 0.0 <= self.map_weight <= 1.0:
+            raise ValueError(f"map_weight must lie in [0, 1], got {self.map_weight}")
+        if self.threshold is None and (self.n_threshold_samples < 10 or not self.beta > 0):
+            raise ValueError("need n_threshold_samples >= 10 and beta > 0 for MAD thresholds")
+
+    # ------------------------------------------------------------------ state
+    @property
+    def n_promps(self) -> int:
+        """Number of ProMPs in the library."""
+        return len(getattr(self, "promps_", []))
+
+    @property
+    def n_demos(self) -> int:
+        """Number of demonstrations added."""
+        return len(getattr(self, "assignments_", []))
+
+    def _init_state(self, n_dims: int) -> None:
+        self.n_dims_ = n_dims
+        self.promps_: list[ProMP] = []
+        self.weights_: list[np.ndarray] = []
+        self.thresholds_: list[float] = []
+        self.prior_covs_: list[np.ndarray] = []
+        self.assignments_: list[int] = []
+        self.reference_quat_: np.ndarray | None = None
+
+    def _new_promp(self) -> ProMP:
+        return ProMP(self.n_basis, self.width, self.ridge, self.noise)
+
+    def prepare(self, trajectory: object, times: object | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Validate a demonstration and align its quaternions; returns ``(y, phase)`` copies."""
+        y, phase = check_trajectory(trajectory, times)
+        if y.shape[1] == POSE_DIM:
+            y[:, 3:] = check_unit_quaternions(y[:, 3:], "demonstration quaternions")
+            y = make_continuous(y)
+            ref = getattr(self, "reference_quat_", None)
+            if ref is not None and y[0, 3:] @ ref < 0:
+                y[:, 3:] *= -1.0
+        return y, phase
+
+    def weights_of(self, trajectory: object, times: object | None = None) -> np.ndarray:
+        """Weight vector of a demonstration (after quaternion alignment)."""
+        return self._weights(*self.prepare(trajectory, times))
+
+    def _weights(self, y: np.ndarray, phase: np.ndarray) -> np.ndarray:
+        return fit_weights(self._new_promp().basis, y, phase, self.ridge)
+
+    def mahalanobis(self, weights: np.ndarray) -> np.ndarray:
+        """Distances ``(J,)`` of a weight vector to every ProMP."""
+        return np.array([p.mahalanobis(weights) for p in getattr(self, "promps_", [])])
+
+    def _threshold(self, j: int) -> float:
+        if self.threshold is not None:
+            return float(self.threshold)
+        promp = self.promps_[j]
+        rng = np.random.default_rng([int(self.seed), j, len(self.weights_[j])])
+        samples = promp.sample_weights(int(self.n_threshold_samples), rng)
+        return mad_threshold(promp.mahalanobis(samples), self.beta)
+
+    # ------------------------------------------------------------------ learning
+    def add_demo(self, trajectory: object, times: object | None = None) -> AddResult:
+        """Add one demonstration (``(T, d)`` states, optional ``(T,)`` times).
+
+        Returns
+        -------
+        AddResult
+        """
+        self._check_params()
+        y, phase = self.prepare(trajectory, times)
+        if self.n_demos == 0:
+            self._init_state(y.shape[1])
+            if y.shape[1] == POSE_DIM:
+                self.reference_quat_ = y[0, 3:].copy()
+        elif y.shape[1] != self.n_dims_:
+            raise ValueError(f"demonstration has {y.shape[1]} state dimensions, library has {self.n_dims_}")
+        w = self._weights(y, phase)
+        distances = self.mahalanobis(w)
+        admissible = [j for j in range(self.n_promps) if distances[j] <= self.thresholds_[j]]
+        closest = float(distances.min()) if len(distances) else float("inf")
+        if admissible:
+            j = min(admissible, key=lambda i: distances[i])
+            self._update(j, w)
+            result = AddResult(j, False, closest)
+        else:
+            j = self._create(w)
+            result = AddResult(j, True, closest)
+        self.assignments_.append(j)
+        return result
+
+    def fit(self, trajectories: list, times: list | None = None) -> ProMPLibrary:
+        """Start afresh and add the demonstrations one by one, in order; returns self."""
+        self.assignments_ = []
+        for i, tr in enumerate(trajectories):
+            self.add_demo(tr, None if times is None else times[i])
+        return self
+
+    def _create(self, w: np.ndarray) -> int:
+        dn = w.shape[0]
+        promp = self._new_promp().set_distribution(w, self.gamma * np.eye(dn), self.n_dims_)
+        self.promps_.append(promp)
+        self.weights_.append(w[None, :].copy())
+        self.prior_covs_.append(self.sigma * np.eye(dn))
+        self.thresholds_.append(np.nan)
+        j = len(self.promps_) - 1
+        self.thresholds_[j] = self._threshold(j)
+        return j
+
+    def _update(self, j: int, w: np.ndarray) -> None:
+        weights = np.vstack([self.weights_[j], w])
+        mean = weights.mean(axis=0)
+        centred = weights - mean
+        lam = self.map_weight
+        cov = lam * self.prior_covs_[j] + (1.0 - lam) * centred.T @ centred / len(weights)
+        self.weights_[j] = weights
+        self.promps_[j] = self._new_promp().set_distribution(mean, cov, self.n_dims_)
+        self.prior_covs_[j] = self.promps_[j].cov_
+        self.thresholds_[j] = self._threshold(j)
+
+    # ------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict:
+        """JSON-safe dictionary; :meth:`from_dict` restores the library exactly."""
+        out: dict = {"params": self.get_params()}
+        if self.n_demos:
+            out["state"] = {
+                "n_dims": self.n_dims_,
+                "promps": [p.to_dict() for p in self.promps_],
+                "weights": [w.tolist() for w in self.weights_],
+                "thresholds": list(self.thresholds_),
+                "prior_covs": [c.tolist() for c in self.prior_covs_],
+                "assignments": list(self.assignments_),
+                "reference_quat": None if self.reference_quat_ is None else self.reference_quat_.tolist(),
+            }
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ProMPLibrary:
+        """Inverse of :meth:`to_dict`."""
+        lib = cls(**data["params"])
+        state = data.get("state")
+        if state:
+            lib._init_state(int(state["n_dims"]))
+            lib.promps_ = [ProMP.from_dict(p) for p in state["promps"]]
+            lib.weights_ = [np.asarray(w, dtype=float) for w in state["weights"]]
+            lib.thresholds_ = [float(t) for t in state["thresholds"]]
+            lib.prior_covs_ = [np.asarray(c, dtype=float) for c in state["prior_covs"]]
+            lib.assignments_ = [int(a) for a in state["assignments"]]
+            ref = state["reference_quat"]
+            lib.reference_quat_ = None if ref is None else np.asarray(ref, dtype=float)
+        return lib

@@ -1,0 +1,1 @@
+"""Simulated KUKA iiwa grasping world."""

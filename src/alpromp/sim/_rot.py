@@ -1,0 +1,97 @@
+"""Small rotation helpers for the simulator (scalar-first quaternions, rotation matrices)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def normalize_quats(q: np.ndarray) -> np.ndarray:
+    """Return unit, sign-continuous quaternions (scalar-first) of shape ``(T, 4)``.
+
+    Parameters
+    ----------
+    q : ndarray, shape (T, 4)
+        Possibly non-unit, possibly sign-flipped quaternions.
+
+    Raises
+    ------
+    ValueError
+        If a quaternion has (near) zero norm.
+    """
+    q = np.asarray(q, dtype=float)
+    norms = np.linalg.norm(q, axis=-1, keepdims=True)
+    if np.any(norms < 1e-6):
+        raise ValueError("poses contain a quaternion with (near) zero norm")
+    q = q / norms
+    if q.ndim == 2 and len(q) > 1:
+        # flip signs so consecutive quaternions lie in the same hemisphere
+        dots = np.einsum("ij,ij->i", q[1:], q[:-1])
+        flips = np.concatenate([[1.0], np.cumprod(np.where(dots < 0.0, -1.0, 1.0))])
+        q = q * flips[:, None]
+    return q
+
+
+def quat_to_mat(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` from scalar-first quaternions ``(..., 4)``."""
+    q = np.asarray(q, dtype=float)
+    w, x, y, z = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def mat_to_quat(m: np.ndarray) -> np.ndarray:
+    """Scalar-first quaternions ``(..., 4)`` (with ``qw >= 0``) from rotation matrices."""
+    q = Rotation.from_matrix(np.asarray(m, dtype=float)).as_quat(scalar_first=True)
+    return np.where(q[..., :1] < 0.0, -q, q)
+
+
+def rot_error(r_target: np.ndarray, r_current: np.ndarray) -> np.ndarray:
+    """Rotation vector (world frame) taking ``r_current`` to ``r_target``.
+
+    Works for a single pair of ``(3, 3)`` matrices; accurate for all angles below pi.
+    """
+    r = r_target @ r_current.T
+    cos = np.clip(0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0), -1.0, 1.0)
+    vee = 0.5 * np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    sin = float(np.linalg.norm(vee))
+    angle = float(np.arctan2(sin, cos))
+    if cos < -0.9:  # angle close to pi: the skew part is ill-conditioned
+        return Rotation.from_matrix(r).as_rotvec()
+    if sin < 1e-12:
+        return vee
+    return vee * (angle / sin)
+
+
+def angle_between(r_a: np.ndarray, r_b: np.ndarray) -> np.ndarray:
+    """Geodesic angle (radians) between stacks of rotation matrices ``(..., 3, 3)``."""
+    tr = np.einsum("...ij,...ij->...", r_a, r_b)
+    return np.arccos(np.clip(0.5 * (tr - 1.0), -1.0, 1.0))
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Spherical linear interpolation of two unit quaternions at fractions ``s`` (shape (n,))."""
+    q0 = np.asarray(q0, float)
+    q1 = np.asarray(q1, float)
+    if np.dot(q0, q1) < 0.0:
+        q1 = -q1
+    dot = float(np.clip(np.dot(q0, q1), -1.0, 1.0))
+    s = np.asarray(s, float)[:, None]
+    if dot > 0.9995:
+        out = q0 + s * (q1 - q0)
+    else:
+        th = np.arccos(dot)
+        out = (np.sin((1 - s) * th) * q0 + np.sin(s * th) * q1) / np.sin(th)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def yaw_mat(yaw: float) -> np.ndarray:
+    """Rotation matrix of ``yaw`` about z."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

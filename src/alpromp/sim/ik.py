@@ -1,0 +1,229 @@
+"""Inverse kinematics: tcp pose waypoints -> joint trajectory.
+
+Each waypoint is solved by iterated damped least squares on the analytic (MuJoCo) geometric
+Jacobian of the tcp site, with an active set for the joint limits (a joint that would leave
+its range is clamped and removed from the next solve: a small box-constrained QP) and a weak
+null-space pull towards a reference posture. Waypoints are warm-started from the previous
+solution, so a smooth trajectory needs one or two iterations per waypoint. For long
+trajectories the IK is solved on a time-subsampled set of waypoints and the joints are
+interpolated (cubic spline) at all samples; the residual is then measured by forward
+kinematics at *every* input waypoint, and waypoints over tolerance are reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from alpromp.sim._rot import angle_between, quat_to_mat, rot_error
+
+__all__ = ["IKResult", "POS_TOL", "ROT_TOL", "forward_kinematics", "solve_ik"]
+
+#: Largest accepted position residual (m).
+POS_TOL = 0.005
+#: Largest accepted orientation residual (rad), 3 degrees.
+ROT_TOL = float(np.deg2rad(3.0))
+
+
+@dataclass
+class IKResult:
+    """Result of :func:`solve_ik`.
+
+    Attributes
+    ----------
+    q : ndarray, shape (T, 7)
+        Joint positions, one row per input waypoint.
+    pos_err, rot_err : ndarray, shape (T,)
+        Position (m) and orientation (rad) residual at each waypoint.
+    ok : ndarray of bool, shape (T,)
+        Waypoints within ``POS_TOL`` / ``ROT_TOL``.
+    iterations : int
+        Total solver iterations.
+    """
+
+    q: np.ndarray
+    pos_err: np.ndarray
+    rot_err: np.ndarray
+    ok: np.ndarray
+    iterations: int
+
+    @property
+    def success(self) -> bool:
+        """True when every waypoint is within tolerance."""
+        return bool(np.all(self.ok))
+
+    @property
+    def n_bad(self) -> int:
+        """Number of waypoints over tolerance."""
+        return int(np.count_nonzero(~self.ok))
+
+
+class _Kin:
+    """Kinematics helper on a private MjData (arm joints only)."""
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.m = model
+        self.d = mujoco.MjData(model)
+        names = ("j1", "j2", "j3", "j4", "j5", "j6", "j7")
+        jid = [model.joint(n).id for n in names]
+        self.qadr = model.jnt_qposadr[jid]
+        self.jid = np.array(jid)
+        self.site = model.site("tcp").id
+        self.lo = model.jnt_range[jid, 0] + 1e-3
+        self.hi = model.jnt_range[jid, 1] - 1e-3
+
+    def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.d.qpos[self.qadr] = q
+        mujoco.mj_kinematics(self.m, self.d)
+        return self.d.site_xpos[self.site].copy(), self.d.site_xmat[self.site].reshape(3, 3).copy()
+
+    def jac(self, p: np.ndarray) -> np.ndarray:
+        """Geometric Jacobian (6, 7) at the last fk configuration (hinge joints)."""
+        axes = self.d.xaxis[self.jid]
+        anchors = self.d.xanchor[self.jid]
+        return np.vstack([np.cross(axes, p - anchors).T, axes.T])
+
+
+def forward_kinematics(model: mujoco.MjModel, q: np.ndarray) -> np.ndarray:
+    """Tcp poses ``(T, 7)`` (scalar-first) of joint configurations ``(T, 7)``."""
+    kin = _Kin(model)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    out = np.empty((len(q), 7))
+    for i, qi in enumerate(q):
+        p, r = kin.fk(qi)
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, r.ravel())
+        out[i, :3] = p
+        out[i, 3:] = quat
+    return out
+
+
+def _solve_one(
+    kin: _Kin,
+    p_t: np.ndarray,
+    r_t: np.ndarray,
+    q: np.ndarray,
+    q_ref: np.ndarray,
+    max_iter: int,
+    rot_weight: float,
+    damping: float,
+    tol_pos: float,
+    tol_rot: float,
+) -> tuple[np.ndarray, int]:
+    """Iterate DLS steps from ``q`` until the pose error is below tolerance."""
+    w = np.array([1.0, 1.0, 1.0, rot_weight, rot_weight, rot_weight])
+    it = 0
+    for it in range(1, max_iter + 1):  # noqa: B007 - the count is returned
+        p, r = kin.fk(q)
+        e_p = p_t - p
+        e_r = rot_error(r_t, r)
+        if np.linalg.norm(e_p) < tol_pos and np.linalg.norm(e_r) < tol_rot:
+            return q, it - 1
+        e = np.concatenate([e_p, e_r]) * w
+        jac = kin.jac(p) * w[:, None]
+        free = np.ones(7, dtype=bool)
+        dq = np.zeros(7)
+        for _ in range(3):  # active set over joint limits
+            jf = jac[:, free]
+            lam = damping**2 + 1e-4 * float(e @ e)
+            jjt = jf @ jf.T + lam * np.eye(6)
+            sol = np.linalg.solve(jjt, e - jac[:, ~free] @ dq[~free])
+            dq[free] = jf.T @ sol
+            step = np.max(np.abs(dq))
+            if step > 0.25:
+                dq *= 0.25 / step
+            q_new = q + dq
+            viol = free & ((q_new < kin.lo) | (q_new > kin.hi))
+            if not np.any(viol):
+                break
+            dq[viol] = np.clip(q_new[viol], kin.lo[viol], kin.hi[viol]) - q[viol]
+            free &= ~viol
+            if not np.any(free):
+                break
+        q = np.clip(q + dq, kin.lo, kin.hi)
+    return q, it
+
+
+def solve_ik(
+    model: mujoco.MjModel,
+    poses: np.ndarray,
+    q_init: np.ndarray,
+    *,
+    times: np.ndarray | None = None,
+    max_points: int = 80,
+    q_ref: np.ndarray | None = None,
+    max_iter: int = 30,
+    first_max_iter: int = 300,
+    rot_weight: float = 0.3,
+    damping: float = 0.02,
+    tol_pos: float = 2e-4,
+    tol_rot: float = 2e-3,
+) -> IKResult:
+    """Solve tcp pose waypoints for arm joint positions.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The world model (only its kinematics are used; its data is untouched).
+    poses : ndarray, shape (T, 7)
+        Tcp poses in the base frame, unit scalar-first quaternions.
+    q_init : ndarray, shape (7,)
+        Seed for the first waypoint.
+    times : ndarray, shape (T,), optional
+        Waypoint times, used to subsample and interpolate; uniform if omitted.
+    max_points : int
+        Largest number of waypoints solved directly (the rest are interpolated). Use
+        ``max_points >= T`` to solve every waypoint.
+    q_ref : ndarray, shape (7,), optional
+        Posture for the null-space pull (default ``q_init``).
+    max_iter, first_max_iter : int
+        Iteration caps per warm-started waypoint and for the first waypoint.
+    rot_weight : float
+        Metres per radian weighting of the orientation error.
+    damping : float
+        Damping of the least-squares steps.
+    tol_pos, tol_rot : float
+        Convergence tolerances of the inner iteration (much tighter than ``POS_TOL``).
+
+    Returns
+    -------
+    IKResult
+    """
+    poses = np.asarray(poses, dtype=float)
+    n = len(poses)
+    kin = _Kin(model)
+    q0 = np.clip(np.asarray(q_init, dtype=float), kin.lo, kin.hi)
+    q_ref = q0.copy() if q_ref is None else np.asarray(q_ref, dtype=float)
+    t = np.arange(n, dtype=float) if times is None else np.asarray(times, dtype=float)
+    rmats = quat_to_mat(poses[:, 3:])
+    if n > max_points:
+        idx = np.unique(np.round(np.linspace(0, n - 1, max_points)).astype(int))
+    else:
+        idx = np.arange(n)
+    q_sol = np.empty((len(idx), 7))
+    q = q0
+    total = 0
+    for k, i in enumerate(idx):
+        cap = first_max_iter if k == 0 else max_iter
+        q, it = _solve_one(
+            kin, poses[i, :3], rmats[i], q, q_ref, cap, rot_weight, damping, tol_pos, tol_rot
+        )
+        total += it
+        q_sol[k] = q
+    if len(idx) < n:
+        q_all = CubicSpline(t[idx], q_sol, axis=0)(t)
+        q_all = np.clip(q_all, kin.lo, kin.hi)
+    else:
+        q_all = q_sol
+    pos_err = np.empty(n)
+    r_all = np.empty((n, 3, 3))
+    for i in range(n):
+        p, r = kin.fk(q_all[i])
+        pos_err[i] = np.linalg.norm(p - poses[i, :3])
+        r_all[i] = r
+    rot_err = angle_between(r_all, rmats)
+    ok = (pos_err <= POS_TOL) & (rot_err <= ROT_TOL)
+    return IKResult(q=q_all, pos_err=pos_err, rot_err=rot_err, ok=ok, iterations=total)

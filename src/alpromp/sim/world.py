@@ -1,0 +1,238 @@
+"""The simulated grasping world: KUKA iiwa14 + parallel-jaw gripper, table, drill-like object.
+
+Frames follow ``docs/architecture.md``: the MuJoCo world frame *is* the robot base frame
+``0`` (z up). The robot stands on a 0.20 m pedestal, so the table top lies at
+``z = TABLE_HEIGHT = -0.20``. The drill's body frame has its origin at the centre of the
+handle; resting upright on the table it sits at ``z = OBJECT_HEIGHT = -0.10`` and the context
+``(x, y, yaw)`` places it at ``(x, y, OBJECT_HEIGHT)`` rotated by ``yaw`` about z. The drill's
+head (with the chuck) points along the object frame's +x axis.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+
+import mujoco
+import numpy as np
+
+from alpromp.sim._rot import yaw_mat
+
+__all__ = [
+    "ARM_JOINTS",
+    "GRIPPER_OPEN",
+    "HOME_Q",
+    "OBJECT_HEIGHT",
+    "OBSTACLE_CENTER",
+    "OBSTACLE_HALF_SIZE",
+    "START_POSE",
+    "TABLE_HEIGHT",
+    "TASK_REGION",
+    "World",
+    "load_model",
+    "object_pose_from_context",
+]
+
+
+def _frozen(a: list[float]) -> np.ndarray:
+    arr = np.array(a, dtype=float)
+    arr.flags.writeable = False
+    return arr
+
+
+#: z (base frame) of the table top.
+TABLE_HEIGHT: float = -0.20
+#: z (base frame) of the object-frame origin (centre of the drill's handle) when resting.
+OBJECT_HEIGHT: float = -0.10
+#: Task region of planar object contexts: (low, high) bounds for x, y (m) and yaw (rad).
+TASK_REGION: dict[str, tuple[float, float]] = {
+    "x": (0.40, 0.85),
+    "y": (-0.225, 0.225),
+    "yaw": (-float(np.pi), float(np.pi)),
+}
+#: Fixed start pose of the tool-centre point (x, y, z, qw, qx, qy, qz): 0.45 m above the table,
+#: gripper pointing down, fingers closing along the base y axis.
+START_POSE: np.ndarray = _frozen([0.45, 0.0, 0.25, 0.0, 0.0, 1.0, 0.0])
+#: Arm configuration (rad) whose tcp pose is START_POSE (solved by IK, elbow up).
+HOME_Q: np.ndarray = _frozen([0.0, 0.38528, 0.0, -1.93742, 0.0, 0.8189, 0.0])
+#: Per-finger opening (m) of the canonical open preshape (jaw gap = 2 * GRIPPER_OPEN).
+GRIPPER_OPEN: float = 0.045
+#: Box obstacle of the feasible/infeasible scenario: centre of the task region, on the table.
+OBSTACLE_HALF_SIZE: np.ndarray = _frozen([0.06, 0.06, 0.10])
+OBSTACLE_CENTER: np.ndarray = _frozen(
+    [
+        0.5 * sum(TASK_REGION["x"]),
+        0.5 * sum(TASK_REGION["y"]),
+        TABLE_HEIGHT + 0.10,
+    ]
+)
+
+ARM_JOINTS = ("j1", "j2", "j3", "j4", "j5", "j6", "j7")
+_DRILL_GEOMS = ("battery", "handle", "head", "chuck")
+_ASSET = "iiwa14_drill.xml"
+
+
+def load_model() -> mujoco.MjModel:
+    """Load a fresh copy of the MJCF model shipped in ``alpromp/sim/assets``."""
+    xml = resources.files("alpromp.sim").joinpath("assets").joinpath(_ASSET).read_text()
+    return mujoco.MjModel.from_xml_string(xml)
+
+
+def object_pose_from_context(context: np.ndarray) -> np.ndarray:
+    """Object-frame pose ``(7,)`` (scalar-first quaternion) of a context ``(x, y, yaw)``."""
+    x, y, yaw = (float(v) for v in context)
+    return np.array([x, y, OBJECT_HEIGHT, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+class World:
+    """One independent simulation instance (own model, data and random generator).
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the instance's generator (object placement noise).
+    obstacle : bool
+        Put the box obstacle of the feasible/infeasible scenario in the task region centre.
+
+    Attributes
+    ----------
+    model, data : mujoco.MjModel, mujoco.MjData
+        The physics model and state.
+    rng : numpy.random.Generator
+        Generator for placement noise.
+    """
+
+    def __init__(self, seed: int = 0, *, obstacle: bool = False) -> None:
+        self.model = load_model()
+        self.data = mujoco.MjData(self.model)
+        self.rng = np.random.default_rng(seed)
+        self.obstacle = bool(obstacle)
+        m = self.model
+        self.tcp_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+        self.arm_qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in ARM_JOINTS])
+        self.arm_dadr = np.array([m.jnt_dofadr[m.joint(j).id] for j in ARM_JOINTS])
+        self.finger_qadr = np.array(
+            [m.jnt_qposadr[m.joint(j).id] for j in ("finger_l", "finger_r")]
+        )
+        self.obj_qadr = int(m.jnt_qposadr[m.joint("drill").id])
+        self.obj_dadr = int(m.jnt_dofadr[m.joint("drill").id])
+        self.obj_body = m.body("drill").id
+        self.kp = m.actuator_gainprm[:7, 0].copy()
+        self.kv = -m.actuator_biasprm[:7, 2].copy()
+        self.q_lower = m.jnt_range[[m.joint(j).id for j in ARM_JOINTS], 0].copy()
+        self.q_upper = m.jnt_range[[m.joint(j).id for j in ARM_JOINTS], 1].copy()
+        gid = {name: m.geom(name).id for name in ("table", "obstacle", "pad_l", "pad_r")}
+        self.table_geom = gid["table"]
+        self.obstacle_geom = gid["obstacle"]
+        self.pad_geoms = (gid["pad_l"], gid["pad_r"])
+        self.drill_geoms = np.array([m.geom(g).id for g in _DRILL_GEOMS])
+        robot_bodies = {m.body(b).id for b in ("link0", "link1", "link2", "link3", "link4")}
+        robot_bodies |= {m.body(b).id for b in ("link5", "link6", "link7", "gripper")}
+        robot_bodies |= {m.body(b).id for b in ("finger_l", "finger_r")}
+        self.is_robot_geom = np.isin(m.geom_bodyid, sorted(robot_bodies))
+        self.is_drill_geom = np.zeros(m.ngeom, dtype=bool)
+        self.is_drill_geom[self.drill_geoms] = True
+        if self.obstacle:
+            m.geom_pos[self.obstacle_geom] = OBSTACLE_CENTER
+            m.geom_size[self.obstacle_geom] = OBSTACLE_HALF_SIZE
+        else:
+            m.geom_contype[self.obstacle_geom] = 0
+            m.geom_conaffinity[self.obstacle_geom] = 0
+            m.geom_rgba[self.obstacle_geom, 3] = 0.0
+
+    # ------------------------------------------------------------------ state
+    def reset(
+        self,
+        context: np.ndarray,
+        q_arm: np.ndarray | None = None,
+        opening: float = GRIPPER_OPEN,
+        placement_noise: tuple[float, float] = (0.0, 0.0),
+    ) -> np.ndarray:
+        """Place the object at ``context`` and the arm at ``q_arm`` (default HOME_Q), at rest.
+
+        Parameters
+        ----------
+        context : array_like, shape (3,)
+            ``(x, y, yaw)`` of the object frame.
+        q_arm : array_like, shape (7,), optional
+            Arm joint positions.
+        opening : float
+            Per-finger opening (m).
+        placement_noise : (float, float)
+            Standard deviations of a random planar offset (m) and yaw error (rad), drawn
+            from the world's generator (a human placing the object is never exact).
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            The actual (noisy) context used.
+        """
+        ctx = np.asarray(context, dtype=float).copy()
+        sd_xy, sd_yaw = placement_noise
+        if sd_xy > 0.0 or sd_yaw > 0.0:
+            ctx += self.rng.normal(0.0, 1.0, 3) * np.array([sd_xy, sd_xy, sd_yaw])
+        mujoco.mj_resetData(self.model, self.data)
+        d = self.data
+        d.qpos[self.arm_qadr] = HOME_Q if q_arm is None else q_arm
+        d.qpos[self.finger_qadr] = opening
+        d.qpos[self.obj_qadr : self.obj_qadr + 7] = object_pose_from_context(ctx)
+        self.command_arm(d.qpos[self.arm_qadr])
+        self.command_gripper(opening)
+        mujoco.mj_forward(self.model, d)
+        return ctx
+
+    def command_arm(self, q_des: np.ndarray, qd_des: np.ndarray | None = None) -> None:
+        """Set the PD set-point (desired joint positions and optional velocities)."""
+        if qd_des is None:
+            self.data.ctrl[:7] = q_des
+        else:
+            self.data.ctrl[:7] = q_des + (self.kv / self.kp) * qd_des
+
+    def command_gripper(self, targets: float | np.ndarray) -> None:
+        """Set the finger position targets (per-finger opening, m; force limited)."""
+        self.data.ctrl[7:9] = targets
+
+    def step(self, n: int = 1) -> None:
+        """Advance the physics by ``n`` time steps."""
+        mujoco.mj_step(self.model, self.data, nstep=int(n))
+
+    # ---------------------------------------------------------------- readout
+    @property
+    def dt(self) -> float:
+        """Physics time step (s)."""
+        return float(self.model.opt.timestep)
+
+    def arm_q(self) -> np.ndarray:
+        """Arm joint positions (7,)."""
+        return self.data.qpos[self.arm_qadr].copy()
+
+    def finger_q(self) -> np.ndarray:
+        """Finger openings (2,)."""
+        return self.data.qpos[self.finger_qadr].copy()
+
+    def tcp_pose(self) -> np.ndarray:
+        """Tool-centre-point pose ``(7,)`` in the base frame (scalar-first quaternion)."""
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, self.data.site_xmat[self.tcp_id])
+        return np.concatenate([self.data.site_xpos[self.tcp_id], quat])
+
+    def object_pose(self) -> np.ndarray:
+        """Object-frame pose ``(7,)`` in the base frame."""
+        return self.data.qpos[self.obj_qadr : self.obj_qadr + 7].copy()
+
+    def object_yaw_mat(self, context: np.ndarray) -> np.ndarray:
+        """Rotation matrix of the object frame of ``context``."""
+        return yaw_mat(float(context[2]))
+
+    def contact_summary(self) -> dict[str, bool]:
+        """Which contacts are active: fingers/object, object/table, robot/environment."""
+        d = self.data
+        n = d.ncon
+        g1 = d.contact.geom1[:n]
+        g2 = d.contact.geom2[:n]
+        pad_l, pad_r = self.pad_geoms
+        dr1 = self.is_drill_geom[g1]
+        dr2 = self.is_drill_geom[g2]
+        left = np.any(((g1 == pad_l) & dr2) | ((g2 == pad_l) & dr1))
+        right = np.any(((g1 == pad_r) & dr2) | ((g2 == pad_r) & dr1))
+        table = np.any(((g1 == self.table_geom) & dr2) | ((g2 == self.table_geom) & dr1))
+        return {"left": bool(left), "right": bool(right), "object_table": bool(table)}

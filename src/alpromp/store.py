@@ -1,0 +1,1170 @@
+"""Durable teaching sessions: an SQLite event log, deterministic replay and the `Session` API.
+
+A session is a directory::
+
+    my-session/
+        session.sqlite    # the database (WAL mode; -wal/-shm files appear while it is open)
+        session.lock      # lock file; an exclusive flock is held while a Session is open
+
+The database holds
+
+* ``config``: the schema version, the learner class, every learner parameter (the full
+  ``ActiveLearner.get_params()``, so later changes of defaults do not change an old session),
+  the task region, the strategy and the original user configuration;
+* ``events``: an append-only log (updates and deletes are refused by triggers) of
+  ``proposal`` (batch size and the proposed contexts), ``demonstration`` (context, the full
+  ``times``/``poses`` arrays as ``np.save`` BLOBs, metadata and the learner's answer) and
+  ``infeasible`` (context) events, each with a UTC timestamp;
+* ``snapshot``: an optional cache, ``learner.to_dict()`` as JSON keyed by the number of events
+  it reflects.
+
+Durability. Every event is written in its own ``BEGIN IMMEDIATE ... COMMIT`` transaction with
+``journal_mode=WAL`` and ``synchronous=FULL``: once :meth:`Session.add` returns, the
+demonstration is on disk and survives ``kill -9`` (or a power cut); a crash before the commit
+leaves the previous state. The learner is applied *before* the event is committed, so an event
+the learner refuses is never logged; if the learner or the commit fails, the in-memory learner
+is discarded and rebuilt from the log on next use.
+
+Replay. The learner is a pure function of its parameters and the event log: a new learner is
+fed the events in order. Proposals may consume the learner's random number generator, so a
+``proposal`` event is replayed by calling ``propose(batch_size)`` again (not by restoring the
+generator); the recomputed contexts are compared with the logged ones and a
+:class:`ReplayWarning` is issued on mismatch (e.g. after the library code changed). A snapshot
+speeds this up: the learner is restored with ``from_dict`` and only the later events are
+replayed. Snapshots are written every ``snapshot_every`` events and on :meth:`Session.close`;
+they are ignored when they were written by a different alpromp version or learner class.
+
+Concurrency. Opening a session takes an exclusive, non-blocking ``fcntl.flock`` on
+``session.lock`` for as long as the session is open; a second opener (another process or the
+same one) gets :class:`SessionLockedError` naming the holder's pid. The kernel releases the
+lock when the holder dies, so a crashed session can be reopened at once. SQLite's own locking
+(``BEGIN IMMEDIATE`` with a busy timeout) is a second line of defence.
+
+Schema. ``PRAGMA application_id`` marks the file as an alpromp session and ``PRAGMA
+user_version`` holds :data:`SCHEMA_VERSION`; a newer or unknown version raises
+:class:`SchemaVersionError`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import errno
+import fcntl
+import importlib
+import io
+import json
+import math
+import os
+import re
+import shutil
+import sqlite3
+import tempfile
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from alpromp import __version__
+from alpromp.formats import (
+    Demonstration,
+    parse_context,
+    read_demo,
+    validate_demonstration,
+    write_demos,
+)
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "DEFAULT_LEARNER",
+    "SessionError",
+    "SessionLockedError",
+    "SchemaVersionError",
+    "ReplayWarning",
+    "Event",
+    "AddRecord",
+    "Session",
+    "load_config",
+    "learner_kwargs_from_config",
+]
+
+#: Version of the database layout written by this module.
+SCHEMA_VERSION = 1
+#: ``PRAGMA application_id`` of session databases ("alpS").
+APPLICATION_ID = 0x616C7053
+#: Learner class used unless another is given to :meth:`Session.create`.
+DEFAULT_LEARNER = "alpromp.learner.ActiveLearner"
+
+DB_NAME = "session.sqlite"
+LOCK_NAME = "session.lock"
+EVENT_KINDS = ("proposal", "demonstration", "infeasible")
+SESSION_KEYS = ("name", "description", "snapshot_every")
+DEFAULT_SNAPSHOT_EVERY = 20
+
+_SCHEMA = """
+CREATE TABLE config (
+    key   TEXT PRIMARY KEY,
+    value TEXT NOT NULL
+);
+CREATE TABLE events (
+    seq        INTEGER PRIMARY KEY AUTOINCREMENT,
+    kind       TEXT NOT NULL CHECK (kind IN ('proposal', 'demonstration', 'infeasible')),
+    created_at TEXT NOT NULL,
+    context    TEXT,
+    data       TEXT NOT NULL,
+    times      BLOB,
+    poses      BLOB
+);
+CREATE TRIGGER events_append_only_update BEFORE UPDATE ON events
+BEGIN SELECT RAISE(ABORT, 'the event log is append-only'); END;
+CREATE TRIGGER events_append_only_delete BEFORE DELETE ON events
+BEGIN SELECT RAISE(ABORT, 'the event log is append-only'); END;
+CREATE TABLE snapshot (
+    id         INTEGER PRIMARY KEY CHECK (id = 1),
+    n_events   INTEGER NOT NULL,
+    version    TEXT NOT NULL,
+    learner    TEXT NOT NULL,
+    created_at TEXT NOT NULL
+);
+"""
+
+
+class SessionError(RuntimeError):
+    """A session cannot be created, opened or used."""
+
+
+class SessionLockedError(SessionError):
+    """The session is already open (for writing) elsewhere."""
+
+
+class SchemaVersionError(SessionError):
+    """The session database has a newer or unknown schema version."""
+
+
+class ReplayWarning(UserWarning):
+    """Replaying the event log did not reproduce a logged proposal."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """One entry of the event log.
+
+    Attributes
+    ----------
+    seq : int
+        Position in the log (1-based, increasing).
+    kind : {"proposal", "demonstration", "infeasible"}
+    created_at : str
+        UTC timestamp, ISO 8601.
+    context : ndarray of shape (3,) or None
+        Context of a demonstration or infeasible label.
+    data : dict
+        Kind-specific data: ``batch_size`` and ``contexts`` for proposals; ``metadata``,
+        ``source`` and ``result`` for demonstrations.
+    times, poses : ndarray or None
+        The trajectory of a demonstration.
+    """
+
+    seq: int
+    kind: str
+    created_at: str
+    context: np.ndarray | None
+    data: dict[str, Any]
+    times: np.ndarray | None = None
+    poses: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class AddRecord:
+    """What :meth:`Session.add` did.
+
+    Attributes
+    ----------
+    event : int
+        Sequence number of the logged demonstration event.
+    promp_index : int
+        Index of the ProMP that took the demonstration.
+    is_new : bool
+        Whether a new ProMP was created for it.
+    distance : float
+        The learner's distance of the demonstration to that ProMP.
+    context : ndarray of shape (3,)
+        The context recorded with it.
+    """
+
+    event: int
+    promp_index: int
+    is_new: bool
+    distance: float
+    context: np.ndarray = field(repr=False)
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="microseconds")
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, tuple | set):
+        return list(obj)
+    if hasattr(obj, "to_dict"):
+        return obj.to_dict()
+    raise TypeError(f"object of type {type(obj).__name__} is not JSON serialisable")
+
+
+def _dumps(obj: Any) -> str:
+    return json.dumps(obj, default=_json_default, sort_keys=True)
+
+
+def jsonable(obj: Any) -> Any:
+    """Convert numpy values to plain Python and non-finite floats to ``None`` (for output)."""
+    obj = json.loads(_dumps(obj))
+
+    def fix(o: Any) -> Any:
+        if isinstance(o, float) and not math.isfinite(o):
+            return None
+        if isinstance(o, list):
+            return [fix(v) for v in o]
+        if isinstance(o, dict):
+            return {k: fix(v) for k, v in o.items()}
+        return o
+
+    return fix(obj)
+
+
+def _array_to_blob(arr: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(arr, dtype=np.float64), allow_pickle=False)
+    return buf.getvalue()
+
+
+def _blob_to_array(blob: bytes | None) -> np.ndarray | None:
+    if blob is None:
+        return None
+    return np.load(io.BytesIO(blob), allow_pickle=False)
+
+
+_PI_RE = re.compile(r"^\s*([+-]?)\s*(\d*\.?\d*)\s*\*?\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
+
+
+def _number(value: Any, what: str) -> float:
+    """A float from a number or an expression like ``pi``, ``-pi``, ``pi/2``, ``2*pi``."""
+    if isinstance(value, bool):
+        raise ValueError(f"{what}: expected a number, got {value!r}")
+    if isinstance(value, int | float):
+        return float(value)
+    if isinstance(value, str):
+        with contextlib.suppress(ValueError):
+            return float(value)
+        m = _PI_RE.match(value.lower())
+        if m:
+            sign, factor, divisor = m.groups()
+            out = (float(factor) if factor else 1.0) * math.pi / (float(divisor or 1.0))
+            return -out if sign == "-" else out
+    raise ValueError(f"{what}: expected a number (or e.g. 'pi/2'), got {value!r}")
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Read a YAML (or JSON) session configuration file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file; see ``examples/task.yaml`` for the documented keys.
+
+    Returns
+    -------
+    dict
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SessionError(f"{path}: cannot read configuration ({exc.strerror})") from None
+    try:
+        cfg = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise SessionError(f"{path}: invalid YAML ({exc})") from None
+    if cfg is None:
+        cfg = {}
+    if not isinstance(cfg, dict):
+        raise SessionError(f"{path}: the configuration must be a mapping")
+    return cfg
+
+
+def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any], dict]:
+    """Split a user configuration into learner keyword arguments and session options.
+
+    Parameters
+    ----------
+    config : mapping
+        ``region`` (mapping with ``x``, ``y`` and optionally ``yaw``, each ``[lo, hi]``;
+        numbers or expressions like ``-pi``), ``strategy``, ``seed``, ``object_height``,
+        ``n_initial`` and any other learner parameter at the top level or under ``hyper``;
+        session options ``name``, ``description`` and ``snapshot_every``.
+
+    Returns
+    -------
+    learner_kwargs : dict
+        Keyword arguments for the learner; ``region`` is a plain dict of ``(lo, hi)`` tuples.
+    options : dict
+        Session options.
+    """
+    config = dict(config)
+    options = {k: config.pop(k) for k in SESSION_KEYS if k in config}
+    hyper = config.pop("hyper", None) or {}
+    if not isinstance(hyper, Mapping):
+        raise SessionError("config: 'hyper' must be a mapping of learner parameters")
+    dup = set(hyper) & set(config)
+    if dup:
+        raise SessionError(f"config: parameter(s) {sorted(dup)} given twice (top level and hyper)")
+    kwargs = {**config, **hyper}
+    if "region" not in kwargs:
+        raise SessionError("config: 'region' (the task region x, y, yaw) is required")
+    region = kwargs["region"]
+    if not isinstance(region, Mapping):
+        raise SessionError("config: 'region' must be a mapping with keys x, y and yaw")
+    clean = {}
+    for key, bounds in region.items():
+        try:
+            lo, hi = (_number(b, f"config: region.{key}") for b in bounds)
+        except (TypeError, ValueError) as exc:
+            msg = str(exc) if "region" in str(exc) else f"config: region.{key} must be [lo, hi]"
+            raise SessionError(msg) from None
+        if not lo < hi:
+            raise SessionError(f"config: region.{key} must have lo < hi, got [{lo}, {hi}]")
+        clean[str(key)] = (lo, hi)
+    for key in ("x", "y"):
+        if key not in clean:
+            raise SessionError(f"config: region.{key} is required")
+    kwargs["region"] = clean
+    snapshot_every = options.get("snapshot_every", DEFAULT_SNAPSHOT_EVERY)
+    if (
+        not isinstance(snapshot_every, int)
+        or isinstance(snapshot_every, bool)
+        or (snapshot_every < 0)
+    ):
+        raise SessionError("config: snapshot_every must be a non-negative integer (0: off)")
+    options["snapshot_every"] = snapshot_every
+    return kwargs, options
+
+
+def _import_class(path: str) -> type:
+    module_name, _, attr = path.rpartition(".")
+    try:
+        module = importlib.import_module(module_name)
+        return getattr(module, attr)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise SessionError(f"cannot import the learner class {path!r}: {exc}") from None
+
+
+def _class_path(cls: type) -> str:
+    return f"{cls.__module__}.{cls.__qualname__}"
+
+
+def _region_object(cls: type, region: Any) -> Any:
+    """Turn a region dict into the ``TaskRegion`` of the learner's module, if it has one."""
+    if not isinstance(region, Mapping):
+        return region
+    module = importlib.import_module(cls.__module__)
+    region_cls = getattr(module, "TaskRegion", None)
+    if region_cls is None:
+        return dict(region)
+    if hasattr(region_cls, "from_dict"):
+        return region_cls.from_dict(dict(region))
+    return region_cls(**{k: tuple(v) for k, v in region.items()})
+
+
+def _make_learner(cls: type, params: Mapping[str, Any]) -> Any:
+    params = dict(params)
+    if "region" in params:
+        params["region"] = _region_object(cls, params["region"])
+    return cls(**params)
+
+
+def _result_fields(res: Any) -> tuple[int, bool, float]:
+    return int(res.promp_index), bool(res.is_new), float(res.distance)
+
+
+# --------------------------------------------------------------------------------------------
+# lock
+# --------------------------------------------------------------------------------------------
+
+
+class _Lock:
+    """An exclusive, non-blocking ``flock`` on the session's lock file."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.fd: int | None = None
+
+    def acquire(self) -> None:
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            holder = ""
+            with contextlib.suppress(OSError, ValueError):
+                holder = os.pread(fd, 64, 0).decode().strip()
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                who = f" (pid {holder})" if holder else ""
+                raise SessionLockedError(
+                    f"session {self.path.parent} is already open in another process{who}; "
+                    f"close it there first"
+                ) from None
+            raise
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self.fd = fd
+
+    def release(self) -> None:
+        if self.fd is not None:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self.fd, 0)
+                fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
+            self.fd = None
+
+
+# --------------------------------------------------------------------------------------------
+# session
+# --------------------------------------------------------------------------------------------
+
+
+class Session:
+    """A durable teaching session (see the module docstring).
+
+    Use :meth:`create` or :meth:`open`, not the constructor. A session is a context manager;
+    :meth:`close` writes a snapshot and releases the lock.
+
+    Attributes
+    ----------
+    path : Path
+        The session directory.
+    config : dict
+        The stored configuration (``learner_class``, ``learner_params``, ``name``, ...).
+    """
+
+    def __init__(self, path: Path, conn: sqlite3.Connection, lock: _Lock, use_snapshot: bool):
+        self.path = path
+        self._conn: sqlite3.Connection | None = conn
+        self._lock = lock
+        self._use_snapshot = use_snapshot
+        self.config = self._read_config()
+        self._learner_cls: type | None = None
+        self._learner: Any = None
+        self._learner_events = 0  # number of events the in-memory learner reflects
+        self._snapshot_events = self._snapshot_n_events()
+
+    # ---------------------------------------------------------------- creation and opening
+
+    @classmethod
+    def create(
+        cls,
+        path: str | Path,
+        config: Mapping[str, Any],
+        *,
+        learner_cls: type | str | None = None,
+    ) -> Session:
+        """Create a new session directory and open it.
+
+        Parameters
+        ----------
+        path : str or Path
+            Directory to create; it must not exist or be empty.
+        config : mapping
+            User configuration, see :func:`learner_kwargs_from_config` and
+            ``examples/task.yaml``.
+        learner_cls : type or str or None
+            Learner class (or its dotted path); default :data:`DEFAULT_LEARNER`. It is
+            recorded in the session and imported again on :meth:`open`.
+
+        Returns
+        -------
+        Session
+
+        Raises
+        ------
+        SessionError
+            If the directory is not empty or the configuration is invalid.
+        """
+        path = Path(path)
+        if path.exists() and (not path.is_dir() or any(path.iterdir())):
+            raise SessionError(f"{path}: already exists and is not an empty directory")
+        if isinstance(learner_cls, str):
+            class_path = learner_cls
+            lcls = _import_class(class_path)
+        else:
+            lcls = learner_cls or _import_class(DEFAULT_LEARNER)
+            class_path = DEFAULT_LEARNER if learner_cls is None else _class_path(lcls)
+        kwargs, options = learner_kwargs_from_config(config)
+        try:
+            learner = _make_learner(lcls, kwargs)
+            params = learner.get_params()
+        except (TypeError, ValueError) as exc:
+            raise SessionError(f"config: invalid learner parameters: {exc}") from None
+        params = json.loads(_dumps(params))
+        values = {
+            "schema_version": SCHEMA_VERSION,
+            "created_at": _now(),
+            "alpromp_version": __version__,
+            "learner_class": class_path,
+            "learner_params": params,
+            "name": options.get("name") or path.name,
+            "description": options.get("description") or "",
+            "snapshot_every": options["snapshot_every"],
+            "user_config": json.loads(_dumps(dict(config))),
+        }
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Build in a temporary sibling directory and rename, so a crash never leaves a
+        # half-initialised session at ``path``.
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+        try:
+            conn = sqlite3.connect(tmp / DB_NAME, isolation_level=None)
+            try:
+                conn.execute("PRAGMA journal_mode=WAL")
+                conn.execute("PRAGMA synchronous=FULL")
+                conn.executescript(_SCHEMA)
+                conn.execute("BEGIN IMMEDIATE")
+                conn.executemany(
+                    "INSERT INTO config (key, value) VALUES (?, ?)",
+                    [(k, _dumps(v)) for k, v in values.items()],
+                )
+                conn.execute(f"PRAGMA application_id={APPLICATION_ID}")
+                conn.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+                conn.execute("COMMIT")
+                conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+            finally:
+                conn.close()
+            (tmp / LOCK_NAME).touch()
+            if path.exists():
+                path.rmdir()
+            os.rename(tmp, path)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        _fsync_dir(path.parent)
+        return cls.open(path)
+
+    @classmethod
+    def open(cls, path: str | Path, *, use_snapshot: bool = True) -> Session:
+        """Open an existing session for reading and writing.
+
+        Parameters
+        ----------
+        path : str or Path
+            The session directory.
+        use_snapshot : bool
+            Restore the learner from the cached snapshot when valid (otherwise replay the
+            whole log).
+
+        Returns
+        -------
+        Session
+
+        Raises
+        ------
+        SessionError
+            If ``path`` is not a session.
+        SessionLockedError
+            If the session is open elsewhere.
+        SchemaVersionError
+            If the database has a newer or unknown schema version.
+        """
+        path = Path(path)
+        db = path / DB_NAME
+        if not db.is_file():
+            raise SessionError(f"{path}: not a session directory (no {DB_NAME})")
+        lock = _Lock(path / LOCK_NAME)
+        lock.acquire()
+        conn = None
+        try:
+            conn = sqlite3.connect(db, isolation_level=None, timeout=5.0)
+            try:
+                app_id = conn.execute("PRAGMA application_id").fetchone()[0]
+                version = conn.execute("PRAGMA user_version").fetchone()[0]
+            except sqlite3.DatabaseError as exc:
+                raise SessionError(f"{db}: not an SQLite database ({exc})") from None
+            if app_id != APPLICATION_ID:
+                raise SessionError(f"{db}: not an alpromp session database")
+            if version > SCHEMA_VERSION:
+                raise SchemaVersionError(
+                    f"{db}: session schema version {version} is newer than this alpromp "
+                    f"({__version__}) supports (version {SCHEMA_VERSION}); upgrade alpromp"
+                )
+            if version != SCHEMA_VERSION:
+                raise SchemaVersionError(
+                    f"{db}: unknown session schema version {version} "
+                    f"(this alpromp supports version {SCHEMA_VERSION})"
+                )
+            conn.execute("PRAGMA journal_mode=WAL")
+            conn.execute("PRAGMA synchronous=FULL")
+            conn.execute("PRAGMA busy_timeout=5000")
+            return cls(path, conn, lock, use_snapshot)
+        except BaseException:
+            if conn is not None:
+                conn.close()
+            lock.release()
+            raise
+
+    # ------------------------------------------------------------------------ life cycle
+
+    def close(self) -> None:
+        """Write a snapshot (if there are new events), close the database, release the lock."""
+        if self._conn is None:
+            return
+        try:
+            if self._learner is not None and self._learner_events > self._snapshot_events:
+                self._write_snapshot()
+        finally:
+            conn, self._conn = self._conn, None
+            try:
+                conn.close()
+            finally:
+                self._lock.release()
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` has been called."""
+        return self._conn is None
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self.closed else f"{self.n_events} events"
+        return f"Session({str(self.path)!r}, {state})"
+
+    # ----------------------------------------------------------------------------- access
+
+    @property
+    def conn(self) -> sqlite3.Connection:
+        if self._conn is None:
+            raise SessionError(f"session {self.path} is closed")
+        return self._conn
+
+    def _read_config(self) -> dict[str, Any]:
+        rows = self.conn.execute("SELECT key, value FROM config").fetchall()
+        cfg = {k: json.loads(v) for k, v in rows}
+        if cfg.get("schema_version") != SCHEMA_VERSION:
+            raise SchemaVersionError(
+                f"{self.path}: configuration schema version {cfg.get('schema_version')!r} "
+                f"does not match the database (version {SCHEMA_VERSION})"
+            )
+        return cfg
+
+    @property
+    def n_events(self) -> int:
+        """Number of events in the log."""
+        return int(self.conn.execute("SELECT COUNT(*) FROM events").fetchone()[0])
+
+    def events(self, *, after: int = 0, kind: str | None = None) -> list[Event]:
+        """The logged events in order.
+
+        Parameters
+        ----------
+        after : int
+            Only events with ``seq > after``.
+        kind : str or None
+            Only events of this kind.
+
+        Returns
+        -------
+        list of Event
+        """
+        sql = "SELECT seq, kind, created_at, context, data, times, poses FROM events WHERE seq > ?"
+        args: list[Any] = [after]
+        if kind is not None:
+            sql += " AND kind = ?"
+            args.append(kind)
+        out = []
+        for seq, k, created, ctx, data, times, poses in self.conn.execute(
+            sql + " ORDER BY seq", args
+        ):
+            out.append(
+                Event(
+                    seq=seq,
+                    kind=k,
+                    created_at=created,
+                    context=None if ctx is None else np.array(json.loads(ctx), dtype=float),
+                    data=json.loads(data),
+                    times=_blob_to_array(times),
+                    poses=_blob_to_array(poses),
+                )
+            )
+        return out
+
+    def demonstrations(self) -> list[Demonstration]:
+        """All logged demonstrations, with ``alpromp_event`` and ``recorded_at`` metadata."""
+        out = []
+        for ev in self.events(kind="demonstration"):
+            meta = dict(ev.data.get("metadata") or {})
+            meta["alpromp_event"] = ev.seq
+            meta["recorded_at"] = ev.created_at
+            out.append(Demonstration(ev.times, ev.poses, ev.context, meta))
+        return out
+
+    def infeasible_contexts(self) -> np.ndarray:
+        """Contexts labelled infeasible, shape ``(n, 3)``."""
+        ctx = [ev.context for ev in self.events(kind="infeasible")]
+        return np.array(ctx, dtype=float).reshape(-1, 3)
+
+    # ---------------------------------------------------------------------------- learner
+
+    @property
+    def learner_class(self) -> type:
+        """The learner class recorded in the session."""
+        if self._learner_cls is None:
+            self._learner_cls = _import_class(self.config["learner_class"])
+        return self._learner_cls
+
+    def new_learner(self) -> Any:
+        """A fresh learner with the session's parameters and no data."""
+        return _make_learner(self.learner_class, self.config["learner_params"])
+
+    @property
+    def learner(self) -> Any:
+        """The learner reflecting the whole event log (rebuilt lazily)."""
+        if self._learner is None:
+            self._rebuild(use_snapshot=self._use_snapshot)
+        return self._learner
+
+    def rebuild(self, *, use_snapshot: bool = False) -> Any:
+        """Rebuild the learner from the event log (by default ignoring the snapshot).
+
+        Returns
+        -------
+        learner
+        """
+        self._learner = None
+        self._rebuild(use_snapshot=use_snapshot)
+        return self._learner
+
+    def _rebuild(self, *, use_snapshot: bool) -> None:
+        learner, start = None, 0
+        if use_snapshot:
+            learner, start = self._load_snapshot()
+        if learner is None:
+            learner, start = self.new_learner(), 0
+        events = self.events(after=start)
+        replay_events(learner, events)
+        self._learner = learner
+        self._learner_events = events[-1].seq if events else start
+
+    def _snapshot_n_events(self) -> int:
+        row = self.conn.execute("SELECT n_events FROM snapshot WHERE id = 1").fetchone()
+        return int(row[0]) if row else 0
+
+    def _load_snapshot(self) -> tuple[Any, int]:
+        row = self.conn.execute(
+            "SELECT n_events, version, learner FROM snapshot WHERE id = 1"
+        ).fetchone()
+        if row is None:
+            return None, 0
+        n_events, version, blob = row
+        try:
+            payload = json.loads(blob)
+        except json.JSONDecodeError:
+            return None, 0
+        if (
+            version != __version__
+            or payload.get("learner_class") != self.config["learner_class"]
+            or n_events > self._max_seq()
+        ):
+            return None, 0
+        try:
+            learner = self.learner_class.from_dict(payload["state"])
+        except Exception as exc:  # a stale or foreign snapshot is only a cache
+            warnings.warn(
+                f"{self.path}: ignoring the learner snapshot ({exc}); replaying the log",
+                ReplayWarning,
+                stacklevel=3,
+            )
+            return None, 0
+        return learner, int(n_events)
+
+    def _max_seq(self) -> int:
+        row = self.conn.execute("SELECT COALESCE(MAX(seq), 0) FROM events").fetchone()
+        return int(row[0])
+
+    def _write_snapshot(self) -> None:
+        payload = {"learner_class": self.config["learner_class"], "state": self._learner.to_dict()}
+        text = _dumps(payload)
+        conn = self.conn
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            conn.execute(
+                "INSERT OR REPLACE INTO snapshot (id, n_events, version, learner, created_at) "
+                "VALUES (1, ?, ?, ?, ?)",
+                (self._learner_events, __version__, text, _now()),
+            )
+            conn.execute("COMMIT")
+        except BaseException:
+            with contextlib.suppress(sqlite3.Error):
+                conn.execute("ROLLBACK")
+            raise
+        self._snapshot_events = self._learner_events
+
+    def snapshot(self) -> None:
+        """Write the learner snapshot now (normally done every ``snapshot_every`` events)."""
+        _ = self.learner
+        self._write_snapshot()
+
+    def _maybe_snapshot(self) -> None:
+        every = int(self.config.get("snapshot_every", DEFAULT_SNAPSHOT_EVERY))
+        if every > 0 and self._learner_events - self._snapshot_events >= every:
+            self._write_snapshot()
+
+    # ---------------------------------------------------------------------------- writing
+
+    def _append(
+        self,
+        kind: str,
+        *,
+        context: np.ndarray | None = None,
+        data: Mapping[str, Any] | None = None,
+        times: np.ndarray | None = None,
+        poses: np.ndarray | None = None,
+    ) -> int:
+        """Append one event in its own durable transaction; return its sequence number."""
+        conn = self.conn
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            cur = conn.execute(
+                "INSERT INTO events (kind, created_at, context, data, times, poses) "
+                "VALUES (?, ?, ?, ?, ?, ?)",
+                (
+                    kind,
+                    _now(),
+                    None if context is None else _dumps([float(v) for v in context]),
+                    _dumps(dict(data or {})),
+                    None if times is None else _array_to_blob(times),
+                    None if poses is None else _array_to_blob(poses),
+                ),
+            )
+            seq = int(cur.lastrowid)
+            conn.execute("COMMIT")
+        except BaseException:
+            with contextlib.suppress(sqlite3.Error):
+                conn.execute("ROLLBACK")
+            raise
+        return seq
+
+    def next(self, batch: int = 1) -> np.ndarray:
+        """Propose the next context(s) to demonstrate and log the proposal.
+
+        Parameters
+        ----------
+        batch : int
+            Number of contexts.
+
+        Returns
+        -------
+        ndarray of shape (batch, 3)
+        """
+        if not isinstance(batch, int | np.integer) or batch < 1:
+            raise ValueError(f"batch must be a positive integer, got {batch!r}")
+        learner = self.learner
+        try:
+            contexts = np.asarray(learner.propose(batch_size=int(batch)), dtype=float)
+            contexts = contexts.reshape(-1, 3)
+            seq = self._append(
+                "proposal", data={"batch_size": int(batch), "contexts": contexts.tolist()}
+            )
+        except BaseException:
+            self._learner = None
+            raise
+        self._learner_events = seq
+        self._maybe_snapshot()
+        return contexts
+
+    def add(
+        self,
+        demo: Any = None,
+        *,
+        times: Any = None,
+        poses: Any = None,
+        context: Any = None,
+        metadata: Mapping[str, Any] | None = None,
+        quat_order: str = "wxyz",
+        source: str | None = None,
+    ) -> AddRecord:
+        """Validate a demonstration, give it to the learner and log it durably.
+
+        Either pass ``demo`` (a :class:`~alpromp.formats.Demonstration`, an
+        ``alpromp.sim.Demo`` or compatible) or ``times`` and ``poses``. When this returns,
+        the demonstration is committed to disk.
+
+        Parameters
+        ----------
+        demo : Demonstration or None
+            The demonstration.
+        times : array-like of shape (T,) or None
+            Time stamps (when ``demo`` is not given).
+        poses : array-like of shape (T, 7) or None
+            Poses, quaternion in ``quat_order`` (when ``demo`` is not given).
+        context : array-like of shape (3,), str or None
+            Object context; overrides the demonstration's own. Required if it has none.
+        metadata : mapping or None
+            Extra metadata to store (merged over the demonstration's).
+        quat_order : {"wxyz", "xyzw"}
+            Quaternion order of ``poses`` (a ``demo`` object is always ``wxyz``).
+        source : str or None
+            Where it came from (e.g. the file name), stored with the event.
+
+        Returns
+        -------
+        AddRecord
+
+        Raises
+        ------
+        DemoFormatError
+            If the demonstration fails validation (nothing is logged).
+        ValueError
+            If no context is known.
+        """
+        if demo is not None:
+            if times is not None or poses is not None:
+                raise TypeError("pass either demo or times/poses, not both")
+            d = Demonstration.from_any(demo)
+            d = validate_demonstration(
+                d.times, d.poses, d.context, d.metadata, source=source or "demonstration"
+            )
+        else:
+            if times is None or poses is None:
+                raise TypeError("add() needs a demo or both times and poses")
+            d = validate_demonstration(
+                times, poses, None, None, quat_order=quat_order, source=source or "demonstration"
+            )
+        ctx = d.context
+        if context is not None:
+            ctx = parse_context(context)
+        if ctx is None:
+            raise ValueError(
+                "the demonstration has no context; give one (x, y, yaw), e.g. --context"
+            )
+        meta = {**d.metadata, **dict(metadata or {})}
+        meta = validate_demonstration(d.times[:2], d.poses[:2], metadata=meta).metadata
+        learner = self.learner
+        try:
+            res = learner.add_demonstration(ctx.copy(), d.poses.copy(), d.times.copy())
+            promp_index, is_new, distance = _result_fields(res)
+            seq = self._append(
+                "demonstration",
+                context=ctx,
+                data={
+                    "metadata": meta,
+                    "source": source,
+                    "result": {
+                        "promp_index": promp_index,
+                        "is_new": is_new,
+                        "distance": distance,
+                    },
+                },
+                times=d.times,
+                poses=d.poses,
+            )
+        except BaseException:
+            self._learner = None
+            raise
+        self._learner_events = seq
+        self._maybe_snapshot()
+        return AddRecord(seq, promp_index, is_new, distance, ctx)
+
+    def add_file(
+        self,
+        path: str | Path,
+        *,
+        context: Any = None,
+        quat_order: str | None = None,
+        min_length: int = 2,
+    ) -> AddRecord:
+        """Read one demonstration file (CSV, NPZ, HDF5) and :meth:`add` it.
+
+        Parameters
+        ----------
+        path : str or Path
+            The file; it must hold exactly one demonstration.
+        context : array-like, str or None
+            Context, overriding the one in the file.
+        quat_order : {"wxyz", "xyzw"} or None
+            Quaternion order, where the file does not say.
+        min_length : int
+            Minimum number of samples.
+
+        Returns
+        -------
+        AddRecord
+        """
+        d = read_demo(path, quat_order=quat_order, min_length=min_length)
+        return self.add(d, context=context, source=str(path))
+
+    def infeasible(self, context: Any) -> int:
+        """Label a context infeasible (the teacher cannot demonstrate it) and log it.
+
+        Parameters
+        ----------
+        context : array-like of shape (3,) or str
+
+        Returns
+        -------
+        int
+            Sequence number of the logged event.
+        """
+        ctx = parse_context(context)
+        learner = self.learner
+        try:
+            learner.add_infeasible(ctx.copy())
+            seq = self._append("infeasible", context=ctx)
+        except BaseException:
+            self._learner = None
+            raise
+        self._learner_events = seq
+        self._maybe_snapshot()
+        return seq
+
+    # ---------------------------------------------------------------------------- reading
+
+    def pending(self) -> np.ndarray:
+        """Proposed contexts not yet answered by a demonstration or infeasible label.
+
+        A proposal counts as answered by a later event whose context equals it within
+        ``1e-6``. Returns an array of shape ``(n, 3)``.
+        """
+        open_: list[np.ndarray] = []
+        for ev in self.events():
+            if ev.kind == "proposal":
+                open_.extend(np.asarray(ev.data["contexts"], dtype=float).reshape(-1, 3))
+            else:
+                open_ = [c for c in open_ if not np.allclose(c, ev.context, atol=1e-6, rtol=0)]
+        return np.array(open_, dtype=float).reshape(-1, 3)
+
+    def status(self) -> dict[str, Any]:
+        """The learner's status plus session information.
+
+        Returns
+        -------
+        dict
+            The learner's ``status()`` (``n_demos``, ``n_promps``, ``n_infeasible``,
+            ``max_greatest_mahalanobis``, ``coverage``, ``stop``) and ``path``, ``name``,
+            ``strategy``, ``n_events``, ``n_proposals``, ``pending``, ``created_at``,
+            ``last_event_at``.
+        """
+        st = dict(self.learner.status())
+        counts = dict(self.conn.execute("SELECT kind, COUNT(*) FROM events GROUP BY kind"))
+        last = self.conn.execute("SELECT MAX(created_at) FROM events").fetchone()[0]
+        params = self.config["learner_params"]
+        st.update(
+            path=str(self.path),
+            name=self.config.get("name"),
+            strategy=params.get("strategy"),
+            n_events=sum(counts.values()),
+            n_proposals=counts.get("proposal", 0),
+            pending=self.pending().tolist(),
+            created_at=self.config.get("created_at"),
+            last_event_at=last,
+        )
+        return st
+
+    def plan(self, context: Any) -> Any:
+        """The trajectory to execute for a new object pose (not logged).
+
+        Parameters
+        ----------
+        context : array-like of shape (3,) or str
+
+        Returns
+        -------
+        Plan
+            ``times``, ``poses``, ``confidence``, ``promp_index``, ``component``.
+        """
+        return self.learner.plan(parse_context(context))
+
+    def export(self, fmt: str, out: str | Path, *, quat_order: str = "wxyz") -> list[Path]:
+        """Export all demonstrations (and infeasible contexts).
+
+        Parameters
+        ----------
+        fmt : {"hdf5", "npz", "csv"}
+            ``hdf5`` and ``npz`` write one file; ``csv`` writes a directory of
+            ``demo_XXXX.csv`` files (plus ``infeasible.csv``).
+        out : str or Path
+            Output file or directory.
+        quat_order : {"wxyz", "xyzw"}
+            Quaternion order in the files.
+
+        Returns
+        -------
+        list of Path
+            The written files.
+        """
+        if fmt not in ("hdf5", "npz", "csv"):
+            raise ValueError(f"unknown export format {fmt!r}; expected hdf5, npz or csv")
+        return write_demos(
+            out,
+            self.demonstrations(),
+            fmt=fmt,
+            quat_order=quat_order,
+            infeasible_contexts=self.infeasible_contexts(),
+        )
+
+
+def replay_events(learner: Any, events: list[Event]) -> Any:
+    """Feed logged events to a learner in order (see the module docstring).
+
+    Parameters
+    ----------
+    learner : ActiveLearner
+        Modified in place.
+    events : list of Event
+
+    Returns
+    -------
+    learner
+    """
+    for ev in events:
+        if ev.kind == "proposal":
+            got = np.asarray(learner.propose(batch_size=int(ev.data["batch_size"])), dtype=float)
+            logged = np.asarray(ev.data["contexts"], dtype=float)
+            if got.reshape(-1, 3).shape != logged.reshape(-1, 3).shape or not np.allclose(
+                got.reshape(-1, 3), logged.reshape(-1, 3), atol=1e-9, rtol=0
+            ):
+                warnings.warn(
+                    f"replaying proposal event {ev.seq} gave different contexts than logged "
+                    f"(was the learner code changed?)",
+                    ReplayWarning,
+                    stacklevel=2,
+                )
+        elif ev.kind == "demonstration":
+            learner.add_demonstration(ev.context.copy(), ev.poses.copy(), ev.times.copy())
+        elif ev.kind == "infeasible":
+            learner.add_infeasible(ev.context.copy())
+        else:  # pragma: no cover - guarded by the CHECK constraint
+            raise SessionError(f"unknown event kind {ev.kind!r} (event {ev.seq})")
+    return learner
+
+
+def _fsync_dir(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
