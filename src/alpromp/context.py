@@ -135,6 +135,12 @@ class GraspPoseGMM:
         if len(x) < 1:
             raise ValueError("the grasp GMM needs at least one grasp pose")
         x = align_hemisphere(x, x[0, 3:])
+        if len(x) == 1:  # one grasp: a single component of covariance reg_covar * I
+            self.weights_ = np.ones(1)
+            self.means_ = x.copy()
+            self.covariances_ = self.reg_covar * np.eye(x.shape[1])[None]
+            self.n_components_ = 1
+            return self
         best, best_score = None, np.inf
         for r in range(1, min(int(self.max_components), len(x)) + 1):
             gmm = GaussianMixture(

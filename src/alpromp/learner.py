@@ -1,0 +1,477 @@
+"""The active learner: which task instance should the teacher demonstrate next? (Sec. III-C)
+
+:class:`ActiveLearner` runs the paper's loop: propose a context :math:`\\eta^* = \\arg\\max U(\\eta)`
+over the task region :math:`C_d` (the first ``n_initial`` by seeded random sampling), receive a
+demonstration or an "infeasible" label, update the ProMP library and the grasp-pose GMM, repeat
+until a budget or the stopping criterion (max Greatest Mahalanobis Distance over the region
+below ``stop_threshold``) is met.
+
+Determinism: every random draw uses a generator seeded by ``(seed, number of labels so far,
+purpose)``, so the learner carries no RNG state: proposing twice without new data gives the
+same proposal, and replaying the same labels reproduces the same learner exactly.
+
+Feasible / infeasible regions (Sec. V-C): with ``strategy="feasibility"`` the ProMP mixture is the
+positive class (Eq. ``promp_mixture`` at the grasp, mixing weights :math:`\\pi_j = N_j / N`) and
+a GMM over the *positions* ``(x, y)`` of contexts labelled infeasible is the negative class (a
+uniform density over the region until the first label); the utility is the two-class entropy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy import stats
+from scipy.special import logsumexp
+from sklearn.mixture import GaussianMixture
+
+from alpromp import acquisition
+from alpromp._validation import as_finite_array, check_contexts
+from alpromp.context import GraspPoseGMM, wrap_yaw
+from alpromp.library import AddResult, ProMPLibrary
+from alpromp.poses import check_poses
+
+LEARNER_STRATEGIES = (*acquisition.STRATEGIES, "feasibility")
+# Mahalanobis radius of the 95% region of a 7-D Gaussian: "covered" contexts lie inside it.
+COVERAGE_RADIUS = float(np.sqrt(stats.chi2.ppf(0.95, df=7)))
+
+
+@dataclass(frozen=True)
+class TaskRegion:
+    """Box of planar contexts :math:`C_d`: bounds on x, y (metres) and yaw (radians).
+
+    A yaw range of width :math:`2\\pi` (the default) covers all orientations and wraps around.
+    """
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+    yaw: tuple[float, float] = (-np.pi, np.pi)
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y", "yaw"):
+            lo, hi = getattr(self, name)
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+                raise ValueError(f"task region bound {name} must be finite with low < high, got {(lo, hi)}")
+            object.__setattr__(self, name, (float(lo), float(hi)))
+        if self.yaw[1] - self.yaw[0] > 2 * np.pi + 1e-9:
+            raise ValueError("the yaw range cannot be wider than 2 pi")
+
+    @property
+    def full_yaw(self) -> bool:
+        """Whether all orientations are included."""
+        return self.yaw[1] - self.yaw[0] >= 2 * np.pi - 1e-9
+
+    def contains(self, contexts: object) -> np.ndarray:
+        """Boolean mask ``(C,)``: which contexts lie in the region (yaw taken modulo 2 pi)."""
+        c = check_contexts(contexts)
+        inside = (c[:, 0] >= self.x[0]) & (c[:, 0] <= self.x[1]) & (c[:, 1] >= self.y[0]) & (c[:, 1] <= self.y[1])
+        if not self.full_yaw:
+            offset = (c[:, 2] - self.yaw[0]) % (2 * np.pi)
+            inside &= offset <= self.yaw[1] - self.yaw[0] + 1e-12
+        return inside
+
+    def project(self, contexts: object) -> np.ndarray:
+        """Clip positions into the box and wrap (or clip) yaw; returns a new ``(C, 3)`` array."""
+        c = check_contexts(contexts).copy()
+        c[:, 0] = np.clip(c[:, 0], *self.x)
+        c[:, 1] = np.clip(c[:, 1], *self.y)
+        if self.full_yaw:
+            c[:, 2] = wrap_yaw(c[:, 2])
+        else:
+            mid = 0.5 * (self.yaw[0] + self.yaw[1])
+            c[:, 2] = np.clip(mid + wrap_yaw(c[:, 2] - mid), *self.yaw)
+        return c
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` contexts drawn uniformly from the region."""
+        u = rng.random((int(n), 3))
+        lo = np.array([self.x[0], self.y[0], self.yaw[0]])
+        hi = np.array([self.x[1], self.y[1], self.yaw[1]])
+        return self.project(lo + u * (hi - lo))
+
+    def grid(self, step: float = 0.05, n_yaw: int = 8) -> np.ndarray:
+        """The paper's candidate grid: x, y every ``step`` metres, ``n_yaw`` evenly spaced yaws."""
+        xs = np.arange(self.x[0], self.x[1] + 1e-9, step)
+        ys = np.arange(self.y[0], self.y[1] + 1e-9, step)
+        if self.full_yaw:
+            yaws = wrap_yaw(self.yaw[0] + np.arange(n_yaw) * 2 * np.pi / n_yaw)
+        else:
+            yaws = np.linspace(self.yaw[0], self.yaw[1], n_yaw)
+        gx, gy, gyaw = np.meshgrid(xs, ys, yaws, indexing="ij")
+        return np.column_stack([gx.ravel(), gy.ravel(), gyaw.ravel()])
+
+    @property
+    def area(self) -> float:
+        """Area of the x-y box in square metres."""
+        return (self.x[1] - self.x[0]) * (self.y[1] - self.y[0])
+
+    def to_dict(self) -> dict:
+        """JSON-safe dictionary."""
+        return {k: list(v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> TaskRegion:
+        """Inverse of :meth:`to_dict`."""
+        try:
+            return cls(x=tuple(data["x"]), y=tuple(data["y"]), yaw=tuple(data.get("yaw", (-np.pi, np.pi))))
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"a task region needs x and y bounds: {exc}") from None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A trajectory to execute for a context, from the library.
+
+    Attributes
+    ----------
+    times : ndarray (T,)
+    poses : ndarray (T, 7)
+        End-effector poses (unit quaternions, scalar-first) ending at the grasp.
+    confidence : float
+        See :class:`alpromp.acquisition.Match`.
+    promp_index, component : int
+        The ProMP and grasp component chosen (Greatest Mahalanobis measure).
+    distance : float
+        Their Mahalanobis distance.
+    """
+
+    times: np.ndarray
+    poses: np.ndarray
+    confidence: float
+    promp_index: int
+    component: int
+    distance: float
+
+
+def _features(contexts: np.ndarray) -> np.ndarray:
+    return contexts[:, :2]
+
+
+class ActiveLearner:
+    """Active learning of a ProMP library over a task region.
+
+    Parameters
+    ----------
+    task_region : TaskRegion
+    strategy : str
+        One of ``random``, ``least_confident``, ``min_margin``, ``max_entropy``,
+        ``greatest_mahalanobis`` (default) or ``feasibility`` (two-class entropy, Sec. V-C).
+    seed : int
+    object_height : float
+        Height of the object frame origin in the base frame.
+    n_initial : int
+        Proposals drawn at random before the strategy takes over (default 3).
+    candidates : {"grid", "continuous"}
+        ``grid``: the paper's grid (``grid_step``, ``n_yaw``), with contexts removed once
+        labelled. ``continuous``: ``n_dense`` uniform samples, the ``n_refine`` best refined by
+        vectorised local search (yaw wraps around).
+    grid_step, n_yaw, n_dense, n_refine
+        See ``candidates``.
+    stop_threshold : float or None
+        Stop once the max Greatest Mahalanobis Distance over the region grid is below it.
+    grasp_phase : float
+        Phase of the grasp in a demonstration (default 1: the end).
+    library_params : dict, optional
+        Keyword arguments of :class:`~alpromp.library.ProMPLibrary`.
+    grasp_params : dict, optional
+        Keyword arguments of :class:`~alpromp.context.GraspPoseGMM` (``object_height`` is set
+        from this learner).
+    """
+
+    def __init__(
+        self,
+        task_region: TaskRegion,
+        strategy: str = "greatest_mahalanobis",
+        seed: int = 0,
+        object_height: float = 0.0,
+        n_initial: int = 3,
+        candidates: str = "grid",
+        grid_step: float = 0.05,
+        n_yaw: int = 8,
+        n_dense: int = 2000,
+        n_refine: int = 8,
+        stop_threshold: float | None = None,
+        grasp_phase: float = 1.0,
+        library_params: dict | None = None,
+        grasp_params: dict | None = None,
+    ) -> None:
+        self.task_region = task_region
+        self.strategy = strategy
+        self.seed = seed
+        self.object_height = object_height
+        self.n_initial = n_initial
+        self.candidates = candidates
+        self.grid_step = grid_step
+        self.n_yaw = n_yaw
+        self.n_dense = n_dense
+        self.n_refine = n_refine
+        self.stop_threshold = stop_threshold
+        self.grasp_phase = grasp_phase
+        self.library_params = library_params
+        self.grasp_params = grasp_params
+
+    # ------------------------------------------------------------------ parameters and state
+    def get_params(self) -> dict:
+        """Constructor parameters, JSON-safe (the region as a dict)."""
+        return {
+            "task_region": self.task_region.to_dict(),
+            "strategy": self.strategy,
+            "seed": self.seed,
+            "object_height": self.object_height,
+            "n_initial": self.n_initial,
+            "candidates": self.candidates,
+            "grid_step": self.grid_step,
+            "n_yaw": self.n_yaw,
+            "n_dense": self.n_dense,
+            "n_refine": self.n_refine,
+            "stop_threshold": self.stop_threshold,
+            "grasp_phase": self.grasp_phase,
+            "library_params": dict(self.library_params or {}),
+            "grasp_params": dict(self.grasp_params or {}),
+        }
+
+    @classmethod
+    def from_params(cls, params: dict) -> ActiveLearner:
+        """Build from :meth:`get_params` output (e.g. a session configuration)."""
+        p = dict(params)
+        region = p.pop("task_region")
+        return cls(region if isinstance(region, TaskRegion) else TaskRegion.from_dict(region), **p)
+
+    def _validate(self) -> None:
+        if not isinstance(self.task_region, TaskRegion):
+            raise ValueError("task_region must be a TaskRegion")
+        if self.strategy not in LEARNER_STRATEGIES:
+            raise ValueError(f"unknown strategy {self.strategy!r}; choose one of {', '.join(LEARNER_STRATEGIES)}")
+        if self.candidates not in ("grid", "continuous"):
+            raise ValueError(f"candidates must be 'grid' or 'continuous', got {self.candidates!r}")
+        if self.n_initial < 1:
+            raise ValueError("n_initial must be at least 1")
+
+    def _ensure_state(self) -> None:
+        if hasattr(self, "library_"):
+            return
+        self._validate()
+        self.library_ = ProMPLibrary(**{"seed": self.seed, **(self.library_params or {})})
+        self.grasp_model_: GraspPoseGMM | None = None
+        self.contexts_: list[np.ndarray] = []
+        self.grasp_poses_: list[np.ndarray] = []
+        self.durations_: list[float] = []
+        self.infeasible_: list[np.ndarray] = []
+        self.negative_model_: GaussianMixture | None = None
+        self.grid_ = self.task_region.grid(self.grid_step, self.n_yaw)
+        self.available_ = np.ones(len(self.grid_), dtype=bool)
+
+    @property
+    def n_demos(self) -> int:
+        """Demonstrations received."""
+        return len(getattr(self, "contexts_", []))
+
+    @property
+    def n_labels(self) -> int:
+        """Demonstrations plus infeasible labels received."""
+        return self.n_demos + len(getattr(self, "infeasible_", []))
+
+    def _rng(self, purpose: int) -> np.random.Generator:
+        return np.random.default_rng([int(self.seed), self.n_labels, purpose])
+
+    # ------------------------------------------------------------------ labels
+    def add_demonstration(self, context: object, poses: object, times: object | None = None) -> AddResult:
+        """Incorporate a demonstration of ``context``: library update and grasp-GMM refit."""
+        self._ensure_state()
+        ctx = check_contexts(context, "context")
+        if len(ctx) != 1:
+            raise ValueError("add_demonstration takes exactly one context")
+        poses = check_poses(as_finite_array(poses, "poses", ndim=2))
+        t = np.linspace(0.0, 1.0, len(poses)) if times is None else as_finite_array(times, "times", ndim=1)
+        result = self.library_.add_demo(poses, t)
+        self.contexts_.append(ctx[0].copy())
+        self.grasp_poses_.append(poses[-1].copy())
+        self.durations_.append(float(t[-1] - t[0]))
+        self.grasp_model_ = GraspPoseGMM(
+            **{"seed": self.seed, **(self.grasp_params or {}), "object_height": self.object_height}
+        ).fit(np.array(self.grasp_poses_), np.array(self.contexts_))
+        self._remove_candidate(ctx[0])
+        return result
+
+    def add_infeasible(self, context: object) -> None:
+        """Label ``context`` infeasible: it joins the negative-class GMM over positions."""
+        self._ensure_state()
+        ctx = check_contexts(context, "context")
+        if len(ctx) != 1:
+            raise ValueError("add_infeasible takes exactly one context")
+        self.infeasible_.append(ctx[0].copy())
+        x = _features(np.array(self.infeasible_))
+        best, best_bic = None, np.inf
+        for r in range(1, min(4, len(x)) + 1):
+            gmm = GaussianMixture(r, reg_covar=1e-3, random_state=self.seed).fit(x)
+            bic = gmm.bic(x)
+            if bic < best_bic:
+                best, best_bic = gmm, bic
+        self.negative_model_ = best
+        self._remove_candidate(ctx[0])
+
+    def _remove_candidate(self, context: np.ndarray) -> None:
+        diff = self.grid_ - context
+        diff[:, 2] = wrap_yaw(diff[:, 2])
+        self.available_ &= ~np.all(np.abs(diff) < 1e-6, axis=1)
+
+    # ------------------------------------------------------------------ utilities
+    def utilities(self, contexts: object, strategy: str | None = None) -> np.ndarray:
+        """Utilities ``(C,)`` of ``strategy`` (default: this learner's) at ``contexts``.
+
+        Raises
+        ------
+        ValueError
+            For model-based strategies before the first demonstration.
+        """
+        self._ensure_state()
+        strategy = strategy or self.strategy
+        ctx = check_contexts(contexts)
+        if strategy == "feasibility":
+            return self._feasibility_entropy(ctx)
+        if strategy != "random" and self.n_demos == 0:
+            raise ValueError(f"strategy {strategy!r} needs at least one demonstration")
+        return acquisition.utilities(
+            strategy, self.library_, self.grasp_model_, ctx, self.grasp_phase, rng=self._rng(1)
+        )
+
+    def feasible_probability(self, contexts: object) -> np.ndarray:
+        """Two-class posterior ``p(feasible | eta)`` (uniform class prior), ``(C,)``."""
+        self._ensure_state()
+        ctx = check_contexts(contexts)
+        if self.n_demos == 0:
+            raise ValueError("the feasibility model needs at least one demonstration")
+        log_lik = acquisition.log_likelihoods(self.library_, self.grasp_model_, ctx, self.grasp_phase)
+        counts = np.bincount(self.library_.assignments_, minlength=self.library_.n_promps)
+        log_pos = logsumexp(log_lik + np.log(counts / counts.sum()), axis=1)
+        if self.negative_model_ is None:
+            log_neg = np.full(len(ctx), -np.log(self.task_region.area))
+        else:
+            log_neg = self.negative_model_.score_samples(_features(ctx))
+        return np.exp(log_pos - np.logaddexp(log_pos, log_neg))
+
+    def _feasibility_entropy(self, ctx: np.ndarray) -> np.ndarray:
+        p = np.clip(self.feasible_probability(ctx), 1e-300, 1.0)
+        q = np.clip(1.0 - p, 1e-300, 1.0)
+        return -(p * np.log(p) + q * np.log(q))
+
+    def max_greatest_mahalanobis(self) -> float:
+        """Max over the region grid of the Greatest Mahalanobis Distance (the validation metric)."""
+        self._ensure_state()
+        if self.n_demos == 0:
+            return float("inf")
+        return float(
+            acquisition.greatest_mahalanobis(self.library_, self.grasp_model_, self.grid_, self.grasp_phase).max()
+        )
+
+    # ------------------------------------------------------------------ proposals
+    def propose(self, batch_size: int = 1) -> np.ndarray:
+        """The next context(s) to demonstrate, ``(batch_size, 3)``."""
+        self._ensure_state()
+        k = int(batch_size)
+        if k < 1:
+            raise ValueError("batch_size must be at least 1")
+        rng = self._rng(0)
+        if self.candidates == "grid":
+            pool = self.grid_[self.available_]
+            if len(pool) == 0:
+                raise ValueError("every grid candidate has been labelled")
+            k = min(k, len(pool))
+            if self.n_labels < self.n_initial or self.n_demos == 0 or self.strategy == "random":
+                return pool[rng.choice(len(pool), size=k, replace=False)]
+            u = self.utilities(pool)
+            return pool[np.argsort(-u, kind="stable")[:k]]
+        if self.n_labels < self.n_initial or self.n_demos == 0 or self.strategy == "random":
+            return self.task_region.sample(k, rng)
+        return self._refine(self.task_region.sample(self.n_dense, rng), k, rng)
+
+    def _refine(self, dense: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+        """Vectorised stochastic hill climbing from the best dense candidates."""
+        u = self.utilities(dense)
+        n_best = max(k, int(self.n_refine))
+        best = dense[np.argsort(-u, kind="stable")[:n_best]]
+        best_u = u[np.argsort(-u, kind="stable")[:n_best]]
+        scale = np.array([
+            0.25 * (self.task_region.x[1] - self.task_region.x[0]),
+            0.25 * (self.task_region.y[1] - self.task_region.y[0]),
+            0.25 * (self.task_region.yaw[1] - self.task_region.yaw[0]),
+        ])
+        n_moves = 16
+        for _ in range(6):
+            scale = scale / 2.0
+            moves = best[:, None, :] + rng.normal(size=(n_best, n_moves, 3)) * scale
+            moves = self.task_region.project(moves.reshape(-1, 3))
+            mu = self.utilities(moves).reshape(n_best, n_moves)
+            top = np.argmax(mu, axis=1)
+            better = mu[np.arange(n_best), top] > best_u
+            best[better] = moves.reshape(n_best, n_moves, 3)[better, top[better]]
+            best_u[better] = mu[better, top[better]]
+        return best[np.argsort(-best_u, kind="stable")[:k]]
+
+    # ------------------------------------------------------------------ status and deployment
+    def status(self) -> dict:
+        """Summary: counts, max Greatest Mahalanobis Distance, coverage, whether to stop."""
+        self._ensure_state()
+        out = {
+            "n_demos": self.n_demos,
+            "n_promps": self.library_.n_promps,
+            "n_infeasible": len(self.infeasible_),
+            "max_greatest_mahalanobis": None,
+            "coverage": 0.0,
+            "stop": False,
+        }
+        if self.n_demos:
+            gm = acquisition.greatest_mahalanobis(self.library_, self.grasp_model_, self.grid_, self.grasp_phase)
+            out["max_greatest_mahalanobis"] = float(gm.max())
+            out["coverage"] = float(np.mean(gm <= COVERAGE_RADIUS))
+            out["stop"] = bool(self.stop_threshold is not None and gm.max() < self.stop_threshold)
+        return out
+
+    def plan(self, context: object, rate_hz: float = 100.0) -> Plan:
+        """Trajectory to execute for ``context``: the best (ProMP, grasp component) pair by the
+        Greatest Mahalanobis measure, conditioned on the grasp pose; timed like its demos."""
+        self._ensure_state()
+        if self.n_demos == 0:
+            raise ValueError("no demonstrations yet: nothing to plan with")
+        match = acquisition.best_match(self.library_, self.grasp_model_, context, self.grasp_phase)
+        members = np.flatnonzero(np.array(self.library_.assignments_) == match.promp_index)
+        duration = float(np.mean(np.array(self.durations_)[members]))
+        n = max(2, int(round(duration * rate_hz)) + 1)
+        times = np.linspace(0.0, duration, n)
+        poses = match.promp.mean_trajectory(np.linspace(0.0, 1.0, n))
+        poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+        return Plan(times, poses, match.confidence, match.promp_index, match.component, match.distance)
+
+    # ------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict:
+        """JSON-safe dictionary; :meth:`from_dict` restores the learner exactly."""
+        self._ensure_state()
+        return {
+            "params": self.get_params(),
+            "library": self.library_.to_dict(),
+            "contexts": [c.tolist() for c in self.contexts_],
+            "grasp_poses": [g.tolist() for g in self.grasp_poses_],
+            "durations": list(self.durations_),
+            "infeasible": [c.tolist() for c in self.infeasible_],
+            "grasp_model": None if self.grasp_model_ is None else self.grasp_model_.to_dict(),
+            "available": self.available_.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ActiveLearner:
+        """Inverse of :meth:`to_dict`."""
+        learner = cls.from_params(data["params"])
+        learner._ensure_state()
+        learner.library_ = ProMPLibrary.from_dict(data["library"])
+        learner.contexts_ = [np.asarray(c, dtype=float) for c in data["contexts"]]
+        learner.grasp_poses_ = [np.asarray(g, dtype=float) for g in data["grasp_poses"]]
+        learner.durations_ = [float(d) for d in data["durations"]]
+        gm = data.get("grasp_model")
+        learner.grasp_model_ = None if gm is None else GraspPoseGMM.from_dict(gm)
+        learner.available_ = np.asarray(data["available"], dtype=bool)
+        infeasible = [np.asarray(c, dtype=float) for c in data["infeasible"]]
+        if infeasible:  # the negative model is refitted deterministically from its labels
+            learner.infeasible_ = infeasible[:-1]
+            learner.add_infeasible(infeasible[-1])
+            learner.available_ = np.asarray(data["available"], dtype=bool)
+        return learner
