@@ -328,7 +328,7 @@ def validate_demonstration(
     bad_t = np.flatnonzero(~np.isfinite(times))
     if bad_t.size:
         i = int(bad_t[0])
-        raise DemoFormatError(f"{source}, {row(i)}: non-finite time {times[i]!r}")
+        raise DemoFormatError(f"{source}, {row(i)}: non-finite time {float(times[i])!r}")
     bad_p = np.argwhere(~np.isfinite(poses))
     if bad_p.size:
         i, j = (int(v) for v in bad_p[0])
@@ -339,8 +339,8 @@ def validate_demonstration(
     if bad_dt.size:
         i = int(bad_dt[0]) + 1
         raise DemoFormatError(
-            f"{source}, {row(i)}: time {times[i]!r} is not strictly greater than the "
-            f"previous time {times[i - 1]!r} (time must be strictly increasing)"
+            f"{source}, {row(i)}: time {float(times[i])!r} is not strictly greater than the "
+            f"previous time {float(times[i - 1])!r} (time must be strictly increasing)"
         )
     poses = _to_wxyz(poses, quat_order).copy()
     norms = np.linalg.norm(poses[:, 3:], axis=1)

@@ -64,7 +64,9 @@ class TaskRegion:
     def contains(self, contexts: object) -> np.ndarray:
         """Boolean mask ``(C,)``: which contexts lie in the region (yaw taken modulo 2 pi)."""
         c = check_contexts(contexts)
-        inside = (c[:, 0] >= self.x[0]) & (c[:, 0] <= self.x[1]) & (c[:, 1] >= self.y[0]) & (c[:, 1] <= self.y[1])
+        inside = (
+            (c[:, 0] >= self.x[0]) & (c[:, 0] <= self.x[1]) & (c[:, 1] >= self.y[0]) & (c[:, 1] <= self.y[1])
+        )
         if not self.full_yaw:
             offset = (c[:, 2] - self.yaw[0]) % (2 * np.pi)
             inside &= offset <= self.yaw[1] - self.yaw[0] + 1e-12
@@ -241,7 +243,9 @@ class ActiveLearner:
         if not isinstance(self.task_region, TaskRegion):
             raise ValueError("task_region must be a TaskRegion")
         if self.strategy not in LEARNER_STRATEGIES:
-            raise ValueError(f"unknown strategy {self.strategy!r}; choose one of {', '.join(LEARNER_STRATEGIES)}")
+            raise ValueError(
+                f"unknown strategy {self.strategy!r}; choose one of {', '.join(LEARNER_STRATEGIES)}"
+            )
         if self.candidates not in ("grid", "continuous"):
             raise ValueError(f"candidates must be 'grid' or 'continuous', got {self.candidates!r}")
         if self.n_initial < 1:
@@ -355,14 +359,18 @@ class ActiveLearner:
         q = np.clip(1.0 - p, 1e-300, 1.0)
         return -(p * np.log(p) + q * np.log(q))
 
-    def max_greatest_mahalanobis(self) -> float:
-        """Max over the region grid of the Greatest Mahalanobis Distance (the validation metric)."""
+    def region_greatest_mahalanobis(self) -> np.ndarray:
+        """Greatest Mahalanobis Distance at every region grid context (``inf`` before any demo)."""
         self._ensure_state()
         if self.n_demos == 0:
-            return float("inf")
-        return float(
-            acquisition.greatest_mahalanobis(self.library_, self.grasp_model_, self.grid_, self.grasp_phase).max()
+            return np.full(len(self.grid_), np.inf)
+        return acquisition.greatest_mahalanobis(
+            self.library_, self.grasp_model_, self.grid_, self.grasp_phase
         )
+
+    def max_greatest_mahalanobis(self) -> float:
+        """Max over the region grid of the Greatest Mahalanobis Distance (the validation metric)."""
+        return float(self.region_greatest_mahalanobis().max())
 
     # ------------------------------------------------------------------ proposals
     def propose(self, batch_size: int = 1) -> np.ndarray:
@@ -391,11 +399,13 @@ class ActiveLearner:
         n_best = max(k, int(self.n_refine))
         best = dense[np.argsort(-u, kind="stable")[:n_best]]
         best_u = u[np.argsort(-u, kind="stable")[:n_best]]
-        scale = np.array([
-            0.25 * (self.task_region.x[1] - self.task_region.x[0]),
-            0.25 * (self.task_region.y[1] - self.task_region.y[0]),
-            0.25 * (self.task_region.yaw[1] - self.task_region.yaw[0]),
-        ])
+        scale = np.array(
+            [
+                0.25 * (self.task_region.x[1] - self.task_region.x[0]),
+                0.25 * (self.task_region.y[1] - self.task_region.y[0]),
+                0.25 * (self.task_region.yaw[1] - self.task_region.yaw[0]),
+            ]
+        )
         n_moves = 16
         for _ in range(6):
             scale = scale / 2.0
@@ -421,7 +431,7 @@ class ActiveLearner:
             "stop": False,
         }
         if self.n_demos:
-            gm = acquisition.greatest_mahalanobis(self.library_, self.grasp_model_, self.grid_, self.grasp_phase)
+            gm = self.region_greatest_mahalanobis()
             out["max_greatest_mahalanobis"] = float(gm.max())
             out["coverage"] = float(np.mean(gm <= COVERAGE_RADIUS))
             out["stop"] = bool(self.stop_threshold is not None and gm.max() < self.stop_threshold)

@@ -133,10 +133,22 @@ class ProMPLibrary:
 
     def get_params(self) -> dict:
         """Constructor parameters (scikit-learn style, JSON-safe)."""
-        return {k: getattr(self, k) for k in (
-            "n_basis", "width", "ridge", "noise", "gamma", "sigma", "map_weight", "beta",
-            "n_threshold_samples", "threshold", "seed",
-        )}
+        return {
+            k: getattr(self, k)
+            for k in (
+                "n_basis",
+                "width",
+                "ridge",
+                "noise",
+                "gamma",
+                "sigma",
+                "map_weight",
+                "beta",
+                "n_threshold_samples",
+                "threshold",
+                "seed",
+            )
+        }
 
     def _check_params(self) -> None:
         for name in ("gamma", "sigma"):

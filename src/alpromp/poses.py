@@ -35,9 +35,7 @@ def xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
     return np.concatenate([q[..., 3:4], q[..., :3]], axis=-1)
 
 
-def check_unit_quaternions(
-    q: np.ndarray, name: str = "quaternion", tol: float = 1e-2
-) -> np.ndarray:
+def check_unit_quaternions(q: np.ndarray, name: str = "quaternion", tol: float = 1e-2) -> np.ndarray:
     """Validate quaternions and return them renormalised.
 
     Parameters
@@ -75,8 +73,7 @@ def check_poses(poses: np.ndarray, name: str = "poses") -> np.ndarray:
     poses = as_finite_array(poses, name)
     if poses.shape[-1:] != (POSE_DIM,):
         raise ValueError(
-            f"{name} must have a last dimension of 7 (x, y, z, qw, qx, qy, qz), "
-            f"got shape {poses.shape}"
+            f"{name} must have a last dimension of 7 (x, y, z, qw, qx, qy, qz), got shape {poses.shape}"
         )
     out = poses.copy()
     out[..., QUAT_SLICE] = check_unit_quaternions(poses[..., QUAT_SLICE], f"{name} quaternion")
