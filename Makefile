@@ -5,6 +5,11 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
+# Our linear algebra is on small matrices and parallelism comes from processes (joblib):
+# multi-threaded BLAS only oversubscribes the cores (measured: learner tests 59 s -> 9 s).
+export OMP_NUM_THREADS ?= 1
+export OPENBLAS_NUM_THREADS ?= 1
+export MKL_NUM_THREADS ?= 1
 
 .PHONY: demo test lint venv clean
 

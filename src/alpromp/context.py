@@ -76,6 +76,36 @@ def to_base_frame(poses: object, contexts: object, object_height: float = 0.0) -
     return compose(object_poses(contexts, object_height), np.asarray(poses, dtype=float))
 
 
+def fit_gmm(
+    x: np.ndarray, max_components: int, reg_covar: float, seed: int = 0, criterion: str = "bic"
+) -> GaussianMixture:
+    """Full-covariance :class:`~sklearn.mixture.GaussianMixture` with the number of components
+    chosen by BIC (or AIC) among ``1 .. min(max_components, n_samples)``.
+
+    A single sample gives one component with covariance ``reg_covar * I``.
+    """
+    if criterion not in ("bic", "aic"):
+        raise ValueError(f"criterion must be 'bic' or 'aic', got {criterion!r}")
+    if len(x) == 1:
+        gmm = GaussianMixture(1, reg_covar=reg_covar, random_state=seed)
+        gmm.weights_ = np.ones(1)
+        gmm.means_ = x.copy()
+        gmm.covariances_ = reg_covar * np.eye(x.shape[1])[None]
+        gmm.precisions_cholesky_ = np.eye(x.shape[1])[None] / np.sqrt(reg_covar)
+        gmm.converged_, gmm.n_iter_, gmm.lower_bound_ = True, 0, 0.0
+        return gmm
+    best, best_score = None, np.inf
+    for r in range(1, min(int(max_components), len(x)) + 1):
+        gmm = GaussianMixture(r, covariance_type="full", reg_covar=reg_covar, n_init=2, random_state=seed)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            gmm.fit(x)
+        score = gmm.bic(x) if criterion == "bic" else gmm.aic(x)
+        if score < best_score:
+            best, best_score = gmm, score
+    return best
+
+
 class GraspPoseGMM:
     """Gaussian mixture over grasp poses in the object frame (Eq. ``ee_gmm``).
 
@@ -129,30 +159,11 @@ class GraspPoseGMM:
 
     def fit_object_frame(self, poses: object) -> GraspPoseGMM:
         """Fit from grasp poses ``(N, 7)`` already expressed in the object frame."""
-        if self.criterion not in ("bic", "aic"):
-            raise ValueError(f"criterion must be 'bic' or 'aic', got {self.criterion!r}")
         x = check_poses(np.atleast_2d(poses), "grasp poses")
         if len(x) < 1:
             raise ValueError("the grasp GMM needs at least one grasp pose")
         x = align_hemisphere(x, x[0, 3:])
-        if len(x) == 1:  # one grasp: a single component of covariance reg_covar * I
-            self.weights_ = np.ones(1)
-            self.means_ = x.copy()
-            self.covariances_ = self.reg_covar * np.eye(x.shape[1])[None]
-            self.n_components_ = 1
-            return self
-        best, best_score = None, np.inf
-        for r in range(1, min(int(self.max_components), len(x)) + 1):
-            gmm = GaussianMixture(
-                n_components=r, covariance_type="full", reg_covar=self.reg_covar,
-                n_init=2, random_state=self.seed,
-            )
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", ConvergenceWarning)
-                gmm.fit(x)
-            score = gmm.bic(x) if self.criterion == "bic" else gmm.aic(x)
-            if score < best_score:
-                best, best_score = gmm, score
+        best = fit_gmm(x, self.max_components, self.reg_covar, self.seed, self.criterion)
         self.weights_ = best.weights_.copy()
         self.means_ = best.means_.copy()
         self.covariances_ = best.covariances_.copy()
@@ -178,6 +189,29 @@ class GraspPoseGMM:
         means = np.einsum("cij,rj->cri", a, self.means_) + b[:, None, :]
         covs = np.einsum("cij,rjk,clk->cril", a, self.covariances_, a, optimize=True)
         return means, covs
+
+    def base_frame_means(self, contexts: object) -> np.ndarray:
+        """Component means mapped to the base frame, ``(C, R, 7)`` (no covariances).
+
+        Equal to the first output of :meth:`in_base_frame`, at a fraction of its cost: the
+        position is rotated about z and shifted, the quaternion left-multiplied by
+        :math:`q_\\psi = (\\cos\\frac\\psi2, 0, 0, \\sin\\frac\\psi2)`.
+        """
+        self._check_fitted()
+        c = check_contexts(contexts)
+        mu = self.means_
+        cos, sin = np.cos(c[:, 2])[:, None], np.sin(c[:, 2])[:, None]
+        ch, sh = np.cos(0.5 * c[:, 2])[:, None], np.sin(0.5 * c[:, 2])[:, None]
+        out = np.empty((len(c), len(mu), 7))
+        out[..., 0] = cos * mu[:, 0] - sin * mu[:, 1] + c[:, :1]
+        out[..., 1] = sin * mu[:, 0] + cos * mu[:, 1] + c[:, 1:2]
+        out[..., 2] = mu[:, 2] + float(self.object_height)
+        # rows of L(q_psi) for q_psi = (ch, 0, 0, sh)
+        out[..., 3] = ch * mu[:, 3] - sh * mu[:, 6]
+        out[..., 4] = ch * mu[:, 4] - sh * mu[:, 5]
+        out[..., 5] = ch * mu[:, 5] + sh * mu[:, 4]
+        out[..., 6] = ch * mu[:, 6] + sh * mu[:, 3]
+        return out
 
     def to_dict(self) -> dict:
         """JSON-safe dictionary of parameters and fitted state."""

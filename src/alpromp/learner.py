@@ -27,7 +27,7 @@ from sklearn.mixture import GaussianMixture
 
 from alpromp import acquisition
 from alpromp._validation import as_finite_array, check_contexts
-from alpromp.context import GraspPoseGMM, wrap_yaw
+from alpromp.context import GraspPoseGMM, fit_gmm, wrap_yaw
 from alpromp.library import AddResult, ProMPLibrary
 from alpromp.poses import check_poses
 
@@ -304,14 +304,7 @@ class ActiveLearner:
         if len(ctx) != 1:
             raise ValueError("add_infeasible takes exactly one context")
         self.infeasible_.append(ctx[0].copy())
-        x = _features(np.array(self.infeasible_))
-        best, best_bic = None, np.inf
-        for r in range(1, min(4, len(x)) + 1):
-            gmm = GaussianMixture(r, reg_covar=1e-3, random_state=self.seed).fit(x)
-            bic = gmm.bic(x)
-            if bic < best_bic:
-                best, best_bic = gmm, bic
-        self.negative_model_ = best
+        self.negative_model_ = fit_gmm(_features(np.array(self.infeasible_)), 4, 1e-3, self.seed)
         self._remove_candidate(ctx[0])
 
     def _remove_candidate(self, context: np.ndarray) -> None:

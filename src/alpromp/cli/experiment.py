@@ -1,0 +1,76 @@
+"""``alpromp experiment ...``: the paper's experiments in simulation."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import click
+
+
+@click.group(name="experiment")
+def group() -> None:
+    """Reproduce the paper's experiments in the simulated KUKA grasping world."""
+
+
+@group.command()
+@click.option(
+    "--quick", "preset", flag_value="quick", default=True, help="Small run, minutes on 2 cores (default)."
+)
+@click.option(
+    "--full", "preset", flag_value="full", help="Paper-scale run: ~700-context pool, 10 trials per strategy."
+)
+@click.option("--seed", default=0, show_default=True, help="Seed of everything (pool, trials, test poses).")
+@click.option(
+    "--out",
+    "out_dir",
+    default="results/reproduce",
+    show_default=True,
+    type=click.Path(file_okay=False),
+    help="Output folder.",
+)
+@click.option("--jobs", "n_jobs", default=-1, show_default=True, help="Parallel processes (-1 = all cores).")
+@click.option(
+    "--scheduler", default=None, help="Address of a Dask scheduler (tcp://host:port) to run trials on."
+)
+@click.option(
+    "--cache",
+    "cache_dir",
+    default=None,
+    type=click.Path(file_okay=False),
+    help="Where the demonstration pool is cached (default: OUT/cache).",
+)
+@click.option("--trials", "n_trials", type=int, default=None, help="Override: trials per strategy.")
+@click.option("--test-poses", "n_test", type=int, default=None, help="Override: number of test poses.")
+@click.option("--strategies", default=None, help="Override: comma-separated strategies.")
+@click.option("--quiet", is_flag=True, help="No progress bars.")
+def reproduce(preset, seed, out_dir, n_jobs, scheduler, cache_dir, n_trials, n_test, strategies, quiet):
+    """Run the reproduction and write summary.json, report.md, CSVs and figures to OUT."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from alpromp.experiments.reproduce import reproduce as run
+
+    overrides = {}
+    if n_trials is not None:
+        overrides["n_trials"] = n_trials
+    if n_test is not None:
+        overrides["n_test"] = n_test
+        overrides["n_curve"] = min(n_test, 10 if preset == "quick" else 30)
+    if strategies:
+        overrides["strategies"] = tuple(s.strip() for s in strategies.split(","))
+    start = time.perf_counter()
+    try:
+        summary = run(out_dir, preset, seed, n_jobs, scheduler, cache_dir, progress=not quiet, **overrides)
+    except ValueError as exc:
+        raise click.ClickException(str(exc)) from None
+    click.echo(f"wrote {out_dir}/report.md and summary.json in {time.perf_counter() - start:.0f} s")
+    for name, v in summary["strategies"].items():
+        lo, hi = v["success_rate_ci95"]
+        click.echo(
+            f"  {name:22s} success {v['success_rate']:.2f} [{lo:.2f}, {hi:.2f}]  "
+            f"({v['success']}/{v['failure']}/{v['infeasible']} success/failure/infeasible)"
+        )
+    if "greatest_mahalanobis_beats_random" in summary:
+        click.echo(
+            json.dumps({"greatest_mahalanobis_beats_random": summary["greatest_mahalanobis_beats_random"]})
+        )

@@ -1,0 +1,1 @@
+"""The paper's experiments reproduced in simulation (see :mod:`alpromp.experiments.reproduce`)."""

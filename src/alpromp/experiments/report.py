@@ -1,0 +1,135 @@
+"""``report.md``: the figures and tables of a reproduction run, in one readable page."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from alpromp.plotting import STRATEGY_LABELS
+
+PAPER = {"random": (2, 3, 5), "greatest_mahalanobis": (6, 3, 1)}
+
+
+def _row(cells: list) -> str:
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def write_report(out: str | Path, summary: dict) -> Path:
+    """Write ``report.md`` into ``out`` from a summary produced by
+    :func:`alpromp.experiments.reproduce.reproduce`."""
+    out = Path(out)
+    s = summary["strategies"]
+    settings = summary["settings"]
+    figs = summary["figures"]
+    lines = [
+        "# Active learning of ProMPs: simulated reproduction",
+        "",
+        f"Preset `{summary['preset']}`, seed {summary['seed']}. Task region (base frame): "
+        f"x {summary['task_region']['x']}, y {summary['task_region']['y']} m, all yaws. "
+        f"Grid: {settings['grid_step']} m steps, {settings['n_yaw']} yaws; demonstration pool: "
+        f"{summary['pool']['feasible']} of {summary['pool']['contexts']} grid contexts demonstrated "
+        f"(grasp families {summary['pool']['families']}). "
+        f"{settings['n_trials']} trials per strategy, {settings['n_demos']} demonstrations each, "
+        f"{summary['n_test_poses']} random continuous test poses.",
+        "",
+        "## Task success at the paper's budget",
+        "",
+        f"The paper's protocol: the median library by the validation metric, on {10} test poses "
+        "(real robot in the paper: random 2/3/5, Greatest Mahalanobis 6/3/1 success/failure/infeasible).",
+        "",
+        _row(["strategy", "median library: success / failure / infeasible", "paper (real robot)"]),
+        _row(["---"] * 3),
+    ]
+    for name, v in s.items():
+        m = v["median_library"]["test10"]
+        paper = "/".join(map(str, PAPER[name])) if name in PAPER else ""
+        lines.append(
+            _row([STRATEGY_LABELS[name], f"{m['success']} / {m['failure']} / {m['infeasible']}", paper])
+        )
+    lines += [
+        "",
+        "Beyond the paper: every library of every trial on every test pose, with a Wilson 95% interval.",
+        "",
+        _row(
+            [
+                "strategy",
+                "success rate",
+                "95% CI",
+                "success",
+                "failure",
+                "infeasible",
+                "episodes",
+                "ProMPs (median)",
+            ]
+        ),
+        _row(["---"] * 8),
+    ]
+    for name, v in s.items():
+        lo, hi = v["success_rate_ci95"]
+        n_promps = sorted(v["n_promps"])[len(v["n_promps"]) // 2]
+        lines.append(
+            _row(
+                [
+                    STRATEGY_LABELS[name],
+                    f"{v['success_rate']:.2f}",
+                    f"[{lo:.2f}, {hi:.2f}]",
+                    v["success"],
+                    v["failure"],
+                    v["infeasible"],
+                    v["n_episodes"],
+                    n_promps,
+                ]
+            )
+        )
+    if "greatest_mahalanobis_beats_random" in summary:
+        gm, rnd = s["greatest_mahalanobis"], s["random"]
+        verdict = "beats" if summary["greatest_mahalanobis_beats_random"] else "does NOT beat"
+        lines += [
+            "",
+            f"**Greatest Mahalanobis {verdict} random selection** at {settings['n_demos']} demonstrations: "
+            f"{gm['success_rate']:.2f} vs {rnd['success_rate']:.2f} success rate over all test episodes. "
+            "Whether the difference is meaningful: compare the confidence intervals above and the "
+            "trial-to-trial spread below.",
+        ]
+    lines += [
+        "",
+        f"![outcomes of the median library]({figs['outcomes_median']})",
+        f"![outcomes of all libraries]({figs['outcomes_all']})",
+        f"![trial-to-trial spread]({figs['spread']})",
+        "",
+        "## Learning curves",
+        "",
+        f"![success vs demonstrations]({figs['learning_curves']})",
+        f"![validation metric vs demonstrations]({figs['validation_curves']})",
+        "",
+        "## Qualitative comparison (Figs. sampling(a) and mahal_random)",
+        "",
+        "Heatmaps are top-down views of the table (x away from the robot, upwards), the maximum "
+        "over yaw of each utility; circles are demonstrated contexts. Least Confident, Minimum "
+        "Margin and Max Entropy should concentrate on boundaries between ProMPs; the Greatest "
+        "Mahalanobis Distance should drop faster under active selection than under random selection.",
+        "",
+    ]
+    if "qualitative" in figs:
+        lines.append(f"![utilities of the four strategies]({figs['qualitative']})")
+    if "mahal_sequence" in figs:
+        lines.append(f"![Greatest Mahalanobis heatmaps, random vs active]({figs['mahal_sequence']})")
+    lines += [
+        "",
+        "## Feasible and infeasible regions (Fig. sampling(b))",
+        "",
+        "An obstacle stands in the centre of the table; proposals whose object would overlap it are "
+        "labelled infeasible (red crosses). High two-class entropy should lie on the boundary between "
+        "the infeasible centre and the demonstrated surroundings.",
+        "",
+        f"![feasibility]({figs['feasibility']})",
+        "",
+        "## Run time",
+        "",
+        ", ".join(f"{k}: {v:.1f}" for k, v in summary["timing_s"].items()),
+        "",
+        "All numbers are in `summary.json`, `checkpoints.csv`, `test_episodes.csv` and `trials.json`.",
+        "",
+    ]
+    path = out / "report.md"
+    path.write_text("\n".join(lines))
+    return path

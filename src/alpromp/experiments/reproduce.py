@@ -1,0 +1,407 @@
+"""Reproduce the paper's experiments in simulation: ``alpromp experiment reproduce``.
+
+Stages (each seeded, each written to the output folder):
+
+1. the demonstration pool (:mod:`alpromp.experiments.pool`), cached on disk;
+2. trials: ``n_trials`` per strategy, each learning from ``n_demos`` demonstrations chosen by
+   the strategy, evaluated in the simulator at checkpoints (learning curves) and, at
+   ``n_demos``, on the test contexts (random, continuous: not grid points);
+3. the paper's comparison: per strategy the *median* library by the validation metric (max
+   Greatest Mahalanobis Distance over the grid) tested on the first 10 test contexts, and, beyond
+   the paper, all libraries on all test contexts with a Wilson 95% interval;
+4. the feasible/infeasible scenario with an obstacle in the centre of the table;
+5. figures, ``summary.json``, CSV tables and ``report.md``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from alpromp import plotting
+from alpromp.acquisition import STRATEGIES
+from alpromp.experiments.parallel import parallel_map
+from alpromp.experiments.pool import build_pool, pool_key
+from alpromp.experiments.report import write_report
+from alpromp.experiments.trials import TrialConfig, run_feasibility, run_trial
+from alpromp.learner import TaskRegion
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Size of a reproduction run."""
+
+    grid_step: float
+    n_yaw: int
+    n_trials: int
+    n_demos: int
+    checkpoints: tuple[int, ...]
+    heatmap_at: tuple[int, ...]
+    n_test: int
+    n_curve: int
+    feasibility_labels: int
+    strategies: tuple[str, ...] = STRATEGIES
+
+
+PRESETS = {
+    "quick": Preset(
+        grid_step=0.075,
+        n_yaw=4,
+        n_trials=3,
+        n_demos=25,
+        checkpoints=(5, 10, 15, 25),
+        heatmap_at=(3, 6, 10, 15, 25),
+        n_test=20,
+        n_curve=10,
+        feasibility_labels=25,
+    ),
+    "full": Preset(
+        grid_step=0.05,
+        n_yaw=8,
+        n_trials=10,
+        n_demos=25,
+        checkpoints=(5, 10, 15, 20, 25, 30, 35, 40),
+        heatmap_at=(3, 6, 10, 15, 25),
+        n_test=100,
+        n_curve=30,
+        feasibility_labels=40,
+    ),
+}
+PAPER_TEST_POSES = 10
+
+
+def sim_region() -> TaskRegion:
+    """The simulator's documented task region."""
+    from alpromp.sim.world import TASK_REGION
+
+    return TaskRegion(**TASK_REGION)
+
+
+def wilson_interval(successes: int, n: int) -> tuple[float, float]:
+    """Wilson score 95% interval of a success rate."""
+    if n == 0:
+        return (0.0, 1.0)
+    ci = stats.binomtest(int(successes), int(n)).proportion_ci(confidence_level=0.95, method="wilson")
+    return (float(ci.low), float(ci.high))
+
+
+def _median_trial(trials: list[dict]) -> dict:
+    values = np.array([t["final"]["validation_max_gm"] for t in trials])
+    return trials[int(np.argsort(values, kind="stable")[(len(values) - 1) // 2])]
+
+
+def summarise(trials: list[dict], strategies: tuple[str, ...], n_demos: int) -> dict:
+    """Per-strategy numbers of ``summary.json``."""
+    from alpromp.experiments.trials import count_outcomes
+
+    out = {}
+    for s in strategies:
+        mine = [t for t in trials if t["strategy"] == s and t["final"] is not None]
+        if not mine:
+            continue
+        episodes = [o for t in mine for o in t["final"]["outcomes"]]
+        counts = count_outcomes(episodes)
+        median = _median_trial(mine)
+        per_trial = [
+            count_outcomes(t["final"]["outcomes"])["success"] / len(t["final"]["outcomes"]) for t in mine
+        ]
+        out[s] = {
+            "success_rate": counts["success"] / len(episodes),
+            **counts,
+            "n_demos": n_demos,
+            "n_trials": len(mine),
+            "n_episodes": len(episodes),
+            "success_rate_ci95": wilson_interval(counts["success"], len(episodes)),
+            "per_trial_success_rate": per_trial,
+            "validation_max_gm": [t["final"]["validation_max_gm"] for t in mine],
+            "n_promps": [t["final"]["n_promps"] for t in mine],
+            "median_library": {
+                "seed": median["seed"],
+                "validation_max_gm": median["final"]["validation_max_gm"],
+                f"test{PAPER_TEST_POSES}": count_outcomes(median["final"]["outcomes"][:PAPER_TEST_POSES]),
+                "test_all": count_outcomes(median["final"]["outcomes"]),
+            },
+        }
+    return out
+
+
+def _write_tables(out: Path, trials: list[dict]) -> None:
+    with open(out / "checkpoints.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            [
+                "strategy",
+                "seed",
+                "n_demos",
+                "n_promps",
+                "max_greatest_mahalanobis",
+                "coverage",
+                "success",
+                "failure",
+                "infeasible",
+            ]
+        )
+        for t in trials:
+            for c in t["checkpoints"]:
+                w.writerow(
+                    [
+                        t["strategy"],
+                        t["seed"],
+                        c["n_demos"],
+                        c["n_promps"],
+                        c["max_greatest_mahalanobis"],
+                        c["coverage"],
+                        c["success"],
+                        c["failure"],
+                        c["infeasible"],
+                    ]
+                )
+    with open(out / "test_episodes.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["strategy", "seed", "x", "y", "yaw", "status", "reason", "promp", "confidence"])
+        for t in trials:
+            for o in (t["final"] or {}).get("outcomes", []):
+                w.writerow(
+                    [
+                        t["strategy"],
+                        t["seed"],
+                        *o["context"],
+                        o["status"],
+                        o["reason"],
+                        o["promp"],
+                        o["confidence"],
+                    ]
+                )
+
+
+def _curves(trials: list[dict], strategies: tuple[str, ...], key: str) -> dict:
+    curves = {}
+    for s in strategies:
+        mine = [t for t in trials if t["strategy"] == s]
+        xs = sorted({c["n_demos"] for t in mine for c in t["checkpoints"]})
+        vals = []
+        for x in xs:
+            v = []
+            for t in mine:
+                for c in t["checkpoints"]:
+                    if c["n_demos"] == x:
+                        n = c["success"] + c["failure"] + c["infeasible"]
+                        v.append(c["success"] / n if key == "success_rate" else c[key])
+            vals.append(v)
+        if xs:
+            curves[s] = {
+                "x": xs,
+                "median": [float(np.median(v)) for v in vals],
+                "low": [float(np.percentile(v, 25)) for v in vals],
+                "high": [float(np.percentile(v, 75)) for v in vals],
+            }
+    return curves
+
+
+def _figures(
+    out: Path, trials: list[dict], feas: dict, grid: np.ndarray, preset: Preset, summary: dict
+) -> dict:
+    figs = {}
+    first = {t["strategy"]: t for t in trials if t["seed"] == min(tt["seed"] for tt in trials)}
+    k = preset.heatmap_at[len(preset.heatmap_at) // 2]
+    panels = []
+    for s in ("least_confident", "min_margin", "max_entropy", "greatest_mahalanobis"):
+        t = first.get(s)
+        if t is None or k not in t["heatmaps"] or s not in t["heatmaps"][k]:
+            continue
+        panels.append(
+            {
+                "contexts": grid,
+                "values": np.array(t["heatmaps"][k][s]),
+                "demos": np.array(t["demo_contexts"][:k]),
+                "title": f"{plotting.STRATEGY_LABELS[s]} after {k} demos",
+            }
+        )
+    if panels:
+        figs["qualitative"] = plotting.heatmap_figure(out / "qualitative.png", panels, ncols=len(panels)).name
+    rows = []
+    for s in ("random", "greatest_mahalanobis"):
+        t = first.get(s)
+        if t is None:
+            continue
+        for n in preset.heatmap_at:
+            if n in t["heatmaps"]:
+                rows.append(
+                    {
+                        "contexts": grid,
+                        "values": np.array(t["heatmaps"][n]["greatest_mahalanobis"]),
+                        "demos": np.array(t["demo_contexts"][:n]),
+                        "title": f"{plotting.STRATEGY_LABELS[s]}: GM after {n}",
+                    }
+                )
+    if rows:
+        figs["mahal_sequence"] = plotting.heatmap_figure(
+            out / "mahal_sequence.png",
+            rows,
+            ncols=len(preset.heatmap_at),
+            shared_scale=True,
+            suptitle="Greatest Mahalanobis Distance: random selection (top) vs active selection (bottom)",
+        ).name
+    figs["outcomes_median"] = plotting.outcome_bars(
+        out / "outcomes_median.png",
+        {s: v["median_library"][f"test{PAPER_TEST_POSES}"] for s, v in summary.items()},
+        f"median library, {PAPER_TEST_POSES} test poses (as in the paper)",
+    ).name
+    figs["outcomes_all"] = plotting.outcome_bars(
+        out / "outcomes_all.png",
+        {s: {k2: v[k2] for k2 in ("success", "failure", "infeasible")} for s, v in summary.items()},
+        "all libraries, all test poses",
+    ).name
+    figs["spread"] = plotting.spread_plot(
+        out / "spread.png",
+        {s: v["per_trial_success_rate"] for s, v in summary.items()},
+        "success rate per library",
+        f"trial-to-trial spread at {preset.n_demos} demos",
+    ).name
+    figs["learning_curves"] = plotting.learning_curves(
+        out / "learning_curves.png",
+        _curves(trials, preset.strategies, "success_rate"),
+        "success rate (median, IQR over trials)",
+        "simulated task success vs demonstrations",
+    ).name
+    figs["validation_curves"] = plotting.learning_curves(
+        out / "validation_curves.png",
+        _curves(trials, preset.strategies, "max_greatest_mahalanobis"),
+        "max Greatest Mahalanobis Distance",
+        "validation metric vs demonstrations",
+    ).name
+    fgrid = np.array(feas["grid"])
+    figs["feasibility"] = plotting.heatmap_figure(
+        out / "feasibility.png",
+        [
+            {
+                "contexts": fgrid,
+                "values": np.array(feas["entropy"]),
+                "demos": np.array(feas["demo_contexts"]),
+                "infeasible": np.array(feas["infeasible_contexts"]),
+                "title": "two-class entropy",
+            },
+            {
+                "contexts": fgrid,
+                "values": np.array(feas["p_feasible"]),
+                "demos": np.array(feas["demo_contexts"]),
+                "infeasible": np.array(feas["infeasible_contexts"]),
+                "title": "p(feasible)",
+            },
+            {
+                "contexts": fgrid,
+                "values": np.array(feas["truth_infeasible"], dtype=float),
+                "title": "ground truth: overlaps obstacle",
+            },
+        ],
+        ncols=3,
+    ).name
+    return figs
+
+
+def reproduce(
+    out_dir: str | Path,
+    preset: str | Preset = "quick",
+    seed: int = 0,
+    n_jobs: int = -1,
+    scheduler: str | None = None,
+    cache_dir: str | Path | None = None,
+    progress: bool = True,
+    **overrides,
+) -> dict:
+    """Run the whole reproduction and write every artefact to ``out_dir``; returns the summary.
+
+    ``overrides`` replace fields of the preset (e.g. ``n_trials=2, n_test=4`` for a tiny run).
+    """
+    base = PRESETS[preset] if isinstance(preset, str) else preset
+    p = replace(base, **overrides)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cache = Path(cache_dir) if cache_dir is not None else out / "cache"
+    region = sim_region()
+    from alpromp.sim.world import OBJECT_HEIGHT
+
+    timing = {}
+    t0 = time.perf_counter()
+    pool = build_pool(region, p.grid_step, p.n_yaw, seed, cache, n_jobs, scheduler, progress)
+    key, _ = pool_key(region, p.grid_step, p.n_yaw, seed)
+    pool_path = str(cache / f"pool-{key}.h5")
+    timing["pool_s"] = time.perf_counter() - t0
+
+    config = TrialConfig(
+        region=region.to_dict(),
+        grid_step=p.grid_step,
+        n_yaw=p.n_yaw,
+        n_demos=p.n_demos,
+        object_height=OBJECT_HEIGHT,
+        checkpoints=p.checkpoints,
+        heatmap_at=p.heatmap_at,
+    )
+    rng = np.random.default_rng([seed, 7])
+    test_contexts = region.sample(p.n_test, rng)
+    curve_contexts = test_contexts[: p.n_curve]
+    jobs = [
+        {
+            "strategy": s,
+            "seed": seed * 1000 + k,
+            "pool": pool_path,
+            "config": config,
+            "test_contexts": test_contexts,
+            "curve_contexts": curve_contexts,
+            "exec_seed": seed,
+        }
+        for s in p.strategies
+        for k in range(p.n_trials)
+    ]
+    t0 = time.perf_counter()
+    trials = parallel_map(run_trial, jobs, n_jobs, scheduler, "active-learning trials", progress)
+    timing["trials_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    feas = run_feasibility(
+        {"seed": seed, "pool": pool_path, "config": config, "n_labels": p.feasibility_labels}
+    )
+    timing["feasibility_s"] = time.perf_counter() - t0
+
+    strategies = summarise(trials, p.strategies, p.n_demos)
+    grid = region.grid(p.grid_step, p.n_yaw)
+    figs = _figures(out, trials, feas, grid, p, strategies)
+    summary = {
+        "preset": preset if isinstance(preset, str) else "custom",
+        "settings": asdict(p),
+        "seed": seed,
+        "task_region": region.to_dict(),
+        "pool": {
+            "contexts": int(len(pool.contexts)),
+            "feasible": int(pool.feasible.sum()),
+            "families": {f: pool.families.count(f) for f in sorted(set(pool.families)) if f},
+        },
+        "n_test_poses": int(p.n_test),
+        "strategies": strategies,
+        "timing_s": timing,
+        "figures": figs,
+    }
+    if "random" in strategies and "greatest_mahalanobis" in strategies:
+        summary["greatest_mahalanobis_beats_random"] = bool(
+            strategies["greatest_mahalanobis"]["success_rate"] > strategies["random"]["success_rate"]
+        )
+    with open(out / "summary.json", "w") as f:
+        json.dump(summary, f, indent=2)
+    with open(out / "trials.json", "w") as f:
+        json.dump(
+            {
+                "trials": trials,
+                "feasibility": feas,
+                "config": config.to_dict(),
+                "test_contexts": test_contexts.tolist(),
+            },
+            f,
+        )
+    _write_tables(out, trials)
+    write_report(out, summary)
+    return summary

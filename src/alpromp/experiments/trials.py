@@ -1,0 +1,184 @@
+"""One active-learning trial over the demonstration pool, and its evaluation in simulation.
+
+A trial (Sec. V-B) starts a fresh :class:`~alpromp.learner.ActiveLearner` with its own seed,
+lets it choose grid contexts, answers each choice from the pool (a demonstration, or an
+"infeasible" label where the teacher found no grasp), and records at checkpoints (numbers of
+demonstrations): the validation metric (max Greatest Mahalanobis Distance over the grid), the
+number of ProMPs, coverage, heatmaps of the utilities, and task success of the library's plans
+on test contexts executed in the simulator.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from alpromp.experiments.pool import DemoPool
+from alpromp.learner import ActiveLearner, TaskRegion
+
+QUALITATIVE = ("least_confident", "min_margin", "max_entropy", "greatest_mahalanobis")
+
+
+@dataclass
+class TrialConfig:
+    """Everything a trial needs besides the pool and the test contexts (JSON-safe via asdict)."""
+
+    region: dict
+    grid_step: float = 0.05
+    n_yaw: int = 8
+    n_demos: int = 25
+    n_initial: int = 3
+    object_height: float = 0.0
+    checkpoints: tuple[int, ...] = (5, 10, 15, 20, 25)
+    heatmap_at: tuple[int, ...] = (3, 5, 10, 15, 25)
+    library_params: dict = field(default_factory=dict)
+    grasp_params: dict = field(default_factory=dict)
+
+    def learner(self, strategy: str, seed: int) -> ActiveLearner:
+        """A fresh learner for this configuration."""
+        return ActiveLearner(
+            TaskRegion.from_dict(self.region),
+            strategy=strategy,
+            seed=seed,
+            object_height=self.object_height,
+            n_initial=self.n_initial,
+            candidates="grid",
+            grid_step=self.grid_step,
+            n_yaw=self.n_yaw,
+            library_params=self.library_params,
+            grasp_params=self.grasp_params,
+        )
+
+    def to_dict(self) -> dict:
+        """JSON-safe dictionary."""
+        return asdict(self)
+
+
+@functools.lru_cache(maxsize=2)
+def _load_pool(path: str) -> DemoPool:
+    return DemoPool.load(path)
+
+
+def resolve_pool(pool: DemoPool | str | Path) -> DemoPool:
+    """A pool object, loading (once per process) from an HDF5 path if given one.
+
+    Jobs carry the pool's path rather than the pool, so that parallel workers read it from disk
+    instead of receiving megabytes of pickled arrays per task.
+    """
+    return pool if isinstance(pool, DemoPool) else _load_pool(str(pool))
+
+
+def label_from_pool(learner: ActiveLearner, pool: DemoPool, context: np.ndarray) -> bool:
+    """Answer a proposal from the pool; returns whether it was a demonstration."""
+    i = pool.index_of(context)
+    if pool.feasible[i]:
+        learner.add_demonstration(pool.contexts[i], pool.poses[i], pool.times[i])
+        return True
+    learner.add_infeasible(pool.contexts[i])
+    return False
+
+
+def evaluate(learner: ActiveLearner, contexts: np.ndarray, seed: int, world=None) -> list[dict]:
+    """Plan with the library for each context, execute in the simulator, and report outcomes."""
+    from alpromp.sim import World, execute
+
+    world = world if world is not None else World(seed)
+    out = []
+    for i, ctx in enumerate(np.atleast_2d(contexts)):
+        plan = learner.plan(ctx)
+        outcome = execute(plan.times, plan.poses, ctx, seed=seed * 100_003 + i, world=world)
+        out.append(
+            {
+                "context": [float(v) for v in ctx],
+                "status": outcome.status,
+                "reason": outcome.reason,
+                "promp": plan.promp_index,
+                "confidence": plan.confidence,
+            }
+        )
+    return out
+
+
+def count_outcomes(outcomes: list[dict]) -> dict[str, int]:
+    """Counts of ``success``, ``failure`` and ``infeasible``."""
+    statuses = [o["status"] for o in outcomes]
+    return {s: statuses.count(s) for s in ("success", "failure", "infeasible")}
+
+
+def run_trial(job: dict) -> dict:
+    """Run one trial; ``job`` holds ``strategy``, ``seed``, ``pool``, ``config``,
+    ``test_contexts`` (evaluated at ``config.n_demos``), ``curve_contexts`` (evaluated at every
+    checkpoint) and ``exec_seed``."""
+    from alpromp.sim import World
+
+    config: TrialConfig = job["config"]
+    pool = resolve_pool(job["pool"])
+    learner = config.learner(job["strategy"], job["seed"])
+    world = World(job["exec_seed"])
+    grid = learner.task_region.grid(config.grid_step, config.n_yaw)
+    n_max = max(max(config.checkpoints), config.n_demos)
+    checkpoints, heatmaps, final = [], {}, None
+    selected = []
+    while learner.n_demos < n_max:
+        ctx = learner.propose()[0]
+        demonstrated = label_from_pool(learner, pool, ctx)
+        selected.append({"context": [float(v) for v in ctx], "demonstrated": demonstrated})
+        n = learner.n_demos
+        if not demonstrated:
+            continue
+        if n in config.heatmap_at:
+            maps = {"greatest_mahalanobis": learner.region_greatest_mahalanobis().tolist()}
+            if job["strategy"] in QUALITATIVE and job["strategy"] != "greatest_mahalanobis":
+                maps[job["strategy"]] = learner.utilities(grid).tolist()
+            heatmaps[n] = maps
+        if n in config.checkpoints:
+            status = learner.status()
+            outcomes = evaluate(learner, job["curve_contexts"], job["exec_seed"], world)
+            checkpoints.append({"n_demos": n, **status, **count_outcomes(outcomes)})
+        if n == config.n_demos:
+            final = {
+                "validation_max_gm": learner.max_greatest_mahalanobis(),
+                "n_promps": learner.library_.n_promps,
+                "outcomes": evaluate(learner, job["test_contexts"], job["exec_seed"], world),
+            }
+    return {
+        "strategy": job["strategy"],
+        "seed": job["seed"],
+        "selected": selected,
+        "checkpoints": checkpoints,
+        "heatmaps": heatmaps,
+        "final": final,
+        "demo_contexts": [c.tolist() for c in learner.contexts_],
+        "infeasible_contexts": [c.tolist() for c in learner.infeasible_],
+    }
+
+
+def run_feasibility(job: dict) -> dict:
+    """Feasible/infeasible scenario (Sec. V-C): an obstacle in the centre of the table.
+
+    Proposals whose object would overlap the obstacle are labelled infeasible (the teacher's
+    rule in :mod:`alpromp.sim.teacher`); the others are answered with the pool's demonstration.
+    """
+    from alpromp.sim.teacher import object_overlaps_obstacle
+
+    config: TrialConfig = job["config"]
+    pool = resolve_pool(job["pool"])
+    learner = config.learner("feasibility", job["seed"])
+    for _ in range(job["n_labels"]):
+        ctx = learner.propose()[0]
+        if object_overlaps_obstacle(ctx):
+            learner.add_infeasible(ctx)
+        else:
+            label_from_pool(learner, pool, ctx)
+    grid = learner.grid_
+    return {
+        "grid": grid.tolist(),
+        "entropy": learner.utilities(grid).tolist(),
+        "p_feasible": learner.feasible_probability(grid).tolist(),
+        "truth_infeasible": [bool(object_overlaps_obstacle(c)) for c in grid],
+        "demo_contexts": [c.tolist() for c in learner.contexts_],
+        "infeasible_contexts": [c.tolist() for c in learner.infeasible_],
+    }

@@ -1,0 +1,167 @@
+"""Figures: top-down heatmaps of acquisition utilities over the table, learning curves, outcomes.
+
+All functions draw with matplotlib's non-interactive Agg backend and write PNG files; none
+opens a window. Heatmaps are drawn top-down in the robot base frame: x (away from the robot)
+upwards, y to the left, as seen by someone standing behind the robot.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+STRATEGY_LABELS = {
+    "random": "Random",
+    "least_confident": "Least Confident",
+    "min_margin": "Minimum Margin",
+    "max_entropy": "Max Entropy",
+    "greatest_mahalanobis": "Greatest Mahalanobis",
+    "feasibility": "Feasible/infeasible entropy",
+}
+
+
+def _save(fig: plt.Figure, path: str | Path) -> Path:
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def xy_aggregate(contexts: np.ndarray, values: np.ndarray, how: str = "max") -> tuple:
+    """Aggregate values over yaw on the x-y grid of ``contexts``.
+
+    Returns ``(xs, ys, image)`` with ``image[i, j]`` the aggregate at ``(xs[j], ys[i])``.
+    """
+    contexts = np.asarray(contexts, dtype=float)
+    values = np.asarray(values, dtype=float)
+    xs = np.unique(np.round(contexts[:, 0], 6))
+    ys = np.unique(np.round(contexts[:, 1], 6))
+    ix = np.searchsorted(xs, np.round(contexts[:, 0], 6))
+    iy = np.searchsorted(ys, np.round(contexts[:, 1], 6))
+    fill = -np.inf if how == "max" else np.inf
+    image = np.full((len(ys), len(xs)), fill)
+    if how == "max":
+        np.maximum.at(image, (iy, ix), values)
+    elif how == "min":
+        np.minimum.at(image, (iy, ix), values)
+    else:
+        raise ValueError("how must be 'max' or 'min'")
+    return xs, ys, image
+
+
+def draw_heatmap(
+    ax: plt.Axes,
+    contexts: np.ndarray,
+    values: np.ndarray,
+    demos: np.ndarray | None = None,
+    infeasible: np.ndarray | None = None,
+    proposals: np.ndarray | None = None,
+    title: str = "",
+    vmin: float | None = None,
+    vmax: float | None = None,
+) -> matplotlib.image.AxesImage:
+    """Top-down heatmap (max over yaw) with demonstrated / infeasible / proposed contexts marked."""
+    xs, ys, image = xy_aggregate(contexts, values)
+    step_x = xs[1] - xs[0] if len(xs) > 1 else 0.05
+    step_y = ys[1] - ys[0] if len(ys) > 1 else 0.05
+    # top-down: y to the left (so the image's horizontal axis is -y), x upwards
+    extent = (ys[-1] + step_y / 2, ys[0] - step_y / 2, xs[0] - step_x / 2, xs[-1] + step_x / 2)
+    im = ax.imshow(
+        image.T, origin="lower", extent=extent, cmap="viridis", vmin=vmin, vmax=vmax, aspect="equal"
+    )
+    ax.set_xlim(extent[0], extent[1])
+    for pts, style in (
+        (demos, dict(marker="o", facecolors="none", edgecolors="white", s=28, label="demonstrated")),
+        (infeasible, dict(marker="x", color="red", s=28, label="infeasible")),
+        (proposals, dict(marker="*", color="orange", s=120, edgecolors="black", label="proposal")),
+    ):
+        if pts is not None and len(pts):
+            pts = np.atleast_2d(pts)
+            ax.scatter(pts[:, 1], pts[:, 0], **style)
+    ax.set_xlabel("y [m]")
+    ax.set_ylabel("x [m]")
+    ax.set_title(title, fontsize=9)
+    return im
+
+
+def heatmap_figure(
+    path: str | Path,
+    panels: Sequence[Mapping],
+    ncols: int | None = None,
+    suptitle: str = "",
+    shared_scale: bool = False,
+) -> Path:
+    """Write a figure of heatmap panels; each panel is a dict of :func:`draw_heatmap` arguments."""
+    n = len(panels)
+    ncols = ncols or n
+    nrows = int(np.ceil(n / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.0 * ncols, 3.3 * nrows), squeeze=False)
+    vmin = vmax = None
+    if shared_scale:
+        finite = np.concatenate([np.asarray(p["values"])[np.isfinite(p["values"])] for p in panels])
+        vmin, vmax = float(finite.min()), float(finite.max())
+    for ax, panel in zip(axes.ravel(), panels, strict=False):
+        im = draw_heatmap(ax, vmin=vmin, vmax=vmax, **panel)
+        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    if suptitle:
+        fig.suptitle(suptitle)
+    return _save(fig, path)
+
+
+def learning_curves(path: str | Path, curves: Mapping[str, Mapping], ylabel: str, title: str = "") -> Path:
+    """Line plot per strategy: ``curves[name] = {"x": [...], "median": [...], "low": [...], "high": [...]}``."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, c in curves.items():
+        ax.plot(c["x"], c["median"], marker="o", label=STRATEGY_LABELS.get(name, name))
+        if "low" in c:
+            ax.fill_between(c["x"], c["low"], c["high"], alpha=0.15)
+    ax.set_xlabel("number of demonstrations")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def outcome_bars(path: str | Path, counts: Mapping[str, Mapping[str, int]], title: str = "") -> Path:
+    """Stacked bars of success / failure / infeasible counts per strategy."""
+    names = list(counts)
+    fig, ax = plt.subplots(figsize=(1.4 * len(names) + 2, 4))
+    bottom = np.zeros(len(names))
+    for status, color in (("success", "tab:green"), ("failure", "tab:orange"), ("infeasible", "tab:red")):
+        vals = np.array([counts[n].get(status, 0) for n in names], dtype=float)
+        ax.bar(range(len(names)), vals, bottom=bottom, color=color, label=status)
+        bottom += vals
+    ax.set_xticks(range(len(names)), [STRATEGY_LABELS.get(n, n) for n in names], rotation=20, fontsize=8)
+    ax.set_ylabel("test episodes")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def spread_plot(
+    path: str | Path, values: Mapping[str, Sequence[float]], ylabel: str, title: str = ""
+) -> Path:
+    """Box plot with the individual trials overlaid (trial-to-trial spread per strategy)."""
+    names = list(values)
+    fig, ax = plt.subplots(figsize=(1.4 * len(names) + 2, 4))
+    data = [np.asarray(values[n], dtype=float) for n in names]
+    ax.boxplot(data, positions=range(len(names)), widths=0.5)
+    rng = np.random.default_rng(0)
+    for i, d in enumerate(data):
+        ax.scatter(i + rng.uniform(-0.12, 0.12, len(d)), d, s=14, alpha=0.7)
+    ax.set_xticks(range(len(names)), [STRATEGY_LABELS.get(n, n) for n in names], rotation=20, fontsize=8)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3, axis="y")
+    return _save(fig, path)

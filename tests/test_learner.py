@@ -1,0 +1,185 @@
+"""ActiveLearner with a fake, analytic teacher (no physics)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from alpromp.context import to_base_frame
+from alpromp.learner import ActiveLearner, TaskRegion
+
+REGION = TaskRegion(x=(0.35, 0.80), y=(-0.25, 0.25))
+START = np.array([0.45, 0.0, 0.45, 0.0, 1.0, 0.0, 0.0])
+TOP_GRASP = np.array([0.0, 0.0, 0.10, 0.0, 1.0, 0.0, 0.0])  # object frame: 10 cm above, pointing down
+
+
+def fake_demo(context, n=120, duration=2.0):
+    """Minimum-jerk path from START to the top grasp of ``context`` (linear in the quaternion)."""
+    t = np.linspace(0.0, duration, n)
+    s = t / duration
+    s = (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None]
+    goal = to_base_frame(TOP_GRASP, np.asarray(context)[None], 0.0)[0]
+    if goal[3:] @ START[3:] < 0:
+        goal[3:] *= -1
+    poses = (1 - s) * START + s * goal
+    poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+    return t, poses
+
+
+def teach(learner, n):
+    for _ in range(n):
+        ctx = learner.propose()[0]
+        t, p = fake_demo(ctx)
+        learner.add_demonstration(ctx, p, t)
+    return learner
+
+
+def test_first_proposals_are_seeded_random_and_reproducible():
+    a = teach(ActiveLearner(REGION, seed=3), 3)
+    b = teach(ActiveLearner(REGION, seed=3), 3)
+    c = teach(ActiveLearner(REGION, seed=4), 3)
+    assert np.allclose(np.array(a.contexts_), np.array(b.contexts_))
+    assert not np.allclose(np.array(a.contexts_), np.array(c.contexts_))
+
+
+def test_proposing_twice_without_new_data_gives_the_same_context():
+    learner = teach(ActiveLearner(REGION, seed=0), 4)
+    assert np.array_equal(learner.propose(), learner.propose())
+
+
+def test_greatest_mahalanobis_proposes_far_from_the_data():
+    learner = teach(ActiveLearner(REGION, seed=0, n_initial=3), 6)
+    proposal = learner.propose()[0]
+    # distance (position, yaw) from the proposal to its nearest demonstrated context vs a typical
+    # grid context's: the proposal must be farther from the data than most of the grid.
+    demos = np.array(learner.contexts_)
+
+    def nearest(c):
+        dpos = np.linalg.norm(demos[:, :2] - c[:2], axis=1)
+        dyaw = np.abs((demos[:, 2] - c[2] + np.pi) % (2 * np.pi) - np.pi)
+        return np.min(dpos / 0.1 + dyaw / (np.pi / 4))
+
+    grid_far = np.array([nearest(c) for c in learner.grid_[learner.available_]])
+    assert nearest(proposal) >= np.percentile(grid_far, 75)
+    # ... and it is the argmax of the utility over the remaining candidates
+    pool = learner.grid_[learner.available_]
+    assert np.allclose(proposal, pool[np.argmax(learner.utilities(pool))])
+
+
+def test_chosen_candidates_are_removed_and_never_proposed_again():
+    learner = teach(ActiveLearner(REGION, seed=1), 8)
+    n_grid = len(learner.grid_)
+    assert learner.available_.sum() == n_grid - 8
+    chosen = np.array(learner.contexts_)
+    assert len(np.unique(np.round(chosen, 6), axis=0)) == 8
+    nxt = learner.propose(batch_size=5)
+    for c in nxt:
+        assert not np.any(np.all(np.isclose(chosen, c), axis=1))
+
+
+def test_stopping_criterion():
+    learner = teach(ActiveLearner(REGION, seed=0, stop_threshold=1e9), 3)
+    assert learner.status()["stop"] is True
+    strict = teach(ActiveLearner(REGION, seed=0, stop_threshold=1e-9), 3)
+    assert strict.status()["stop"] is False
+    status = learner.status()
+    assert status["n_demos"] == 3 and status["max_greatest_mahalanobis"] > 0
+    assert 0.0 <= status["coverage"] <= 1.0
+
+
+def test_max_greatest_mahalanobis_drops_as_demonstrations_arrive():
+    learner = ActiveLearner(REGION, seed=0)
+    values = []
+    for _ in range(3):
+        teach(learner, 4)
+        values.append(learner.max_greatest_mahalanobis())
+    assert values[-1] < values[0]
+
+
+def test_yaw_wraps_around():
+    region = TaskRegion(x=(0.4, 0.6), y=(-0.1, 0.1))
+    projected = region.project([[0.5, 0.0, np.pi + 0.1], [0.5, 0.0, -np.pi - 0.1]])
+    assert np.allclose(projected[:, 2], [-np.pi + 0.1, np.pi - 0.1])
+    assert region.contains([[0.5, 0.0, 7.0]])[0]
+    # a demonstration at yaw ~ +pi removes the grid candidate at yaw -pi (the same orientation)
+    learner = ActiveLearner(region, seed=0, n_yaw=8)
+    t, p = fake_demo([0.4, -0.1, np.pi])
+    learner.add_demonstration([0.4, -0.1, np.pi], p, t)
+    assert learner.available_.sum() == len(learner.grid_) - 1
+    # a context at yaw pi - eps and one at -pi + eps are close for the acquisition
+    u = learner.utilities([[0.4, -0.1, np.pi - 1e-3], [0.4, -0.1, -np.pi + 1e-3]], "greatest_mahalanobis")
+    assert np.isclose(u[0], u[1], rtol=1e-2, atol=1e-2)
+
+
+def test_continuous_proposals_stay_in_the_region_and_refine():
+    region = TaskRegion(x=(0.4, 0.7), y=(-0.2, 0.2), yaw=(-1.0, 1.0))
+    learner = teach(ActiveLearner(region, seed=2, candidates="continuous", n_dense=300), 4)
+    proposals = learner.propose(batch_size=3)
+    assert proposals.shape == (3, 3) and region.contains(proposals).all()
+    dense = region.sample(300, learner._rng(0))
+    assert learner.utilities(proposals).max() >= learner.utilities(dense).max() - 1e-9
+
+
+def test_infeasible_labels_move_the_negative_class():
+    learner = teach(ActiveLearner(REGION, seed=0, strategy="feasibility"), 4)
+    probe = np.array([[0.575, 0.0, 0.0], [0.36, 0.24, 0.0]])
+    before = learner.feasible_probability(probe)
+    for c in ([0.56, 0.0, 0.0], [0.59, 0.02, 1.0], [0.575, -0.02, 2.0]):
+        learner.add_infeasible(c)
+    after = learner.feasible_probability(probe)
+    assert after[0] < before[0]  # next to the infeasible labels: less feasible
+    assert np.allclose(learner.negative_model_.means_.mean(axis=0), [0.575, 0.0], atol=0.03)
+    assert np.all(np.isfinite(learner.utilities(learner.grid_)))
+
+
+def test_plan_ends_at_the_transformed_grasp_pose():
+    learner = teach(ActiveLearner(REGION, seed=0), 6)
+    ctx = np.array(learner.contexts_[2])
+    plan = learner.plan(ctx)
+    goal = to_base_frame(TOP_GRASP, ctx[None], 0.0)[0]
+    assert np.linalg.norm(plan.poses[-1, :3] - goal[:3]) < 0.01
+    assert np.allclose(np.linalg.norm(plan.poses[:, 3:], axis=1), 1.0)
+    assert abs(abs(plan.poses[-1, 3:] @ goal[3:]) - 1.0) < 1e-3
+    assert 0.0 <= plan.confidence <= 1.0 and plan.times[-1] == pytest.approx(2.0, abs=0.02)
+
+
+def test_serialisation_round_trip_is_exact():
+    learner = teach(ActiveLearner(REGION, seed=5), 5)
+    learner.add_infeasible([0.5, 0.1, 0.3])
+    clone = ActiveLearner.from_dict(json.loads(json.dumps(learner.to_dict())))
+    assert np.array_equal(clone.propose(batch_size=3), learner.propose(batch_size=3))
+    assert clone.status() == learner.status()
+    assert np.array_equal(clone.utilities(clone.grid_), learner.utilities(learner.grid_))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"strategy": "nope"}, "unknown strategy"),
+        ({"candidates": "sphere"}, "candidates"),
+        ({"n_initial": 0}, "n_initial"),
+    ],
+)
+def test_bad_parameters(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ActiveLearner(REGION, **kwargs).propose()
+
+
+def test_bad_inputs():
+    with pytest.raises(ValueError, match="low < high"):
+        TaskRegion(x=(1.0, 0.0), y=(0.0, 1.0))
+    learner = ActiveLearner(REGION)
+    with pytest.raises(ValueError, match="no demonstrations"):
+        learner.plan([0.5, 0.0, 0.0])
+    with pytest.raises(ValueError, match="needs at least one demonstration"):
+        learner.utilities([[0.5, 0.0, 0.0]], "max_entropy")
+    t, p = fake_demo([0.5, 0.0, 0.0])
+    with pytest.raises(ValueError, match="NaN"):
+        learner.add_demonstration([0.5, np.nan, 0.0], p, t)
+    bad = p.copy()
+    bad[3, 3:] = 0.0
+    with pytest.raises(ValueError, match="zero quaternion"):
+        learner.add_demonstration([0.5, 0.0, 0.0], bad, t)
+    assert learner.n_demos == 0
