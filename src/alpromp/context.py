@@ -30,7 +30,7 @@ from sklearn.mixture import GaussianMixture
 
 from alpromp._validation import check_contexts
 from alpromp.poses import (
-    align_hemisphere,
+    align_to_clusters,
     check_poses,
     compose,
     invert,
@@ -117,7 +117,7 @@ class GraspPoseGMM:
     Parameters
     ----------
     max_components : int
-        Largest number of components tried (default 4).
+        Largest number of components tried (default 8).
     reg_covar : float
         Added to each component covariance's diagonal (default 1e-4, i.e. 1 cm in position).
     criterion : {"bic", "aic"}
@@ -137,7 +137,7 @@ class GraspPoseGMM:
 
     def __init__(
         self,
-        max_components: int = 4,
+        max_components: int = 8,
         reg_covar: float = 1e-4,
         criterion: str = "bic",
         object_height: float = 0.0,
@@ -162,7 +162,7 @@ class GraspPoseGMM:
         x = check_poses(np.atleast_2d(poses), "grasp poses")
         if len(x) < 1:
             raise ValueError("the grasp GMM needs at least one grasp pose")
-        x = align_hemisphere(x, x[0, 3:])
+        x = align_to_clusters(x)
         best = fit_gmm(x, self.max_components, self.reg_covar, self.seed, self.criterion)
         self.weights_ = best.weights_.copy()
         self.means_ = best.means_.copy()

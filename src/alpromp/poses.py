@@ -188,3 +188,26 @@ def align_hemisphere(quats: np.ndarray, reference: np.ndarray) -> np.ndarray:
     sign = np.where(arr[..., -4:] @ np.asarray(reference, dtype=float) < 0, -1.0, 1.0)
     arr[..., -4:] *= sign[..., None]
     return arr
+
+
+def align_to_clusters(quats: np.ndarray, min_abs_dot: float = 0.5) -> np.ndarray:
+    """Choose quaternion signs so that nearby rotations share a hemisphere (a copy).
+
+    Aligning a whole set to one reference fails for rotations about 180 degrees away from it
+    (their dot product with the reference is near 0, so the sign is arbitrary and one cluster
+    splits into two antipodal ones). Instead, quaternions are visited in order; each is flipped
+    towards the first earlier representative with ``|q · r| >= min_abs_dot`` or becomes a new
+    representative. ``quats`` has shape ``(N, 4)`` or ``(N, 7)`` (poses).
+    """
+    arr = np.array(quats, dtype=float, copy=True)
+    reps: list[np.ndarray] = []
+    for q in arr[:, -4:]:
+        for r in reps:
+            dot = q @ r
+            if abs(dot) >= min_abs_dot:
+                if dot < 0:
+                    q *= -1.0
+                break
+        else:
+            reps.append(q.copy())
+    return arr
