@@ -82,6 +82,7 @@ __all__ = [
     "read_demos",
     "read_demo",
     "write_demos",
+    "write_demo",
     "guess_format",
 ]
 
@@ -244,9 +245,7 @@ def parse_context(value: Any, *, source: str = "context") -> np.ndarray:
         try:
             arr = np.array([float(p) for p in parts], dtype=float)
         except ValueError:
-            raise DemoFormatError(
-                f"{source}: cannot parse context {value!r}; expected 'x,y,yaw'"
-            ) from None
+            raise DemoFormatError(f"{source}: cannot parse context {value!r}; expected 'x,y,yaw'") from None
     else:
         try:
             arr = np.asarray(value, dtype=float).reshape(-1)
@@ -474,9 +473,7 @@ def read_csv(
                         f"{source}, line {lineno}: metadata is not valid JSON ({exc.msg})"
                     ) from None
                 if not isinstance(metadata, dict):
-                    raise DemoFormatError(
-                        f"{source}, line {lineno}: metadata must be a JSON object"
-                    )
+                    raise DemoFormatError(f"{source}, line {lineno}: metadata must be a JSON object")
             continue
         cells = [c.strip() for c in line.split(",")]
         if perm is None and any(_is_name(c) for c in cells):
@@ -606,14 +603,11 @@ def _demo_from_mapping(
             raise DemoFormatError(f"{source}: unknown quat_order {stored!r}")
         if quat_order is not None and quat_order != stored:
             raise DemoFormatError(
-                f"{source}: file gives quaternion order {stored} but quat_order={quat_order} "
-                f"was requested"
+                f"{source}: file gives quaternion order {stored} but quat_order={quat_order} was requested"
             )
         order = stored
     if order is None:
-        raise DemoFormatError(
-            f"{source}: the quaternion order is not recorded in the file; pass quat_order"
-        )
+        raise DemoFormatError(f"{source}: the quaternion order is not recorded in the file; pass quat_order")
     context = get("context") if has("context") else None
     metadata: dict[str, Any] = {}
     if has("metadata"):
@@ -1024,10 +1018,7 @@ def write_demos(
         fmt = "csv" if path.suffix == "" else guess_format(path)
     if fmt == "csv":
         path.mkdir(parents=True, exist_ok=True)
-        out = [
-            write_csv(path / f"demo_{i:04d}.csv", d, quat_order=quat_order)
-            for i, d in enumerate(demos)
-        ]
+        out = [write_csv(path / f"demo_{i:04d}.csv", d, quat_order=quat_order) for i, d in enumerate(demos)]
         if infeasible_contexts is not None and len(infeasible_contexts):
             ctx = np.asarray(infeasible_contexts, dtype=float).reshape(-1, 3)
             text = "x,y,yaw\n" + "".join(",".join(_fmt(v) for v in c) + "\n" for c in ctx)
@@ -1035,11 +1026,37 @@ def write_demos(
             out.append(path / "infeasible.csv")
         return out
     if fmt == "npz":
-        return [
-            write_npz(path, demos, quat_order=quat_order, infeasible_contexts=infeasible_contexts)
-        ]
+        return [write_npz(path, demos, quat_order=quat_order, infeasible_contexts=infeasible_contexts)]
     if fmt == "hdf5":
-        return [
-            write_hdf5(path, demos, quat_order=quat_order, infeasible_contexts=infeasible_contexts)
-        ]
+        return [write_hdf5(path, demos, quat_order=quat_order, infeasible_contexts=infeasible_contexts)]
+    raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
+
+
+def write_demo(path: str | Path, demo: Any, *, fmt: str | None = None, quat_order: str = "wxyz") -> Path:
+    """Write one demonstration to a file whose format follows its extension (CSV by default).
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.csv`` (also the default without extension), ``.npz`` or ``.h5``/``.hdf5``.
+    demo : Demonstration or compatible (e.g. ``alpromp.sim.Demo``)
+        The demonstration.
+    fmt : {"csv", "npz", "hdf5"} or None
+        Format; from the extension when ``None``.
+    quat_order : {"wxyz", "xyzw"}
+        Quaternion order in the file.
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    if fmt is None:
+        fmt = "csv" if path.suffix == "" else guess_format(path)
+    if fmt == "csv":
+        return write_csv(path, demo, quat_order=quat_order)
+    if fmt == "npz":
+        return write_npz(path, Demonstration.from_any(demo), quat_order=quat_order)
+    if fmt == "hdf5":
+        return write_hdf5(path, [demo], quat_order=quat_order)
     raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")

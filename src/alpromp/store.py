@@ -52,6 +52,7 @@ import datetime as _dt
 import errno
 import fcntl
 import importlib
+import inspect
 import io
 import json
 import math
@@ -319,7 +320,8 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     Returns
     -------
     learner_kwargs : dict
-        Keyword arguments for the learner; ``region`` is a plain dict of ``(lo, hi)`` tuples.
+        Keyword arguments for the learner; ``region`` (also accepted as ``task_region``) is a
+        plain dict of ``(lo, hi)`` tuples.
     options : dict
         Session options.
     """
@@ -332,6 +334,10 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     if dup:
         raise SessionError(f"config: parameter(s) {sorted(dup)} given twice (top level and hyper)")
     kwargs = {**config, **hyper}
+    if "task_region" in kwargs:
+        if "region" in kwargs:
+            raise SessionError("config: give either 'region' or 'task_region', not both")
+        kwargs["region"] = kwargs.pop("task_region")
     if "region" not in kwargs:
         raise SessionError("config: 'region' (the task region x, y, yaw) is required")
     region = kwargs["region"]
@@ -352,11 +358,7 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
             raise SessionError(f"config: region.{key} is required")
     kwargs["region"] = clean
     snapshot_every = options.get("snapshot_every", DEFAULT_SNAPSHOT_EVERY)
-    if (
-        not isinstance(snapshot_every, int)
-        or isinstance(snapshot_every, bool)
-        or (snapshot_every < 0)
-    ):
+    if not isinstance(snapshot_every, int) or isinstance(snapshot_every, bool) or (snapshot_every < 0):
         raise SessionError("config: snapshot_every must be a non-negative integer (0: off)")
     options["snapshot_every"] = snapshot_every
     return kwargs, options
@@ -375,6 +377,15 @@ def _class_path(cls: type) -> str:
     return f"{cls.__module__}.{cls.__qualname__}"
 
 
+def _region_key(cls: type) -> str:
+    """Name of the learner's task-region parameter (``task_region`` or ``region``)."""
+    try:
+        names = inspect.signature(cls).parameters
+    except (TypeError, ValueError):  # pragma: no cover - builtins
+        return "task_region"
+    return "region" if "region" in names and "task_region" not in names else "task_region"
+
+
 def _region_object(cls: type, region: Any) -> Any:
     """Turn a region dict into the ``TaskRegion`` of the learner's module, if it has one."""
     if not isinstance(region, Mapping):
@@ -389,10 +400,21 @@ def _region_object(cls: type, region: Any) -> Any:
 
 
 def _make_learner(cls: type, params: Mapping[str, Any]) -> Any:
+    """Construct a learner from ``get_params()``-style parameters (region as a dict)."""
     params = dict(params)
-    if "region" in params:
-        params["region"] = _region_object(cls, params["region"])
+    if hasattr(cls, "from_params"):
+        return cls.from_params(params)
+    key = _region_key(cls)
+    if key in params:
+        params[key] = _region_object(cls, params[key])
     return cls(**params)
+
+
+def _region_of(params: Mapping[str, Any]) -> dict[str, Any]:
+    region = params.get("task_region", params.get("region"))
+    if not isinstance(region, Mapping):
+        raise SessionError("the stored learner parameters have no task region")
+    return dict(region)
 
 
 def _result_fields(res: Any) -> tuple[int, bool, float]:
@@ -512,9 +534,11 @@ class Session:
             lcls = learner_cls or _import_class(DEFAULT_LEARNER)
             class_path = DEFAULT_LEARNER if learner_cls is None else _class_path(lcls)
         kwargs, options = learner_kwargs_from_config(config)
+        kwargs[_region_key(lcls)] = {k: list(v) for k, v in kwargs.pop("region").items()}
         try:
             learner = _make_learner(lcls, kwargs)
             params = learner.get_params()
+            learner.status()  # learners validate their parameters lazily; fail now, not later
         except (TypeError, ValueError) as exc:
             raise SessionError(f"config: invalid learner parameters: {exc}") from None
         params = json.loads(_dumps(params))
@@ -695,9 +719,7 @@ class Session:
             sql += " AND kind = ?"
             args.append(kind)
         out = []
-        for seq, k, created, ctx, data, times, poses in self.conn.execute(
-            sql + " ORDER BY seq", args
-        ):
+        for seq, k, created, ctx, data, times, poses in self.conn.execute(sql + " ORDER BY seq", args):
             out.append(
                 Event(
                     seq=seq,
@@ -734,6 +756,11 @@ class Session:
         if self._learner_cls is None:
             self._learner_cls = _import_class(self.config["learner_class"])
         return self._learner_cls
+
+    @property
+    def region(self) -> dict[str, Any]:
+        """The task region as a dict ``{"x": [lo, hi], "y": [lo, hi], "yaw": [lo, hi]}``."""
+        return _region_of(self.config["learner_params"])
 
     def new_learner(self) -> Any:
         """A fresh learner with the session's parameters and no data."""
@@ -773,9 +800,7 @@ class Session:
         return int(row[0]) if row else 0
 
     def _load_snapshot(self) -> tuple[Any, int]:
-        row = self.conn.execute(
-            "SELECT n_events, version, learner FROM snapshot WHERE id = 1"
-        ).fetchone()
+        row = self.conn.execute("SELECT n_events, version, learner FROM snapshot WHERE id = 1").fetchone()
         if row is None:
             return None, 0
         n_events, version, blob = row
@@ -885,9 +910,7 @@ class Session:
         try:
             contexts = np.asarray(learner.propose(batch_size=int(batch)), dtype=float)
             contexts = contexts.reshape(-1, 3)
-            seq = self._append(
-                "proposal", data={"batch_size": int(batch), "contexts": contexts.tolist()}
-            )
+            seq = self._append("proposal", data={"batch_size": int(batch), "contexts": contexts.tolist()})
         except BaseException:
             self._learner = None
             raise
@@ -957,9 +980,7 @@ class Session:
         if context is not None:
             ctx = parse_context(context)
         if ctx is None:
-            raise ValueError(
-                "the demonstration has no context; give one (x, y, yaw), e.g. --context"
-            )
+            raise ValueError("the demonstration has no context; give one (x, y, yaw), e.g. --context")
         meta = {**d.metadata, **dict(metadata or {})}
         meta = validate_demonstration(d.times[:2], d.poses[:2], metadata=meta).metadata
         learner = self.learner

@@ -1,0 +1,37 @@
+# Example configuration of a teaching session:
+#   alpromp session new my-task --config examples/task.yaml
+#
+# Everything here is stored in the session (together with the defaults of every learner
+# parameter not given), so a session keeps behaving the same when defaults change later.
+# Units: metres and radians, robot base frame (z up). Angles may be written as numbers or
+# as expressions like pi, -pi, pi/2, 2*pi.
+
+name: pick-mug                 # free text, shown by `status` and on the pictures
+description: top grasps of a mug on the table in front of the robot
+
+# Task region C_d: the box of object poses eta = (x, y, yaw) the robot should learn to grasp.
+region:
+  x: [0.35, 0.80]              # distance in front of the robot base
+  y: [-0.25, 0.25]             # left/right
+  yaw: [-pi, pi]               # object orientation about z; a 2*pi range wraps around
+
+# Acquisition strategy: greatest_mahalanobis (the paper's proposal), least_confident,
+# min_margin, max_entropy, random, or feasibility (two-class entropy, Sec. V-C).
+strategy: greatest_mahalanobis
+seed: 0                        # every random choice derives from it: sessions replay exactly
+object_height: 0.0             # height of the object frame origin above the base frame
+n_initial: 3                   # the first proposals are random, then the strategy takes over
+
+# Further ActiveLearner parameters (see alpromp.learner.ActiveLearner); may also be given
+# at the top level.
+hyper:
+  candidates: grid             # grid (the paper's candidate grid) or continuous
+  grid_step: 0.05              # grid spacing in x and y (m)
+  n_yaw: 8                     # yaw values per grid position
+  stop_threshold: 3.0          # stop once the max Greatest Mahalanobis Distance is below it
+  grasp_phase: 1.0             # the grasp is the end of a demonstration
+  library_params: {}           # keyword arguments of alpromp.library.ProMPLibrary
+  grasp_params: {}             # keyword arguments of alpromp.context.GraspPoseGMM
+
+# Session option: cache the learner state every this many events (0: only on close).
+snapshot_every: 20

@@ -1,0 +1,435 @@
+"""``alpromp session``: run the teaching loop with a real robot (wraps :mod:`alpromp.store`).
+
+A typical loop::
+
+    alpromp session new my-task --config examples/task.yaml
+    alpromp session next my-task            # prints the object pose to demonstrate, writes a PNG
+    alpromp session add my-task demo.csv    # the recorded demonstration (context from the file)
+    alpromp session infeasible my-task --context 0.7,0.2,3.0
+    alpromp session status my-task
+    alpromp session plan my-task --context 0.5,0.0,1.2 --out traj.csv
+    alpromp session export my-task --format hdf5 demos.h5
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+
+from alpromp.formats import QUAT_ORDERS, DemoFormatError, Demonstration, parse_context, write_csv
+from alpromp.store import Session, SessionError, jsonable, load_config
+
+__all__ = ["group", "draw_proposal"]
+
+
+def _fail_cleanly(fn: Callable) -> Callable:
+    """Turn library errors into click messages (exit code 1, no traceback).
+
+    Set ``ALPROMP_DEBUG=1`` to see the traceback of unexpected errors.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except click.ClickException:
+            raise
+        except (DemoFormatError, SessionError, ValueError, OSError) as exc:
+            raise click.ClickException(str(exc)) from None
+        except Exception as exc:
+            if os.environ.get("ALPROMP_DEBUG"):
+                raise
+            raise click.ClickException(f"{type(exc).__name__}: {exc}") from None
+
+    return wrapper
+
+
+def _context_arg(ctx: click.Context, param: click.Parameter, value: str | None) -> Any:
+    if value is None:
+        return None
+    try:
+        return parse_context(value, source=f"--{param.name}")
+    except DemoFormatError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
+def _emit(obj: dict[str, Any]) -> None:
+    click.echo(json.dumps(jsonable(obj), allow_nan=False))
+
+
+def _fmt_ctx(c: Any) -> str:
+    return f"x={c[0]:.4f} y={c[1]:.4f} yaw={c[2]:.4f}"
+
+
+session_dir = click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
+
+
+@click.group(name="session")
+def group() -> None:
+    """Teaching sessions for a real robot: propose, demonstrate, learn, plan.
+
+    A session is a directory with a durable event log (SQLite); every command opens it,
+    does one thing and closes it, so the loop can be stopped and resumed at any time.
+    """
+
+
+@group.command()
+@session_dir
+@click.option(
+    "--config",
+    "config_path",
+    required=True,
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="YAML file with the task region, strategy and hyper-parameters (see examples/task.yaml).",
+)
+@_fail_cleanly
+def new(directory: Path, config_path: Path) -> None:
+    """Create a new session in DIRECTORY from a YAML configuration."""
+    cfg = load_config(config_path)
+    with Session.create(directory, cfg) as s:
+        params = s.config["learner_params"]
+        click.echo(f"created session {directory} (strategy {params.get('strategy')}, region {s.region})")
+
+
+@group.command(name="next")
+@session_dir
+@click.option(
+    "--batch",
+    "-k",
+    default=1,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Number of contexts to propose.",
+)
+@click.option(
+    "--png",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Where to write the top-down picture [default: DIRECTORY/next.png].",
+)
+@click.option("--no-png", is_flag=True, help="Do not draw the picture.")
+@click.option(
+    "--grid",
+    default=40,
+    show_default=True,
+    type=click.IntRange(min=2),
+    help="Heatmap resolution (cells per axis).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_fail_cleanly
+def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int, as_json: bool) -> None:
+    """Propose the next object pose(s) to demonstrate.
+
+    Prints the contexts (x, y in metres, yaw in radians, base frame) and writes a top-down
+    PNG of the table with the proposals over the current acquisition heatmap.
+    """
+    with Session.open(directory) as s:
+        contexts = s.next(batch)
+        png_path = None
+        warning = None
+        if not no_png:
+            png_path = png or (directory / "next.png")
+            warning = draw_proposal(s, contexts, png_path, grid=grid)
+            if warning:
+                click.echo(f"warning: {warning}", err=True)
+    if as_json:
+        _emit({"contexts": contexts.tolist(), "png": None if png_path is None else str(png_path)})
+        return
+    for i, c in enumerate(contexts):
+        click.echo(
+            f"demonstrate {i + 1}/{len(contexts)}: {_fmt_ctx(c)}   "
+            f"(--context {c[0]:.6g},{c[1]:.6g},{c[2]:.6g})"
+        )
+    if png_path is not None:
+        click.echo(f"picture: {png_path}")
+
+
+@group.command()
+@session_dir
+@click.argument("demo_file", type=click.Path(exists=True, path_type=Path))
+@click.option(
+    "--context",
+    callback=_context_arg,
+    default=None,
+    metavar="X,Y,YAW",
+    help="Object context; overrides the one in the file (required if it has none).",
+)
+@click.option(
+    "--quat-order",
+    type=click.Choice(QUAT_ORDERS),
+    default=None,
+    help="Quaternion order, for files that do not record it (CSV without header, "
+    "NPZ/HDF5 without a quat_order); ROS tf is xyzw.",
+)
+@click.option(
+    "--min-length",
+    default=2,
+    show_default=True,
+    type=click.IntRange(min=2),
+    help="Minimum number of samples.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_fail_cleanly
+def add(
+    directory: Path, demo_file: Path, context: Any, quat_order: str | None, min_length: int, as_json: bool
+) -> None:
+    """Add the demonstration in DEMO_FILE (CSV, NPZ or HDF5) to the session.
+
+    The file is validated first; nothing is written to the session if it is malformed.
+    """
+    with Session.open(directory) as s:
+        rec = s.add_file(demo_file, context=context, quat_order=quat_order, min_length=min_length)
+        n_demos = len(s.events(kind="demonstration"))
+    if as_json:
+        _emit(
+            {
+                "event": rec.event,
+                "promp_index": rec.promp_index,
+                "is_new": rec.is_new,
+                "distance": rec.distance,
+                "context": rec.context.tolist(),
+                "n_demos": n_demos,
+            }
+        )
+        return
+    if rec.is_new:
+        click.echo(
+            f"added demonstration {n_demos} ({_fmt_ctx(rec.context)}): created new ProMP {rec.promp_index}"
+        )
+    else:
+        click.echo(
+            f"added demonstration {n_demos} ({_fmt_ctx(rec.context)}): "
+            f"ProMP {rec.promp_index} took it (distance {rec.distance:.3g})"
+        )
+
+
+@group.command()
+@session_dir
+@click.option(
+    "--context",
+    callback=_context_arg,
+    required=True,
+    metavar="X,Y,YAW",
+    help="The object pose the teacher cannot demonstrate.",
+)
+@_fail_cleanly
+def infeasible(directory: Path, context: Any) -> None:
+    """Label a context infeasible (it cannot be demonstrated)."""
+    with Session.open(directory) as s:
+        s.infeasible(context)
+        n = s.learner.status().get("n_infeasible")
+    click.echo(f"labelled {_fmt_ctx(context)} infeasible ({n} infeasible so far)")
+
+
+@group.command()
+@session_dir
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_fail_cleanly
+def status(directory: Path, as_json: bool) -> None:
+    """Demonstrations, ProMPs, max Greatest Mahalanobis Distance, coverage, stopping."""
+    with Session.open(directory) as s:
+        st = s.status()
+    if as_json:
+        _emit(st)
+        return
+    gmd = st.get("max_greatest_mahalanobis")
+    cov = st.get("coverage")
+    lines = [
+        f"session:        {st['path']} ({st.get('name')})",
+        f"strategy:       {st.get('strategy')}",
+        f"demonstrations: {st.get('n_demos')}",
+        f"ProMPs:         {st.get('n_promps')}",
+        f"infeasible:     {st.get('n_infeasible')}",
+        f"proposals:      {st.get('n_proposals')} ({len(st['pending'])} pending)",
+        "max Greatest Mahalanobis Distance: "
+        + ("n/a" if gmd is None or not math.isfinite(gmd) else f"{gmd:.4g}"),
+        "estimated coverage: " + ("n/a" if cov is None else f"{100 * cov:.1f}%"),
+        "stopping criterion: " + ("met" if st.get("stop") else "not met"),
+    ]
+    click.echo("\n".join(lines))
+
+
+@group.command()
+@session_dir
+@click.option(
+    "--context", callback=_context_arg, required=True, metavar="X,Y,YAW", help="The new object pose."
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="CSV file for the planned trajectory (format of alpromp.formats).",
+)
+@click.option(
+    "--quat-order",
+    type=click.Choice(QUAT_ORDERS),
+    default="wxyz",
+    show_default=True,
+    help="Quaternion order in the written CSV.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_fail_cleanly
+def plan(directory: Path, context: Any, out: Path | None, quat_order: str, as_json: bool) -> None:
+    """Plan the trajectory to execute for a new object pose, with its confidence."""
+    with Session.open(directory) as s:
+        p = s.plan(context)
+    meta = {
+        "confidence": float(p.confidence),
+        "promp_index": int(p.promp_index),
+        "component": int(p.component),
+        "planned_by": "alpromp session plan",
+    }
+    if out is not None:
+        write_csv(out, Demonstration(p.times, p.poses, context, meta), quat_order=quat_order)
+    if as_json:
+        _emit(
+            {
+                "context": context.tolist(),
+                "out": None if out is None else str(out),
+                "n_samples": int(len(p.times)),
+                "duration": float(p.times[-1] - p.times[0]),
+                **{k: meta[k] for k in ("confidence", "promp_index", "component")},
+            }
+        )
+        return
+    click.echo(
+        f"plan for {_fmt_ctx(context)}: ProMP {meta['promp_index']} "
+        f"(component {meta['component']}), confidence {meta['confidence']:.3g}, "
+        f"{len(p.times)} samples over {p.times[-1] - p.times[0]:.3g} s"
+    )
+    if out is not None:
+        click.echo(f"trajectory written to {out}")
+
+
+@group.command()
+@session_dir
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["hdf5", "npz", "csv"]),
+    required=True,
+    help="hdf5/npz: one file; csv: a directory of demo_XXXX.csv files.",
+)
+@click.option(
+    "--quat-order",
+    type=click.Choice(QUAT_ORDERS),
+    default="wxyz",
+    show_default=True,
+    help="Quaternion order in the written files.",
+)
+@click.argument("out", type=click.Path(path_type=Path))
+@_fail_cleanly
+def export(directory: Path, fmt: str, quat_order: str, out: Path) -> None:
+    """Export all demonstrations (and infeasible labels) to OUT."""
+    with Session.open(directory) as s:
+        files = s.export(fmt, out, quat_order=quat_order)
+        n = len(s.events(kind="demonstration"))
+    click.echo(f"exported {n} demonstrations to {out} ({len(files)} file(s))")
+
+
+# --------------------------------------------------------------------------------------------
+# picture
+# --------------------------------------------------------------------------------------------
+
+
+def draw_proposal(
+    session: Session, contexts: np.ndarray, path: Path, *, grid: int = 40, n_yaw: int = 8
+) -> str | None:
+    """Write a top-down PNG: acquisition heatmap, demonstrations, infeasible labels, proposals.
+
+    The heatmap shows, for each ``(x, y)`` cell of the task region, the maximum of
+    ``learner.utilities`` over ``n_yaw`` yaw values.
+
+    Returns
+    -------
+    str or None
+        A warning when the heatmap could not be computed (the picture is still written).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    region = session.region
+    (x0, x1), (y0, y1) = region["x"], region["y"]
+    yaw0, yaw1 = region.get("yaw", (-math.pi, math.pi))
+    warning = None
+    heat = None
+    xs, ys = np.linspace(x0, x1, grid), np.linspace(y0, y1, grid)
+    try:
+        yaws = np.linspace(yaw0, yaw1, n_yaw, endpoint=False)
+        gx, gy, gyaw = np.meshgrid(xs, ys, yaws, indexing="ij")
+        cand = np.stack([gx.ravel(), gy.ravel(), gyaw.ravel()], axis=1)
+        u = np.asarray(session.learner.utilities(cand), dtype=float).reshape(grid, grid, n_yaw)
+        heat = np.nanmax(np.where(np.isfinite(u), u, np.nan), axis=2).T
+    except Exception as exc:  # the picture is a convenience; never fail the proposal on it
+        warning = f"no acquisition heatmap ({type(exc).__name__}: {exc})"
+
+    fig, ax = plt.subplots(figsize=(6, 6 * (y1 - y0) / max(x1 - x0, 1e-9) + 0.8), dpi=100)
+    if heat is not None and np.isfinite(heat).any():
+        im = ax.imshow(
+            heat,
+            origin="lower",
+            extent=(x0, x1, y0, y1),
+            cmap="viridis",
+            aspect="equal",
+            interpolation="nearest",
+        )
+        fig.colorbar(
+            im,
+            ax=ax,
+            fraction=0.046,
+            pad=0.04,
+            label=f"utility ({session.config['learner_params'].get('strategy')})",
+        )
+    ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="k", lw=1))
+
+    def arrows(ctx: np.ndarray, **kw: Any) -> None:
+        if len(ctx):
+            L = 0.04 * max(x1 - x0, y1 - y0)
+            ax.quiver(
+                ctx[:, 0],
+                ctx[:, 1],
+                np.cos(ctx[:, 2]) * L,
+                np.sin(ctx[:, 2]) * L,
+                angles="xy",
+                scale_units="xy",
+                scale=1,
+                width=0.004,
+                **kw,
+            )
+
+    demos = np.array([e.context for e in session.events(kind="demonstration")]).reshape(-1, 3)
+    infeas = session.infeasible_contexts()
+    if len(demos):
+        ax.scatter(demos[:, 0], demos[:, 1], c="white", edgecolors="k", s=30, zorder=3, label="demonstrated")
+        arrows(demos, color="white")
+    if len(infeas):
+        ax.scatter(infeas[:, 0], infeas[:, 1], marker="x", c="red", s=40, zorder=3, label="infeasible")
+    ax.scatter(
+        contexts[:, 0], contexts[:, 1], marker="*", c="orange", edgecolors="k", s=250, zorder=4, label="next"
+    )
+    arrows(contexts, color="orange")
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_xlabel("x [m] (robot base frame)")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{session.config.get('name')}: next object pose(s)")
+    ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+    return warning
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(group())

@@ -1,0 +1,161 @@
+"""The ``alpromp session`` CLI driven as a user would, via subprocess, through a small session."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from alpromp import formats as F
+from alpromp.cli.session import group
+from test_store import synthetic_demo
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "task.yaml"
+HAVE_SIM_CLI = importlib.util.find_spec("alpromp.cli.sim") is not None
+HAVE_LEARNER = importlib.util.find_spec("alpromp.learner") is not None
+
+
+def alpromp(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
+    env["MPLBACKEND"] = "Agg"
+    proc = subprocess.run(
+        [sys.executable, "-c", "from alpromp.cli import main; main()", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    if check and proc.returncode != 0:
+        raise AssertionError(f"alpromp {' '.join(map(str, args))} failed:\n{proc.stderr}")
+    return proc
+
+
+def one_json(proc: subprocess.CompletedProcess) -> dict:
+    """The command printed exactly one JSON object on stdout."""
+    lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stdout
+    return json.loads(lines[0])
+
+
+def test_help_on_every_command():
+    runner = CliRunner()
+    res = runner.invoke(group, ["--help"])
+    assert res.exit_code == 0
+    for cmd in ("new", "next", "add", "infeasible", "status", "plan", "export"):
+        assert cmd in res.output
+        sub = runner.invoke(group, [cmd, "--help"])
+        assert sub.exit_code == 0 and "Usage" in sub.output, cmd
+    assert "--quat-order" in runner.invoke(group, ["add", "--help"]).output
+
+
+def _teach(tmp_path: Path, sess: Path, ctx: list[float], i: int, use_sim: bool) -> Path:
+    out = tmp_path / f"demo{i}.csv"
+    c = ",".join(repr(v) for v in ctx)
+    if use_sim:
+        alpromp("sim", "demonstrate", f"--context={c}", "--out", out)
+    else:  # a teacher whose recorder writes ROS order (xyzw) and no context in the file
+        times, poses = synthetic_demo(ctx)
+        F.write_csv(out, F.Demonstration(times, poses, None), quat_order="xyzw")
+    return out
+
+
+@pytest.mark.skipif(not HAVE_LEARNER, reason="alpromp.learner not available")
+@pytest.mark.parametrize(
+    "teacher",
+    [
+        "synthetic",
+        pytest.param(
+            "sim",
+            marks=pytest.mark.skipif(not HAVE_SIM_CLI, reason="alpromp sim CLI not available"),
+        ),
+    ],
+)
+def test_whole_session(tmp_path, teacher):
+    sess = tmp_path / "sess"
+    use_sim = teacher == "sim"
+    assert "created session" in alpromp("session", "new", sess, "--config", EXAMPLE).stdout
+    # a second `new` on the same directory is a clean error
+    proc = alpromp("session", "new", sess, "--config", EXAMPLE, check=False)
+    assert proc.returncode != 0 and "already exists" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+    n_demos = 3
+    for i in range(n_demos):
+        png = tmp_path / f"next{i}.png"
+        nxt = one_json(alpromp("session", "next", sess, "--json", "--png", png, "--grid", "12"))
+        assert np.asarray(nxt["contexts"]).shape == (1, 3)
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        ctx = nxt["contexts"][0]
+        demo = _teach(tmp_path, sess, ctx, i, use_sim)
+        args = ["session", "add", sess, demo, "--json"]
+        if not use_sim:  # the synthetic file carries no context
+            args += ["--context", ",".join(repr(v) for v in ctx)]
+        added = one_json(alpromp(*args))
+        assert added["n_demos"] == i + 1
+        assert isinstance(added["is_new"], bool) and isinstance(added["promp_index"], int)
+        np.testing.assert_allclose(added["context"], F.parse_context(ctx))
+
+    # batch proposals, prose output
+    proc = alpromp("session", "next", sess, "--batch", "2", "--no-png")
+    assert proc.stdout.count("demonstrate ") == 2
+
+    # a bad file: clean message naming file, line and problem; nothing is written
+    before = one_json(alpromp("session", "status", sess, "--json"))
+    bad = tmp_path / "bad.csv"
+    lines = (tmp_path / "demo0.csv").read_text().splitlines()
+    header_at = next(k for k, ln in enumerate(lines) if ln.startswith("t,"))
+    lines[header_at + 3] = lines[header_at + 3].replace(",", ",nan,", 1).rsplit(",", 1)[0]
+    bad.write_text("\n".join(lines) + "\n")
+    proc = alpromp("session", "add", sess, bad, "--context", "0.5,0,0", check=False)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert f"bad.csv, line {header_at + 4}" in proc.stderr and "non-finite" in proc.stderr
+    wrong = "xyzw" if lines[header_at].endswith("qw,qx,qy,qz") else "wxyz"  # contradicts header
+    proc = alpromp("session", "add", sess, tmp_path / "demo0.csv", "--quat-order", wrong, check=False)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr and "quat_order" in proc.stderr
+    assert one_json(alpromp("session", "status", sess, "--json"))["n_events"] == before["n_events"]
+
+    alpromp("session", "infeasible", sess, "--context", "0.78,0.24,3.0")
+    proc = alpromp("session", "infeasible", sess, "--context", "0.78,oops", check=False)
+    assert proc.returncode == 2 and "--context" in proc.stderr
+
+    st = one_json(alpromp("session", "status", sess, "--json"))
+    assert st["n_demos"] == n_demos and st["n_infeasible"] == 1 and st["n_proposals"] == n_demos + 1
+    assert {"n_promps", "max_greatest_mahalanobis", "coverage", "stop"} <= set(st)
+    assert "stopping criterion" in alpromp("session", "status", sess).stdout
+
+    traj = tmp_path / "traj.csv"
+    plan = one_json(alpromp("session", "plan", sess, "--context", "0.55,0.0,0.3", "--out", traj, "--json"))
+    assert 0 <= plan["promp_index"] < st["n_promps"] and plan["out"] == str(traj)
+    planned = F.read_csv(traj)
+    assert planned.n_samples == plan["n_samples"] and planned.metadata["confidence"] == pytest.approx(
+        plan["confidence"]
+    )
+
+    for fmt, name in (("hdf5", "all.h5"), ("npz", "all.npz"), ("csv", "all_csv")):
+        alpromp("session", "export", sess, "--format", fmt, tmp_path / name)
+        demos = F.read_demos(tmp_path / name)
+        assert len(demos) == n_demos
+        source = F.read_csv(tmp_path / "demo1.csv")
+        np.testing.assert_allclose(demos[1].poses, source.poses, atol=1e-12)
+
+    # the session still opens and replays to the same state
+    assert one_json(alpromp("session", "status", sess, "--json"))["n_demos"] == n_demos
+
+
+def test_errors_are_clean(tmp_path):
+    proc = alpromp("session", "status", tmp_path / "nothing", check=False)
+    assert proc.returncode != 0 and "not a session directory" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("region: {x: [1, 0], y: [0, 1]}\n")
+    proc = alpromp("session", "new", tmp_path / "s", "--config", cfg, check=False)
+    assert proc.returncode != 0 and "lo < hi" in proc.stderr and "Traceback" not in proc.stderr

@@ -1,0 +1,103 @@
+"""A tiny end-to-end reproduction (few demos, few test poses) and the parallel back-ends."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from distributed import LocalCluster
+
+from alpromp.experiments.parallel import parallel_map
+from alpromp.experiments.pool import DemoPool, build_pool
+from alpromp.experiments.reproduce import reproduce, sim_region, wilson_interval
+
+TINY = dict(
+    grid_step=0.15, n_yaw=2, n_trials=2, n_demos=4, checkpoints=(2, 4), heatmap_at=(2, 4),
+    n_test=3, n_curve=2, feasibility_labels=6, strategies=("random", "greatest_mahalanobis", "max_entropy"),
+)
+
+
+def _square(x):
+    return x * x
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    summary = reproduce(out, "quick", seed=0, n_jobs=2, progress=False, **TINY)
+    return out, summary
+
+
+def test_tiny_run_writes_every_artefact(tiny_run):
+    out, summary = tiny_run
+    for name in ("summary.json", "report.md", "trials.json", "checkpoints.csv", "test_episodes.csv"):
+        assert (out / name).stat().st_size > 0, name
+    for fig in summary["figures"].values():
+        assert (out / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", fig
+    report = (out / "report.md").read_text()
+    for fig in summary["figures"].values():
+        assert f"({fig})" in report
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert set(on_disk["strategies"]) == set(TINY["strategies"])
+    for s, v in on_disk["strategies"].items():
+        assert v["success"] + v["failure"] + v["infeasible"] == v["n_episodes"] == TINY["n_trials"] * TINY["n_test"], s
+        assert v["n_demos"] == TINY["n_demos"]
+        assert v["success_rate"] == pytest.approx(v["success"] / v["n_episodes"])
+    assert isinstance(on_disk["greatest_mahalanobis_beats_random"], bool)
+
+
+def test_trials_record_checkpoints_and_the_paper_protocol(tiny_run):
+    out, summary = tiny_run
+    trials = json.loads((out / "trials.json").read_text())["trials"]
+    assert len(trials) == TINY["n_trials"] * len(TINY["strategies"])
+    for t in trials:
+        assert [c["n_demos"] for c in t["checkpoints"]] == list(TINY["checkpoints"])
+        assert len(t["final"]["outcomes"]) == TINY["n_test"]
+        assert len(t["demo_contexts"]) == TINY["n_demos"]
+    # the median library is one of the trials, chosen by the validation metric
+    gm = summary["strategies"]["greatest_mahalanobis"]
+    assert gm["median_library"]["validation_max_gm"] in gm["validation_max_gm"]
+    # same seed, same pool: the two strategies saw the same first (random) context
+    firsts = {t["strategy"]: t["selected"][0]["context"] for t in trials if t["seed"] == 0}
+    assert firsts["random"] == firsts["greatest_mahalanobis"]
+
+
+def test_pool_is_cached_and_reloaded_identically(tiny_run, tmp_path):
+    out, _ = tiny_run
+    region = sim_region()
+    pool = build_pool(region, TINY["grid_step"], TINY["n_yaw"], 0, out / "cache", progress=False)
+    cached = list((out / "cache").glob("pool-*.h5"))
+    assert len(cached) == 1
+    again = DemoPool.load(cached[0])
+    assert np.array_equal(pool.contexts, again.contexts)
+    assert all(np.array_equal(a, b) for a, b in zip(pool.poses, again.poses, strict=True))
+    assert pool.feasible.mean() > 0.8
+    with pytest.raises(KeyError, match="not in the pool"):
+        pool.index_of([9.0, 9.0, 0.0])
+
+
+def test_wilson_interval():
+    lo, hi = wilson_interval(6, 10)
+    assert lo < 0.6 < hi and 0.25 < lo < 0.35 and 0.8 < hi < 0.9
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_parallel_map_on_a_local_dask_cluster():
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        result = parallel_map(_square, range(6), scheduler=cluster.scheduler_address, progress=False)
+    assert result == [x * x for x in range(6)]
+
+
+def test_parallel_map_in_processes_keeps_order():
+    assert parallel_map(_square, range(10), n_jobs=2, progress=False) == [x * x for x in range(10)]
+
+
+def test_cli_help():
+    out = subprocess.run(
+        [sys.executable, "-m", "alpromp.cli", "experiment", "reproduce", "--help"],
+        capture_output=True, text=True, check=True,
+    )
+    assert "--full" in out.stdout and "--scheduler" in out.stdout

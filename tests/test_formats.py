@@ -1,0 +1,280 @@
+"""Tests of alpromp.formats: round trips of every format and validation of bad files."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import h5py
+import numpy as np
+import pytest
+
+from alpromp import formats as F
+from alpromp.formats import DemoFormatError, Demonstration
+
+
+def make_demo(seed: int = 0, n: int = 12, context: bool = True) -> Demonstration:
+    rng = np.random.default_rng(seed)
+    times = np.cumsum(rng.uniform(0.01, 0.1, n))
+    poses = np.empty((n, 7))
+    poses[:, :3] = rng.normal(size=(n, 3))
+    q = rng.normal(size=(n, 4))
+    poses[:, 3:] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    ctx = np.array([0.5, -0.1, rng.uniform(-math.pi, math.pi)]) if context else None
+    return Demonstration(times, poses, ctx, {"operator": "alice", "trial": seed})
+
+
+# ------------------------------------------------------------------------------ round trips
+
+
+@pytest.mark.parametrize("quat_order", F.QUAT_ORDERS)
+def test_csv_round_trip(tmp_path, quat_order):
+    d = make_demo()
+    path = F.write_csv(tmp_path / "d.csv", d, quat_order=quat_order)
+    header = [ln for ln in path.read_text().splitlines() if not ln.startswith("#")][0]
+    assert header == ",".join(F._CSV_COLUMNS[quat_order])
+    back = F.read_csv(path)
+    assert back.equals(d)
+    np.testing.assert_array_equal(back.poses, d.poses)  # exact
+
+
+def test_csv_without_context_or_metadata(tmp_path):
+    d = make_demo(context=False)
+    d.metadata = {}
+    back = F.read_csv(F.write_csv(tmp_path / "d.csv", d))
+    assert back.context is None and back.metadata == {}
+    assert back.equals(d)
+
+
+def test_csv_xyzw_file_is_converted_to_wxyz(tmp_path):
+    path = tmp_path / "ros.csv"
+    path.write_text("# context: 0.5,0.0,0.0\nt,x,y,z,qx,qy,qz,qw\n0,1,2,3,0,0,0,1\n1,1,2,3,1,0,0,0\n")
+    d = F.read_csv(path)
+    np.testing.assert_array_equal(d.poses[0], [1, 2, 3, 1, 0, 0, 0])
+    np.testing.assert_array_equal(d.poses[1], [1, 2, 3, 0, 1, 0, 0])
+
+
+def test_csv_column_order_from_header(tmp_path):
+    path = tmp_path / "perm.csv"
+    path.write_text("qw,qx,qy,qz,time,z,y,x\n1,0,0,0,0,3,2,1\n1,0,0,0,1,3,2,1\n")
+    d = F.read_csv(path)
+    np.testing.assert_array_equal(d.times, [0, 1])
+    np.testing.assert_array_equal(d.poses[0], [1, 2, 3, 1, 0, 0, 0])
+
+
+def test_csv_headerless_needs_quat_order(tmp_path):
+    path = tmp_path / "raw.csv"
+    path.write_text("0,1,2,3,0,0,0,1\n1,1,2,3,0,0,0,1\n")
+    with pytest.raises(DemoFormatError, match="ambiguous"):
+        F.read_csv(path)
+    d = F.read_csv(path, quat_order="xyzw")
+    np.testing.assert_array_equal(d.poses[0], [1, 2, 3, 1, 0, 0, 0])
+
+
+def test_csv_header_conflicting_quat_order(tmp_path):
+    path = F.write_csv(tmp_path / "d.csv", make_demo(), quat_order="xyzw")
+    with pytest.raises(DemoFormatError, match="xyzw.*quat_order=wxyz"):
+        F.read_csv(path, quat_order="wxyz")
+    F.read_csv(path, quat_order="xyzw")
+
+
+@pytest.mark.parametrize("quat_order", F.QUAT_ORDERS)
+def test_npz_round_trip_single_and_many(tmp_path, quat_order):
+    d = make_demo()
+    (back,) = F.read_npz(F.write_npz(tmp_path / "one.npz", d, quat_order=quat_order))
+    assert back.equals(d)
+    demos = [make_demo(i) for i in range(3)]
+    demos[1].context = None
+    back = F.read_npz(F.write_npz(tmp_path / "many.npz", demos, quat_order=quat_order))
+    assert len(back) == 3 and all(a.equals(b) for a, b in zip(back, demos, strict=True))
+
+
+@pytest.mark.parametrize("quat_order", F.QUAT_ORDERS)
+def test_hdf5_round_trip_and_layout(tmp_path, quat_order):
+    demos = [make_demo(i) for i in range(3)]
+    demos[2].context = None
+    path = F.write_hdf5(tmp_path / "d.h5", demos, quat_order=quat_order, infeasible_contexts=[[1, 2, 0]])
+    with h5py.File(path, "r") as f:
+        assert sorted(f) == ["demo_0000", "demo_0001", "demo_0002"]
+        g = f["demo_0001"]
+        assert g["time"].shape == (12,) and g["poses"].shape == (12, 7)
+        assert g["poses"].attrs["quat_order"] == quat_order
+        np.testing.assert_array_equal(g.attrs["context"], demos[1].context)
+        assert json.loads(g.attrs["metadata"]) == demos[1].metadata
+        assert "context" not in f["demo_0002"].attrs
+        assert f.attrs["format"] == "alpromp-demos"
+    back = F.read_hdf5(path)
+    assert all(a.equals(b) for a, b in zip(back, demos, strict=True))
+
+
+def test_hdf5_foreign_layout_under_data_group(tmp_path):
+    path = tmp_path / "foreign.hdf5"
+    d = make_demo()
+    with h5py.File(path, "w") as f:
+        g = f.create_group("data/demo_0")
+        g["time"] = d.times
+        g["poses"] = F._from_wxyz(d.poses, "xyzw")
+    with pytest.raises(DemoFormatError, match="quaternion order is not recorded"):
+        F.read_hdf5(path)
+    (back,) = F.read_hdf5(path, quat_order="xyzw")
+    np.testing.assert_allclose(back.poses, d.poses)
+
+
+@pytest.mark.parametrize("fmt", ["csv", "npz", "hdf5"])
+def test_write_demos_read_demos_dispatch(tmp_path, fmt):
+    demos = [make_demo(i) for i in range(2)]
+    out = tmp_path / {"csv": "dir", "npz": "d.npz", "hdf5": "d.h5"}[fmt]
+    F.write_demos(out, demos, fmt=fmt, infeasible_contexts=[[0.4, 0.0, 1.0]])
+    back = F.read_demos(out)
+    assert len(back) == 2 and all(a.equals(b) for a, b in zip(back, demos, strict=True))
+
+
+def test_read_demo_requires_exactly_one(tmp_path):
+    path = F.write_npz(tmp_path / "m.npz", [make_demo(0), make_demo(1)])
+    with pytest.raises(DemoFormatError, match="expected one demonstration, found 2"):
+        F.read_demo(path)
+
+
+def test_small_quaternion_drift_is_renormalised(tmp_path):
+    d = make_demo()
+    d.poses[3, 3:] *= 1.005
+    back = F.read_csv(F.write_csv(tmp_path / "d.csv", d))
+    np.testing.assert_allclose(np.linalg.norm(back.poses[:, 3:], axis=1), 1.0, atol=1e-12)
+
+
+def test_yaw_is_wrapped():
+    ctx = F.parse_context("0.1, 0.2, 4.0")
+    assert -math.pi <= ctx[2] < math.pi
+    np.testing.assert_allclose(ctx[2], 4.0 - 2 * math.pi)
+    assert F.parse_context([0, 0, math.pi])[2] == -math.pi
+
+
+# -------------------------------------------------------------------------------- bad files
+
+GOOD_ROWS = ["0.0,0.4,0.0,0.5,1,0,0,0", "0.1,0.41,0.0,0.5,1,0,0,0", "0.2,0.42,0.0,0.5,1,0,0,0"]
+HEADER = "t,x,y,z,qw,qx,qy,qz"
+
+
+def _csv(tmp_path, rows, header=HEADER, name="bad.csv"):
+    path = tmp_path / name
+    path.write_text("\n".join(([header] if header else []) + rows) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    "rows, pattern",
+    [
+        ([GOOD_ROWS[0], "0.1,0.41,0.0,0.5,1,0,0"], r"bad\.csv, line 3: expected 8 columns, got 7"),
+        ([GOOD_ROWS[0], "0.1,abc,0.0,0.5,1,0,0,0"], r"line 3: not a number: 'abc'"),
+        ([GOOD_ROWS[0], "0.1,nan,0.0,0.5,1,0,0,0"], r"line 3: non-finite value in column x"),
+        ([GOOD_ROWS[0], "inf,0.4,0.0,0.5,1,0,0,0"], r"line 3: non-finite time"),
+        (
+            [GOOD_ROWS[0], GOOD_ROWS[1], "0.1,0.4,0.0,0.5,1,0,0,0"],
+            r"line 4: time 0.1 is not strictly greater than the previous time 0.1",
+        ),
+        ([GOOD_ROWS[1], GOOD_ROWS[0]], r"line 3: time 0.0 is not strictly greater"),
+        ([GOOD_ROWS[0], "0.1,0.4,0.0,0.5,0,0,0,0"], r"line 3: zero quaternion"),
+        ([GOOD_ROWS[0], "0.1,0.4,0.0,0.5,1.5,0,0,0"], r"line 3: quaternion is not unit \(norm 1.5"),
+        ([GOOD_ROWS[0]], r"bad\.csv: too few samples: 1 \(at least 2 required\)"),
+        ([], r"bad\.csv: too few samples: 0"),
+    ],
+)
+def test_bad_csv_rows(tmp_path, rows, pattern):
+    with pytest.raises(DemoFormatError, match=pattern):
+        F.read_csv(_csv(tmp_path, rows))
+
+
+def test_bad_csv_headers_and_comments(tmp_path):
+    with pytest.raises(DemoFormatError, match=r"line 1: header has 7 columns"):
+        F.read_csv(_csv(tmp_path, GOOD_ROWS, header="t,x,y,z,qw,qx,qy"))
+    with pytest.raises(DemoFormatError, match=r"unknown: foo"):
+        F.read_csv(_csv(tmp_path, GOOD_ROWS, header="t,x,y,foo,qw,qx,qy,qz"))
+    with pytest.raises(DemoFormatError, match=r"quaternion columns must appear"):
+        F.read_csv(_csv(tmp_path, GOOD_ROWS, header="t,x,y,z,qx,qw,qy,qz"))
+    path = tmp_path / "ctx.csv"
+    path.write_text("# context: 1,2\n" + HEADER + "\n" + "\n".join(GOOD_ROWS))
+    with pytest.raises(DemoFormatError, match=r"ctx\.csv, line 1.*3 values"):
+        F.read_csv(path)
+    path.write_text("# metadata: {oops\n" + HEADER + "\n" + "\n".join(GOOD_ROWS))
+    with pytest.raises(DemoFormatError, match=r"line 1: metadata is not valid JSON"):
+        F.read_csv(path)
+    with pytest.raises(DemoFormatError, match="no such file"):
+        F.read_csv(tmp_path / "missing.csv")
+    (tmp_path / "bin.csv").write_bytes(b"\xff\xfe\x00\x81")
+    with pytest.raises(DemoFormatError, match="not a UTF-8"):
+        F.read_csv(tmp_path / "bin.csv")
+
+
+def test_min_length_configurable(tmp_path):
+    path = _csv(tmp_path, GOOD_ROWS)
+    with pytest.raises(DemoFormatError, match="at least 5 required"):
+        F.read_csv(path, min_length=5)
+
+
+def test_bad_npz(tmp_path):
+    d = make_demo()
+    path = tmp_path / "bad.npz"
+    np.savez(path, times=d.times, poses=d.poses[:, :6], quat_order="wxyz")
+    with pytest.raises(DemoFormatError, match=r"bad\.npz: poses must have shape \(T, 7\)"):
+        F.read_npz(path)
+    np.savez(path, times=d.times, poses=d.poses)
+    with pytest.raises(DemoFormatError, match="quaternion order is not recorded"):
+        F.read_npz(path)
+    t = d.times.copy()
+    t[5] = t[4]
+    np.savez(
+        path,
+        **{
+            "demo_0000/times": d.times,
+            "demo_0000/poses": d.poses,
+            "demo_0001/times": t,
+            "demo_0001/poses": d.poses,
+        },
+        **{"demo_0000/quat_order": "wxyz", "demo_0001/quat_order": "wxyz"},
+    )
+    with pytest.raises(DemoFormatError, match=r"bad\.npz, demo_0001, sample 5: time"):
+        F.read_npz(path)
+    np.savez(path, something=np.zeros(3))
+    with pytest.raises(DemoFormatError, match="no demonstrations found"):
+        F.read_npz(path)
+    (tmp_path / "junk.npz").write_text("not a zip")
+    with pytest.raises(DemoFormatError, match="not a readable .npz"):
+        F.read_npz(tmp_path / "junk.npz")
+
+
+def test_bad_hdf5(tmp_path):
+    d = make_demo()
+    path = tmp_path / "bad.h5"
+    with h5py.File(path, "w") as f:
+        g = f.create_group("demo_0000")
+        g["time"] = d.times
+        poses = d.poses.copy()
+        poses[2, 3:] = [2, 0, 0, 0]
+        g["poses"] = poses
+        g["poses"].attrs["quat_order"] = "wxyz"
+    with pytest.raises(DemoFormatError, match=r"bad\.h5, group /demo_0000, sample 2: quaternion"):
+        F.read_hdf5(path)
+    with h5py.File(path, "w") as f:
+        f["x"] = np.zeros(3)
+    with pytest.raises(DemoFormatError, match="no demonstration groups"):
+        F.read_hdf5(path)
+    (tmp_path / "junk.h5").write_text("not hdf5")
+    with pytest.raises(DemoFormatError, match="not a readable HDF5"):
+        F.read_hdf5(tmp_path / "junk.h5")
+
+
+def test_unknown_extension(tmp_path):
+    with pytest.raises(DemoFormatError, match="unknown demonstration file type '.bag'"):
+        F.read_demos(tmp_path / "x.bag")
+
+
+def test_demonstration_from_any_duck_typing():
+    class Obj:
+        times = np.arange(3.0)
+        poses = np.tile([0, 0, 0, 1.0, 0, 0, 0], (3, 1))
+        context = np.zeros(3)
+
+    d = Demonstration.from_any(Obj())
+    assert d.n_samples == 3 and d.metadata == {}
+    with pytest.raises(TypeError):
+        Demonstration.from_any(object())

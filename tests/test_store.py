@@ -1,0 +1,612 @@
+"""Tests of alpromp.store: durable sessions, replay, crash safety and concurrency.
+
+The store is tested with a small contract-following ``FakeLearner`` (fast, no numerics) and,
+when ``alpromp.learner`` exists, with the real ``ActiveLearner`` as well.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import random
+import re
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from alpromp import formats as F
+from alpromp.formats import DemoFormatError
+from alpromp.poses import quat_multiply, yaw_quaternion
+from alpromp.store import (
+    SchemaVersionError,
+    Session,
+    SessionError,
+    SessionLockedError,
+)
+
+TESTS_DIR = Path(__file__).resolve().parent
+SRC_DIR = TESTS_DIR.parent / "src"
+
+# Checked without importing: the crash-test children import this module and must start fast.
+HAVE_LEARNER = importlib.util.find_spec("alpromp.learner") is not None
+
+
+# --------------------------------------------------------------------------------------------
+# synthetic teacher: smooth min-jerk approach ending at a grasp pose given by the context
+# --------------------------------------------------------------------------------------------
+
+DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # gripper pointing down (pi about x), scalar-first
+
+
+def synthetic_demo(context, n: int = 40, object_height: float = 0.0, duration: float = 2.0):
+    """``(times, poses)`` of a min-jerk approach to the top-down grasp of ``context``."""
+    x, y, yaw = (float(v) for v in context)
+    times = np.linspace(0.0, duration, n)
+    tau = times / duration
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    p0 = np.array([0.45, 0.0, 0.55])
+    p1 = np.array([x, y, object_height + 0.12])
+    q0 = DOWN
+    q1 = quat_multiply(yaw_quaternion(np.array(yaw)), DOWN)
+    if np.dot(q0, q1) < 0:
+        q1 = -q1
+    pos = p0 + s[:, None] * (p1 - p0)
+    quat = (1 - s)[:, None] * q0 + s[:, None] * q1
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    return times, np.concatenate([pos, quat], axis=1)
+
+
+def context_of(i: int) -> np.ndarray:
+    """Deterministic context number ``i`` inside the test region."""
+    rng = np.random.default_rng(1000 + i)
+    return np.array([rng.uniform(0.4, 0.7), rng.uniform(-0.2, 0.2), rng.uniform(-3.0, 3.0)])
+
+
+# --------------------------------------------------------------------------------------------
+# a fake learner that follows the ActiveLearner contract
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class TaskRegion:
+    x: tuple
+    y: tuple
+    yaw: tuple = (-math.pi, math.pi)
+
+    def to_dict(self) -> dict:
+        return {k: list(v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TaskRegion:
+        return cls(**{k: tuple(v) for k, v in d.items()})
+
+
+class FakeLearner:
+    """Deterministic stand-in: one 'ProMP' per cluster of grasp end points."""
+
+    def __init__(self, region, strategy="random", seed=0, object_height=0.0, n_initial=3, threshold=0.15):
+        self.region = region
+        self.strategy = strategy
+        self.seed = seed
+        self.object_height = object_height
+        self.n_initial = n_initial
+        self.threshold = threshold
+
+    def get_params(self) -> dict:
+        return {
+            "region": self.region.to_dict(),
+            "strategy": self.strategy,
+            "seed": self.seed,
+            "object_height": self.object_height,
+            "n_initial": self.n_initial,
+            "threshold": self.threshold,
+        }
+
+    def _state(self):
+        if not hasattr(self, "rng_"):
+            self.rng_ = np.random.default_rng(self.seed)
+            self.means_, self.counts_, self.contexts_, self.infeasible_ = [], [], [], []
+            self.checksum_ = 0.0
+        return self
+
+    def propose(self, batch_size=1):
+        self._state()
+        lo = [self.region.x[0], self.region.y[0], self.region.yaw[0]]
+        hi = [self.region.x[1], self.region.y[1], self.region.yaw[1]]
+        return self.rng_.uniform(lo, hi, size=(batch_size, 3))
+
+    def add_demonstration(self, context, poses, times):
+        self._state()
+        context = np.asarray(context, float)
+        if context[0] > 100:
+            raise ValueError("context outside the world")
+        end = np.asarray(poses, float)[-1, :3]
+        self.checksum_ += float(np.sum(poses)) + float(np.sum(times))
+        d = [float(np.linalg.norm(end - m)) for m in self.means_]
+        self.contexts_.append(context.tolist())
+        if d and min(d) < self.threshold:
+            j = int(np.argmin(d))
+            self.counts_[j] += 1
+            self.means_[j] = self.means_[j] + (end - self.means_[j]) / self.counts_[j]
+            return SimpleNamespace(promp_index=j, is_new=False, distance=d[j])
+        self.means_.append(end)
+        self.counts_.append(1)
+        return SimpleNamespace(promp_index=len(self.means_) - 1, is_new=True, distance=math.inf)
+
+    def add_infeasible(self, context):
+        self._state().infeasible_.append(np.asarray(context, float).tolist())
+
+    def utilities(self, contexts):
+        self._state()
+        contexts = np.asarray(contexts, float).reshape(-1, 3)
+        if not self.contexts_:
+            return np.ones(len(contexts))
+        c = np.asarray(self.contexts_)[:, :2]
+        return np.min(np.linalg.norm(contexts[:, None, :2] - c[None], axis=-1), axis=1)
+
+    def status(self):
+        self._state()
+        return {
+            "n_demos": len(self.contexts_),
+            "n_promps": len(self.means_),
+            "n_infeasible": len(self.infeasible_),
+            "max_greatest_mahalanobis": 1.0 / (1 + len(self.contexts_)),
+            "coverage": min(1.0, len(self.contexts_) / 10),
+            "stop": len(self.contexts_) >= 10,
+        }
+
+    def plan(self, context):
+        self._state()
+        if not self.means_:
+            raise RuntimeError("no demonstrations yet")
+        times, poses = synthetic_demo(context, n=20)
+        return SimpleNamespace(times=times, poses=poses, confidence=0.5, promp_index=0, component=0)
+
+    def to_dict(self) -> dict:
+        self._state()
+        return {
+            "params": self.get_params(),
+            "rng": self.rng_.bit_generator.state,
+            "means": [m.tolist() for m in self.means_],
+            "counts": list(self.counts_),
+            "contexts": self.contexts_,
+            "infeasible": self.infeasible_,
+            "checksum": self.checksum_,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> FakeLearner:
+        params = dict(d["params"])
+        params["region"] = TaskRegion.from_dict(params["region"])
+        obj = cls(**params)._state()
+        obj.rng_.bit_generator.state = d["rng"]
+        obj.means_ = [np.asarray(m) for m in d["means"]]
+        obj.counts_ = list(d["counts"])
+        obj.contexts_ = [list(c) for c in d["contexts"]]
+        obj.infeasible_ = [list(c) for c in d["infeasible"]]
+        obj.checksum_ = d["checksum"]
+        return obj
+
+
+CONFIG = {
+    "name": "test",
+    "region": {"x": [0.35, 0.8], "y": [-0.25, 0.25], "yaw": ["-pi", "pi"]},
+    "strategy": "greatest_mahalanobis",
+    "seed": 0,
+    "snapshot_every": 5,
+}
+
+
+def _learner_params():
+    params = [pytest.param("fake", id="fake")]
+    params.append(
+        pytest.param(
+            "real",
+            id="real",
+            marks=pytest.mark.skipif(not HAVE_LEARNER, reason="alpromp.learner not available"),
+        )
+    )
+    return params
+
+
+@pytest.fixture(params=_learner_params())
+def kind(request):
+    return request.param
+
+
+def learner_cls_for(kind: str):
+    if kind == "fake":
+        return FakeLearner
+    from alpromp.learner import ActiveLearner
+
+    return ActiveLearner
+
+
+def config_for(kind: str) -> dict:
+    cfg = dict(CONFIG)
+    if kind == "fake":
+        cfg["strategy"] = "random"
+    return cfg
+
+
+def new_session(tmp_path, kind, name="sess", **overrides):
+    cfg = {**config_for(kind), **overrides}
+    return Session.create(tmp_path / name, cfg, learner_cls=learner_cls_for(kind))
+
+
+def state(learner) -> str:
+    return json.dumps(learner.to_dict(), sort_keys=True, default=str)
+
+
+def direct_learner(session, events):
+    """A learner built from the events directly (not through the store's replay)."""
+    al = session.new_learner()
+    for kind_, payload in events:
+        if kind_ == "propose":
+            al.propose(batch_size=payload)
+        elif kind_ == "demo":
+            times, poses = synthetic_demo(payload)
+            al.add_demonstration(F.parse_context(payload), poses, times)
+        else:
+            al.add_infeasible(F.parse_context(payload))
+    return al
+
+
+# --------------------------------------------------------------------------------------------
+# basic API
+# --------------------------------------------------------------------------------------------
+
+
+def test_create_open_and_config(tmp_path, kind):
+    with new_session(tmp_path, kind) as s:
+        assert s.n_events == 0
+        assert s.region["yaw"] == pytest.approx([-math.pi, math.pi])
+        assert s.config["name"] == "test"
+    with Session.open(tmp_path / "sess") as s:
+        assert s.config["schema_version"] == 1
+        con = s.conn
+        assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+        assert con.execute("PRAGMA synchronous").fetchone()[0] == 2  # FULL
+    with pytest.raises(SessionError, match="already exists"):
+        new_session(tmp_path, kind)
+
+
+def test_bad_config(tmp_path):
+    with pytest.raises(SessionError, match="region"):
+        Session.create(tmp_path / "a", {"strategy": "x"}, learner_cls=FakeLearner)
+    with pytest.raises(SessionError, match="lo < hi"):
+        Session.create(tmp_path / "b", {"region": {"x": [1, 0], "y": [0, 1]}}, learner_cls=FakeLearner)
+    with pytest.raises(SessionError, match="invalid learner parameters"):
+        Session.create(tmp_path / "c", {**CONFIG, "bogus_param": 1}, learner_cls=FakeLearner)
+    assert not (tmp_path / "c").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_session_loop_and_replay(tmp_path, kind):
+    log = []
+    with new_session(tmp_path, kind) as s:
+        for i in range(6):
+            ctx = s.next(batch=2)
+            assert ctx.shape == (2, 3)
+            log.append(("propose", 2))
+            if i == 3:
+                s.infeasible(ctx[1])
+                log.append(("infeasible", ctx[1]))
+            times, poses = synthetic_demo(ctx[0])
+            rec = s.add(times=times, poses=poses, context=ctx[0], metadata={"i": i})
+            log.append(("demo", ctx[0]))
+            assert rec.event == s.n_events
+        live = state(s.learner)
+        st = s.status()
+        assert st["n_demos"] == 6 and st["n_infeasible"] == 1 and st["n_proposals"] == 6
+        # each batch's unanswered second context (one was labelled infeasible); the real
+        # learner may propose a context again, which then counts as answered too
+        assert len(st["pending"]) == 5 if kind == "fake" else len(st["pending"]) <= 5
+    with Session.open(tmp_path / "sess", use_snapshot=False) as s:
+        assert state(s.learner) == live
+        assert state(direct_learner(s, log)) == live
+        assert state(s.rebuild()) == live
+    with Session.open(tmp_path / "sess") as s:  # from the snapshot
+        assert s._snapshot_events == s.n_events
+        assert state(s.learner) == live
+        # continuing after a snapshot restore equals continuing after a full replay
+        a = s.next()
+        s2_state = state(s.learner)
+    with Session.open(tmp_path / "sess", use_snapshot=False) as s:
+        assert state(s.learner) == s2_state
+        np.testing.assert_array_equal(s.events()[-1].data["contexts"], a)
+
+
+def test_add_demo_object_and_file(tmp_path, kind):
+    with new_session(tmp_path, kind) as s:
+        ctx = context_of(0)
+        times, poses = synthetic_demo(ctx)
+        demo = F.Demonstration(times, poses, ctx, {"operator": "bob"})
+        r1 = s.add(demo)
+        assert r1.is_new
+        path = F.write_csv(tmp_path / "d.csv", F.Demonstration(times, poses, None), quat_order="xyzw")
+        with pytest.raises(ValueError, match="no context"):
+            s.add_file(path)
+        r2 = s.add_file(path, context=",".join(map(str, ctx)))
+        ev = s.events(kind="demonstration")
+        assert [e.seq for e in ev] == [r1.event, r2.event]
+        np.testing.assert_array_equal(ev[1].poses, poses)
+        assert ev[0].data["metadata"] == {"operator": "bob"}
+        assert ev[1].data["source"] == str(path)
+
+
+def test_bad_files_leave_session_unchanged(tmp_path, kind):
+    with new_session(tmp_path, kind) as s:
+        times, poses = synthetic_demo(context_of(0))
+        s.add(times=times, poses=poses, context=context_of(0))
+        before_events, before_state = s.n_events, state(s.learner)
+        bad = []
+        p = tmp_path / "cols.csv"
+        F.write_csv(p, F.Demonstration(times, poses, context_of(1)))
+        lines = p.read_text().splitlines()
+        lines[5] = lines[5].rsplit(",", 1)[0]
+        p.write_text("\n".join(lines))
+        bad.append((p, r"cols\.csv, line 6: expected 8 columns"))
+        p = tmp_path / "time.npz"
+        t2 = times.copy()
+        t2[3] = t2[2]
+        np.savez(p, times=t2, poses=poses, context=context_of(1), quat_order="wxyz")
+        bad.append((p, r"time\.npz, sample 3: time .* not strictly greater"))
+        p = tmp_path / "quat.h5"
+        pz = poses.copy()
+        pz[7, 3:] *= 0.5
+        F.write_hdf5(p, [F.Demonstration(times, poses, context_of(1))])
+        import h5py
+
+        with h5py.File(p, "a") as f:
+            f["demo_0000/poses"][...] = pz
+        bad.append((p, r"quat\.h5, group /demo_0000, sample 7: quaternion is not unit"))
+        p = tmp_path / "short.csv"
+        F.write_csv(p, F.Demonstration(times[:1], poses[:1], context_of(1)))
+        bad.append((p, r"short\.csv: too few samples: 1"))
+        for path, pattern in bad:
+            with pytest.raises(DemoFormatError, match=pattern):
+                s.add_file(path)
+            assert s.n_events == before_events
+            assert state(s.learner) == before_state
+        # a demonstration the learner refuses is not logged either
+        with pytest.raises(ValueError):
+            s.add(times=times, poses=poses, context=[1e3, 0, 0]) if kind == "fake" else (
+                s.add(times=times, poses=np.full_like(poses, np.nan), context=[0.5, 0, 0])
+            )
+        assert s.n_events == before_events
+        assert state(s.learner) == before_state
+    with Session.open(tmp_path / "sess", use_snapshot=False) as s:
+        assert s.n_events == before_events
+
+
+def test_event_log_is_append_only(tmp_path):
+    with new_session(tmp_path, "fake") as s:
+        s.next()
+        with pytest.raises(sqlite3.IntegrityError, match="append-only"):
+            s.conn.execute("UPDATE events SET kind = 'infeasible'")
+        with pytest.raises(sqlite3.IntegrityError, match="append-only"):
+            s.conn.execute("DELETE FROM events")
+        assert s.n_events == 1
+
+
+@pytest.mark.parametrize("fmt", ["hdf5", "npz", "csv"])
+def test_export_round_trip(tmp_path, kind, fmt):
+    with new_session(tmp_path, kind) as s:
+        for i in range(3):
+            times, poses = synthetic_demo(context_of(i))
+            s.add(times=times, poses=poses, context=context_of(i), metadata={"i": i})
+        s.infeasible([0.5, 0.1, 0.2])
+        out = tmp_path / {"hdf5": "out.h5", "npz": "out.npz", "csv": "out"}[fmt]
+        files = s.export(fmt, out)
+        assert files
+        stored = s.demonstrations()
+    back = F.read_demos(out)
+    assert len(back) == 3
+    for a, b in zip(back, stored, strict=True):
+        assert a.equals(b)
+        assert a.metadata["i"] == b.metadata["i"] and "alpromp_event" in a.metadata
+
+
+def test_schema_version_checks(tmp_path):
+    new_session(tmp_path, "fake").close()
+    db = tmp_path / "sess" / "session.sqlite"
+    con = sqlite3.connect(db)
+    con.execute("PRAGMA user_version=99")
+    con.commit()
+    con.close()
+    with pytest.raises(SchemaVersionError, match="version 99 is newer"):
+        Session.open(tmp_path / "sess")
+    con = sqlite3.connect(db)
+    con.execute("PRAGMA user_version=0")
+    con.commit()
+    con.close()
+    with pytest.raises(SchemaVersionError, match="unknown session schema version 0"):
+        Session.open(tmp_path / "sess")
+    con = sqlite3.connect(db)
+    con.execute("PRAGMA application_id=1")
+    con.commit()
+    con.close()
+    with pytest.raises(SessionError, match="not an alpromp session"):
+        Session.open(tmp_path / "sess")
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "session.sqlite").write_text("hello, not a database" * 100)
+    with pytest.raises(SessionError, match="not an SQLite database"):
+        Session.open(tmp_path / "junk")
+    with pytest.raises(SessionError, match="not a session directory"):
+        Session.open(tmp_path / "nowhere")
+    # after a failed open the lock is released again
+    con = sqlite3.connect(db)
+    con.execute(f"PRAGMA application_id={0x616C7053}")
+    con.execute("PRAGMA user_version=1")
+    con.commit()
+    con.close()
+    Session.open(tmp_path / "sess").close()
+
+
+def test_stale_snapshot_is_ignored(tmp_path):
+    with new_session(tmp_path, "fake") as s:
+        for i in range(6):
+            times, poses = synthetic_demo(context_of(i))
+            s.add(times=times, poses=poses, context=context_of(i))
+        live = state(s.learner)
+    db = tmp_path / "sess" / "session.sqlite"
+    con = sqlite3.connect(db)
+    con.execute("UPDATE snapshot SET version = '0.0.0-other'")
+    con.commit()
+    con.close()
+    with Session.open(tmp_path / "sess") as s:
+        assert state(s.learner) == live
+    con = sqlite3.connect(db)
+    con.execute(
+        "UPDATE snapshot SET version = (SELECT json_extract(value, '$') FROM config "
+        "WHERE key = 'alpromp_version'), learner = '{\"learner_class\": "
+        '"test_store.FakeLearner", "state": {}}\''
+    )
+    con.commit()
+    con.close()
+    with Session.open(tmp_path / "sess") as s, pytest.warns(UserWarning, match="snapshot"):
+        assert state(s.learner) == live
+
+
+# --------------------------------------------------------------------------------------------
+# concurrency
+# --------------------------------------------------------------------------------------------
+
+
+def _child_env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(SRC_DIR), str(TESTS_DIR), env.get("PYTHONPATH", "")])
+    return env
+
+
+def test_second_open_in_same_process_is_refused(tmp_path):
+    s = new_session(tmp_path, "fake")
+    with pytest.raises(SessionLockedError, match=rf"already open in another process \(pid {os.getpid()}\)"):
+        Session.open(tmp_path / "sess")
+    s.close()
+    Session.open(tmp_path / "sess").close()
+
+
+def test_second_process_is_refused_until_holder_dies(tmp_path):
+    new_session(tmp_path, "fake").close()
+    code = textwrap.dedent(
+        f"""
+        import sys
+        from alpromp.store import Session
+        s = Session.open({str(tmp_path / "sess")!r})
+        print("READY", flush=True)
+        sys.stdin.read()
+        """
+    )
+    child = subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=_child_env(),
+    )
+    try:
+        assert child.stdout.readline().strip() == "READY"
+        with pytest.raises(SessionLockedError, match=rf"pid {child.pid}"):
+            Session.open(tmp_path / "sess")
+    finally:
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+    with Session.open(tmp_path / "sess") as s:
+        s.next()
+
+
+# --------------------------------------------------------------------------------------------
+# crash safety
+# --------------------------------------------------------------------------------------------
+
+CHILD = textwrap.dedent(
+    """
+    import sys
+    from alpromp.store import Session
+    from test_store import context_of, synthetic_demo
+    s = Session.open(sys.argv[1])
+    n = len(s.events(kind="demonstration"))
+    print("OPEN", n, flush=True)
+    for i in range(n, int(sys.argv[2])):
+        ctx = context_of(i)
+        times, poses = synthetic_demo(ctx)
+        s.add(times=times, poses=poses, context=ctx)
+        print("ACK", i, flush=True)
+    s.close()
+    print("DONE", flush=True)
+    """
+)
+
+
+def test_kill9_never_loses_an_acknowledged_demo(tmp_path, kind):
+    total = 100_000  # never reached: every child is killed
+    # Kill points are random but tied to the child's progress (machines under load vary a
+    # lot in speed): now and then during start-up/open/replay, usually after a random number
+    # of acknowledgements plus a random fraction of one demonstration's write time.
+    if kind == "fake":  # ~1 ms per demonstration: many kills
+        n_runs, max_acks, add_time, every = 20, 30, 0.01, 7
+    else:  # ~0.5-1 s per demonstration and ~2 s to restore the learner in a new process
+        n_runs, max_acks, add_time, every = 5, 2, 1.0, 3
+    new_session(tmp_path, kind, snapshot_every=every).close()
+    path = tmp_path / "sess"
+    rng = random.Random(12345)
+    acked: set[int] = set()
+    kills = 0
+    for _ in range(n_runs):
+        child = subprocess.Popen(
+            [sys.executable, "-c", CHILD, str(path), str(total)],
+            stdout=subprocess.PIPE,
+            text=True,
+            env=_child_env(),
+        )
+        watchdog = threading.Timer(120, child.kill)
+        watchdog.start()
+        lines = []
+        if rng.random() < 0.2:
+            time.sleep(rng.uniform(0.0, 0.5))
+        else:
+            target = rng.randint(0, max_acks)
+            while (line := child.stdout.readline()) and (sum(ln.startswith("ACK") for ln in lines) < target):
+                lines.append(line)
+            lines.append(line)
+            time.sleep(rng.uniform(0.0, add_time))
+        if child.poll() is None:
+            child.send_signal(signal.SIGKILL)
+            kills += 1
+        out, _ = child.communicate()
+        watchdog.cancel()
+        out = "".join(lines) + out
+        acked |= {int(m) for m in re.findall(r"^ACK (\d+)$", out, flags=re.M)}
+        assert "DONE" not in out
+    assert kills >= n_runs // 2, "the children finished before they could be killed"
+    assert acked, "no demonstration was acknowledged"
+    with Session.open(path, use_snapshot=False) as s:
+        assert s.conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        demos = s.demonstrations()
+        n = len(demos)
+        # every acknowledged demo is there; at most one more (committed, killed before the ack)
+        assert set(range(n)) >= acked
+        assert max(acked) + 1 <= n <= max(acked) + 2
+        for i, d in enumerate(demos):
+            times, poses = synthetic_demo(context_of(i))
+            np.testing.assert_array_equal(d.times, times)
+            np.testing.assert_array_equal(d.poses, poses)
+        replayed = state(s.learner)
+        direct = state(direct_learner(s, [("demo", context_of(i)) for i in range(n)]))
+        assert replayed == direct
+    with Session.open(path) as s:  # snapshot (written by killed children) + replay
+        assert state(s.learner) == direct
