@@ -1,1 +1,76 @@
-"""Simulated KUKA iiwa grasping world."""
+"""Simulated KUKA iiwa14 grasping world (MuJoCo): IK, PD control, scripted teacher, executor.
+
+Public API::
+
+    from alpromp.sim import World, Teacher, execute, Demo, Outcome, InfeasibleContextError
+    from alpromp.sim import OBJECT_HEIGHT, TASK_REGION, START_POSE
+
+    demo = Teacher(seed=0).demonstrate(context)        # Demo, or InfeasibleContextError
+    outcome = execute(demo.times, demo.poses, context)  # Outcome(status, reason, ...)
+
+Poses are ``(x, y, z, qw, qx, qy, qz)`` in the robot base frame (see docs/architecture.md).
+The world frame of the MuJoCo model is the robot base frame; the table top is at
+``TABLE_HEIGHT = -0.20`` (the robot stands on a 20 cm pedestal), the object frame origin (the
+centre of the drill's handle) at ``OBJECT_HEIGHT = -0.10``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+if "mujoco" not in sys.modules:  # headless rendering needs a backend chosen before import
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+from alpromp.sim.executor import STATUSES, Outcome, execute, validate_plan  # noqa: E402
+from alpromp.sim.ik import IKResult, forward_kinematics, solve_ik  # noqa: E402
+from alpromp.sim.render import render_context, render_outcome, render_world  # noqa: E402
+from alpromp.sim.teacher import (  # noqa: E402
+    Demo,
+    GraspCandidate,
+    InfeasibleContextError,
+    Teacher,
+    grasp_candidates,
+    object_overlaps_obstacle,
+)
+from alpromp.sim.world import (  # noqa: E402
+    GRIPPER_OPEN,
+    HOME_Q,
+    OBJECT_HEIGHT,
+    OBSTACLE_CENTER,
+    OBSTACLE_HALF_SIZE,
+    START_POSE,
+    TABLE_HEIGHT,
+    TASK_REGION,
+    World,
+    object_pose_from_context,
+)
+
+__all__ = [
+    "GRIPPER_OPEN",
+    "HOME_Q",
+    "OBJECT_HEIGHT",
+    "OBSTACLE_CENTER",
+    "OBSTACLE_HALF_SIZE",
+    "STATUSES",
+    "START_POSE",
+    "TABLE_HEIGHT",
+    "TASK_REGION",
+    "Demo",
+    "GraspCandidate",
+    "IKResult",
+    "InfeasibleContextError",
+    "Outcome",
+    "Teacher",
+    "World",
+    "execute",
+    "forward_kinematics",
+    "grasp_candidates",
+    "object_overlaps_obstacle",
+    "object_pose_from_context",
+    "render_context",
+    "render_outcome",
+    "render_world",
+    "solve_ik",
+    "validate_plan",
+]

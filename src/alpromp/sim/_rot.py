@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -52,21 +54,22 @@ def mat_to_quat(m: np.ndarray) -> np.ndarray:
     return np.where(q[..., :1] < 0.0, -q, q)
 
 
-def rot_error(r_target: np.ndarray, r_current: np.ndarray) -> np.ndarray:
-    """Rotation vector (world frame) taking ``r_current`` to ``r_target``.
+def rot_error(r_target: np.ndarray, r_current: np.ndarray) -> tuple[np.ndarray, float]:
+    """Rotation vector (world frame) taking ``r_current`` to ``r_target``, and its angle.
 
-    Works for a single pair of ``(3, 3)`` matrices; accurate for all angles below pi.
+    Works for a single pair of ``(3, 3)`` matrices; accurate for all angles up to pi.
     """
     r = r_target @ r_current.T
-    cos = np.clip(0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0), -1.0, 1.0)
-    vee = 0.5 * np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    sin = float(np.linalg.norm(vee))
-    angle = float(np.arctan2(sin, cos))
+    (a, b, c), (d, e, f), (g, h, i) = r.tolist()
+    cos = 0.5 * (a + e + i - 1.0)
+    vx, vy, vz = 0.5 * (h - f), 0.5 * (c - g), 0.5 * (d - b)
     if cos < -0.9:  # angle close to pi: the skew part is ill-conditioned
-        return Rotation.from_matrix(r).as_rotvec()
-    if sin < 1e-12:
-        return vee
-    return vee * (angle / sin)
+        vec = Rotation.from_matrix(r).as_rotvec()
+        return vec, float(np.linalg.norm(vec))
+    sin = math.sqrt(vx * vx + vy * vy + vz * vz)
+    angle = math.atan2(sin, cos)
+    k = angle / sin if sin > 1e-12 else 1.0
+    return np.array([vx * k, vy * k, vz * k]), angle
 
 
 def angle_between(r_a: np.ndarray, r_b: np.ndarray) -> np.ndarray:

@@ -2,9 +2,11 @@
 
 Each waypoint is solved by iterated damped least squares on the analytic (MuJoCo) geometric
 Jacobian of the tcp site, with an active set for the joint limits (a joint that would leave
-its range is clamped and removed from the next solve: a small box-constrained QP) and a weak
-null-space pull towards a reference posture. Waypoints are warm-started from the previous
-solution, so a smooth trajectory needs one or two iterations per waypoint. For long
+its range is clamped and removed from the next solve: a small box-constrained QP).
+Waypoints are warm-started from the previous solution, so a smooth trajectory needs one or
+two iterations per waypoint (minimum-norm steps keep the redundant arm close to its previous
+posture); a waypoint whose warm start fails is retried from the last good solution and from
+the initial seed. For long
 trajectories the IK is solved on a time-subsampled set of waypoints and the joints are
 interpolated (cubic spline) at all samples; the residual is then measured by forward
 kinematics at *every* input waypoint, and waypoints over tolerance are reported.
@@ -12,6 +14,7 @@ kinematics at *every* input waypoint, and waypoints over tolerance are reported.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -74,17 +77,29 @@ class _Kin:
         self.site = model.site("tcp").id
         self.lo = model.jnt_range[jid, 0] + 1e-3
         self.hi = model.jnt_range[jid, 1] - 1e-3
+        q0 = int(self.qadr[0])
+        if not np.array_equal(self.qadr, np.arange(q0, q0 + 7)) or not np.array_equal(
+            self.jid, np.arange(self.jid[0], self.jid[0] + 7)
+        ):
+            raise ValueError("the arm joints must be consecutive in the model")
+        self.qs = slice(q0, q0 + 7)
+        self.js = slice(int(self.jid[0]), int(self.jid[0]) + 7)
 
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        self.d.qpos[self.qadr] = q
+        self.d.qpos[self.qs] = q
         mujoco.mj_kinematics(self.m, self.d)
-        return self.d.site_xpos[self.site].copy(), self.d.site_xmat[self.site].reshape(3, 3).copy()
+        return self.d.site_xpos[self.site].copy(), self.d.site_xmat[self.site].reshape(3, 3)
 
     def jac(self, p: np.ndarray) -> np.ndarray:
         """Geometric Jacobian (6, 7) at the last fk configuration (hinge joints)."""
-        axes = self.d.xaxis[self.jid]
-        anchors = self.d.xanchor[self.jid]
-        return np.vstack([np.cross(axes, p - anchors).T, axes.T])
+        ax = self.d.xaxis[self.js]
+        dl = p - self.d.xanchor[self.js]
+        out = np.empty((6, 7))
+        out[0] = ax[:, 1] * dl[:, 2] - ax[:, 2] * dl[:, 1]
+        out[1] = ax[:, 2] * dl[:, 0] - ax[:, 0] * dl[:, 2]
+        out[2] = ax[:, 0] * dl[:, 1] - ax[:, 1] * dl[:, 0]
+        out[3:] = ax.T
+        return out
 
 
 def forward_kinematics(model: mujoco.MjModel, q: np.ndarray) -> np.ndarray:
@@ -106,30 +121,37 @@ def _solve_one(
     p_t: np.ndarray,
     r_t: np.ndarray,
     q: np.ndarray,
-    q_ref: np.ndarray,
     max_iter: int,
     rot_weight: float,
     damping: float,
     tol_pos: float,
     tol_rot: float,
-) -> tuple[np.ndarray, int]:
-    """Iterate DLS steps from ``q`` until the pose error is below tolerance."""
+) -> tuple[np.ndarray, int, float]:
+    """Iterate DLS steps from ``q`` until the pose error is below tolerance.
+
+    Returns the solution, the iterations used and the final weighted error norm.
+    """
     w = np.array([1.0, 1.0, 1.0, rot_weight, rot_weight, rot_weight])
-    it = 0
-    for it in range(1, max_iter + 1):  # noqa: B007 - the count is returned
+    eye = np.eye(6)
+    err = np.inf
+    e = np.empty(6)
+    for it in range(max_iter + 1):
         p, r = kin.fk(q)
         e_p = p_t - p
-        e_r = rot_error(r_t, r)
-        if np.linalg.norm(e_p) < tol_pos and np.linalg.norm(e_r) < tol_rot:
-            return q, it - 1
-        e = np.concatenate([e_p, e_r]) * w
+        e_r, angle = rot_error(r_t, r)
+        dist = math.sqrt(float(e_p @ e_p))
+        err = math.hypot(dist, rot_weight * angle)
+        if (dist < tol_pos and angle < tol_rot) or it == max_iter:
+            return q, it, err
+        e[:3] = e_p
+        e[3:] = e_r * rot_weight
         jac = kin.jac(p) * w[:, None]
         free = np.ones(7, dtype=bool)
         dq = np.zeros(7)
         for _ in range(3):  # active set over joint limits
             jf = jac[:, free]
             lam = damping**2 + 1e-4 * float(e @ e)
-            jjt = jf @ jf.T + lam * np.eye(6)
+            jjt = jf @ jf.T + lam * eye
             sol = np.linalg.solve(jjt, e - jac[:, ~free] @ dq[~free])
             dq[free] = jf.T @ sol
             step = np.max(np.abs(dq))
@@ -144,7 +166,7 @@ def _solve_one(
             if not np.any(free):
                 break
         q = np.clip(q + dq, kin.lo, kin.hi)
-    return q, it
+    return q, max_iter, err
 
 
 def solve_ik(
@@ -154,7 +176,6 @@ def solve_ik(
     *,
     times: np.ndarray | None = None,
     max_points: int = 80,
-    q_ref: np.ndarray | None = None,
     max_iter: int = 30,
     first_max_iter: int = 300,
     rot_weight: float = 0.3,
@@ -177,8 +198,6 @@ def solve_ik(
     max_points : int
         Largest number of waypoints solved directly (the rest are interpolated). Use
         ``max_points >= T`` to solve every waypoint.
-    q_ref : ndarray, shape (7,), optional
-        Posture for the null-space pull (default ``q_init``).
     max_iter, first_max_iter : int
         Iteration caps per warm-started waypoint and for the first waypoint.
     rot_weight : float
@@ -196,7 +215,6 @@ def solve_ik(
     n = len(poses)
     kin = _Kin(model)
     q0 = np.clip(np.asarray(q_init, dtype=float), kin.lo, kin.hi)
-    q_ref = q0.copy() if q_ref is None else np.asarray(q_ref, dtype=float)
     t = np.arange(n, dtype=float) if times is None else np.asarray(times, dtype=float)
     rmats = quat_to_mat(poses[:, 3:])
     if n > max_points:
@@ -205,13 +223,28 @@ def solve_ik(
         idx = np.arange(n)
     q_sol = np.empty((len(idx), 7))
     q = q0
+    last_good = q0
     total = 0
+    good_err = POS_TOL * 0.5
+    retried_from: np.ndarray | None = None
     for k, i in enumerate(idx):
         cap = first_max_iter if k == 0 else max_iter
-        q, it = _solve_one(
-            kin, poses[i, :3], rmats[i], q, q_ref, cap, rot_weight, damping, tol_pos, tol_rot
-        )
+        args = (rot_weight, damping, tol_pos, tol_rot)
+        q, it, err = _solve_one(kin, poses[i, :3], rmats[i], q, cap, *args)
         total += it
+        if k > 0 and err > good_err and retried_from is not last_good:
+            # warm start failed (e.g. after an unreachable waypoint): retry once per good
+            # stretch from the last good solution and from the initial seed, keep the best
+            retried_from = last_good
+            for seed in (last_good, q0):
+                q2, it2, err2 = _solve_one(kin, poses[i, :3], rmats[i], seed, 4 * max_iter, *args)
+                total += it2
+                if err2 < err:
+                    q, err = q2, err2
+                if err <= good_err:
+                    break
+        if err <= good_err:
+            last_good = q
         q_sol[k] = q
     if len(idx) < n:
         q_all = CubicSpline(t[idx], q_sol, axis=0)(t)

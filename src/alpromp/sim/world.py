@@ -45,7 +45,7 @@ TABLE_HEIGHT: float = -0.20
 OBJECT_HEIGHT: float = -0.10
 #: Task region of planar object contexts: (low, high) bounds for x, y (m) and yaw (rad).
 TASK_REGION: dict[str, tuple[float, float]] = {
-    "x": (0.40, 0.85),
+    "x": (0.40, 0.80),
     "y": (-0.225, 0.225),
     "yaw": (-float(np.pi), float(np.pi)),
 }
@@ -110,9 +110,7 @@ class World:
         self.tcp_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tcp")
         self.arm_qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in ARM_JOINTS])
         self.arm_dadr = np.array([m.jnt_dofadr[m.joint(j).id] for j in ARM_JOINTS])
-        self.finger_qadr = np.array(
-            [m.jnt_qposadr[m.joint(j).id] for j in ("finger_l", "finger_r")]
-        )
+        self.finger_qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in ("finger_l", "finger_r")])
         self.obj_qadr = int(m.jnt_qposadr[m.joint("drill").id])
         self.obj_dadr = int(m.jnt_dofadr[m.joint("drill").id])
         self.obj_body = m.body("drill").id

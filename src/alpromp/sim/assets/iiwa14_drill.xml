@@ -10,7 +10,7 @@
 -->
 <mujoco model="iiwa14_drill">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="5"/>
+  <option timestep="0.004" integrator="implicitfast" cone="elliptic" impratio="5"/>
   <size memory="4M"/>
 
   <visual>
@@ -63,7 +63,7 @@
     <geom name="obstacle" class="env" type="box" pos="0 0 -5" size="0.06 0.06 0.1"
           rgba="0.8 0.15 0.15 1"/>
     <!-- task-region marker, visual only -->
-    <geom name="region" type="box" pos="0.625 0 -0.1995" size="0.225 0.225 0.0005"
+    <geom name="region" type="box" pos="0.6 0 -0.1995" size="0.2 0.225 0.0005"
           material="region" contype="0" conaffinity="0" group="2"/>
 
     <body name="link0" childclass="robot">
@@ -99,7 +99,7 @@
                     <!-- gripper, mounted on the flange (0.045 m above the link-7 frame) -->
                     <body name="gripper" pos="0 0 0.045" gravcomp="1">
                       <inertial pos="0 0 0.03" mass="0.6" diaginertia="0.001 0.001 0.001"/>
-                      <geom name="palm" type="box" pos="0 0 0.03" size="0.03 0.06 0.03"
+                      <geom name="palm" type="box" pos="0 0 0.03" size="0.025 0.06 0.03"
                             rgba="0.25 0.25 0.25 1"/>
                       <site name="tcp" pos="0 0 0.10" size="0.006" rgba="1 0 0 1"/>
                       <body name="finger_l" pos="0 0 0.06" gravcomp="1" childclass="finger">
@@ -129,9 +129,9 @@
             mass="0.45" rgba="0.15 0.15 0.15 1"/>
       <geom name="handle" class="drill" type="box" pos="0 0 0" size="0.022 0.017 0.05"
             mass="0.2"/>
-      <geom name="head" class="drill" type="box" pos="0.05 0 0.08" size="0.1 0.03 0.03"
+      <geom name="head" class="drill" type="box" pos="0.075 0 0.08" size="0.1 0.03 0.03"
             mass="0.3"/>
-      <geom name="chuck" class="drill" type="box" pos="0.17 0 0.08" size="0.02 0.015 0.015"
+      <geom name="chuck" class="drill" type="box" pos="0.195 0 0.08" size="0.02 0.015 0.015"
             mass="0.05" rgba="0.6 0.6 0.6 1"/>
     </body>
   </worldbody>
@@ -147,7 +147,8 @@
     <general name="a5" biastype="affine" joint="j5" gainprm="600" biasprm="0 -600 -30" forcerange="-110 110"/>
     <general name="a6" biastype="affine" joint="j6" gainprm="400" biasprm="0 -400 -20" forcerange="-40 40"/>
     <general name="a7" biastype="affine" joint="j7" gainprm="200" biasprm="0 -200 -10" forcerange="-40 40"/>
-    <!-- fingers: position control, force limited to 25 N each -->
+    <!-- fingers: position control, force limited to 25 N each; with mu = 1 the grip holds
+         2 * 25 N * 1.0 = 50 N, five times the weight of the 1 kg drill -->
     <general name="finger_l" biastype="affine" joint="finger_l" gainprm="1500" biasprm="0 -1500 -30"
              forcerange="-25 25" ctrlrange="-0.05 0.06"/>
     <general name="finger_r" biastype="affine" joint="finger_r" gainprm="1500" biasprm="0 -1500 -30"

@@ -1,0 +1,351 @@
+"""Execute a planned tcp trajectory, grasp, lift and judge success (as in the paper, Sec. IV).
+
+Pipeline of :func:`execute`:
+
+1. validate and normalise the plan (unit, sign-continuous quaternions);
+2. IK of the tcp waypoints into a joint trajectory (:func:`alpromp.sim.ik.solve_ik`);
+   waypoints over 5 mm / 3 deg make the attempt ``infeasible`` (unreachable);
+3. joint velocity limits of the resulting trajectory (``infeasible`` if exceeded);
+4. safety preview: a kinematic pass over the trajectory (before the closing phase) that
+   flags contact of the hand or arm with the table, the object or the obstacle at a
+   non-trivial tcp speed, or deep penetration at any speed (``infeasible``, not executed);
+5. physics: PD tracking with gravity compensation from the start configuration, settle,
+   close until contact, squeeze with a force limit, lift 20 cm, hold;
+6. success = the object rose with the hand, touches both fingers and not the table.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from alpromp.sim._rot import normalize_quats
+from alpromp.sim.control import VELOCITY_LIMITS, JointTrajectory, close_gripper, min_jerk, track
+from alpromp.sim.ik import POS_TOL, ROT_TOL, solve_ik
+from alpromp.sim.world import GRIPPER_OPEN, HOME_Q, World
+
+__all__ = ["STATUSES", "Outcome", "execute", "preview_collisions", "validate_plan"]
+
+STATUSES = ("success", "failure", "infeasible")
+
+#: tcp speed (m/s) above which a contact in the preview counts as dangerous.
+PREVIEW_SPEED = 0.05
+#: penetration depth (m) flagged by the preview at any speed.
+PREVIEW_DEPTH = 0.01
+
+
+@dataclass
+class Outcome:
+    """Result of one execution attempt.
+
+    Attributes
+    ----------
+    status : str
+        Exactly one of ``"success"``, ``"failure"``, ``"infeasible"``.
+    reason : str
+        Human-readable explanation.
+    lift_height : float
+        How far the object rose (m); 0 if not executed.
+    ik_pos_err, ik_rot_err : float
+        Largest IK residual over the plan's waypoints (m, rad); NaN if not computed.
+    ik_bad : int
+        Number of waypoints over 5 mm / 3 deg.
+    grip_width : float
+        Jaw gap after squeezing (m); NaN if not executed.
+    context : ndarray, shape (3,)
+        The requested context; ``placed_context`` is where the object actually was.
+    sim_time : float
+        Simulated seconds.
+    wall_ik, wall_physics, wall_total : float
+        Wall-clock seconds spent in IK, in physics stepping, and in total.
+    joint_positions : ndarray, shape (T, 7) or None
+        IK joint positions at the plan's waypoints.
+    final_qpos : ndarray or None
+        Full MuJoCo ``qpos`` at the end (for rendering).
+    """
+
+    status: str
+    reason: str
+    lift_height: float = 0.0
+    ik_pos_err: float = float("nan")
+    ik_rot_err: float = float("nan")
+    ik_bad: int = 0
+    grip_width: float = float("nan")
+    context: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
+    placed_context: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
+    obstacle: bool = False
+    sim_time: float = 0.0
+    wall_ik: float = 0.0
+    wall_physics: float = 0.0
+    wall_total: float = 0.0
+    joint_positions: np.ndarray | None = field(default=None, repr=False)
+    final_qpos: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+
+    @property
+    def success(self) -> bool:
+        """True for a successful grasp."""
+        return self.status == "success"
+
+
+def validate_plan(
+    times: np.ndarray, poses: np.ndarray, context: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Check shapes and values of a plan; return float copies with normalised quaternions.
+
+    Raises
+    ------
+    ValueError
+        On wrong shapes, non-finite values, fewer than 2 samples or non-increasing times.
+    """
+    times = np.asarray(times, dtype=float)
+    poses = np.asarray(poses, dtype=float)
+    context = np.asarray(context, dtype=float)
+    if times.ndim != 1:
+        raise ValueError(f"times must have shape (T,), got {times.shape}")
+    if poses.ndim != 2 or poses.shape[1] != 7:
+        raise ValueError(f"poses must have shape (T, 7), got {poses.shape}")
+    if len(times) != len(poses):
+        raise ValueError(f"times ({len(times)}) and poses ({len(poses)}) differ in length")
+    if len(times) < 2:
+        raise ValueError("a plan needs at least 2 samples")
+    if context.shape != (3,):
+        raise ValueError(f"context must have shape (3,), got {context.shape}")
+    for name, arr in (("times", times), ("poses", poses), ("context", context)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} contains NaN or infinite values")
+    if np.any(np.diff(times) <= 0.0):
+        raise ValueError("times must be strictly increasing")
+    poses = poses.copy()
+    poses[:, 3:] = normalize_quats(poses[:, 3:])
+    return times.copy(), poses, context.copy()
+
+
+def preview_collisions(
+    world: World,
+    traj: JointTrajectory,
+    object_qpos: np.ndarray,
+    *,
+    every: int = 5,
+    speed_threshold: float = PREVIEW_SPEED,
+    depth_threshold: float = PREVIEW_DEPTH,
+) -> str | None:
+    """Kinematic safety preview of a joint trajectory (hand open, object at rest).
+
+    Parameters
+    ----------
+    world : World
+        Provides the model; its own data is left untouched.
+    traj : JointTrajectory
+        The planned approach (before closing).
+    object_qpos : ndarray, shape (7,)
+        Object pose during the preview.
+    every : int
+        Check every ``every``-th physics sample (plus the last).
+    speed_threshold, depth_threshold : float
+        A robot contact with table/object/obstacle is dangerous if the tcp moves faster than
+        ``speed_threshold`` (m/s) or the penetration exceeds ``depth_threshold`` (m).
+
+    Returns
+    -------
+    str or None
+        A reason if the trajectory is dangerous, else None.
+    """
+    m = world.model
+    d = mujoco.MjData(m)
+    d.qpos[world.finger_qadr] = GRIPPER_OPEN
+    d.qpos[world.obj_qadr : world.obj_qadr + 7] = object_qpos
+    idx = np.unique(np.append(np.arange(0, len(traj), every), len(traj) - 1))
+    env = np.zeros(m.ngeom, dtype=bool)
+    env[[world.table_geom, world.obstacle_geom]] = True
+    env |= world.is_drill_geom
+    names = {world.table_geom: "table", world.obstacle_geom: "obstacle"}
+    tcp = np.empty((len(idx), 3))
+    hits: dict[int, tuple[float, int, int]] = {}
+    for i, k in enumerate(idx):
+        d.qpos[world.arm_qadr] = traj.q[k]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        tcp[i] = d.site_xpos[world.tcp_id]
+        n = d.ncon
+        if n == 0:
+            continue
+        g1 = d.contact.geom1[:n]
+        g2 = d.contact.geom2[:n]
+        hit = (world.is_robot_geom[g1] & env[g2]) | (world.is_robot_geom[g2] & env[g1])
+        if np.any(hit):
+            j = int(np.argmin(np.where(hit, d.contact.dist[:n], np.inf)))
+            robot, other = (g1[j], g2[j]) if world.is_robot_geom[g1[j]] else (g2[j], g1[j])
+            hits[i] = (float(-d.contact.dist[j]), int(robot), int(other))
+    if not hits:
+        return None
+    t = idx * traj.dt
+    speed = np.linalg.norm(np.gradient(tcp, t, axis=0), axis=1) if len(idx) > 1 else [0.0]
+    for i, (depth, robot, other) in sorted(hits.items()):
+        if (speed[i] > speed_threshold and depth > 1e-3) or depth > depth_threshold:
+            what = names.get(other, "object")
+            part = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[robot]))
+            return (
+                f"preview: {part} hits the {what} at t={t[i]:.2f} s "
+                f"(tcp speed {speed[i]:.2f} m/s, depth {depth * 1000:.1f} mm)"
+            )
+    return None
+
+
+def execute(
+    times: np.ndarray,
+    poses: np.ndarray,
+    context: np.ndarray,
+    seed: int = 0,
+    *,
+    world: World | None = None,
+    obstacle: bool = False,
+    lift: float = 0.20,
+    lift_duration: float = 1.5,
+    placement_noise: tuple[float, float] = (0.001, 0.005),
+    ik_max_points: int = 80,
+    drop_at: float | None = None,
+) -> Outcome:
+    """Run a planned tcp trajectory ending at a grasp pose, then close the hand and lift.
+
+    Parameters
+    ----------
+    times : array_like, shape (T,)
+        Strictly increasing sample times (s); any start and duration, ``T >= 2``.
+    poses : array_like, shape (T, 7)
+        Tcp poses in the base frame (scalar-first quaternions; they are normalised and made
+        sign-continuous). The last pose is the grasp pose.
+    context : array_like, shape (3,)
+        Object context ``(x, y, yaw)``.
+    seed : int
+        Seed of the object placement noise. Same seed, same outcome.
+    world : World, optional
+        A world to reuse (saves loading the model); a fresh one is made if omitted. Its
+        generator is re-seeded with ``seed``.
+    obstacle : bool
+        Use the obstacle scenario (ignored when ``world`` is given).
+    lift, lift_duration : float
+        Lift height (m) and duration (s).
+    placement_noise : (float, float)
+        Standard deviation of the object's placement error: position (m) and yaw (rad).
+    ik_max_points : int
+        Waypoints solved directly by IK (the rest are interpolated).
+    drop_at : float, optional
+        Fault injection for tests: open the hand at this fraction of the lift.
+
+    Returns
+    -------
+    Outcome
+
+    Raises
+    ------
+    ValueError
+        On malformed input (shapes, NaN, non-increasing times).
+    """
+    t_start = time.perf_counter()
+    times, poses, context = validate_plan(times, poses, context)
+    if world is None:
+        world = World(seed, obstacle=obstacle)
+    world.rng = np.random.default_rng(seed)
+    placed = world.reset(context, HOME_Q, GRIPPER_OPEN, placement_noise)
+    base = {"context": context, "placed_context": placed, "obstacle": world.obstacle}
+
+    def done(status: str, reason: str, **kw: object) -> Outcome:
+        kw.setdefault("wall_total", time.perf_counter() - t_start)
+        return Outcome(status, reason, **base, **kw)  # type: ignore[arg-type]
+
+    # --- IK -------------------------------------------------------------------------
+    t0 = time.perf_counter()
+    ik = solve_ik(world.model, poses, HOME_Q, times=times, max_points=ik_max_points)
+    wall_ik = time.perf_counter() - t0
+    ik_info = {
+        "ik_pos_err": float(ik.pos_err.max()),
+        "ik_rot_err": float(ik.rot_err.max()),
+        "ik_bad": ik.n_bad,
+        "joint_positions": ik.q,
+    }
+    if not ik.success:
+        return done(
+            "infeasible",
+            f"ik: {ik.n_bad} of {len(poses)} waypoints unreachable within "
+            f"{POS_TOL * 1000:.0f} mm / {np.rad2deg(ROT_TOL):.0f} deg (worst "
+            f"{ik.pos_err.max() * 1000:.1f} mm, {np.rad2deg(ik.rot_err.max()):.1f} deg)",
+            wall_ik=wall_ik,
+            **ik_info,
+        )
+    dt = world.dt
+    plan = JointTrajectory.from_waypoints(times, ik.q, dt)
+    if np.max(np.abs(ik.q[0] - HOME_Q)) > 1e-3:
+        plan = JointTrajectory.transit(HOME_Q, ik.q[0], dt).concat(plan)
+    ratio = np.max(np.abs(plan.qd) / VELOCITY_LIMITS)
+    if ratio > 1.05:
+        return done(
+            "infeasible",
+            f"joint velocity {ratio:.1f}x over the iiwa limits (plan too fast or IK jump)",
+            wall_ik=wall_ik,
+            **ik_info,
+        )
+
+    # --- safety preview ---------------------------------------------------------------
+    danger = preview_collisions(world, plan, world.object_pose())
+    if danger is not None:
+        return done("infeasible", danger, wall_ik=wall_ik, **ik_info)
+
+    # --- lift plan (pre-defined sequence: tcp straight up) -----------------------------
+    t0 = time.perf_counter()
+    n_lift = 16
+    s = min_jerk(np.linspace(0.0, 1.0, n_lift))
+    lift_poses = np.repeat(poses[-1:], n_lift, axis=0)
+    lift_poses[:, 2] += lift * s
+    lift_times = np.linspace(0.0, lift_duration, n_lift)
+    lift_ik = solve_ik(world.model, lift_poses, ik.q[-1], times=lift_times)
+    lift_traj = JointTrajectory.from_waypoints(lift_times, lift_ik.q, dt)
+    wall_ik += time.perf_counter() - t0
+
+    # --- physics ----------------------------------------------------------------------
+    t0 = time.perf_counter()
+    track(world, plan, hold_steps=int(0.25 / dt))
+    z0 = float(world.object_pose()[2])
+    both, width = close_gripper(world)
+    if drop_at is None:
+        track(world, lift_traj)
+    else:
+        k = int(np.clip(drop_at, 0.0, 1.0) * len(lift_traj))
+        first = JointTrajectory(lift_traj.q[:k], lift_traj.qd[:k], dt)
+        rest = JointTrajectory(lift_traj.q[k:], lift_traj.qd[k:], dt)
+        track(world, first)
+        world.command_gripper(GRIPPER_OPEN)
+        track(world, rest)
+    world.command_arm(lift_traj.q[-1])
+    world.step(int(0.5 / dt))
+    wall_physics = time.perf_counter() - t0
+
+    rise = float(world.object_pose()[2]) - z0
+    c = world.contact_summary()
+    info = {
+        "lift_height": rise,
+        "grip_width": width,
+        "sim_time": float(world.data.time),
+        "wall_ik": wall_ik,
+        "wall_physics": wall_physics,
+        "final_qpos": world.data.qpos.copy(),
+        **ik_info,
+    }
+    if not both:
+        return done("failure", "fingers closed without touching the object on both sides", **info)
+    problems = []
+    if rise < 0.75 * lift:
+        problems.append(f"object rose only {rise * 100:.1f} cm of {lift * 100:.0f} cm")
+    if not (c["left"] and c["right"]):
+        problems.append("object no longer touches both fingers")
+    if c["object_table"]:
+        problems.append("object touches the table")
+    if problems:
+        return done("failure", "; ".join(problems), **info)
+    return done("success", f"held: object rose {rise * 100:.1f} cm with the hand", **info)

@@ -1,0 +1,257 @@
+"""Tests of the simulated grasping world: teacher, executor, IK, preview, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from alpromp.sim import (
+    OBJECT_HEIGHT,
+    START_POSE,
+    TABLE_HEIGHT,
+    TASK_REGION,
+    Demo,
+    InfeasibleContextError,
+    Teacher,
+    World,
+    execute,
+    forward_kinematics,
+    solve_ik,
+)
+from alpromp.sim.control import min_jerk
+from alpromp.sim.world import HOME_Q
+
+
+def _grid() -> np.ndarray:
+    """4 x 3 positions over the task region, two yaws each (24 contexts)."""
+    xs = np.linspace(*TASK_REGION["x"], 4)
+    ys = np.linspace(*TASK_REGION["y"], 3)
+    out = []
+    for i, x in enumerate(xs):
+        for j, y in enumerate(ys):
+            yaw0 = -np.pi + (i * 3 + j) * (2 * np.pi / 12) * 0.5
+            out += [(x, y, yaw0), (x, y, yaw0 + np.pi * 0.75)]
+    ctx = np.array(out)
+    ctx[:, 2] = (ctx[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    return ctx
+
+
+@pytest.fixture(scope="module")
+def world() -> World:
+    return World(0)
+
+
+@pytest.fixture(scope="module")
+def demos() -> list[Demo | None]:
+    teacher = Teacher(seed=0)
+    out: list[Demo | None] = []
+    for ctx in _grid():
+        try:
+            out.append(teacher.demonstrate(ctx))
+        except InfeasibleContextError:
+            out.append(None)
+    return out
+
+
+def test_constants() -> None:
+    assert pytest.approx(-0.10) == OBJECT_HEIGHT
+    assert TABLE_HEIGHT < OBJECT_HEIGHT
+    assert set(TASK_REGION) == {"x", "y", "yaw"}
+    assert TASK_REGION["x"][1] - TASK_REGION["x"][0] >= 0.4
+    assert TASK_REGION["y"][1] - TASK_REGION["y"][0] >= 0.4
+    assert START_POSE.shape == (7,)
+    assert np.linalg.norm(START_POSE[3:]) == pytest.approx(1.0)
+    # HOME_Q really is the start pose
+    fk = forward_kinematics(World(0).model, HOME_Q)[0]
+    assert np.allclose(fk[:3], START_POSE[:3], atol=1e-4)
+    assert abs(abs(fk[3:] @ START_POSE[3:]) - 1.0) < 1e-6
+
+
+def test_demo_record(demos: list[Demo | None]) -> None:
+    demo = next(d for d in demos if d is not None)
+    n = len(demo.times)
+    assert demo.poses.shape == (n, 7) and demo.joint_positions.shape == (n, 7)
+    assert demo.context.shape == (3,)
+    assert demo.grasp_family in ("top", "side")
+    assert np.all(np.diff(demo.times) > 0)
+    assert 80.0 < (n - 1) / (demo.times[-1] - demo.times[0]) < 120.0  # about 100 Hz
+    assert 2.0 < demo.times[-1] < 8.0
+    assert np.allclose(demo.poses[0], START_POSE, atol=1e-9)
+    assert np.allclose(np.linalg.norm(demo.poses[:, 3:], axis=1), 1.0)
+
+
+def test_teacher_replay_success_over_grid(demos: list[Demo | None]) -> None:
+    grid = _grid()
+    successes = 0
+    families = set()
+    for k, (ctx, demo) in enumerate(zip(grid, demos, strict=True)):
+        if demo is None:
+            continue
+        out = execute(demo.times, demo.poses, ctx, seed=100 + k)
+        successes += out.success
+        families.add(demo.grasp_family)
+    rate = successes / len(grid)
+    print(f"teacher replay success over {len(grid)} grid contexts: {rate:.3f}")
+    assert rate >= 0.95
+    assert families == {"top", "side"}
+
+
+def test_grasp_families_depend_on_distance(demos: list[Demo | None]) -> None:
+    grid = _grid()
+    near = [d.grasp_family for c, d in zip(grid, demos, strict=True) if d and c[0] < 0.45]
+    far = [d.grasp_family for c, d in zip(grid, demos, strict=True) if d and c[0] > 0.75]
+    assert near.count("top") > len(near) / 2
+    assert far.count("side") > len(far) / 2
+
+
+def test_perturbed_grasp_mostly_fails(demos: list[Demo | None], world: World) -> None:
+    rng = np.random.default_rng(3)
+    grid = _grid()
+    outcomes = []
+    for ctx, demo in list(zip(grid, demos, strict=True))[::2]:
+        if demo is None:
+            continue
+        direction = rng.normal(size=3)
+        direction[2] *= 0.3
+        direction /= np.linalg.norm(direction)
+        phase = (demo.times - demo.times[0]) / (demo.times[-1] - demo.times[0])
+        poses = demo.poses.copy()
+        poses[:, :3] += 0.05 * direction * min_jerk(phase)[:, None]
+        out = execute(demo.times, poses, ctx, seed=1, world=world)
+        outcomes.append(out.status)
+    share = 1.0 - outcomes.count("success") / len(outcomes)
+    print(f"5 cm grasp perturbation: {share:.2f} of {len(outcomes)} attempts do not succeed")
+    assert share >= 0.6
+
+
+def test_drop_during_lift_is_failure(demos: list[Demo | None], world: World) -> None:
+    demo = next(d for d in demos if d is not None)
+    out = execute(demo.times, demo.poses, demo.context, seed=0, world=world, drop_at=0.5)
+    assert out.status == "failure"
+    assert out.lift_height < 0.15
+
+
+def test_trajectory_into_table_is_infeasible(world: World) -> None:
+    times = np.linspace(0.0, 2.0, 201)
+    goal = np.array([0.55, 0.15, TABLE_HEIGHT - 0.03])
+    s = min_jerk(times / times[-1])[:, None]
+    poses = np.repeat(START_POSE[None], len(times), axis=0)
+    poses[:, :3] = START_POSE[:3] + s * (goal - START_POSE[:3])
+    out = execute(times, poses, np.array([0.7, -0.15, 0.0]), world=world)
+    assert out.status == "infeasible"
+    assert "preview" in out.reason and "table" in out.reason
+    assert out.sim_time == 0.0  # not executed
+
+
+def test_ik_reaches_reachable_poses(demos: list[Demo | None], world: World) -> None:
+    demo = next(d for d in demos if d is not None)
+    res = solve_ik(world.model, demo.poses, HOME_Q, times=demo.times)
+    assert res.success
+    assert res.pos_err.max() < 0.005 and np.rad2deg(res.rot_err.max()) < 3.0
+    # random reachable poses: forward kinematics of configurations near the home posture
+    rng = np.random.default_rng(0)
+    lo, hi = world.q_lower + 0.05, world.q_upper - 0.05
+    q = np.clip(HOME_Q + rng.uniform(-0.6, 0.6, size=(20, 7)), lo, hi)
+    targets = forward_kinematics(world.model, q)
+    for qi, target in zip(q, targets, strict=True):
+        seed = np.clip(qi + rng.uniform(-0.15, 0.15, 7), lo, hi)
+        r = solve_ik(world.model, target[None], seed)
+        assert r.success, (r.pos_err, r.rot_err)
+    # a smooth path through the workspace solved in one go (subsampled + interpolated)
+    times = np.linspace(0, 3, 301)
+    path = np.repeat(START_POSE[None], len(times), axis=0)
+    path[:, 0] += 0.3 * np.sin(times)
+    path[:, 1] += 0.2 * np.sin(2 * times)
+    path[:, 2] -= 0.15 * times / 3
+    r = solve_ik(world.model, path, HOME_Q, times=times)
+    assert r.success and r.pos_err.max() < 0.005
+
+
+def test_ik_reports_unreachable_poses(world: World) -> None:
+    far = np.array([[1.6, 0.0, 0.2, 0.0, 0.0, 1.0, 0.0], [0.5, 0.0, 0.1, 0.0, 0.0, 1.0, 0.0]])
+    res = solve_ik(world.model, far, HOME_Q)
+    assert list(res.ok) == [False, True]
+    assert res.n_bad == 1 and res.pos_err[0] > 0.3
+    times = np.linspace(0.0, 3.0, 50)
+    poses = np.repeat(START_POSE[None], 50, axis=0)
+    poses[:, 0] += np.linspace(0.0, 1.2, 50)
+    out = execute(times, poses, np.array([0.6, 0.0, 0.0]), world=world)
+    assert out.status == "infeasible" and out.reason.startswith("ik:")
+    assert out.ik_bad > 0
+
+
+def test_same_seed_same_outcome(demos: list[Demo | None]) -> None:
+    demo = next(d for d in demos if d is not None)
+    a = execute(demo.times, demo.poses, demo.context, seed=7)
+    b = execute(demo.times, demo.poses, demo.context, seed=7)
+    assert a.status == b.status and a.reason == b.reason
+    assert a.lift_height == b.lift_height
+    assert np.array_equal(a.final_qpos, b.final_qpos)
+    d1 = Teacher(seed=5).demonstrate(demo.context)
+    d2 = Teacher(seed=5).demonstrate(demo.context)
+    assert np.array_equal(d1.poses, d2.poses) and np.array_equal(d1.times, d2.times)
+    d3 = Teacher(seed=6).demonstrate(demo.context)
+    assert not np.array_equal(d1.poses[-1], d3.poses[-1]) or len(d1.times) != len(d3.times)
+
+
+def test_plan_normalisation_and_validation(demos: list[Demo | None], world: World) -> None:
+    demo = next(d for d in demos if d is not None)
+    poses = demo.poses[::4].copy()
+    poses[1::2, 3:] *= -1.02  # sign flips and slightly non-unit, as from a ProMP mean
+    out = execute(demo.times[::4] + 3.0, poses, demo.context, world=world)
+    assert out.status == "success", out.reason
+    with pytest.raises(ValueError, match="shape"):
+        execute(demo.times, demo.poses[:, :6], demo.context)
+    with pytest.raises(ValueError, match="NaN"):
+        bad = demo.poses.copy()
+        bad[3, 0] = np.nan
+        execute(demo.times, bad, demo.context)
+    with pytest.raises(ValueError, match="increasing"):
+        execute(demo.times[::-1], demo.poses, demo.context)
+    with pytest.raises(ValueError, match="at least 2"):
+        execute(demo.times[:1], demo.poses[:1], demo.context)
+    with pytest.raises(ValueError, match="context"):
+        execute(demo.times, demo.poses, np.zeros(2))
+
+
+def test_obstacle_scenario() -> None:
+    teacher = Teacher(seed=0, obstacle=True)
+    centre = np.array([0.5 * sum(TASK_REGION["x"]), 0.5 * sum(TASK_REGION["y"]), 0.3])
+    with pytest.raises(InfeasibleContextError, match="obstacle"):
+        teacher.demonstrate(centre)
+    demo = teacher.demonstrate(np.array([TASK_REGION["x"][0], TASK_REGION["y"][0], 0.5]))
+    assert demo.outcome is not None and demo.outcome.success
+
+
+def test_render_png(tmp_path, demos: list[Demo | None]) -> None:
+    from alpromp.sim import render_context, render_outcome
+
+    img = render_context(np.array([0.6, 0.0, 0.5]), tmp_path / "ctx.png", width=160, height=120)
+    assert img.shape == (120, 160, 3) and img.std() > 5
+    assert (tmp_path / "ctx.png").read_bytes()[:4] == b"\x89PNG"
+    demo = next(d for d in demos if d is not None)
+    render_outcome(demo.outcome, tmp_path / "out.png", width=160, height=120)
+    assert (tmp_path / "out.png").stat().st_size > 1000
+
+
+def test_grip_friction_margin_and_object_mass() -> None:
+    world = World(0)
+    m = world.model
+    mass = m.body_subtreemass[world.obj_body]
+    assert 0.8 < mass < 1.2  # about 1 kg, like the drill
+    grip = m.actuator_forcerange[m.actuator("finger_l").id, 1]
+    mu = min(m.geom_friction[g, 0] for g in (*world.pad_geoms, *world.drill_geoms))
+    weight = mass * abs(m.opt.gravity[2])
+    assert 2.0 * grip * mu > 3.0 * weight
+
+
+def test_worlds_are_independent() -> None:
+    a, b = World(0), World(1, obstacle=True)
+    assert a.model.geom_contype[a.obstacle_geom] == 0
+    assert b.model.geom_contype[b.obstacle_geom] == 1
+    a.reset(np.array([0.5, 0.1, 0.2]))
+    b.reset(np.array([0.7, -0.1, 1.0]))
+    assert np.allclose(a.object_pose()[:2], [0.5, 0.1])
+    assert np.allclose(b.object_pose()[:2], [0.7, -0.1])
+    assert a.object_pose()[2] == pytest.approx(OBJECT_HEIGHT)
+    assert np.allclose(a.tcp_pose()[:3], START_POSE[:3], atol=1e-4)
