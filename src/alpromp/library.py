@@ -91,6 +91,13 @@ class ProMPLibrary:
         Weight samples per ProMP for its threshold (default 1000).
     threshold : float or None
         A fixed threshold :math:`\\delta` for all ProMPs instead of the MAD rule.
+    prior_length_scale : float or None
+        Phase length scale of a smooth prior shape ``K`` for :math:`\\gamma` and :math:`\\sigma`
+        (see :meth:`prior_shape`); ``None`` (default) is the paper's identity.
+    prior_nugget : float
+        Diagonal added to the smooth prior shape (default 0.01; unused without a length scale).
+        It keeps distances in non-smooth weight directions finite: the smaller, the more a
+        non-smooth difference between demonstrations counts, and the more ProMPs are created.
     seed : int
         Seed of the threshold sampling (each ProMP uses its own stream, derived from
         ``(seed, promp index, demonstrations in it)``, so results do not depend on call order).
@@ -118,6 +125,8 @@ class ProMPLibrary:
         n_threshold_samples: int = 1000,
         threshold: float | None = None,
         seed: int = 0,
+        prior_length_scale: float | None = None,
+        prior_nugget: float = 1e-2,
     ) -> None:
         self.n_basis = n_basis
         self.width = width
@@ -130,6 +139,8 @@ class ProMPLibrary:
         self.n_threshold_samples = n_threshold_samples
         self.threshold = threshold
         self.seed = seed
+        self.prior_length_scale = prior_length_scale
+        self.prior_nugget = prior_nugget
 
     def get_params(self) -> dict:
         """Constructor parameters (scikit-learn style, JSON-safe)."""
@@ -147,6 +158,8 @@ class ProMPLibrary:
                 "n_threshold_samples",
                 "threshold",
                 "seed",
+                "prior_length_scale",
+                "prior_nugget",
             )
         }
 
@@ -178,6 +191,23 @@ class ProMPLibrary:
         self.prior_covs_: list[np.ndarray] = []
         self.assignments_: list[int] = []
         self.reference_quat_: np.ndarray | None = None
+
+    def prior_shape(self, n_dims: int) -> np.ndarray:
+        """Shape of the prior covariances :math:`\\gamma K` and :math:`\\sigma K`, ``(dn, dn)``.
+
+        ``K = I`` (the paper) when ``prior_length_scale`` is None. Otherwise
+        :math:`K = I_d \\otimes k`, with :math:`k_{ab} = \\exp(-(c_a - c_b)^2 / (2 \\ell^2))` over the
+        basis centres :math:`c`, plus ``prior_nugget`` on the diagonal: neighbouring weights of one
+        state dimension are correlated, as under a smooth Gaussian-process prior on the
+        trajectory, so that conditioning a ProMP learned from few demonstrations on a via-point
+        bends the whole trajectory smoothly instead of only the few basis functions active at
+        the via-point's phase.
+        """
+        if self.prior_length_scale is None:
+            return np.eye(n_dims * self.n_basis)
+        c = self._new_promp().basis.centers
+        k = np.exp(-((c[:, None] - c[None, :]) ** 2) / (2.0 * float(self.prior_length_scale) ** 2))
+        return np.kron(np.eye(n_dims), k + float(self.prior_nugget) * np.eye(len(c)))
 
     def _new_promp(self) -> ProMP:
         return ProMP(self.n_basis, self.width, self.ridge, self.noise)
@@ -250,11 +280,11 @@ class ProMPLibrary:
         return self
 
     def _create(self, w: np.ndarray) -> int:
-        dn = w.shape[0]
-        promp = self._new_promp().set_distribution(w, self.gamma * np.eye(dn), self.n_dims_)
+        shape = self.prior_shape(self.n_dims_)
+        promp = self._new_promp().set_distribution(w, self.gamma * shape, self.n_dims_)
         self.promps_.append(promp)
         self.weights_.append(w[None, :].copy())
-        self.prior_covs_.append(self.sigma * np.eye(dn))
+        self.prior_covs_.append(self.sigma * shape)
         self.thresholds_.append(np.nan)
         j = len(self.promps_) - 1
         self.thresholds_[j] = self._threshold(j)

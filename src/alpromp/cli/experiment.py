@@ -44,10 +44,18 @@ def group() -> None:
 @click.option("--trials", "n_trials", type=int, default=None, help="Override: trials per strategy.")
 @click.option("--test-poses", "n_test", type=int, default=None, help="Override: number of test poses.")
 @click.option("--strategies", default=None, help="Override: comma-separated strategies.")
+@click.option(
+    "--paper-prior",
+    is_flag=True,
+    help="Use the paper's identity prior covariances instead of the smooth prior (see report).",
+)
 @click.option("--quiet", is_flag=True, help="No progress bars.")
-def reproduce(preset, seed, out_dir, n_jobs, scheduler, cache_dir, n_trials, n_test, strategies, quiet):
+def reproduce(
+    preset, seed, out_dir, n_jobs, scheduler, cache_dir, n_trials, n_test, strategies, paper_prior, quiet
+):
     """Run the reproduction and write summary.json, report.md, CSVs and figures to OUT."""
     os.environ.setdefault("MUJOCO_GL", "egl")
+    from alpromp.experiments.reproduce import PAPER_PRIOR
     from alpromp.experiments.reproduce import reproduce as run
 
     overrides = {}
@@ -56,6 +64,8 @@ def reproduce(preset, seed, out_dir, n_jobs, scheduler, cache_dir, n_trials, n_t
     if n_test is not None:
         overrides["n_test"] = n_test
         overrides["n_curve"] = min(n_test, 10 if preset == "quick" else 30)
+    if paper_prior:
+        overrides["library_params"] = PAPER_PRIOR
     if strategies:
         overrides["strategies"] = tuple(s.strip() for s in strategies.split(","))
     start = time.perf_counter()

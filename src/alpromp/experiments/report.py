@@ -31,6 +31,17 @@ def write_report(out: str | Path, summary: dict) -> Path:
         f"{settings['n_trials']} trials per strategy, {settings['n_demos']} demonstrations each, "
         f"{summary['n_test_poses']} random continuous test poses.",
         "",
+        "ProMP library prior: "
+        + (
+            "the paper's identity covariances (gamma I for a new ProMP, sigma I as first MAP prior)."
+            if not settings["library_params"]
+            else f"smooth prior shape {dict(settings['library_params'])} (a deviation from the paper's identity "
+            "covariances, see README: with the identity prior, conditioning a ProMP learned from few "
+            "demonstrations on a new grasp pose bends only the end of the trajectory, and most plans in "
+            "simulation then exceed the arm's joint-velocity limits or hit the object; run with "
+            "`--paper-prior` to see it)."
+        ),
+        "",
         "## Task success at the paper's budget",
         "",
         f"The paper's protocol: the median library by the validation metric, on {10} test poses "

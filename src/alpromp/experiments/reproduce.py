@@ -47,6 +47,7 @@ class Preset:
     n_curve: int
     feasibility_labels: int
     strategies: tuple[str, ...] = STRATEGIES
+    library_params: tuple[tuple[str, float], ...] = (("prior_length_scale", 0.4), ("prior_nugget", 0.01))
 
 
 PRESETS = {
@@ -74,6 +75,8 @@ PRESETS = {
     ),
 }
 PAPER_TEST_POSES = 10
+#: The paper's identity prior covariances (gamma I, sigma I): ``library_params=()``.
+PAPER_PRIOR: tuple = ()
 
 
 def sim_region() -> TaskRegion:
