@@ -33,14 +33,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg, stats
-from scipy.special import logsumexp
+from scipy import stats
 
 from alpromp._linalg import (
     batched_cholesky,
-    batched_gaussian_logpdf,
-    batched_solve_spd,
+    batched_solve_lower,
     robust_cholesky,
+    symmetrize,
 )
 from alpromp._validation import check_contexts
 from alpromp.context import GraspPoseGMM
@@ -48,10 +47,12 @@ from alpromp.library import ProMPLibrary
 from alpromp.promp import ProMP
 
 STRATEGIES = ("random", "least_confident", "min_margin", "max_entropy", "greatest_mahalanobis")
-_CHUNK_MATRICES = 60_000  # (candidate, ProMP, component) triples per vectorised block
+_CHUNK_MATRICES = 4_096  # (candidate, ProMP, component) triples per vectorised block
 # entries (i, k) of a pose covariance that change sign when the quaternion is negated
 _CROSS = np.zeros((7, 7))
 _CROSS[:3, 3:] = _CROSS[3:, :3] = 1.0
+_FLIP = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0, -1.0])  # diagonal of D (quaternion negation)
+_LOG_2PI = float(np.log(2.0 * np.pi))
 
 
 @dataclass(frozen=True)
@@ -79,17 +80,111 @@ class GraspMarginals:
         if library.n_dims_ != 7:
             raise ValueError(f"acquisition needs pose states (d = 7), library has d = {library.n_dims_}")
         noise = library.promps_[0].noise_
-        means, covs = zip(*(p.marginal_at(grasp_phase) for p in library.promps_), strict=True)
-        return cls(np.stack(means), np.stack(covs) - noise, noise)
+        # Psi S_w Psi^T from the two basis contractions (equal to ProMP.marginal_at, cheaper)
+        means, covs = [], []
+        phis: dict = {}
+        for p in library.promps_:
+            key = (p.n_basis, p.width)
+            if key not in phis:
+                phis[key] = p.basis(grasp_phase)
+            phi, n = phis[key], p.n_basis
+            means.append(p.mean_.reshape(7, n) @ phi)
+            half = (p.cov_.reshape(7 * n * 7, n) @ phi).reshape(7, n, 7)
+            covs.append(np.einsum("n,knl->kl", phi, half))
+        return cls(np.stack(means), symmetrize(np.stack(covs)), noise)
 
 
-def _aligned_diffs(marg: GraspMarginals, means: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Differences ``(C, J, R, 7)`` between sign-aligned grasp poses and ProMP means, and signs."""
-    dots = np.einsum("cri,ji->cjr", means[..., 3:], marg.means[:, 3:])
-    sign = np.where(dots < 0.0, -1.0, 1.0)
-    y = np.broadcast_to(means[:, None], (means.shape[0], len(marg.means)) + means.shape[1:]).copy()
-    y[..., 3:] *= sign[..., None]
-    return y - marg.means[None, :, None, :], sign
+@dataclass(frozen=True)
+class _SignedTerms:
+    """Per-(ProMP, quaternion sign) quantities shared by all candidates.
+
+    Index ``q = 2 j + s`` runs over ProMP ``j`` and sign ``s`` (0: as is, 1: quaternion part
+    negated by ``D = diag(1, 1, 1, -1, -1, -1, -1)``). With :math:`K = S + \\Sigma_y`:
+    ``chol_inv`` is :math:`L_K^{-1}` (whitens :math:`K`), ``gain`` is
+    :math:`H = \\Sigma_y K^{-1}` and ``inner`` is :math:`T = S K^{-1} \\Sigma_y`, all
+    transformed by ``D`` for ``s = 1``.
+    """
+
+    means: np.ndarray  # (Q, 7)
+    covs: np.ndarray  # (Q, 7, 7)  S
+    inner: np.ndarray  # (Q, 7, 7)  T
+    gain: np.ndarray  # (Q, 7, 7)  H
+    chol_inv: np.ndarray  # (Q, 7, 7)  L_K^{-1}
+    logdet: np.ndarray  # (Q,)  log det K
+
+    @classmethod
+    def of(cls, marg: GraspMarginals) -> _SignedTerms:
+        n_j = len(marg.means)
+        k = marg.covs + marg.noise
+        try:
+            chol = np.linalg.cholesky(k)
+        except np.linalg.LinAlgError:
+            chol = np.stack([robust_cholesky(m, "ProMP marginal covariance") for m in k])
+        w = np.linalg.solve(chol, np.broadcast_to(np.eye(7), k.shape))  # L_K^{-1}
+        k_inv_n = np.swapaxes(w, 1, 2) @ (w @ marg.noise)  # K^{-1} Sigma_y
+        logdet = 2.0 * np.log(np.einsum("jii->ji", chol)).sum(axis=1)
+        flip_mat = np.outer(_FLIP, _FLIP)
+
+        def signed(val: np.ndarray, flip: np.ndarray) -> np.ndarray:
+            return np.stack([val, val * flip], axis=1).reshape((2 * n_j,) + val.shape[1:])
+
+        return cls(
+            means=signed(marg.means, _FLIP),
+            covs=signed(marg.covs, flip_mat),
+            inner=signed(symmetrize(marg.covs @ k_inv_n), flip_mat),
+            gain=signed(np.swapaxes(k_inv_n, 1, 2), flip_mat),
+            # (D K D)^{-1} = (L^{-1} D)^T (L^{-1} D): whitening for the negated sign
+            chol_inv=signed(w, _FLIP),
+            logdet=np.repeat(logdet, 2),
+        )
+
+
+def _batched_lower_inverse(lower: np.ndarray) -> np.ndarray:
+    """Inverses ``(n, n, N)`` of a stack of lower-triangular factors (index-major)."""
+    eye = np.zeros_like(lower)
+    for i in range(lower.shape[0]):
+        eye[i, i] = 1.0
+    return batched_solve_lower(lower, eye)
+
+
+def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
+    """``log sum exp`` over ``axis`` (a lean version of scipy's for small reductions)."""
+    top = np.max(a, axis=axis, keepdims=True)
+    top = np.where(np.isfinite(top), top, 0.0)
+    with np.errstate(divide="ignore"):
+        return np.squeeze(top, axis) + np.log(np.sum(np.exp(a - top), axis=axis))
+
+
+def _signs(marg: GraspMarginals, means: np.ndarray) -> np.ndarray:
+    """Sign index ``(C, J, R)``: 1 where the grasp quaternion is in the other hemisphere."""
+    c, r = means.shape[:2]
+    dots = (means[..., 3:].reshape(c * r, 4) @ marg.means[:, 3:].T).reshape(c, r, -1)
+    return (np.swapaxes(dots, 1, 2) < 0.0).astype(np.intp)
+
+
+def _sign_coefficients(marg: GraspMarginals, grasp_model: GraspPoseGMM) -> np.ndarray:
+    """``(2, R J)`` with ``q_r(psi) . m_j = cos(psi/2) a + sin(psi/2) b`` (columns (R, J)).
+
+    The base-frame grasp quaternion is :math:`L(q_\\psi) \\mu_q` with
+    :math:`q_\\psi = (\\cos\\frac\\psi2, 0, 0, \\sin\\frac\\psi2)`, linear in the half-angle
+    cosine and sine.
+    """
+    mq = grasp_model.means_[:, 3:]
+    rot = np.stack([-mq[:, 3], -mq[:, 2], mq[:, 1], mq[:, 0]], axis=1)  # (0, 0, 0, 1) ⊗ mu_q
+    return np.stack([mq @ marg.means[:, 3:].T, rot @ marg.means[:, 3:].T]).reshape(2, -1)
+
+
+def _whitened_sq_norms(a: np.ndarray, b: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``|| a_q y_n - b_q ||^2`` for ``a`` ``(Q, 7, 7)``, ``b`` ``(Q, 7)``, ``y`` ``(N, 7)`` -> ``(Q, N)``."""
+    z = (a.reshape(-1, 7) @ y.T).reshape(a.shape[0], 7, -1)
+    z -= b[:, :, None]
+    return np.einsum("qin,qin->qn", z, z)
+
+
+def _select_sign(per_q: np.ndarray, sign: np.ndarray) -> np.ndarray:
+    """From ``(C, R, J, 2)`` values pick the sign given by ``sign`` ``(C, J, R)`` -> ``(C, J, R)``."""
+    per_q = np.moveaxis(per_q, 1, 2)  # (C, J, R, 2)
+    return np.where(sign == 0, per_q[..., 0], per_q[..., 1])
 
 
 def mahalanobis_distances(
@@ -98,59 +193,257 @@ def mahalanobis_distances(
     """Distances ``(C, J, R)`` of transformed grasp components to ProMP marginals at the grasp."""
     ctx = check_contexts(contexts)
     marg = GraspMarginals.of(library, grasp_phase)
-    means, _ = grasp_model.in_base_frame(ctx)
-    diff, _ = _aligned_diffs(marg, means)
-    out = np.empty(diff.shape[:-1])
-    for j in range(len(marg.means)):
-        chol = robust_cholesky(marg.covs[j] + marg.noise, "ProMP marginal covariance")
-        flat = diff[:, j].reshape(-1, 7).T
-        sol = linalg.solve_triangular(chol, flat, lower=True, check_finite=False)
-        out[:, j] = np.sqrt(np.einsum("ij,ij->j", sol, sol)).reshape(diff.shape[0], -1)
+    grasp_model._check_fitted()
+    terms = _SignedTerms.of(marg)
+    bias = np.einsum("qik,qk->qi", terms.chol_inv, terms.means)
+    n_j, n_r = len(marg.means), grasp_model.n_components_
+    chunk = max(1, 8 * _CHUNK_MATRICES // (n_j * n_r))
+    out = np.empty((len(ctx), n_j, n_r))
+    for start in range(0, len(ctx), chunk):
+        means = grasp_model.base_frame_means(ctx[start : start + chunk])
+        c = len(means)
+        d2 = _whitened_sq_norms(terms.chol_inv, bias, means.reshape(-1, 7))  # (Q, c R)
+        d2 = np.moveaxis(d2.reshape(n_j, 2, c, n_r), (2, 3), (0, 1))  # (c, R, J, 2)
+        out[start : start + c] = np.sqrt(_select_sign(d2, _signs(marg, means)))
     return out
 
 
-def _log_likelihood_block(
-    marg: GraspMarginals, means: np.ndarray, covs: np.ndarray, log_beta: np.ndarray
-) -> np.ndarray:
-    diff, sign = _aligned_diffs(marg, means)  # (C, J, R, 7), (C, J, R)
-    c, j, r = sign.shape
-    n = c * j * r
-    # flipped component covariances in index-major layout (7, 7, C, J, R)
-    cov_t = np.moveaxis(covs, (2, 3), (0, 1))[:, :, :, None, :]
-    flip = 1.0 + (sign[None, None] - 1.0) * _CROSS[:, :, None, None, None]
-    sigma_tilde = (cov_t * flip).reshape(7, 7, n)
-    s_j = np.broadcast_to(np.moveaxis(marg.covs, 0, -1)[:, :, None, :, None], (7, 7, c, j, r))
-    s_j = s_j.reshape(7, 7, n)
-    delta = np.moveaxis(diff, -1, 0).reshape(7, n)
-    lower = batched_cholesky(sigma_tilde + s_j)
-    # residual of the conditioned mean: sigma_tilde M^{-1} delta
-    resid = np.einsum("ikn,kn->in", sigma_tilde, batched_solve_spd(lower, delta))
-    s_cond = s_j - np.einsum("ikn,kln->iln", s_j, batched_solve_spd(lower, s_j))
-    s_cond = 0.5 * (s_cond + np.swapaxes(s_cond, 0, 1)) + marg.noise[:, :, None]
-    logpdf = batched_gaussian_logpdf(resid, s_cond).reshape(c, j, r)
-    return logsumexp(logpdf + log_beta, axis=-1)
+# Degrees in theta = yaw / 2 of the coefficient functions of the monomials 1, x, y, x^2, xy, y^2
+# of delta^T G delta (see _YawPolynomial): G = adj(M) has degree 8, G = K^{-1} degree 0.
+_COND_DEGREES = (12, 10, 10, 8, 8, 8)
+_K_DEGREES = (4, 2, 2, 0, 0, 0)
+_N_NODES = 25  # 2 * 12 + 1 equispaced nodes interpolate trigonometric polynomials of degree 12
+_REPEAT_FACTOR = 4  # log_likelihoods shares factorisations when yaws repeat this often on average
+_POLY_MIN_CANDIDATES = 2_048  # greatest_mahalanobis uses the polynomial form from this size on
+
+
+def _trig_coefficients(values: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """Even and odd coefficients of the trigonometric interpolant of samples ``(_N_NODES, n)``.
+
+    The samples are taken at ``theta_k = 2 pi k / _N_NODES`` of a trigonometric polynomial of
+    degree <= ``degree`` <= 12, so the interpolant is exact. Even coefficients multiply
+    ``1, cos 2t, sin 2t, cos 4t, sin 4t, ...``, odd ones ``cos t, sin t, cos 3t, sin 3t, ...``.
+    """
+    c = np.fft.rfft(values, axis=0)[: degree + 1] / _N_NODES
+    pairs = np.stack([2.0 * c[1:].real, -2.0 * c[1:].imag], axis=1)  # (degree, 2, n)
+    even = np.concatenate([c[:1].real, pairs[1::2].reshape(-1, values.shape[1])], axis=0)
+    return even, pairs[0::2].reshape(-1, values.shape[1])
+
+
+class _Features:
+    """Trigonometric-times-monomial features of candidate contexts (matching the coefficients)."""
+
+    def __init__(self, ctx: np.ndarray, centre: np.ndarray) -> None:
+        half = 0.5 * ctx[:, 2]
+        # powers of exp(i psi / 2): cos(m t), sin(m t) for m = 1..12 without 24 trig calls each
+        z = np.cos(half) + 1j * np.sin(half)
+        powers = np.cumprod(np.broadcast_to(z[:, None], (len(z), 12)), axis=1)
+        self.trig = np.stack([powers.real, powers.imag], axis=-1)  # (C, 12, 2)
+        x, y = ctx[:, 0] - centre[0], ctx[:, 1] - centre[1]
+        self.mono = (None, x, y, x * x, x * y, y * y)
+
+    def signs(self, coef: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """``+1`` / ``-1`` ``(C, R, J)``: hemisphere alignment of grasp and ProMP quaternions."""
+        dots = (self.trig[:, 0, :] @ coef).reshape((len(self.trig),) + shape)
+        return np.where(dots < 0.0, -1.0, 1.0)
+
+    def get(self, degrees: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        n = len(self.trig)
+        even, odd = [], []
+        for m, deg in zip(self.mono, degrees, strict=False):
+            e = np.concatenate([np.ones((n, 1)), self.trig[:, 1:deg:2].reshape(n, -1)], axis=1)
+            o = self.trig[:, 0:deg:2].reshape(n, -1)
+            if m is not None:
+                e, o = e * m[:, None], o * m[:, None]
+            even.append(e)
+            odd.append(o)
+        return np.hstack(even), np.hstack(odd)
+
+
+@dataclass(frozen=True)
+class _YawPolynomial:
+    """Values ``(C, n)`` that are exact polynomials in ``(cos theta, sin theta, x, y)``.
+
+    Stored as even and odd trigonometric coefficients per monomial. Evaluating with the
+    quaternion of the grasp pose negated equals shifting :math:`\\theta = \\psi / 2` by
+    :math:`\\pi`, which flips the sign of the odd part: ``value = even + (1 - 2 s) odd``.
+    """
+
+    degrees: tuple[int, ...]
+    even: np.ndarray
+    odd: np.ndarray
+
+    @classmethod
+    def fit(cls, funcs: tuple[np.ndarray, ...], degrees: tuple[int, ...]) -> _YawPolynomial:
+        """From the monomials' coefficient functions sampled at the nodes, each ``(_N_NODES, n)``."""
+        parts = [_trig_coefficients(f, d) for f, d in zip(funcs, degrees, strict=True)]
+        return cls(degrees, np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts]))
+
+    def evaluate(self, feats: _Features) -> tuple[np.ndarray, np.ndarray]:
+        fe, fo = feats.get(self.degrees)
+        return fe @ self.even, fo @ self.odd
+
+
+def _quadratic_funcs(g: np.ndarray, u: np.ndarray, n_nodes: int = _N_NODES) -> tuple[np.ndarray, ...]:
+    """Coefficient functions of ``(u + p)^T G (u + p)`` for ``p = (x, y, 0, ..)``, at the nodes.
+
+    ``g`` ``(..., 7, 7)`` symmetric and ``u`` ``(..., 7)`` with the node axis first; each output
+    is flattened to ``(_N_NODES, -1)``.
+    """
+    gu = (g @ u[..., None])[..., 0]
+    funcs = (
+        np.einsum("...i,...i->...", u, gu),
+        2.0 * gu[..., 0],
+        2.0 * gu[..., 1],
+        g[..., 0, 0],
+        2.0 * g[..., 0, 1],
+        g[..., 1, 1],
+    )
+    return tuple(np.broadcast_to(f, gu.shape[:-1]).reshape(n_nodes, -1) for f in funcs)
+
+
+def _node_offsets(marg, grasp_model, centre):
+    """Nodes' contexts and ``u = A mu_r + b - m_j`` at the nodes, ``(K, R, J, 7)``."""
+    theta = 2.0 * np.pi * np.arange(_N_NODES) / _N_NODES
+    nodes = np.column_stack([np.full(_N_NODES, centre[0]), np.full(_N_NODES, centre[1]), 2.0 * theta])
+    mu = grasp_model.base_frame_means(nodes)  # (K, R, 7)
+    return nodes, mu[:, :, None, :] - marg.means[None, None, :, :]
+
+
+def _k_polynomial(marg, terms, grasp_model, centre) -> _YawPolynomial:
+    """Squared Mahalanobis distances ``delta^T K^{-1} delta`` as a polynomial, columns (R, J)."""
+    _, u = _node_offsets(marg, grasp_model, centre)
+    w = terms.chol_inv[0::2]
+    k_inv = np.swapaxes(w, 1, 2) @ w  # (J, 7, 7)
+    return _YawPolynomial.fit(_quadratic_funcs(k_inv, u), _K_DEGREES)
+
+
+def _cond_polynomials(marg, terms, grasp_model, centre) -> tuple[_YawPolynomial, _YawPolynomial]:
+    """Numerators ``delta^T adj(M1) delta``, ``delta^T H^T adj(M2) H delta`` and ``det M1, det M2``.
+
+    Columns are ordered (which of the two, R, J). The adjugates and determinants of
+    :math:`M = \\tilde\\Sigma_r(\\psi) + S` are trigonometric polynomials of degree <= 8 in
+    :math:`\\theta` because the entries of the maps of :mod:`alpromp.context` are of degree
+    <= 2 in :math:`(\\cos\\theta, \\sin\\theta)` (a rotation by :math:`\\psi` of the position and
+    by :math:`\\theta` of two quaternion planes).
+    """
+    nodes, u = _node_offsets(marg, grasp_model, centre)
+    n_j, n_r = len(marg.means), grasp_model.n_components_
+    _, sig = grasp_model.in_base_frame(nodes)  # (K, R, 7, 7)
+    s_j, t_j, h_j = terms.covs[0::2], terms.inner[0::2], terms.gain[0::2]
+    sig_t = np.moveaxis(sig, (2, 3), (0, 1))[:, :, None, :, :, None]  # (7, 7, 1, K, R, 1)
+    pair = np.moveaxis(np.stack([s_j, t_j]), (2, 3), (0, 1))[:, :, :, None, None, :]  # (7, 7, 2, 1, 1, J)
+    lower = batched_cholesky((sig_t + pair).reshape(7, 7, -1), jitter=0.0)
+    det = np.prod(np.einsum("ii...->i...", lower), axis=0) ** 2  # (2 K R J,)
+    w = np.moveaxis(_batched_lower_inverse(lower), -1, 0)  # L^{-1}, (2 K R J, 7, 7)
+    adj = (np.swapaxes(w, 1, 2) @ w) * det[:, None, None]  # det(M) M^{-1}
+    adj = adj.reshape(2, _N_NODES, n_r, n_j, 7, 7)
+    g = np.stack([adj[0], np.swapaxes(h_j, 1, 2) @ adj[1] @ h_j], axis=1)  # (K, 2, R, J, 7, 7)
+    funcs = _quadratic_funcs(g, np.broadcast_to(u[:, None], g.shape[:-1]))
+    dets = np.moveaxis(det.reshape(2, _N_NODES, -1), 0, 1).reshape(_N_NODES, -1)
+    return _YawPolynomial.fit(funcs, _COND_DEGREES), _YawPolynomial.fit((dets,), (8,))
+
+
+def _signed_value(poly: _YawPolynomial, feats: _Features, sgn: np.ndarray, n: int) -> np.ndarray:
+    """Evaluate ``poly`` with signs ``sgn`` ``(C, R, J)``; returns ``(n, C, R, J)``."""
+    even, odd = poly.evaluate(feats)
+    shape = (len(sgn), n) + sgn.shape[1:]
+    return np.moveaxis(even.reshape(shape) + sgn[:, None] * odd.reshape(shape), 1, 0)
+
+
+def _log_lik_repeated_yaws(marg, terms, grasp_model, ctx, centre, log_beta) -> np.ndarray:
+    """Log-likelihoods ``(C, J)`` when few distinct yaws occur (e.g. on a grid).
+
+    Every term depends on the yaw through :math:`\\tilde\\Sigma_r` and the hemisphere sign only,
+    so for each (distinct yaw, component, ProMP) the two factorisations are done once and the
+    log-likelihood is an exact quadratic in the candidate's ``(x, y)``:
+    :math:`-\\frac12 (\\delta^T G \\delta + c)` with
+    :math:`G = K^{-1} + H^T M_2^{-1} H - M_1^{-1}`.
+    """
+    yaws, inverse = np.unique(ctx[:, 2], return_inverse=True)
+    n_u, n_j, n_r = len(yaws), len(marg.means), grasp_model.n_components_
+    rep = np.column_stack([np.full(n_u, centre[0]), np.full(n_u, centre[1]), yaws])
+    mu, sig = grasp_model.in_base_frame(rep)  # (U, R, 7), (U, R, 7, 7)
+    flip = _signs(marg, mu).swapaxes(1, 2)  # (U, R, J)
+    sgn = 1.0 - 2.0 * flip
+    # sign-aligned poses and covariances per (U, R, J), index-major
+    y = np.broadcast_to(np.moveaxis(mu, -1, 0)[:, :, :, None], (7, n_u, n_r, n_j)).copy()
+    y[3:] *= sgn
+    sig_f = np.broadcast_to(np.moveaxis(sig, (2, 3), (0, 1))[..., None], (7, 7, n_u, n_r, n_j)).copy()
+    sig_f[:3, 3:] *= sgn
+    sig_f[3:, :3] *= sgn
+    s_j = np.moveaxis(terms.covs[0::2], 0, -1)[:, :, None, None, :]
+    t_j = np.moveaxis(terms.inner[0::2], 0, -1)[:, :, None, None, :]
+    mats = np.stack([sig_f + s_j, sig_f + t_j], axis=2).reshape(7, 7, -1)  # (7, 7, 2 U R J)
+    lower = batched_cholesky(mats, jitter=0.0)
+    logdet = 2.0 * np.log(np.einsum("ii...->i...", lower)).sum(axis=0).reshape(2, n_u, n_r, n_j)
+    w = np.moveaxis(_batched_lower_inverse(lower), -1, 0).reshape(2, n_u, n_r, n_j, 7, 7)
+    inv = np.swapaxes(w, -1, -2) @ w  # M1^{-1}, M2^{-1}
+    h_j, wk = terms.gain[0::2], terms.chol_inv[0::2]
+    g = np.swapaxes(wk, 1, 2) @ wk + np.swapaxes(h_j, 1, 2) @ inv[1] @ h_j - inv[0]  # (U, R, J, 7, 7)
+    delta = np.moveaxis(y, 0, -1) - marg.means  # (U, R, J, 7) at the centre
+    const = terms.logdet[0::2] + logdet[1] - logdet[0] + 7.0 * _LOG_2PI
+    coef = np.stack(_quadratic_funcs(g, delta, n_u), axis=-1).reshape(n_u, n_r, n_j, 6)
+    coef[..., 0] += const
+    x, yy = ctx[:, 0] - centre[0], ctx[:, 1] - centre[1]
+    mono = np.stack([np.ones_like(x), x, yy, x * x, x * yy, yy * yy], axis=-1)  # (C, 6)
+    ll = -0.5 * np.matmul(coef.reshape(n_u, n_r * n_j, 6)[inverse], mono[:, :, None]).reshape(-1, n_r, n_j)
+    return _logsumexp(ll + log_beta[:, None], axis=1)
+
+
+def _centre(ctx: np.ndarray) -> np.ndarray:
+    return 0.5 * (ctx[:, :2].min(axis=0) + ctx[:, :2].max(axis=0))
 
 
 def log_likelihoods(
     library: ProMPLibrary, grasp_model: GraspPoseGMM, contexts: object, grasp_phase: float = 1.0
 ) -> np.ndarray:
-    """``log p(eta | z = j)`` of Eq. ``p_feasible``, shape ``(C, J)``."""
+    """``log p(eta | z = j)`` of Eq. ``p_feasible``, shape ``(C, J)``.
+
+    Evaluated through the exact identity (joint Gaussian of the conditioning observation and
+    the predicted state, both equal to :math:`\\tilde y_r`)
+
+    .. math::
+        \\log N(\\tilde y \\mid m', S' + \\Sigma_y) = \\log N(\\delta; 0, K)
+        + \\log N(\\Sigma_y K^{-1} \\delta; 0, \\tilde\\Sigma + T) - \\log N(\\delta; 0, \\tilde\\Sigma + S)
+
+    with :math:`\\delta = \\tilde y - m`, :math:`K = S + \\Sigma_y` and
+    :math:`T = S K^{-1} \\Sigma_y`. The yaw dependence of every term is an exact trigonometric
+    polynomial (see :class:`_YawModel`), so after a fixed set-up cost each candidate costs a
+    few small matrix products.
+    """
     ctx = check_contexts(contexts)
     marg = GraspMarginals.of(library, grasp_phase)
+    grasp_model._check_fitted()
+    terms = _SignedTerms.of(marg)
     log_beta = np.log(grasp_model.weights_)
-    per_candidate = len(marg.means) * grasp_model.n_components_
-    chunk = max(1, _CHUNK_MATRICES // per_candidate)
-    out = np.empty((len(ctx), len(marg.means)))
+    n_j, n_r = len(marg.means), grasp_model.n_components_
+    centre = _centre(ctx)
+    if _REPEAT_FACTOR * len(np.unique(ctx[:, 2])) <= len(ctx):
+        return _log_lik_repeated_yaws(marg, terms, grasp_model, ctx, centre, log_beta)
+    cond, dets = _cond_polynomials(marg, terms, grasp_model, centre)
+    k_poly = _k_polynomial(marg, terms, grasp_model, centre)
+    ld_k = terms.logdet[0::2]
+    sign_coef = _sign_coefficients(marg, grasp_model)
+    chunk = max(1, 32 * _CHUNK_MATRICES // (n_j * n_r))
+    out = np.empty((len(ctx), n_j))
     for start in range(0, len(ctx), chunk):
-        means, covs = grasp_model.in_base_frame(ctx[start : start + chunk])
-        out[start : start + chunk] = _log_likelihood_block(marg, means, covs, log_beta)
+        block = ctx[start : start + chunk]
+        feats = _Features(block, centre)
+        sgn = feats.signs(sign_coef, (n_r, n_j))
+        num = _signed_value(cond, feats, sgn, 2)
+        det = _signed_value(dets, feats, sgn, 2)
+        q_k = _signed_value(k_poly, feats, sgn, 1)[0]
+        quad = q_k + num[1] / det[1] - num[0] / det[0]
+        ll = -0.5 * (quad + ld_k + np.log(det[1] / det[0]) + 7.0 * _LOG_2PI)
+        out[start : start + chunk] = _logsumexp(ll + log_beta[:, None], axis=1)
     return out
 
 
 def class_posteriors(log_lik: np.ndarray) -> np.ndarray:
     """``p(z | eta)`` from log-likelihoods ``(C, J)`` with a uniform prior (Bayes' rule)."""
     log_lik = np.asarray(log_lik, dtype=float)
-    return np.exp(log_lik - logsumexp(log_lik, axis=1, keepdims=True))
+    return np.exp(log_lik - _logsumexp(log_lik, axis=1)[:, None])
 
 
 def least_confident(posteriors: np.ndarray) -> np.ndarray:
@@ -175,9 +468,31 @@ def max_entropy(posteriors: np.ndarray) -> np.ndarray:
 def greatest_mahalanobis(
     library: ProMPLibrary, grasp_model: GraspPoseGMM, contexts: object, grasp_phase: float = 1.0
 ) -> np.ndarray:
-    """Utility of Eq. ``greatest_mahalanobis``: min over ProMPs and components, ``(C,)``."""
-    d = mahalanobis_distances(library, grasp_model, contexts, grasp_phase)
-    return d.reshape(d.shape[0], -1).min(axis=1)
+    """Utility of Eq. ``greatest_mahalanobis``: min over ProMPs and components, ``(C,)``.
+
+    For many candidates the squared distances are evaluated as exact polynomials in
+    :math:`(\\cos\\frac\\psi2, \\sin\\frac\\psi2, x, y)` (see :func:`log_likelihoods`);
+    otherwise by :func:`mahalanobis_distances`.
+    """
+    ctx = check_contexts(contexts)
+    if len(ctx) < _POLY_MIN_CANDIDATES:
+        d = mahalanobis_distances(library, grasp_model, ctx, grasp_phase)
+        return d.reshape(d.shape[0], -1).min(axis=1)
+    marg = GraspMarginals.of(library, grasp_phase)
+    grasp_model._check_fitted()
+    terms = _SignedTerms.of(marg)
+    centre = _centre(ctx)
+    k_poly = _k_polynomial(marg, terms, grasp_model, centre)
+    n_j, n_r = len(marg.means), grasp_model.n_components_
+    sign_coef = _sign_coefficients(marg, grasp_model)
+    chunk = max(1, 32 * _CHUNK_MATRICES // (n_j * n_r))
+    out = np.empty(len(ctx))
+    for start in range(0, len(ctx), chunk):
+        block = ctx[start : start + chunk]
+        feats = _Features(block, centre)
+        d2 = _signed_value(k_poly, feats, feats.signs(sign_coef, (n_r, n_j)), 1)[0]
+        out[start : start + chunk] = np.sqrt(np.maximum(d2.reshape(len(block), -1).min(axis=1), 0.0))
+    return out
 
 
 _POSTERIOR_UTILITIES: dict[str, Callable[[np.ndarray], np.ndarray]] = {

@@ -187,7 +187,7 @@ class GraspPoseGMM:
         self._check_fitted()
         a, b = context_affine(contexts, self.object_height)
         means = np.einsum("cij,rj->cri", a, self.means_) + b[:, None, :]
-        covs = np.einsum("cij,rjk,clk->cril", a, self.covariances_, a, optimize=True)
+        covs = a[:, None] @ self.covariances_[None] @ np.swapaxes(a, 1, 2)[:, None]
         return means, covs
 
     def base_frame_means(self, contexts: object) -> np.ndarray:

@@ -119,7 +119,7 @@ def heatmap_figure(
 
 
 def learning_curves(path: str | Path, curves: Mapping[str, Mapping], ylabel: str, title: str = "") -> Path:
-    """Line plot per strategy; ``curves[name]`` has lists ``x``, ``median`` and optionally ``low``/``high``."""
+    """Line plot per strategy; ``curves[name]`` has lists ``x``, ``median``, optional ``low``/``high``."""
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, c in curves.items():
         ax.plot(c["x"], c["median"], marker="o", label=STRATEGY_LABELS.get(name, name))
