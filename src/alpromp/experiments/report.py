@@ -35,7 +35,7 @@ def write_report(out: str | Path, summary: dict) -> Path:
         + (
             "the paper's identity covariances (gamma I for a new ProMP, sigma I as first MAP prior)."
             if not settings["library_params"]
-            else f"smooth prior shape {dict(settings['library_params'])} (deviating from the paper's identity "
+            else f"smooth prior shape {dict(settings['library_params'])} (not the paper's identity "
             "covariances, see README: with the identity prior, conditioning a ProMP learned from few "
             "demonstrations on a new grasp pose bends only the end of the trajectory, and most plans in "
             "simulation then exceed the arm's joint-velocity limits or hit the object; run with "
