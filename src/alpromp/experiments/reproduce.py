@@ -345,6 +345,7 @@ def reproduce(
         object_height=OBJECT_HEIGHT,
         checkpoints=p.checkpoints,
         heatmap_at=p.heatmap_at,
+        library_params=dict(p.library_params),
     )
     rng = np.random.default_rng([seed, 7])
     test_contexts = region.sample(p.n_test, rng)
