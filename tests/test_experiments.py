@@ -12,7 +12,7 @@ from distributed import LocalCluster
 
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import DemoPool, build_pool
-from alpromp.experiments.reproduce import reproduce, sim_region, wilson_interval
+from alpromp.experiments.reproduce import PRESETS, reproduce, sim_region, wilson_interval
 
 TINY = dict(
     grid_step=0.15, n_yaw=2, n_trials=2, n_demos=4, checkpoints=(2, 4), heatmap_at=(2, 4),
@@ -51,7 +51,9 @@ def test_tiny_run_writes_every_artefact(tiny_run):
 
 def test_trials_record_checkpoints_and_the_paper_protocol(tiny_run):
     out, summary = tiny_run
-    trials = json.loads((out / "trials.json").read_text())["trials"]
+    recorded = json.loads((out / "trials.json").read_text())
+    assert recorded["config"]["library_params"] == dict(PRESETS["quick"].library_params)
+    trials = recorded["trials"]
     assert len(trials) == TINY["n_trials"] * len(TINY["strategies"])
     for t in trials:
         assert [c["n_demos"] for c in t["checkpoints"]] == list(TINY["checkpoints"])
