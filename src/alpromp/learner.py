@@ -14,6 +14,7 @@ Feasible / infeasible regions (Sec. V-C): with ``strategy="feasibility"`` the Pr
 positive class (Eq. ``promp_mixture`` at the grasp, mixing weights :math:`\\pi_j = N_j / N`) and
 a GMM over the *positions* ``(x, y)`` of contexts labelled infeasible is the negative class (a
 uniform density over the region until the first label); the utility is the two-class entropy.
+The two densities are calibrated against each other, see :meth:`ActiveLearner.feasible_probability`.
 """
 
 from __future__ import annotations
@@ -332,19 +333,36 @@ class ActiveLearner:
             strategy, self.library_, self.grasp_model_, ctx, self.grasp_phase, rng=self._rng(1)
         )
 
+    def _log_feasible_density(self, ctx: np.ndarray) -> np.ndarray:
+        """``log p(eta | feasible)``: the ProMP mixture (weights N_j / N) at the grasp pose."""
+        log_lik = acquisition.log_likelihoods(self.library_, self.grasp_model_, ctx, self.grasp_phase)
+        counts = np.bincount(self.library_.assignments_, minlength=self.library_.n_promps)
+        return logsumexp(log_lik + np.log(counts / counts.sum()), axis=1)
+
     def feasible_probability(self, contexts: object) -> np.ndarray:
-        """Two-class posterior ``p(feasible | eta)`` (uniform class prior), ``(C,)``."""
+        """Two-class posterior ``p(feasible | eta)`` (uniform class prior), ``(C,)``.
+
+        The positive-class density lives in the 7-D pose space (Eq. ``promp_mixture``), the
+        negative-class GMM in the 2-D space of positions, so their raw values are not
+        comparable (the 7-D density of a tight ProMP is many orders of magnitude larger). The
+        negative log-density is therefore shifted by a constant that makes both classes equally
+        confident on their own labels: the median positive log-density at the demonstrated
+        contexts minus the median negative log-density at the infeasible ones. Until the first
+        infeasible label the negative class is uniform over the region, uncalibrated.
+        """
         self._ensure_state()
         ctx = check_contexts(contexts)
         if self.n_demos == 0:
             raise ValueError("the feasibility model needs at least one demonstration")
-        log_lik = acquisition.log_likelihoods(self.library_, self.grasp_model_, ctx, self.grasp_phase)
-        counts = np.bincount(self.library_.assignments_, minlength=self.library_.n_promps)
-        log_pos = logsumexp(log_lik + np.log(counts / counts.sum()), axis=1)
+        log_pos = self._log_feasible_density(ctx)
         if self.negative_model_ is None:
             log_neg = np.full(len(ctx), -np.log(self.task_region.area))
         else:
-            log_neg = self.negative_model_.score_samples(_features(ctx))
+            negatives = np.array(self.infeasible_)
+            offset = np.median(self._log_feasible_density(np.array(self.contexts_))) - np.median(
+                self.negative_model_.score_samples(_features(negatives))
+            )
+            log_neg = self.negative_model_.score_samples(_features(ctx)) + offset
         return np.exp(log_pos - np.logaddexp(log_pos, log_neg))
 
     def _feasibility_entropy(self, ctx: np.ndarray) -> np.ndarray:

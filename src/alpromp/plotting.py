@@ -36,7 +36,7 @@ def _save(fig: plt.Figure, path: str | Path) -> Path:
 
 
 def xy_aggregate(contexts: np.ndarray, values: np.ndarray, how: str = "max") -> tuple:
-    """Aggregate values over yaw on the x-y grid of ``contexts``.
+    """Aggregate values over yaw (``max`` or ``mean``) on the x-y grid of ``contexts``.
 
     Returns ``(xs, ys, image)`` with ``image[i, j]`` the aggregate at ``(xs[j], ys[i])``.
     """
@@ -46,14 +46,15 @@ def xy_aggregate(contexts: np.ndarray, values: np.ndarray, how: str = "max") -> 
     ys = np.unique(np.round(contexts[:, 1], 6))
     ix = np.searchsorted(xs, np.round(contexts[:, 0], 6))
     iy = np.searchsorted(ys, np.round(contexts[:, 1], 6))
-    fill = -np.inf if how == "max" else np.inf
-    image = np.full((len(ys), len(xs)), fill)
     if how == "max":
+        image = np.full((len(ys), len(xs)), -np.inf)
         np.maximum.at(image, (iy, ix), values)
-    elif how == "min":
-        np.minimum.at(image, (iy, ix), values)
+    elif how == "mean":
+        image = np.zeros((len(ys), len(xs)))
+        np.add.at(image, (iy, ix), values)
+        image /= np.maximum(np.bincount(iy * len(xs) + ix, minlength=image.size).reshape(image.shape), 1)
     else:
-        raise ValueError("how must be 'max' or 'min'")
+        raise ValueError("how must be 'max' or 'mean'")
     return xs, ys, image
 
 
@@ -67,9 +68,10 @@ def draw_heatmap(
     title: str = "",
     vmin: float | None = None,
     vmax: float | None = None,
+    how: str = "max",
 ) -> matplotlib.image.AxesImage:
-    """Top-down heatmap (max over yaw) with demonstrated / infeasible / proposed contexts marked."""
-    xs, ys, image = xy_aggregate(contexts, values)
+    """Top-down heatmap (``how`` over yaw) with demonstrated / infeasible / proposed contexts marked."""
+    xs, ys, image = xy_aggregate(contexts, values, how)
     step_x = xs[1] - xs[0] if len(xs) > 1 else 0.05
     step_y = ys[1] - ys[0] if len(ys) > 1 else 0.05
     # top-down: y to the left (so the image's horizontal axis is -y), x upwards
