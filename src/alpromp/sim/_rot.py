@@ -1,4 +1,4 @@
-"""Small rotation helpers for the simulator (scalar-first quaternions, rotation matrices)."""
+"""Rotation-matrix helpers for the simulator (quaternion algebra lives in :mod:`alpromp.poses`)."""
 
 from __future__ import annotations
 
@@ -6,46 +6,6 @@ import math
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-
-
-def normalize_quats(q: np.ndarray) -> np.ndarray:
-    """Return unit, sign-continuous quaternions (scalar-first) of shape ``(T, 4)``.
-
-    Parameters
-    ----------
-    q : ndarray, shape (T, 4)
-        Possibly non-unit, possibly sign-flipped quaternions.
-
-    Raises
-    ------
-    ValueError
-        If a quaternion has (near) zero norm.
-    """
-    q = np.asarray(q, dtype=float)
-    norms = np.linalg.norm(q, axis=-1, keepdims=True)
-    if np.any(norms < 1e-6):
-        raise ValueError("poses contain a quaternion with (near) zero norm")
-    q = q / norms
-    if q.ndim == 2 and len(q) > 1:
-        # flip signs so consecutive quaternions lie in the same hemisphere
-        dots = np.einsum("ij,ij->i", q[1:], q[:-1])
-        flips = np.concatenate([[1.0], np.cumprod(np.where(dots < 0.0, -1.0, 1.0))])
-        q = q * flips[:, None]
-    return q
-
-
-def quat_to_mat(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(..., 3, 3)`` from scalar-first quaternions ``(..., 4)``."""
-    q = np.asarray(q, dtype=float)
-    w, x, y, z = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
 
 
 def mat_to_quat(m: np.ndarray) -> np.ndarray:

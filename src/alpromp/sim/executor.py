@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from alpromp.sim._rot import normalize_quats
+from alpromp.poses import make_continuous
 from alpromp.sim.control import VELOCITY_LIMITS, JointTrajectory, close_gripper, min_jerk, track
 from alpromp.sim.ik import POS_TOL, ROT_TOL, solve_ik
 from alpromp.sim.world import GRIPPER_OPEN, HOME_Q, World
@@ -122,8 +122,10 @@ def validate_plan(
             raise ValueError(f"{name} contains NaN or infinite values")
     if np.any(np.diff(times) <= 0.0):
         raise ValueError("times must be strictly increasing")
-    poses = poses.copy()
-    poses[:, 3:] = normalize_quats(poses[:, 3:])
+    norms = np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+    if np.any(norms < 1e-6):
+        raise ValueError("poses contain a quaternion with (near) zero norm")
+    poses = make_continuous(np.hstack([poses[:, :3], poses[:, 3:] / norms]))
     return times.copy(), poses, context.copy()
 
 

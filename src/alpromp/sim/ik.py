@@ -21,7 +21,8 @@ import mujoco
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from alpromp.sim._rot import angle_between, quat_to_mat, rot_error
+from alpromp.poses import quat_to_matrix
+from alpromp.sim._rot import angle_between, rot_error
 
 __all__ = ["IKResult", "POS_TOL", "ROT_TOL", "forward_kinematics", "solve_ik"]
 
@@ -216,7 +217,7 @@ def solve_ik(
     kin = _Kin(model)
     q0 = np.clip(np.asarray(q_init, dtype=float), kin.lo, kin.hi)
     t = np.arange(n, dtype=float) if times is None else np.asarray(times, dtype=float)
-    rmats = quat_to_mat(poses[:, 3:])
+    rmats = quat_to_matrix(poses[:, 3:] / np.linalg.norm(poses[:, 3:], axis=1, keepdims=True))
     if n > max_points:
         idx = np.unique(np.round(np.linspace(0, n - 1, max_points)).astype(int))
     else:

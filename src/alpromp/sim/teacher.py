@@ -19,7 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from alpromp.sim._rot import angle_between, mat_to_quat, quat_to_mat, slerp, yaw_mat
+from alpromp.poses import quat_to_matrix
+from alpromp.sim._rot import angle_between, mat_to_quat, slerp, yaw_mat
 from alpromp.sim.control import min_jerk
 from alpromp.sim.executor import Outcome, execute
 from alpromp.sim.world import (
@@ -145,7 +146,7 @@ def grasp_candidates(context: np.ndarray, family: str) -> list[GraspCandidate]:
     x, y, yaw = (float(v) for v in context)
     r_obj = yaw_mat(yaw)
     origin = np.array([x, y, OBJECT_HEIGHT])
-    r_start = quat_to_mat(START_POSE[3:])
+    r_start = quat_to_matrix(START_POSE[3:])
     down = np.array([0.0, 0.0, -1.0])
 
     def jaws(fam: str, pos: np.ndarray, z_axis: np.ndarray, closing: np.ndarray) -> list:
