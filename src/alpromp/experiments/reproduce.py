@@ -134,53 +134,43 @@ def summarise(trials: list[dict], strategies: tuple[str, ...], n_demos: int) -> 
     return out
 
 
+_CHECKPOINT_COLUMNS = (
+    "n_demos",
+    "n_promps",
+    "max_greatest_mahalanobis",
+    "coverage",
+    "success",
+    "failure",
+    "infeasible",
+)
+
+
+def _write_csv(path: Path, header: list[str], rows) -> None:
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(header)
+        writer.writerows(rows)
+
+
 def _write_tables(out: Path, trials: list[dict]) -> None:
-    with open(out / "checkpoints.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(
-            [
-                "strategy",
-                "seed",
-                "n_demos",
-                "n_promps",
-                "max_greatest_mahalanobis",
-                "coverage",
-                "success",
-                "failure",
-                "infeasible",
-            ]
-        )
-        for t in trials:
-            for c in t["checkpoints"]:
-                w.writerow(
-                    [
-                        t["strategy"],
-                        t["seed"],
-                        c["n_demos"],
-                        c["n_promps"],
-                        c["max_greatest_mahalanobis"],
-                        c["coverage"],
-                        c["success"],
-                        c["failure"],
-                        c["infeasible"],
-                    ]
-                )
-    with open(out / "test_episodes.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["strategy", "seed", "x", "y", "yaw", "status", "reason", "promp", "confidence"])
-        for t in trials:
-            for o in (t["final"] or {}).get("outcomes", []):
-                w.writerow(
-                    [
-                        t["strategy"],
-                        t["seed"],
-                        *o["context"],
-                        o["status"],
-                        o["reason"],
-                        o["promp"],
-                        o["confidence"],
-                    ]
-                )
+    _write_csv(
+        out / "checkpoints.csv",
+        ["strategy", "seed", *_CHECKPOINT_COLUMNS],
+        (
+            [t["strategy"], t["seed"], *(c[k] for k in _CHECKPOINT_COLUMNS)]
+            for t in trials
+            for c in t["checkpoints"]
+        ),
+    )
+    _write_csv(
+        out / "test_episodes.csv",
+        ["strategy", "seed", "x", "y", "yaw", "status", "reason", "promp", "confidence"],
+        (
+            [t["strategy"], t["seed"], *o["context"], o["status"], o["reason"], o["promp"], o["confidence"]]
+            for t in trials
+            for o in (t["final"] or {}).get("outcomes", [])
+        ),
+    )
 
 
 def _curves(trials: list[dict], strategies: tuple[str, ...], key: str) -> dict:
