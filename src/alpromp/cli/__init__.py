@@ -1,10 +1,14 @@
-"""The ``alpromp`` command line: ``alpromp experiment``, ``alpromp session``, ``alpromp sim``."""
+"""The ``alpromp`` command line: ``alpromp experiment``, ``alpromp session``, ``alpromp sim``.
+
+Each sub-command group lives in its own module and only wraps the Python API.
+"""
 
 from __future__ import annotations
 
 import click
 
 from alpromp import __version__
+from alpromp.cli import experiment, session, sim
 
 
 @click.group()
@@ -13,18 +17,5 @@ def main() -> None:
     """Active learning of Probabilistic Movement Primitives."""
 
 
-def _register() -> None:
-    """Attach the sub-command groups (each lives in its own module)."""
-    import importlib
-
-    for name in ("experiment", "session", "sim"):
-        try:
-            module = importlib.import_module(f"alpromp.cli.{name}")
-        except ModuleNotFoundError as exc:  # pragma: no cover - only while a group is missing
-            if exc.name != f"alpromp.cli.{name}":
-                raise
-            continue
-        main.add_command(module.group)
-
-
-_register()
+for _module in (experiment, session, sim):
+    main.add_command(_module.group)
