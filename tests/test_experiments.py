@@ -13,10 +13,19 @@ from distributed import LocalCluster
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import DemoPool, build_pool
 from alpromp.experiments.reproduce import PRESETS, reproduce, sim_region, wilson_interval
+from alpromp.experiments.trials import TrialConfig, run_trial
 
 TINY = dict(
-    grid_step=0.15, n_yaw=2, n_trials=2, n_demos=4, checkpoints=(2, 4), heatmap_at=(2, 4),
-    n_test=3, n_curve=2, feasibility_labels=6, strategies=("random", "greatest_mahalanobis", "max_entropy"),
+    grid_step=0.15,
+    n_yaw=2,
+    n_trials=2,
+    n_demos=4,
+    checkpoints=(2, 4),
+    heatmap_at=(2, 4),
+    n_test=3,
+    n_curve=2,
+    feasibility_labels=6,
+    strategies=("random", "greatest_mahalanobis", "max_entropy"),
 )
 
 
@@ -43,7 +52,11 @@ def test_tiny_run_writes_every_artefact(tiny_run):
     on_disk = json.loads((out / "summary.json").read_text())
     assert set(on_disk["strategies"]) == set(TINY["strategies"])
     for s, v in on_disk["strategies"].items():
-        assert v["success"] + v["failure"] + v["infeasible"] == v["n_episodes"] == TINY["n_trials"] * TINY["n_test"], s
+        assert (
+            v["success"] + v["failure"] + v["infeasible"]
+            == v["n_episodes"]
+            == TINY["n_trials"] * TINY["n_test"]
+        ), s
         assert v["n_demos"] == TINY["n_demos"]
         assert v["success_rate"] == pytest.approx(v["success"] / v["n_episodes"])
     assert isinstance(on_disk["greatest_mahalanobis_beats_random"], bool)
@@ -87,10 +100,32 @@ def test_wilson_interval():
     assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
-def test_parallel_map_on_a_local_dask_cluster():
+def test_trials_run_on_a_local_dask_cluster(tiny_run):
+    out, _ = tiny_run
+    recorded = json.loads((out / "trials.json").read_text())
+    config = TrialConfig(**{**recorded["config"], "checkpoints": (2,), "heatmap_at": ()})
+    pool = str(next((out / "cache").glob("pool-*.h5")))
+    test = np.array(recorded["test_contexts"])[:1]
+    jobs = [
+        {
+            "strategy": s,
+            "seed": 0,
+            "pool": pool,
+            "config": config,
+            "test_contexts": test,
+            "curve_contexts": test,
+            "exec_seed": 0,
+        }
+        for s in ("random", "greatest_mahalanobis")
+    ]
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        result = parallel_map(_square, range(6), scheduler=cluster.scheduler_address, progress=False)
-    assert result == [x * x for x in range(6)]
+        assert parallel_map(_square, range(6), scheduler=cluster.scheduler_address, progress=False) == [
+            x * x for x in range(6)
+        ]
+        remote = parallel_map(run_trial, jobs, scheduler=cluster.scheduler_address, progress=False)
+    local = [run_trial(j) for j in jobs]
+    assert [r["selected"] for r in remote] == [r["selected"] for r in local]
+    assert [r["final"]["outcomes"] for r in remote] == [r["final"]["outcomes"] for r in local]
 
 
 def test_parallel_map_in_processes_keeps_order():
@@ -100,6 +135,8 @@ def test_parallel_map_in_processes_keeps_order():
 def test_cli_help():
     out = subprocess.run(
         [sys.executable, "-m", "alpromp.cli", "experiment", "reproduce", "--help"],
-        capture_output=True, text=True, check=True,
+        capture_output=True,
+        text=True,
+        check=True,
     )
     assert "--full" in out.stdout and "--scheduler" in out.stdout
