@@ -59,6 +59,7 @@ def test_tiny_run_writes_every_artefact(tiny_run):
         ), s
         assert v["n_demos"] == TINY["n_demos"]
         assert v["success_rate"] == pytest.approx(v["success"] / v["n_episodes"])
+        assert sum(v["reasons"].values()) == v["failure"] + v["infeasible"]
     assert isinstance(on_disk["greatest_mahalanobis_beats_random"], bool)
 
 

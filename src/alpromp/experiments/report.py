@@ -101,6 +101,11 @@ def write_report(out: str | Path, summary: dict) -> Path:
             "Whether the difference is meaningful: compare the confidence intervals above and the "
             "trial-to-trial spread below.",
         ]
+    lines += ["", "Why episodes did not succeed (all libraries, all test poses):", ""]
+    lines += [_row(["strategy", "reason", "episodes"]), _row(["---"] * 3)]
+    for name, v in s.items():
+        for reason, n in list(v["reasons"].items())[:4]:
+            lines.append(_row([STRATEGY_LABELS[name], reason, n]))
     lines += [
         "",
         f"![outcomes of the median library]({figs['outcomes_median']})",

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import time
+from collections import Counter
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -94,6 +96,13 @@ def wilson_interval(successes: int, n: int) -> tuple[float, float]:
     return (float(ci.low), float(ci.high))
 
 
+def reason_category(reason: str) -> str:
+    """A failure reason without its numbers, e.g. ``"preview: finger_l hits the object"``."""
+    text = re.sub(r"\(.*", "", reason)
+    text = re.sub(r"\bat t=.*", "", text)
+    return re.sub(r"[-+]?\d[\d.]*x?", "N", text).strip(" ,;")
+
+
 def _median_trial(trials: list[dict]) -> dict:
     values = np.array([t["final"]["validation_max_gm"] for t in trials])
     return trials[int(np.argsort(values, kind="stable")[(len(values) - 1) // 2])]
@@ -124,6 +133,11 @@ def summarise(trials: list[dict], strategies: tuple[str, ...], n_demos: int) -> 
             "per_trial_success_rate": per_trial,
             "validation_max_gm": [t["final"]["validation_max_gm"] for t in mine],
             "n_promps": [t["final"]["n_promps"] for t in mine],
+            "reasons": dict(
+                Counter(
+                    reason_category(o["reason"]) for o in episodes if o["status"] != "success"
+                ).most_common()
+            ),
             "median_library": {
                 "seed": median["seed"],
                 "validation_max_gm": median["final"]["validation_max_gm"],
