@@ -50,11 +50,6 @@ def mahalanobis_chol(chol: np.ndarray, diff: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ij,ij->j", sol, sol)).reshape(diff.shape[:-1])
 
 
-def to_index_major(a: np.ndarray) -> np.ndarray:
-    """``(N, n, n)`` or ``(N, n)`` stack to ``(n, n, N)`` / ``(n, N)`` contiguous layout."""
-    return np.ascontiguousarray(np.moveaxis(a, 0, -1))
-
-
 def batched_cholesky(a: np.ndarray, jitter: float = 1e-12) -> np.ndarray:
     """Lower Cholesky factors of a stack ``(n, n, N)`` of SPD matrices (index-major layout).
 
@@ -83,25 +78,3 @@ def batched_solve_lower(lower: np.ndarray, b: np.ndarray) -> np.ndarray:
     for i in range(n):
         x[i] = (b[i] - np.einsum("k...,k...->...", lower[i, :i], x[:i])) / lower[i, i]
     return x
-
-
-def batched_solve_spd(lower: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solve ``(L L^T) x = b`` given the Cholesky factor; ``b`` ``(n, N)`` or ``(n, m, N)``."""
-    n = lower.shape[0]
-    y = np.empty_like(b)
-    for i in range(n):
-        y[i] = (b[i] - np.einsum("k...,k...->...", lower[i, :i], y[:i])) / lower[i, i]
-    x = np.empty_like(b)
-    for i in range(n - 1, -1, -1):
-        x[i] = (y[i] - np.einsum("k...,k...->...", lower[i + 1 :, i], x[i + 1 :])) / lower[i, i]
-    return x
-
-
-def batched_gaussian_logpdf(diff: np.ndarray, cov: np.ndarray) -> np.ndarray:
-    """``log N(diff; 0, cov)`` for stacks: ``diff`` ``(n, N)``, ``cov`` ``(n, n, N)`` -> ``(N,)``."""
-    n = cov.shape[0]
-    lower = batched_cholesky(cov)
-    sol = batched_solve_lower(lower, diff)
-    maha2 = np.einsum("i...,i...->...", sol, sol)
-    logdet = 2.0 * np.sum(np.log(np.einsum("ii...->i...", lower)), axis=0)
-    return -0.5 * (maha2 + logdet + n * np.log(2.0 * np.pi))

@@ -25,6 +25,21 @@ grasp phase :math:`z_g`:
 Quaternions are a double cover: for each (candidate, ProMP, component) the transformed grasp
 pose is flipped (mean and its cross-covariances, exactly) into the hemisphere of the ProMP's
 mean quaternion before comparing.
+
+Evaluation (all exact up to rounding; see ``tests/test_acquisition.py`` for the slow reference).
+:func:`log_likelihoods` uses the identity documented there, which needs the factorisations of
+:math:`M_1 = \\tilde\\Sigma_r + S_j` and :math:`M_2 = \\tilde\\Sigma_r + T_j` only. These depend
+on the candidate through its yaw alone, so
+
+* when yaws repeat (grids), they are factorised once per distinct yaw and the log-likelihood
+  is an exact quadratic in the candidate's ``(x, y)`` (:func:`_yaw_quadratics`);
+* otherwise every quantity is an exact trigonometric polynomial in :math:`\\psi / 2` (degree
+  <= 12) times a quadratic in ``(x, y)``, interpolated from 25 yaws
+  (:func:`_cond_polynomials`), and a candidate costs a few rows of small matrix products. If
+  the determinants vary too much over yaw for accurate interpolation, the per-yaw path is used.
+
+:func:`greatest_mahalanobis` whitens with the Cholesky factors of :math:`S_j + \\Sigma_y` for
+small batches and uses the (degree 4) polynomial form for large ones.
 """
 
 from __future__ import annotations
@@ -149,10 +164,22 @@ def _batched_lower_inverse(lower: np.ndarray) -> np.ndarray:
 
 def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
     """``log sum exp`` over ``axis`` (a lean version of scipy's for small reductions)."""
-    top = np.max(a, axis=axis, keepdims=True)
-    top = np.where(np.isfinite(top), top, 0.0)
+    if a.shape[axis] <= 4:  # few terms (grasp components): elementwise over slices
+        parts = list(np.moveaxis(a, axis, 0))
+        top = parts[0].copy()
+        for part in parts[1:]:
+            np.maximum(top, part, out=top)
+        top[~np.isfinite(top)] = 0.0
+        total = np.zeros_like(top)
+        for part in parts:
+            total += np.exp(part - top)
+    else:
+        top = np.max(a, axis=axis, keepdims=True)
+        top = np.where(np.isfinite(top), top, 0.0)
+        total = np.sum(np.exp(a - top), axis=axis)
+        top = np.squeeze(top, axis)
     with np.errstate(divide="ignore"):
-        return np.squeeze(top, axis) + np.log(np.sum(np.exp(a - top), axis=axis))
+        return top + np.log(total)
 
 
 def _signs(marg: GraspMarginals, means: np.ndarray) -> np.ndarray:
@@ -215,6 +242,7 @@ _K_DEGREES = (4, 2, 2, 0, 0, 0)
 _N_NODES = 25  # 2 * 12 + 1 equispaced nodes interpolate trigonometric polynomials of degree 12
 _REPEAT_FACTOR = 4  # log_likelihoods shares factorisations when yaws repeat this often on average
 _POLY_MIN_CANDIDATES = 2_048  # greatest_mahalanobis uses the polynomial form from this size on
+_DET_RANGE = 1e-6  # smallest det(M) over yaws relative to the largest for the polynomial path
 
 
 def _trig_coefficients(values: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray]:
@@ -231,33 +259,56 @@ def _trig_coefficients(values: np.ndarray, degree: int) -> tuple[np.ndarray, np.
 
 
 class _Features:
-    """Trigonometric-times-monomial features of candidate contexts (matching the coefficients)."""
+    """Trigonometric-times-monomial features of candidate contexts (matching the coefficients).
 
-    def __init__(self, ctx: np.ndarray, centre: np.ndarray) -> None:
+    Built once per block for ``degrees``; lower degrees select column subsets.
+    """
+
+    def __init__(self, ctx: np.ndarray, centre: np.ndarray, degrees: tuple[int, ...] = _COND_DEGREES) -> None:
+        n = len(ctx)
         half = 0.5 * ctx[:, 2]
         # powers of exp(i psi / 2): cos(m t), sin(m t) for m = 1..12 without 24 trig calls each
         z = np.cos(half) + 1j * np.sin(half)
-        powers = np.cumprod(np.broadcast_to(z[:, None], (len(z), 12)), axis=1)
-        self.trig = np.stack([powers.real, powers.imag], axis=-1)  # (C, 12, 2)
+        powers = np.cumprod(np.broadcast_to(z[:, None], (n, 12)), axis=1)
+        trig = np.stack([powers.real, powers.imag], axis=-1)  # (C, 12, 2)
+        self.cos_sin = trig[:, 0, :]
         x, y = ctx[:, 0] - centre[0], ctx[:, 1] - centre[1]
-        self.mono = (None, x, y, x * x, x * y, y * y)
+        mono = (None, x, y, x * x, x * y, y * y)
+        self.degrees = degrees
+        sizes = [(1 + 2 * (d // 2), 2 * ((d + 1) // 2)) for d in degrees]
+        self.even = np.empty((n, sum(e for e, _ in sizes)))
+        self.odd = np.empty((n, sum(o for _, o in sizes)))
+        self._offsets = []
+        off_e = off_o = 0
+        for m, deg, (ne, no) in zip(mono, degrees, sizes, strict=True):
+            self._offsets.append((off_e, off_o))
+            even_trig = trig[:, 1:deg:2].reshape(n, -1)
+            odd_trig = trig[:, 0:deg:2].reshape(n, -1)
+            if m is None:
+                self.even[:, off_e] = 1.0
+                self.even[:, off_e + 1 : off_e + ne] = even_trig
+                self.odd[:, off_o : off_o + no] = odd_trig
+            else:
+                self.even[:, off_e] = m
+                np.multiply(even_trig, m[:, None], out=self.even[:, off_e + 1 : off_e + ne])
+                np.multiply(odd_trig, m[:, None], out=self.odd[:, off_o : off_o + no])
+            off_e, off_o = off_e + ne, off_o + no
 
     def signs(self, coef: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
         """``+1`` / ``-1`` ``(C, R, J)``: hemisphere alignment of grasp and ProMP quaternions."""
-        dots = (self.trig[:, 0, :] @ coef).reshape((len(self.trig),) + shape)
+        dots = (self.cos_sin @ coef).reshape((len(self.cos_sin),) + shape)
         return np.where(dots < 0.0, -1.0, 1.0)
 
     def get(self, degrees: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-        n = len(self.trig)
-        even, odd = [], []
-        for m, deg in zip(self.mono, degrees, strict=False):
-            e = np.concatenate([np.ones((n, 1)), self.trig[:, 1:deg:2].reshape(n, -1)], axis=1)
-            o = self.trig[:, 0:deg:2].reshape(n, -1)
-            if m is not None:
-                e, o = e * m[:, None], o * m[:, None]
-            even.append(e)
-            odd.append(o)
-        return np.hstack(even), np.hstack(odd)
+        if degrees == self.degrees:
+            return self.even, self.odd
+        idx_e, idx_o = [], []
+        for (off_e, off_o), deg in zip(self._offsets, degrees, strict=False):
+            idx_e.extend(range(off_e, off_e + 1 + 2 * (deg // 2)))
+            idx_o.extend(range(off_o, off_o + 2 * ((deg + 1) // 2)))
+        if len(degrees) == 1:  # a prefix: no copy
+            return self.even[:, : len(idx_e)], self.odd[:, : len(idx_o)]
+        return self.even[:, idx_e], self.odd[:, idx_o]
 
 
 @dataclass(frozen=True)
@@ -318,7 +369,7 @@ def _k_polynomial(marg, terms, grasp_model, centre) -> _YawPolynomial:
     return _YawPolynomial.fit(_quadratic_funcs(k_inv, u), _K_DEGREES)
 
 
-def _cond_polynomials(marg, terms, grasp_model, centre) -> tuple[_YawPolynomial, _YawPolynomial]:
+def _cond_polynomials(marg, terms, grasp_model, centre) -> tuple[_YawPolynomial, _YawPolynomial, bool]:
     """Numerators ``delta^T adj(M1) delta``, ``delta^T H^T adj(M2) H delta`` and ``det M1, det M2``.
 
     Columns are ordered (which of the two, R, J). The adjugates and determinants of
@@ -341,7 +392,9 @@ def _cond_polynomials(marg, terms, grasp_model, centre) -> tuple[_YawPolynomial,
     g = np.stack([adj[0], np.swapaxes(h_j, 1, 2) @ adj[1] @ h_j], axis=1)  # (K, 2, R, J, 7, 7)
     funcs = _quadratic_funcs(g, np.broadcast_to(u[:, None], g.shape[:-1]))
     dets = np.moveaxis(det.reshape(2, _N_NODES, -1), 0, 1).reshape(_N_NODES, -1)
-    return _YawPolynomial.fit(funcs, _COND_DEGREES), _YawPolynomial.fit((dets,), (8,))
+    # the interpolants are accurate to ~eps * max|det| / min|det| relative: refuse wild ranges
+    reliable = bool(np.all(dets.min(axis=0) > _DET_RANGE * dets.max(axis=0)))
+    return _YawPolynomial.fit(funcs, _COND_DEGREES), _YawPolynomial.fit((dets,), (8,)), reliable
 
 
 def _signed_value(poly: _YawPolynomial, feats: _Features, sgn: np.ndarray, n: int) -> np.ndarray:
@@ -351,21 +404,20 @@ def _signed_value(poly: _YawPolynomial, feats: _Features, sgn: np.ndarray, n: in
     return np.moveaxis(even.reshape(shape) + sgn[:, None] * odd.reshape(shape), 1, 0)
 
 
-def _log_lik_repeated_yaws(marg, terms, grasp_model, ctx, centre, log_beta) -> np.ndarray:
-    """Log-likelihoods ``(C, J)`` when few distinct yaws occur (e.g. on a grid).
+def _yaw_quadratics(marg, terms, grasp_model, yaws, centre) -> np.ndarray:
+    """Coefficients ``(U, R, J, 6)`` of the exact log-likelihood quadratics for given yaws.
 
-    Every term depends on the yaw through :math:`\\tilde\\Sigma_r` and the hemisphere sign only,
-    so for each (distinct yaw, component, ProMP) the two factorisations are done once and the
-    log-likelihood is an exact quadratic in the candidate's ``(x, y)``:
-    :math:`-\\frac12 (\\delta^T G \\delta + c)` with
-    :math:`G = K^{-1} + H^T M_2^{-1} H - M_1^{-1}`.
+    Every term depends on the yaw only through :math:`\\tilde\\Sigma_r` and the hemisphere sign
+    (which, for a component and a ProMP, is a function of the yaw alone), so for each (yaw,
+    component, ProMP) the two factorisations are done once and
+    :math:`\\log N = -\\frac12 (\\delta^T G \\delta + c)` with
+    :math:`G = K^{-1} + H^T M_2^{-1} H - M_1^{-1}` is a quadratic in the candidate's ``(x, y)``,
+    returned as coefficients of the monomials ``1, x, y, x^2, xy, y^2`` about ``centre``.
     """
-    yaws, inverse = np.unique(ctx[:, 2], return_inverse=True)
     n_u, n_j, n_r = len(yaws), len(marg.means), grasp_model.n_components_
     rep = np.column_stack([np.full(n_u, centre[0]), np.full(n_u, centre[1]), yaws])
     mu, sig = grasp_model.in_base_frame(rep)  # (U, R, 7), (U, R, 7, 7)
-    flip = _signs(marg, mu).swapaxes(1, 2)  # (U, R, J)
-    sgn = 1.0 - 2.0 * flip
+    sgn = 1.0 - 2.0 * _signs(marg, mu).swapaxes(1, 2)  # (U, R, J)
     # sign-aligned poses and covariances per (U, R, J), index-major
     y = np.broadcast_to(np.moveaxis(mu, -1, 0)[:, :, :, None], (7, n_u, n_r, n_j)).copy()
     y[3:] *= sgn
@@ -382,13 +434,35 @@ def _log_lik_repeated_yaws(marg, terms, grasp_model, ctx, centre, log_beta) -> n
     h_j, wk = terms.gain[0::2], terms.chol_inv[0::2]
     g = np.swapaxes(wk, 1, 2) @ wk + np.swapaxes(h_j, 1, 2) @ inv[1] @ h_j - inv[0]  # (U, R, J, 7, 7)
     delta = np.moveaxis(y, 0, -1) - marg.means  # (U, R, J, 7) at the centre
-    const = terms.logdet[0::2] + logdet[1] - logdet[0] + 7.0 * _LOG_2PI
     coef = np.stack(_quadratic_funcs(g, delta, n_u), axis=-1).reshape(n_u, n_r, n_j, 6)
-    coef[..., 0] += const
-    x, yy = ctx[:, 0] - centre[0], ctx[:, 1] - centre[1]
-    mono = np.stack([np.ones_like(x), x, yy, x * x, x * yy, yy * yy], axis=-1)  # (C, 6)
-    ll = -0.5 * np.matmul(coef.reshape(n_u, n_r * n_j, 6)[inverse], mono[:, :, None]).reshape(-1, n_r, n_j)
-    return _logsumexp(ll + log_beta[:, None], axis=1)
+    coef[..., 0] += terms.logdet[0::2] + logdet[1] - logdet[0] + 7.0 * _LOG_2PI
+    return coef
+
+
+def _log_lik_per_yaw(marg, terms, grasp_model, ctx, centre, log_beta) -> np.ndarray:
+    """Log-likelihoods ``(C, J)`` from :func:`_yaw_quadratics` of the distinct yaws.
+
+    Exact for any candidates; cheap when yaws repeat (e.g. on a grid), where the factorisations
+    are shared by all candidates of one yaw.
+    """
+    yaws, inverse = np.unique(ctx[:, 2], return_inverse=True)
+    n_u, n_j, n_r = len(yaws), len(marg.means), grasp_model.n_components_
+    order = np.argsort(inverse, kind="stable")
+    sorted_inverse = inverse[order]
+    per_block = max(1, _CHUNK_MATRICES // (2 * n_r * n_j))
+    per_eval = max(1, 32 * _CHUNK_MATRICES // (n_r * n_j))
+    out = np.empty((len(ctx), n_j))
+    for u0 in range(0, n_u, per_block):
+        u1 = min(n_u, u0 + per_block)
+        coef = _yaw_quadratics(marg, terms, grasp_model, yaws[u0:u1], centre).reshape(u1 - u0, n_r * n_j, 6)
+        lo, hi = np.searchsorted(sorted_inverse, [u0, u1])
+        for c0 in range(lo, hi, per_eval):
+            idx = order[c0 : min(hi, c0 + per_eval)]
+            x, y = ctx[idx, 0] - centre[0], ctx[idx, 1] - centre[1]
+            mono = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)[:, :, None]
+            ll = -0.5 * np.matmul(coef[inverse[idx] - u0], mono).reshape(-1, n_r, n_j)
+            out[idx] = _logsumexp(ll + log_beta[:, None], axis=1)
+    return out
 
 
 def _centre(ctx: np.ndarray) -> np.ndarray:
@@ -420,8 +494,10 @@ def log_likelihoods(
     n_j, n_r = len(marg.means), grasp_model.n_components_
     centre = _centre(ctx)
     if _REPEAT_FACTOR * len(np.unique(ctx[:, 2])) <= len(ctx):
-        return _log_lik_repeated_yaws(marg, terms, grasp_model, ctx, centre, log_beta)
-    cond, dets = _cond_polynomials(marg, terms, grasp_model, centre)
+        return _log_lik_per_yaw(marg, terms, grasp_model, ctx, centre, log_beta)
+    cond, dets, reliable = _cond_polynomials(marg, terms, grasp_model, centre)
+    if not reliable:  # nearly singular M somewhere: the interpolated determinants lose accuracy
+        return _log_lik_per_yaw(marg, terms, grasp_model, ctx, centre, log_beta)
     k_poly = _k_polynomial(marg, terms, grasp_model, centre)
     ld_k = terms.logdet[0::2]
     sign_coef = _sign_coefficients(marg, grasp_model)
@@ -489,7 +565,7 @@ def greatest_mahalanobis(
     out = np.empty(len(ctx))
     for start in range(0, len(ctx), chunk):
         block = ctx[start : start + chunk]
-        feats = _Features(block, centre)
+        feats = _Features(block, centre, _K_DEGREES)
         d2 = _signed_value(k_poly, feats, feats.signs(sign_coef, (n_r, n_j)), 1)[0]
         out[start : start + chunk] = np.sqrt(np.maximum(d2.reshape(len(block), -1).min(axis=1), 0.0))
     return out

@@ -251,6 +251,8 @@ class ProMPLibrary:
         AddResult
         """
         self._check_params()
+        if self.n_demos == 0:
+            self.reference_quat_ = None  # a fresh start must not inherit an old reference
         y, phase = self.prepare(trajectory, times)
         if self.n_demos == 0:
             self._init_state(y.shape[1])

@@ -25,7 +25,6 @@ from collections.abc import Sequence
 
 import numpy as np
 from scipy import linalg
-from sklearn.linear_model import Ridge
 
 from alpromp._linalg import mahalanobis_chol, robust_cholesky, symmetrize
 from alpromp._validation import as_finite_array
@@ -79,9 +78,17 @@ def fit_weights(
         Dimension-major weights.
     """
     y, phase = check_trajectory(trajectory, times)
+    if not (np.isfinite(ridge) and ridge >= 0):
+        raise ValueError(f"ridge must be a non-negative number, got {ridge}")
     phi = basis(phase)
-    model = Ridge(alpha=ridge, fit_intercept=False, solver="cholesky").fit(phi, y)
-    return np.asarray(model.coef_, dtype=float).reshape(-1)
+    # normal equations (Phi^T Phi + ridge I) W = Phi^T Y, by Cholesky (the scikit-learn Ridge
+    # "cholesky" solution without its per-call overhead); minimum-norm least squares if singular
+    gram = phi.T @ phi + ridge * np.eye(phi.shape[1])
+    try:
+        coef = linalg.cho_solve(linalg.cho_factor(gram, lower=True, check_finite=False), phi.T @ y)
+    except linalg.LinAlgError:
+        coef = np.linalg.lstsq(phi, y, rcond=None)[0]
+    return np.ascontiguousarray(coef.T).reshape(-1)
 
 
 def _noise_matrix(noise: object, n_dims: int) -> np.ndarray:

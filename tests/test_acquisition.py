@@ -1,0 +1,292 @@
+"""Acquisition utilities against a slow, independent per-candidate reference (Secs. III-C, III-D).
+
+The reference loops over candidates, ProMPs and grasp components; it maps each component to the
+base frame with scipy's ``Rotation`` and a quaternion product written here, builds the
+covariance transform column by column from the affine map, flips quaternion hemispheres
+explicitly, conditions in *weight space* with :meth:`ProMP.condition` and evaluates densities
+with :func:`scipy.stats.multivariate_normal.logpdf`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from scipy.special import logsumexp
+from scipy.stats import multivariate_normal
+
+from alpromp import acquisition as acq
+from alpromp.library import ProMPLibrary
+from conftest import build_gmm, build_library, random_contexts
+
+FLIP = np.diag([1.0, 1.0, 1.0, -1.0, -1.0, -1.0, -1.0])
+
+
+def hamilton(q: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Scalar-first Hamilton product via the vector form ``(a b - u.v, a v + b u + u x v)``."""
+    a, u = q[0], q[1:]
+    b, v = p[0], p[1:]
+    return np.concatenate([[a * b - u @ v], a * v + b * u + np.cross(u, v)])
+
+
+def ref_map(context: np.ndarray, pose: np.ndarray, height: float) -> np.ndarray:
+    """g(eta) applied to a (not necessarily unit) object-frame pose."""
+    x, y, yaw = context
+    rot = Rotation.from_euler("z", yaw)
+    qz = rot.as_quat()  # scalar-last
+    pos = rot.apply(pose[:3]) + np.array([x, y, height])
+    return np.concatenate([pos, hamilton(np.r_[qz[3], qz[:3]], pose[3:])])
+
+
+def ref_components(gmm, context):
+    """Base-frame means and covariances of every GMM component for one context."""
+    h = gmm.object_height
+    out = []
+    for mu, cov in zip(gmm.means_, gmm.covariances_, strict=True):
+        origin = ref_map(context, np.zeros(7), h)
+        jac = np.column_stack([ref_map(context, e, h) - origin for e in np.eye(7)])
+        out.append((ref_map(context, mu, h), jac @ cov @ jac.T))
+    return out
+
+
+def ref_scores(lib, gmm, contexts):
+    """Reference log p(eta | z=j) ``(C, J)`` and Mahalanobis distances ``(C, J, R)``."""
+    n_c, n_j, n_r = len(contexts), lib.n_promps, gmm.n_components_
+    loglik = np.empty((n_c, n_j))
+    dist = np.empty((n_c, n_j, n_r))
+    for c, ctx in enumerate(contexts):
+        comps = ref_components(gmm, ctx)
+        for j, promp in enumerate(lib.promps_):
+            m, s = promp.marginal_at(1.0)
+            terms = []
+            for r, (y, cov) in enumerate(comps):
+                if y[3:] @ m[3:] < 0:
+                    y, cov = FLIP @ y, FLIP @ cov @ FLIP
+                diff = y - m
+                dist[c, j, r] = np.sqrt(diff @ np.linalg.solve(s, diff))
+                cond = promp.condition(1.0, y, cov)
+                cm, cs = cond.marginal_at(1.0)
+                terms.append(np.log(gmm.weights_[r]) + multivariate_normal.logpdf(y, cm, cs))
+            loglik[c, j] = logsumexp(terms)
+    return loglik, dist
+
+
+def ref_utilities(loglik):
+    post = np.exp(loglik - logsumexp(loglik, axis=1, keepdims=True))
+    srt = np.sort(post, axis=1)[:, ::-1]
+    second = srt[:, 1] if post.shape[1] > 1 else np.zeros(len(post))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        plogp = np.where(post > 0, post * np.log(post), 0.0)
+    return {
+        "posteriors": post,
+        "least_confident": 1.0 - srt[:, 0],
+        "min_margin": second - srt[:, 0],
+        "max_entropy": -plogp.sum(axis=1),
+    }
+
+
+# (ProMPs, GMM components, seed, demos per ProMP, gamma): single-demo ProMPs with a broad gamma
+# give soft posteriors (entropies well inside (0, log J)); multi-demo ones give sharp posteriors
+CASES = [
+    (1, 1, 0, 2, 1e-2),
+    (2, 3, 1, 1, 0.05),
+    (5, 2, 2, 2, 1e-2),
+    (9, 3, 3, 1, 0.05),
+    (20, 1, 4, 1, 0.05),
+    (20, 3, 5, 2, 1e-2),
+    (14, 3, 6, 1, 0.01),
+]
+
+
+@pytest.fixture(scope="module", params=CASES, ids=[f"J{c[0]}-R{c[1]}-n{c[3]}" for c in CASES])
+def case(request):
+    n_promps, n_comp, seed, per_cluster, gamma = request.param
+    rng = np.random.default_rng(100 + seed)
+    lib = build_library(rng, n_promps, per_cluster=per_cluster, gamma=gamma)
+    assert lib.n_promps == n_promps
+    # broad grasp covariances so that posteriors are not all saturated at 0 / 1
+    gmm = build_gmm(rng, n_comp)
+    gmm.covariances_ = gmm.covariances_ * 20.0
+    ctx = random_contexts(rng, 12)
+    ctx[0, 2] = -np.pi  # edge of the yaw interval
+    loglik, dist = ref_scores(lib, gmm, ctx)
+    return lib, gmm, ctx, loglik, dist
+
+
+def test_log_likelihoods_match_reference(case):
+    lib, gmm, ctx, loglik, _ = case
+    got = acq.log_likelihoods(lib, gmm, ctx)
+    assert got.shape == loglik.shape
+    assert np.all(np.isfinite(got))
+    np.testing.assert_allclose(got, loglik, rtol=1e-7, atol=1e-6)
+
+
+def test_posteriors_and_uncertainty_utilities_match_reference(case):
+    lib, gmm, ctx, loglik, _ = case
+    ref = ref_utilities(loglik)
+    post = acq.class_posteriors(acq.log_likelihoods(lib, gmm, ctx))
+    np.testing.assert_allclose(post, ref["posteriors"], atol=1e-7)
+    np.testing.assert_allclose(post.sum(axis=1), 1.0, atol=1e-12)
+    for name in ("least_confident", "min_margin", "max_entropy"):
+        got = acq.utilities(name, lib, gmm, ctx)
+        np.testing.assert_allclose(got, ref[name], atol=1e-6, err_msg=name)
+        np.testing.assert_allclose(getattr(acq, name)(post), ref[name], atol=1e-6, err_msg=name)
+
+
+def test_mahalanobis_distances_match_reference(case):
+    lib, gmm, ctx, _, dist = case
+    got = acq.mahalanobis_distances(lib, gmm, ctx)
+    np.testing.assert_allclose(got, dist, rtol=1e-8)
+    gm = acq.greatest_mahalanobis(lib, gmm, ctx)
+    np.testing.assert_allclose(gm, dist.reshape(len(ctx), -1).min(axis=1), rtol=1e-8)
+    np.testing.assert_allclose(acq.utilities("greatest_mahalanobis", lib, gmm, ctx), gm, rtol=1e-12)
+
+
+def test_polynomial_greatest_mahalanobis_matches_reference(case, monkeypatch):
+    """The large-batch (polynomial in yaw) path of greatest_mahalanobis, forced on a small batch."""
+    lib, gmm, ctx, _, dist = case
+    monkeypatch.setattr(acq, "_POLY_MIN_CANDIDATES", 1)
+    expected = dist.reshape(len(ctx), -1).min(axis=1)
+    np.testing.assert_allclose(acq.greatest_mahalanobis(lib, gmm, ctx), expected, rtol=1e-8)
+
+
+def test_large_batch_paths_agree():
+    """Thousands of candidates: polynomial paths against the exact per-candidate factorisations."""
+    rng = np.random.default_rng(14)
+    lib, gmm = build_library(rng, 6, per_cluster=2), build_gmm(rng, 3)
+    ctx = random_contexts(rng, 3000)
+    exact = acq.mahalanobis_distances(lib, gmm, ctx).reshape(len(ctx), -1).min(axis=1)
+    np.testing.assert_allclose(acq.greatest_mahalanobis(lib, gmm, ctx), exact, rtol=1e-9)
+    sub = rng.choice(len(ctx), 5, replace=False)
+    np.testing.assert_allclose(acq.log_likelihoods(lib, gmm, ctx)[sub], ref_scores(lib, gmm, ctx[sub])[0],
+                               rtol=1e-7, atol=1e-6)
+
+
+def test_exact_per_yaw_path_matches_reference(case, monkeypatch):
+    """The exact fallback (used when interpolation would be inaccurate), in small blocks."""
+    lib, gmm, ctx, loglik, _ = case
+    monkeypatch.setattr(acq, "_DET_RANGE", 2.0)  # never trust the interpolants
+    monkeypatch.setattr(acq, "_CHUNK_MATRICES", 50)
+    np.testing.assert_allclose(acq.log_likelihoods(lib, gmm, ctx), loglik, rtol=1e-7, atol=1e-6)
+
+
+def test_degenerate_models_give_finite_scores():
+    """Near-singular ProMP and grasp covariances: no NaN or inf escapes."""
+    rng = np.random.default_rng(15)
+    lib = build_library(rng, 3, per_cluster=1, gamma=1e-12)
+    gmm = build_gmm(rng, 2)
+    gmm.covariances_ = gmm.covariances_ * 1e-9
+    gmm.covariances_[0, :, 3] = gmm.covariances_[0, 3, :] = 0.0  # singular component
+    for ctx in (random_contexts(rng, 40), np.repeat(random_contexts(rng, 3), 20, axis=0)):
+        ll = acq.log_likelihoods(lib, gmm, ctx)
+        assert np.all(np.isfinite(ll))
+        for name in ("least_confident", "min_margin", "max_entropy", "greatest_mahalanobis"):
+            assert np.all(np.isfinite(acq.utilities(name, lib, gmm, ctx))), name
+
+
+def test_hemisphere_flip_is_invisible():
+    """Negating the GMM quaternions must not change any score (q and -q are the same rotation)."""
+    rng = np.random.default_rng(7)
+    lib, gmm = build_library(rng, 4, per_cluster=2), build_gmm(rng, 2)
+    ctx = random_contexts(rng, 30)
+    before = acq.log_likelihoods(lib, gmm, ctx), acq.mahalanobis_distances(lib, gmm, ctx)
+    gmm.means_ = gmm.means_ @ FLIP
+    gmm.covariances_ = FLIP @ gmm.covariances_ @ FLIP
+    after = acq.log_likelihoods(lib, gmm, ctx), acq.mahalanobis_distances(lib, gmm, ctx)
+    np.testing.assert_allclose(after[0], before[0], rtol=1e-10)
+    np.testing.assert_allclose(after[1], before[1], rtol=1e-10)
+
+
+def test_chunked_evaluation_matches_single_block(monkeypatch):
+    rng = np.random.default_rng(8)
+    lib, gmm = build_library(rng, 3, per_cluster=2), build_gmm(rng, 3)
+    ctx = random_contexts(rng, 50)
+    full = acq.log_likelihoods(lib, gmm, ctx)
+    gm = acq.greatest_mahalanobis(lib, gmm, ctx)
+    monkeypatch.setattr(acq, "_CHUNK_MATRICES", 7)
+    np.testing.assert_allclose(acq.log_likelihoods(lib, gmm, ctx), full, rtol=1e-12)
+    np.testing.assert_allclose(acq.greatest_mahalanobis(lib, gmm, ctx), gm, rtol=1e-12)
+
+
+def test_repeated_yaws_match_distinct_evaluation():
+    """A grid with few distinct yaws (shared factorisations) scores like each context alone."""
+    rng = np.random.default_rng(9)
+    lib, gmm = build_library(rng, 3, per_cluster=2), build_gmm(rng, 2)
+    xs, ys, yaws = np.meshgrid(np.linspace(0.4, 0.7, 4), np.linspace(-0.2, 0.2, 3), [-np.pi, 0.3, 2.0])
+    grid = np.column_stack([xs.ravel(), ys.ravel(), yaws.ravel()])
+    together = acq.log_likelihoods(lib, gmm, grid)
+    alone = np.vstack([acq.log_likelihoods(lib, gmm, g) for g in grid])
+    np.testing.assert_allclose(together, alone, rtol=1e-10)
+
+
+def test_query_returns_top_indices(case):
+    lib, gmm, ctx, loglik, dist = case
+    gm = dist.reshape(len(ctx), -1).min(axis=1)
+    idx = acq.query(ctx, "greatest_mahalanobis", lib, gmm)
+    assert idx.shape == (1,) and idx[0] == int(np.argmax(gm))
+    idx3, u = acq.query(ctx, "greatest_mahalanobis", lib, gmm, batch_size=3, return_utilities=True)
+    np.testing.assert_array_equal(idx3, np.argsort(-gm)[:3])
+    np.testing.assert_allclose(u, gm, rtol=1e-8)
+    me = ref_utilities(loglik)["max_entropy"]
+    idx_me, u_me = acq.query(ctx, "max_entropy", lib, gmm, batch_size=4, return_utilities=True)
+    assert np.all(np.diff(u_me[idx_me]) <= 0)
+    assert set(idx_me.tolist()) <= set(np.flatnonzero(me >= np.sort(me)[-4] - 1e-6).tolist())
+
+
+def test_query_ties_broken_by_candidate_order():
+    rng = np.random.default_rng(10)
+    lib, gmm = build_library(rng, 2, per_cluster=2), build_gmm(rng, 1)
+    ctx = np.tile(random_contexts(rng, 1), (5, 1))
+    np.testing.assert_array_equal(acq.query(ctx, "greatest_mahalanobis", lib, gmm, batch_size=3), [0, 1, 2])
+
+
+def test_random_strategy_seeded():
+    rng = np.random.default_rng(11)
+    lib, gmm = build_library(rng, 2, per_cluster=2), build_gmm(rng, 1)
+    ctx = random_contexts(rng, 40)
+    a = acq.query(ctx, "random", lib, gmm, batch_size=5, rng=3)
+    b = acq.query(ctx, "random", lib, gmm, batch_size=5, rng=3)
+    c = acq.query(ctx, "random", lib, gmm, batch_size=5, rng=4)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert len(set(a.tolist())) == 5 and a.min() >= 0 and a.max() < 40
+    np.testing.assert_array_equal(a, np.argsort(-np.random.default_rng(3).random(40), kind="stable")[:5])
+
+
+def test_best_match_consistent_with_distances():
+    rng = np.random.default_rng(12)
+    lib, gmm = build_library(rng, 5, per_cluster=2), build_gmm(rng, 3)
+    for ctx in random_contexts(rng, 4):
+        d = acq.mahalanobis_distances(lib, gmm, ctx)[0]
+        m = acq.best_match(lib, gmm, ctx)
+        assert (m.promp_index, m.component) == np.unravel_index(np.argmin(d), d.shape)
+        assert m.distance == pytest.approx(d.min(), rel=1e-12)
+        assert 0.0 <= m.confidence <= 1.0
+        # the conditioned ProMP passes through the (hemisphere-aligned) component mean
+        y, cov = ref_components(gmm, ctx)[m.component]
+        mean_j = lib.promps_[m.promp_index].marginal_at(1.0)[0]
+        if y[3:] @ mean_j[3:] < 0:
+            y, cov = FLIP @ y, FLIP @ cov @ FLIP
+        ref = lib.promps_[m.promp_index].condition(1.0, y, cov)
+        np.testing.assert_allclose(m.promp.mean_, ref.mean_, rtol=1e-10, atol=1e-12)
+
+
+def test_bad_inputs():
+    rng = np.random.default_rng(13)
+    lib, gmm = build_library(rng, 2, per_cluster=2), build_gmm(rng, 1)
+    with pytest.raises(ValueError, match="empty"):
+        acq.log_likelihoods(ProMPLibrary(), gmm, [[0.5, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="empty"):
+        acq.greatest_mahalanobis(ProMPLibrary(), gmm, [[0.5, 0.0, 0.0]])
+    with pytest.raises(ValueError, match=r"shape \(C, 3\)"):
+        acq.greatest_mahalanobis(lib, gmm, np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        acq.log_likelihoods(lib, gmm, [[0.5, np.nan, 0.0]])
+    with pytest.raises(ValueError, match="unknown strategy"):
+        acq.query(random_contexts(rng, 3), "nope", lib, gmm)
+    with pytest.raises(ValueError, match="batch_size"):
+        acq.query(random_contexts(rng, 3), "random", lib, gmm, batch_size=4)
+    with pytest.raises(ValueError, match="exactly one context"):
+        acq.best_match(lib, gmm, random_contexts(rng, 2))
+    with pytest.raises(ValueError, match="not fitted"):
+        acq.greatest_mahalanobis(lib, type(gmm)(), random_contexts(rng, 2))

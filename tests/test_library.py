@@ -1,0 +1,212 @@
+"""Incremental ProMP library (Sec. III-B): assignment, MAD thresholds, MAP update, serialisation."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy import optimize, stats
+
+from alpromp.library import ProMPLibrary, mad_threshold
+from alpromp.promp import ProMP
+from conftest import smooth_pose_trajectory
+
+
+def ridge_weights(y, n_basis, ridge):
+    """Dimension-major ridge weights of evenly spaced samples, from the normal equations."""
+    z = np.linspace(0, 1, len(y))
+    h = -1.0 / (8.0 * n_basis**2 * np.log(0.7))
+    b = np.exp(-((z[:, None] - np.linspace(0, 1, n_basis)) ** 2) / (2 * h))
+    phi = b / b.sum(axis=1, keepdims=True)
+    return np.linalg.solve(phi.T @ phi + ridge * np.eye(n_basis), phi.T @ y).T.ravel()
+
+
+def curve(rng, offset=0.0, n_steps=30, d=2):
+    s = np.linspace(0, 1, n_steps)[:, None]
+    return np.hstack([np.sin(np.pi * s + k) for k in range(d)]) + offset + rng.normal(0, 1e-4, (n_steps, d))
+
+
+def chi_median_mad(df):
+    """Median and median absolute deviation of the chi distribution, computed numerically."""
+    dist = stats.chi(df)
+    med = dist.median()
+    mad = optimize.brentq(lambda a: dist.cdf(med + a) - dist.cdf(max(med - a, 0.0)) - 0.5, 1e-9, 10 * med)
+    return med, mad
+
+
+@pytest.mark.parametrize(("df", "beta"), [(10, 3.0), (10, 2.0), (42, 3.0)])
+def test_mad_threshold_matches_chi_distribution(df, beta):
+    med, mad = chi_median_mad(df)
+    samples = stats.chi(df).rvs(size=50_000, random_state=df)
+    delta = mad_threshold(samples, beta)
+    # analytic: M + beta MAD of chi(df), within the sampling error of median and MAD (~0.015)
+    assert delta == pytest.approx(min(med + beta * mad, samples.max()), abs=0.05)
+    # and exactly the sample rule of Eq. mad_filter
+    m_s = np.median(samples)
+    mad_s = np.median(np.abs(samples - m_s))
+    assert delta == samples[(samples - m_s) / mad_s < beta].max()
+    assert delta < samples.max()
+
+
+def test_library_threshold_is_mad_of_own_samples():
+    """delta_j of a ProMP agrees with the analytic chi(dn) median + beta MAD."""
+    rng = np.random.default_rng(0)
+    n_basis, d = 5, 2
+    lib = ProMPLibrary(n_basis=n_basis, n_threshold_samples=40_000, beta=3.0, seed=3)
+    lib.add_demo(curve(rng))
+    med, mad = chi_median_mad(n_basis * d)
+    assert lib.thresholds_[0] == pytest.approx(med + 3.0 * mad, abs=0.05)
+    # the ProMP's own samples have chi(dn)-distributed Mahalanobis distances
+    promp = lib.promps_[0]
+    dist = promp.mahalanobis(promp.sample_weights(5000, 1))
+    assert stats.kstest(dist, stats.chi(n_basis * d).cdf).pvalue > 1e-3
+    assert stats.kstest(dist, stats.chi(n_basis * d + 2).cdf).pvalue < 1e-6
+
+
+def test_close_demo_joins_and_far_demo_creates():
+    rng = np.random.default_rng(1)
+    lib = ProMPLibrary(n_basis=5, gamma=1e-2, seed=0)
+    first = lib.add_demo(curve(rng))
+    assert (first.promp_index, first.is_new, first.distance) == (0, True, np.inf)
+    threshold = lib.thresholds_[0]
+    close = lib.add_demo(curve(rng, offset=0.01))
+    assert (close.promp_index, close.is_new) == (0, False)
+    assert 0.0 < close.distance <= threshold
+    threshold = lib.thresholds_[0]
+    far = lib.add_demo(curve(rng, offset=2.0))
+    assert (far.promp_index, far.is_new) == (1, True)
+    assert far.distance > threshold
+    near_second = lib.add_demo(curve(rng, offset=2.005))
+    assert (near_second.promp_index, near_second.is_new) == (1, False)
+    assert lib.assignments_ == [0, 0, 1, 1]
+    assert lib.n_promps == 2 and lib.n_demos == 4
+
+
+def test_fixed_threshold_option():
+    rng = np.random.default_rng(2)
+    demos = [curve(rng, offset=0.05 * k) for k in range(4)]
+    strict = ProMPLibrary(n_basis=5, threshold=1e-9).fit(demos)
+    assert strict.n_promps == 4 and strict.thresholds_ == [1e-9] * 4
+    loose = ProMPLibrary(n_basis=5, threshold=1e9).fit(demos)
+    assert loose.n_promps == 1 and loose.assignments_ == [0, 0, 0, 0]
+
+
+def test_map_covariance_update_matches_direct_computation():
+    rng = np.random.default_rng(3)
+    n_basis, ridge, lam, sigma, gamma = 5, 1e-4, 0.3, 2e-3, 5e-2
+    lib = ProMPLibrary(n_basis=n_basis, ridge=ridge, map_weight=lam, sigma=sigma, gamma=gamma, threshold=1e9)
+    demos = [curve(rng, offset=rng.normal(0, 0.02)) for _ in range(5)]
+    ws = [ridge_weights(dm, n_basis, ridge) for dm in demos]
+    dn = len(ws[0])
+    lib.add_demo(demos[0])
+    np.testing.assert_allclose(lib.promps_[0].mean_, ws[0], rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(lib.promps_[0].cov_, gamma * np.eye(dn))
+    prior = sigma * np.eye(dn)
+    for k in range(1, 5):
+        lib.add_demo(demos[k])
+        w = np.stack(ws[: k + 1])
+        mean = w.mean(axis=0)
+        scatter = sum(np.outer(wi - mean, wi - mean) for wi in w) / (k + 1)
+        expected = lam * prior + (1 - lam) * scatter
+        np.testing.assert_allclose(lib.promps_[0].mean_, mean, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(lib.promps_[0].cov_, expected, rtol=1e-7, atol=1e-12)
+        prior = expected
+    np.testing.assert_allclose(lib.weights_[0], np.stack(ws), rtol=1e-8, atol=1e-10)
+
+
+def test_pose_demos_align_quaternion_signs():
+    rng = np.random.default_rng(4)
+    demo = smooth_pose_trajectory(rng)
+    lib = ProMPLibrary(n_basis=6, seed=1)
+    lib.add_demo(demo)
+    flipped = demo.copy()
+    flipped[:, 3:] *= -1.0
+    flipped[10:, 3:] *= -1.0  # a sign discontinuity inside the demonstration as well
+    res = lib.add_demo(flipped)
+    assert (res.promp_index, res.is_new) == (0, False)
+    assert res.distance < 1e-3
+    np.testing.assert_allclose(lib.weights_[0][1], lib.weights_[0][0], atol=1e-6)
+
+
+def test_fit_starts_afresh():
+    """fit() on a used library equals fit() on a new one (no stale quaternion reference)."""
+    rng = np.random.default_rng(8)
+    first, second = smooth_pose_trajectory(rng), smooth_pose_trajectory(rng)
+    second[:, 3:] *= np.sign(second[0, 3:] @ first[0, 3:]) * -1.0  # opposite hemispheres
+    used = ProMPLibrary(n_basis=6, seed=2)
+    used.add_demo(first)
+    used.fit([second])
+    fresh = ProMPLibrary(n_basis=6, seed=2).fit([second])
+    np.testing.assert_array_equal(used.reference_quat_, fresh.reference_quat_)
+    np.testing.assert_array_equal(used.promps_[0].mean_, fresh.promps_[0].mean_)
+    assert used.n_promps == 1 and used.assignments_ == [0]
+
+
+def test_serialisation_round_trip_is_exact():
+    rng = np.random.default_rng(5)
+    lib = ProMPLibrary(n_basis=6, seed=4, n_threshold_samples=200)
+    for k in range(5):
+        demo = smooth_pose_trajectory(np.random.default_rng(k % 2))
+        demo[:, :3] += rng.normal(0, 1e-3, 3)
+        lib.add_demo(demo)
+    back = ProMPLibrary.from_dict(json.loads(json.dumps(lib.to_dict())))
+    assert back.get_params() == lib.get_params()
+    assert back.assignments_ == lib.assignments_ and back.thresholds_ == lib.thresholds_
+    for a, b in zip(back.promps_, lib.promps_, strict=True):
+        np.testing.assert_array_equal(a.mean_, b.mean_)
+        np.testing.assert_array_equal(a.cov_, b.cov_)
+    for a, b in zip(back.weights_ + back.prior_covs_, lib.weights_ + lib.prior_covs_, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(back.reference_quat_, lib.reference_quat_)
+    nxt = smooth_pose_trajectory(np.random.default_rng(9))
+    assert back.add_demo(nxt) == lib.add_demo(nxt)
+    np.testing.assert_array_equal(back.promps_[-1].cov_, lib.promps_[-1].cov_)
+    empty = ProMPLibrary.from_dict(json.loads(json.dumps(ProMPLibrary(n_basis=3).to_dict())))
+    assert empty.n_promps == 0 and empty.n_basis == 3
+
+
+def test_add_demo_does_not_mutate_and_accepts_times():
+    rng = np.random.default_rng(6)
+    demo = smooth_pose_trajectory(rng, 25)
+    demo[:, 3:] *= 1.001  # slightly non-unit: renormalised internally, not in the caller's array
+    times = np.cumsum(rng.uniform(0.01, 0.1, 25))
+    before = demo.copy(), times.copy()
+    lib = ProMPLibrary(n_basis=6)
+    lib.add_demo(demo, times)
+    np.testing.assert_array_equal(demo, before[0])
+    np.testing.assert_array_equal(times, before[1])
+    assert isinstance(lib.promps_[0], ProMP)
+
+
+def test_library_bad_input():
+    rng = np.random.default_rng(7)
+    demo = smooth_pose_trajectory(rng, 20)
+    lib = ProMPLibrary(n_basis=5)
+    with pytest.raises(ValueError, match="at least two samples"):
+        lib.add_demo(demo[:1])
+    bad = demo.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN or inf"):
+        lib.add_demo(bad)
+    bad = demo.copy()
+    bad[5, 3:] = 0.0
+    with pytest.raises(ValueError, match="zero quaternion"):
+        lib.add_demo(bad)
+    bad = demo.copy()
+    bad[5, 3:] *= 3.0
+    with pytest.raises(ValueError, match="not a unit quaternion"):
+        lib.add_demo(bad)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        lib.add_demo(demo, np.r_[np.arange(19.0), 5.0])
+    with pytest.raises(ValueError, match="shape"):
+        lib.add_demo(np.zeros((3, 4, 7)))
+    lib.add_demo(demo)
+    with pytest.raises(ValueError, match="3 state dimensions, library has 7"):
+        lib.add_demo(np.zeros((10, 3)))
+    with pytest.raises(ValueError, match="gamma must be positive"):
+        ProMPLibrary(gamma=0.0).add_demo(demo)
+    with pytest.raises(ValueError, match="map_weight"):
+        ProMPLibrary(map_weight=1.5).add_demo(demo)
+    with pytest.raises(ValueError, match="n_threshold_samples"):
+        ProMPLibrary(n_threshold_samples=3).add_demo(demo)
