@@ -81,6 +81,16 @@ def test_trials_record_checkpoints_and_the_paper_protocol(tiny_run):
     assert firsts["random"] == firsts["greatest_mahalanobis"]
 
 
+def test_rerun_reuses_finished_trials(tiny_run):
+    out, summary = tiny_run
+    records = sorted((out / "cache" / "trials").glob("trial-*.json"))
+    assert len(records) == TINY["n_trials"] * len(TINY["strategies"])
+    stamps = [r.stat().st_mtime_ns for r in records]
+    again = reproduce(out, "quick", seed=0, n_jobs=1, progress=False, **TINY)
+    assert again["strategies"] == summary["strategies"]
+    assert [r.stat().st_mtime_ns for r in records] == stamps
+
+
 def test_pool_is_cached_and_reloaded_identically(tiny_run, tmp_path):
     out, _ = tiny_run
     region = sim_region()

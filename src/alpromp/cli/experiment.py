@@ -49,9 +49,23 @@ def group() -> None:
     is_flag=True,
     help="Use the paper's identity prior covariances instead of the smooth prior (see report).",
 )
+@click.option(
+    "--fresh", is_flag=True, help="Rerun every trial instead of reusing finished ones from the cache."
+)
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def reproduce(
-    preset, seed, out_dir, n_jobs, scheduler, cache_dir, n_trials, n_test, strategies, paper_prior, quiet
+    preset,
+    seed,
+    out_dir,
+    n_jobs,
+    scheduler,
+    cache_dir,
+    n_trials,
+    n_test,
+    strategies,
+    paper_prior,
+    fresh,
+    quiet,
 ):
     """Run the reproduction and write summary.json, report.md, CSVs and figures to OUT."""
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -70,7 +84,9 @@ def reproduce(
         overrides["strategies"] = tuple(s.strip() for s in strategies.split(","))
     start = time.perf_counter()
     try:
-        summary = run(out_dir, preset, seed, n_jobs, scheduler, cache_dir, progress=not quiet, **overrides)
+        summary = run(
+            out_dir, preset, seed, n_jobs, scheduler, cache_dir, progress=not quiet, fresh=fresh, **overrides
+        )
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
     click.echo(f"wrote {out_dir}/report.md and summary.json in {time.perf_counter() - start:.0f} s")

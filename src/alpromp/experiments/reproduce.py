@@ -16,8 +16,10 @@ Stages (each seeded, each written to the output folder):
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import re
+import shutil
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, replace
@@ -26,12 +28,12 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from alpromp import plotting
+from alpromp import __version__, plotting
 from alpromp.acquisition import STRATEGIES
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import build_pool, pool_key
 from alpromp.experiments.report import write_report
-from alpromp.experiments.trials import TrialConfig, run_feasibility, run_trial
+from alpromp.experiments.trials import TrialConfig, run_feasibility, run_trial_cached
 from alpromp.learner import TaskRegion
 
 
@@ -220,12 +222,12 @@ def _figures(
     panels = []
     for s in ("least_confident", "min_margin", "max_entropy", "greatest_mahalanobis"):
         t = first.get(s)
-        if t is None or k not in t["heatmaps"] or s not in t["heatmaps"][k]:
+        if t is None or str(k) not in t["heatmaps"] or s not in t["heatmaps"][str(k)]:
             continue
         panels.append(
             {
                 "contexts": grid,
-                "values": np.array(t["heatmaps"][k][s]),
+                "values": np.array(t["heatmaps"][str(k)][s]),
                 "demos": np.array(t["demo_contexts"][:k]),
                 "title": f"{plotting.STRATEGY_LABELS[s]} after {k} demos",
             }
@@ -238,11 +240,11 @@ def _figures(
         if t is None:
             continue
         for n in preset.heatmap_at:
-            if n in t["heatmaps"]:
+            if str(n) in t["heatmaps"]:
                 rows.append(
                     {
                         "contexts": grid,
-                        "values": np.array(t["heatmaps"][n]["greatest_mahalanobis"]),
+                        "values": np.array(t["heatmaps"][str(n)]["greatest_mahalanobis"]),
                         "demos": np.array(t["demo_contexts"][:n]),
                         "title": f"{plotting.STRATEGY_LABELS[s]}: GM after {n}",
                     }
@@ -314,6 +316,21 @@ def _figures(
     return figs
 
 
+def _trial_key(job: dict, pool_key: str) -> str:
+    """Everything that determines a trial's record, hashed (code changes excepted: see README)."""
+    spec = {
+        "strategy": job["strategy"],
+        "seed": job["seed"],
+        "pool": pool_key,
+        "config": job["config"].to_dict(),
+        "test": np.round(job["test_contexts"], 12).tolist(),
+        "curve": np.round(job["curve_contexts"], 12).tolist(),
+        "exec_seed": job["exec_seed"],
+        "version": __version__,
+    }
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+
+
 def reproduce(
     out_dir: str | Path,
     preset: str | Preset = "quick",
@@ -322,11 +339,14 @@ def reproduce(
     scheduler: str | None = None,
     cache_dir: str | Path | None = None,
     progress: bool = True,
+    fresh: bool = False,
     **overrides,
 ) -> dict:
     """Run the whole reproduction and write every artefact to ``out_dir``; returns the summary.
 
     ``overrides`` replace fields of the preset (e.g. ``n_trials=2, n_test=4`` for a tiny run).
+    Finished trials are recorded under ``cache_dir/trials`` and reused by a rerun with the same
+    settings (an interrupted run resumes); ``fresh=True`` discards those records first.
     """
     base = PRESETS[preset] if isinstance(preset, str) else preset
     p = replace(base, **overrides)
@@ -369,8 +389,14 @@ def reproduce(
         for s in p.strategies
         for k in range(p.n_trials)
     ]
+    records = cache / "trials"
+    if fresh and records.exists():
+        shutil.rmtree(records)
+    records.mkdir(parents=True, exist_ok=True)
+    for job in jobs:
+        job["record"] = str(records / f"trial-{_trial_key(job, key)}.json")
     t0 = time.perf_counter()
-    trials = parallel_map(run_trial, jobs, n_jobs, scheduler, "active-learning trials", progress)
+    trials = parallel_map(run_trial_cached, jobs, n_jobs, scheduler, "active-learning trials", progress)
     timing["trials_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     feas = run_feasibility(

@@ -11,6 +11,7 @@ on test contexts executed in the simulator.
 from __future__ import annotations
 
 import functools
+import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -133,7 +134,7 @@ def run_trial(job: dict) -> dict:
             maps = {"greatest_mahalanobis": learner.region_greatest_mahalanobis().tolist()}
             if job["strategy"] in QUALITATIVE and job["strategy"] != "greatest_mahalanobis":
                 maps[job["strategy"]] = learner.utilities(grid).tolist()
-            heatmaps[n] = maps
+            heatmaps[str(n)] = maps  # string keys: the record round-trips through JSON
         if n in config.checkpoints:
             status = learner.status()
             outcomes = evaluate(learner, job["curve_contexts"], job["exec_seed"], world)
@@ -154,6 +155,23 @@ def run_trial(job: dict) -> dict:
         "demo_contexts": [c.tolist() for c in learner.contexts_],
         "infeasible_contexts": [c.tolist() for c in learner.infeasible_],
     }
+
+
+def run_trial_cached(job: dict) -> dict:
+    """:func:`run_trial`, with its record kept in ``job["record"]`` (a JSON path) when given.
+
+    An existing record is returned without running; a new one is written atomically, so a long
+    run that is interrupted resumes where it stopped and loses at most the trials in flight.
+    """
+    path = job.get("record")
+    if path is not None and Path(path).exists():
+        return json.loads(Path(path).read_text())
+    result = run_trial(job)
+    if path is not None:
+        tmp = Path(f"{path}.tmp")
+        tmp.write_text(json.dumps(result))
+        tmp.replace(path)
+    return result
 
 
 def run_feasibility(job: dict) -> dict:
