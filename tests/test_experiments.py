@@ -44,10 +44,11 @@ def test_tiny_run_writes_every_artefact(tiny_run):
     out, summary = tiny_run
     for name in ("summary.json", "report.md", "trials.json", "checkpoints.csv", "test_episodes.csv"):
         assert (out / name).stat().st_size > 0, name
-    for fig in summary["figures"].values():
-        assert (out / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", fig
+    figures = [f for v in summary["figures"].values() for f in (v.values() if isinstance(v, dict) else [v])]
+    assert set(summary["figures"]["episodes"]) == set(TINY["strategies"])
     report = (out / "report.md").read_text()
-    for fig in summary["figures"].values():
+    for fig in figures:
+        assert (out / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", fig
         assert f"({fig})" in report
     on_disk = json.loads((out / "summary.json").read_text())
     assert set(on_disk["strategies"]) == set(TINY["strategies"])

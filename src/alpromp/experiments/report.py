@@ -112,6 +112,13 @@ def write_report(out: str | Path, summary: dict) -> Path:
         f"![outcomes of all libraries]({figs['outcomes_all']})",
         f"![trial-to-trial spread]({figs['spread']})",
         "",
+        "## What an episode looks like",
+        "",
+        "End state of the first test pose, executed by the first trial's library of each strategy "
+        "(status and reason in `test_episodes.csv`):",
+        "",
+        *(f"![{STRATEGY_LABELS[n]}]({f})" for n, f in figs.get("episodes", {}).items()),
+        "",
         "## Learning curves",
         "",
         f"![success vs demonstrations]({figs['learning_curves']})",

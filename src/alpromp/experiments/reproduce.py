@@ -257,6 +257,9 @@ def _figures(
             shared_scale=True,
             suptitle="Greatest Mahalanobis Distance: random selection (top) vs active selection (bottom)",
         ).name
+    episodes = {s: f"episode-{s}.png" for s in preset.strategies if (out / f"episode-{s}.png").exists()}
+    if episodes:
+        figs["episodes"] = episodes
     figs["outcomes_median"] = plotting.outcome_bars(
         out / "outcomes_median.png",
         {s: v["median_library"][f"test{PAPER_TEST_POSES}"] for s, v in summary.items()},
@@ -395,6 +398,8 @@ def reproduce(
     records.mkdir(parents=True, exist_ok=True)
     for job in jobs:
         job["record"] = str(records / f"trial-{_trial_key(job, key)}.json")
+        if job["seed"] == seed * 1000:  # the first trial of each strategy shows its first test episode
+            job["render_first"] = str(out / f"episode-{job['strategy']}.png")
     t0 = time.perf_counter()
     trials = parallel_map(run_trial_cached, jobs, n_jobs, scheduler, "active-learning trials", progress)
     timing["trials_s"] = time.perf_counter() - t0

@@ -82,15 +82,22 @@ def label_from_pool(learner: ActiveLearner, pool: DemoPool, context: np.ndarray)
     return False
 
 
-def evaluate(learner: ActiveLearner, contexts: np.ndarray, seed: int, world=None) -> list[dict]:
-    """Plan with the library for each context, execute in the simulator, and report outcomes."""
-    from alpromp.sim import World, execute
+def evaluate(
+    learner: ActiveLearner, contexts: np.ndarray, seed: int, world=None, render_first: str | None = None
+) -> list[dict]:
+    """Plan with the library for each context, execute in the simulator, and report outcomes.
+
+    With ``render_first``, a PNG of the first episode's end state is written to that path.
+    """
+    from alpromp.sim import World, execute, render_outcome
 
     world = world if world is not None else World(seed)
     out = []
     for i, ctx in enumerate(np.atleast_2d(contexts)):
         plan = learner.plan(ctx)
         outcome = execute(plan.times, plan.poses, ctx, seed=seed * 100_003 + i, world=world)
+        if render_first and i == 0:
+            render_outcome(outcome, render_first)
         out.append(
             {
                 "context": [float(v) for v in ctx],
@@ -143,7 +150,9 @@ def run_trial(job: dict) -> dict:
             final = {
                 "validation_max_gm": learner.max_greatest_mahalanobis(),
                 "n_promps": learner.library_.n_promps,
-                "outcomes": evaluate(learner, job["test_contexts"], job["exec_seed"], world),
+                "outcomes": evaluate(
+                    learner, job["test_contexts"], job["exec_seed"], world, job.get("render_first")
+                ),
             }
     return {
         "strategy": job["strategy"],
