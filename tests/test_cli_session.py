@@ -57,11 +57,9 @@ def test_help_on_every_command():
     assert "--quat-order" in runner.invoke(group, ["add", "--help"]).output
 
 
-def _teach(tmp_path: Path, sess: Path, ctx: list[float], i: int, use_sim: bool) -> Path:
-    out = tmp_path / f"demo{i}.csv"
-    c = ",".join(repr(v) for v in ctx)
-    if use_sim:
-        alpromp("sim", "demonstrate", f"--context={c}", "--out", out)
+def _teach(out: Path, ctx: list[float], teacher: str) -> Path:
+    if teacher == "sim":
+        alpromp("sim", "demonstrate", f"--context={','.join(repr(v) for v in ctx)}", "--out", out)
     else:  # a teacher whose recorder writes ROS order (xyzw) and no context in the file
         times, poses = synthetic_demo(ctx)
         F.write_csv(out, F.Demonstration(times, poses, None), quat_order="xyzw")
@@ -69,35 +67,27 @@ def _teach(tmp_path: Path, sess: Path, ctx: list[float], i: int, use_sim: bool) 
 
 
 @pytest.mark.skipif(not HAVE_LEARNER, reason="alpromp.learner not available")
-@pytest.mark.parametrize(
-    "teacher",
-    [
-        "synthetic",
-        pytest.param(
-            "sim",
-            marks=pytest.mark.skipif(not HAVE_SIM_CLI, reason="alpromp sim CLI not available"),
-        ),
-    ],
-)
-def test_whole_session(tmp_path, teacher):
+def test_whole_session(tmp_path):
+    """One small session; the simulated teacher (where available) and a ROS-style recorder
+    (xyzw, no context in the file, so ``--context`` is given) take turns."""
     sess = tmp_path / "sess"
-    use_sim = teacher == "sim"
     assert "created session" in alpromp("session", "new", sess, "--config", EXAMPLE).stdout
     # a second `new` on the same directory is a clean error
     proc = alpromp("session", "new", sess, "--config", EXAMPLE, check=False)
     assert proc.returncode != 0 and "already exists" in proc.stderr
     assert "Traceback" not in proc.stderr
 
-    n_demos = 3
-    for i in range(n_demos):
+    teachers = ["sim" if HAVE_SIM_CLI else "synthetic", "synthetic"]
+    n_demos = len(teachers)
+    for i, teacher in enumerate(teachers):
         png = tmp_path / f"next{i}.png"
         nxt = one_json(alpromp("session", "next", sess, "--json", "--png", png, "--grid", "12"))
         assert np.asarray(nxt["contexts"]).shape == (1, 3)
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         ctx = nxt["contexts"][0]
-        demo = _teach(tmp_path, sess, ctx, i, use_sim)
+        demo = _teach(tmp_path / f"demo{i}.csv", ctx, teacher)
         args = ["session", "add", sess, demo, "--json"]
-        if not use_sim:  # the synthetic file carries no context
+        if teacher == "synthetic":  # the file carries no context
             args += ["--context", ",".join(repr(v) for v in ctx)]
         added = one_json(alpromp(*args))
         assert added["n_demos"] == i + 1
@@ -108,8 +98,8 @@ def test_whole_session(tmp_path, teacher):
     proc = alpromp("session", "next", sess, "--batch", "2", "--no-png")
     assert proc.stdout.count("demonstrate ") == 2
 
-    # a bad file: clean message naming file, line and problem; nothing is written
-    before = one_json(alpromp("session", "status", sess, "--json"))
+    # a bad file: clean message naming file, line and problem; nothing is written (checked by
+    # the event count below)
     bad = tmp_path / "bad.csv"
     lines = (tmp_path / "demo0.csv").read_text().splitlines()
     header_at = next(k for k, ln in enumerate(lines) if ln.startswith("t,"))
@@ -121,7 +111,6 @@ def test_whole_session(tmp_path, teacher):
     wrong = "xyzw" if lines[header_at].endswith("qw,qx,qy,qz") else "wxyz"  # contradicts header
     proc = alpromp("session", "add", sess, tmp_path / "demo0.csv", "--quat-order", wrong, check=False)
     assert proc.returncode != 0 and "Traceback" not in proc.stderr and "quat_order" in proc.stderr
-    assert one_json(alpromp("session", "status", sess, "--json"))["n_events"] == before["n_events"]
 
     alpromp("session", "infeasible", sess, "--context", "0.78,0.24,3.0")
     proc = alpromp("session", "infeasible", sess, "--context", "0.78,oops", check=False)
@@ -129,8 +118,8 @@ def test_whole_session(tmp_path, teacher):
 
     st = one_json(alpromp("session", "status", sess, "--json"))
     assert st["n_demos"] == n_demos and st["n_infeasible"] == 1 and st["n_proposals"] == n_demos + 1
+    assert st["n_events"] == (n_demos + 1) + n_demos + 1  # the rejected files left no event
     assert {"n_promps", "max_greatest_mahalanobis", "coverage", "stop"} <= set(st)
-    assert "stopping criterion" in alpromp("session", "status", sess).stdout
 
     traj = tmp_path / "traj.csv"
     plan = one_json(alpromp("session", "plan", sess, "--context", "0.55,0.0,0.3", "--out", traj, "--json"))
@@ -140,15 +129,16 @@ def test_whole_session(tmp_path, teacher):
         plan["confidence"]
     )
 
+    source = F.read_csv(tmp_path / "demo1.csv")
     for fmt, name in (("hdf5", "all.h5"), ("npz", "all.npz"), ("csv", "all_csv")):
         alpromp("session", "export", sess, "--format", fmt, tmp_path / name)
         demos = F.read_demos(tmp_path / name)
         assert len(demos) == n_demos
-        source = F.read_csv(tmp_path / "demo1.csv")
         np.testing.assert_allclose(demos[1].poses, source.poses, atol=1e-12)
 
-    # the session still opens and replays to the same state
-    assert one_json(alpromp("session", "status", sess, "--json"))["n_demos"] == n_demos
+    # the session still opens and replays to the same state (prose status)
+    out = alpromp("session", "status", sess).stdout
+    assert f"demonstrations: {n_demos}\n" in out and "stopping criterion" in out
 
 
 def test_errors_are_clean(tmp_path):

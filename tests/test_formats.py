@@ -198,11 +198,22 @@ def test_bad_csv_headers_and_comments(tmp_path):
     path.write_text("# metadata: {oops\n" + HEADER + "\n" + "\n".join(GOOD_ROWS))
     with pytest.raises(DemoFormatError, match=r"line 1: metadata is not valid JSON"):
         F.read_csv(path)
-    with pytest.raises(DemoFormatError, match="no such file"):
-        F.read_csv(tmp_path / "missing.csv")
-    (tmp_path / "bin.csv").write_bytes(b"\xff\xfe\x00\x81")
-    with pytest.raises(DemoFormatError, match="not a UTF-8"):
-        F.read_csv(tmp_path / "bin.csv")
+
+
+@pytest.mark.parametrize(
+    "reader, name, pattern",
+    [
+        (F.read_csv, "junk.csv", "not a UTF-8"),
+        (F.read_npz, "junk.npz", "not a readable .npz"),
+        (F.read_hdf5, "junk.h5", "not a readable HDF5"),
+    ],
+)
+def test_missing_and_unreadable_files(tmp_path, reader, name, pattern):
+    with pytest.raises(DemoFormatError, match=rf"missing{name}: no such file"):
+        reader(tmp_path / f"missing{name}")
+    (tmp_path / name).write_bytes(b"\xff\xfe\x00\x81 not a demonstration file")
+    with pytest.raises(DemoFormatError, match=pattern):
+        reader(tmp_path / name)
 
 
 def test_min_length_configurable(tmp_path):
@@ -237,9 +248,6 @@ def test_bad_npz(tmp_path):
     np.savez(path, something=np.zeros(3))
     with pytest.raises(DemoFormatError, match="no demonstrations found"):
         F.read_npz(path)
-    (tmp_path / "junk.npz").write_text("not a zip")
-    with pytest.raises(DemoFormatError, match="not a readable .npz"):
-        F.read_npz(tmp_path / "junk.npz")
 
 
 def test_bad_hdf5(tmp_path):
@@ -258,9 +266,6 @@ def test_bad_hdf5(tmp_path):
         f["x"] = np.zeros(3)
     with pytest.raises(DemoFormatError, match="no demonstration groups"):
         F.read_hdf5(path)
-    (tmp_path / "junk.h5").write_text("not hdf5")
-    with pytest.raises(DemoFormatError, match="not a readable HDF5"):
-        F.read_hdf5(tmp_path / "junk.h5")
 
 
 def test_unknown_extension(tmp_path):

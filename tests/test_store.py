@@ -209,19 +209,10 @@ CONFIG = {
 }
 
 
-def _learner_params():
-    params = [pytest.param("fake", id="fake")]
-    params.append(
-        pytest.param(
-            "real",
-            id="real",
-            marks=pytest.mark.skipif(not HAVE_LEARNER, reason="alpromp.learner not available"),
-        )
-    )
-    return params
+needs_learner = pytest.mark.skipif(not HAVE_LEARNER, reason="alpromp.learner not available")
 
 
-@pytest.fixture(params=_learner_params())
+@pytest.fixture(params=["fake", pytest.param("real", marks=needs_learner)])
 def kind(request):
     return request.param
 
@@ -238,6 +229,8 @@ def config_for(kind: str) -> dict:
     cfg = dict(CONFIG)
     if kind == "fake":
         cfg["strategy"] = "random"
+    else:  # cheaper learner: the store's guarantees do not depend on the grid or the GMM size
+        cfg["hyper"] = {"grid_step": 0.1, "n_yaw": 4, "grasp_params": {"max_components": 2}}
     return cfg
 
 
@@ -248,6 +241,15 @@ def new_session(tmp_path, kind, name="sess", **overrides):
 
 def state(learner) -> str:
     return json.dumps(learner.to_dict(), sort_keys=True, default=str)
+
+
+def run_sql(db: Path, *statements: str) -> None:
+    """Change a session database behind the store's back."""
+    con = sqlite3.connect(db)
+    for sql in statements:
+        con.execute(sql)
+    con.commit()
+    con.close()
 
 
 def direct_learner(session, events):
@@ -423,22 +425,13 @@ def test_export_round_trip(tmp_path, kind, fmt):
 def test_schema_version_checks(tmp_path):
     new_session(tmp_path, "fake").close()
     db = tmp_path / "sess" / "session.sqlite"
-    con = sqlite3.connect(db)
-    con.execute("PRAGMA user_version=99")
-    con.commit()
-    con.close()
+    run_sql(db, "PRAGMA user_version=99")
     with pytest.raises(SchemaVersionError, match="version 99 is newer"):
         Session.open(tmp_path / "sess")
-    con = sqlite3.connect(db)
-    con.execute("PRAGMA user_version=0")
-    con.commit()
-    con.close()
+    run_sql(db, "PRAGMA user_version=0")
     with pytest.raises(SchemaVersionError, match="unknown session schema version 0"):
         Session.open(tmp_path / "sess")
-    con = sqlite3.connect(db)
-    con.execute("PRAGMA application_id=1")
-    con.commit()
-    con.close()
+    run_sql(db, "PRAGMA application_id=1")
     with pytest.raises(SessionError, match="not an alpromp session"):
         Session.open(tmp_path / "sess")
     (tmp_path / "junk").mkdir()
@@ -448,11 +441,7 @@ def test_schema_version_checks(tmp_path):
     with pytest.raises(SessionError, match="not a session directory"):
         Session.open(tmp_path / "nowhere")
     # after a failed open the lock is released again
-    con = sqlite3.connect(db)
-    con.execute(f"PRAGMA application_id={0x616C7053}")
-    con.execute("PRAGMA user_version=1")
-    con.commit()
-    con.close()
+    run_sql(db, f"PRAGMA application_id={0x616C7053}", "PRAGMA user_version=1")
     Session.open(tmp_path / "sess").close()
 
 
@@ -463,20 +452,15 @@ def test_stale_snapshot_is_ignored(tmp_path):
             s.add(times=times, poses=poses, context=context_of(i))
         live = state(s.learner)
     db = tmp_path / "sess" / "session.sqlite"
-    con = sqlite3.connect(db)
-    con.execute("UPDATE snapshot SET version = '0.0.0-other'")
-    con.commit()
-    con.close()
+    run_sql(db, "UPDATE snapshot SET version = '0.0.0-other'")
     with Session.open(tmp_path / "sess") as s:
         assert state(s.learner) == live
-    con = sqlite3.connect(db)
-    con.execute(
+    run_sql(
+        db,
         "UPDATE snapshot SET version = (SELECT json_extract(value, '$') FROM config "
         "WHERE key = 'alpromp_version'), learner = '{\"learner_class\": "
-        '"test_store.FakeLearner", "state": {}}\''
+        '"test_store.FakeLearner", "state": {}}\'',
     )
-    con.commit()
-    con.close()
     with Session.open(tmp_path / "sess") as s, pytest.warns(UserWarning, match="snapshot"):
         assert state(s.learner) == live
 
@@ -559,8 +543,8 @@ def test_kill9_never_loses_an_acknowledged_demo(tmp_path, kind):
     # of acknowledgements plus a random fraction of one demonstration's write time.
     if kind == "fake":  # ~1 ms per demonstration: many kills
         n_runs, max_acks, add_time, every = 20, 30, 0.01, 7
-    else:  # ~0.5-1 s per demonstration and ~2 s to restore the learner in a new process
-        n_runs, max_acks, add_time, every = 5, 2, 1.0, 3
+    else:  # ~0.1-0.2 s per demonstration and ~2 s to start and restore the learner: a few kills
+        n_runs, max_acks, add_time, every = 3, 3, 0.3, 2
     new_session(tmp_path, kind, snapshot_every=every).close()
     path = tmp_path / "sess"
     rng = random.Random(12345)

@@ -56,9 +56,10 @@ shape, unparsable or non-finite values, time not strictly increasing, fewer than
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -213,6 +214,35 @@ def _from_wxyz(poses: np.ndarray, quat_order: str) -> np.ndarray:
     if quat_order == "wxyz":
         return poses
     return np.concatenate([poses[:, :3], wxyz_to_xyzw(poses[:, 3:])], axis=1)
+
+
+def _reader_setup(path: str | Path, quat_order: str | None) -> tuple[Path, str | None, str]:
+    """What every reader starts with: the path, the checked (optional) order, the source name."""
+    path = Path(path)
+    return path, _check_quat_order(quat_order, allow_none=True), str(path)
+
+
+def _writer_setup(path: str | Path, quat_order: str) -> tuple[Path, str]:
+    """What every writer starts with: the checked order and the path, its directory created."""
+    quat_order = _check_quat_order(quat_order)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path, quat_order
+
+
+@contextlib.contextmanager
+def _atomic_output(path: Path, suffix: str = "") -> Iterator[Path]:
+    """Yield a temporary sibling of ``path`` to write; it replaces ``path`` on success."""
+    tmp = path.with_name(f".{path.name}.tmp{suffix}")
+    yield tmp
+    tmp.replace(path)
+
+
+def _infeasible_array(contexts: Any) -> np.ndarray | None:
+    """Infeasible contexts as an ``(n, 3)`` array, or ``None`` when there are none."""
+    if contexts is None or not len(contexts):
+        return None
+    return np.asarray(contexts, dtype=float).reshape(-1, 3)
 
 
 def _wrap_yaw(yaw: float) -> float:
@@ -435,9 +465,7 @@ def read_csv(
     DemoFormatError
         If the file is malformed or fails validation.
     """
-    path = Path(path)
-    quat_order = _check_quat_order(quat_order, allow_none=True)
-    source = str(path)
+    path, quat_order, source = _reader_setup(path, quat_order)
     try:
         text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
@@ -476,7 +504,7 @@ def read_csv(
                     raise DemoFormatError(f"{source}, line {lineno}: metadata must be a JSON object")
             continue
         cells = [c.strip() for c in line.split(",")]
-        if perm is None and any(_is_name(c) for c in cells):
+        if perm is None and not all(_is_float(c) for c in cells):
             perm, file_order = _parse_header(cells, source, lineno)
             if quat_order is not None and quat_order != file_order:
                 raise DemoFormatError(
@@ -526,10 +554,6 @@ def _is_float(s: str) -> bool:
     return True
 
 
-def _is_name(s: str) -> bool:
-    return not _is_float(s)
-
-
 def _fmt(v: float) -> str:
     return repr(float(v))
 
@@ -551,10 +575,8 @@ def write_csv(path: str | Path, demo: Any, *, quat_order: str = "wxyz") -> Path:
     Path
         The written file.
     """
-    quat_order = _check_quat_order(quat_order)
+    path, quat_order = _writer_setup(path, quat_order)
     demo = Demonstration.from_any(demo)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     poses = _from_wxyz(np.asarray(demo.poses, dtype=float), quat_order)
     lines = []
     if demo.context is not None:
@@ -569,9 +591,8 @@ def write_csv(path: str | Path, demo: Any, *, quat_order: str = "wxyz") -> Path:
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    with _atomic_output(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
 
 
 # --------------------------------------------------------------------------------------------
@@ -636,29 +657,14 @@ def read_npz(
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
 ) -> list[Demonstration]:
-    """Read one or several demonstrations from a ``.npz`` file.
+    """Read one or several demonstrations from a ``.npz`` archive (layout in the module docstring).
 
-    Parameters
-    ----------
-    path : str or Path
-        The archive (layout in the module docstring).
-    quat_order : {"wxyz", "xyzw"} or None
-        Needed only when the file does not record its quaternion order.
-    min_length, quat_tol
-        See :func:`validate_demonstration`.
-
-    Returns
-    -------
-    list of Demonstration
-
-    Raises
-    ------
-    DemoFormatError
-        If the file is not a valid archive or a demonstration fails validation.
+    ``quat_order`` is needed only when the file does not record its quaternion order;
+    ``min_length`` and ``quat_tol`` are those of :func:`validate_demonstration`. Returns a list
+    of :class:`Demonstration`; raises :class:`DemoFormatError` if the file is not a valid
+    archive or a demonstration fails validation.
     """
-    path = Path(path)
-    quat_order = _check_quat_order(quat_order, allow_none=True)
-    source = str(path)
+    path, quat_order, source = _reader_setup(path, quat_order)
     try:
         archive = np.load(path, allow_pickle=False)
     except FileNotFoundError:
@@ -667,9 +673,9 @@ def read_npz(
         raise DemoFormatError(f"{source}: not a readable .npz archive ({exc})") from None
     if not isinstance(archive, np.lib.npyio.NpzFile):
         raise DemoFormatError(f"{source}: not an .npz archive (a single .npy array)")
+    opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
     with archive:
         keys = set(archive.files)
-        kwargs = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
 
         def load(key: str) -> Any:
             try:
@@ -678,24 +684,22 @@ def read_npz(
                 raise DemoFormatError(f"{source}: array {key!r} cannot be loaded ({exc})") from None
 
         if "poses" in keys:
-            return [_demo_from_mapping(load, keys.__contains__, source=source, **kwargs)]
+            return [_demo_from_mapping(load, keys.__contains__, source=source, **opts)]
         prefixes = sorted({k.split("/", 1)[0] for k in keys if "/" in k})
         if not prefixes:
             raise DemoFormatError(
                 f"{source}: no demonstrations found (expected 'times'/'poses' arrays or "
                 f"'demo_0000/...' groups)"
             )
-        demos = []
-        for prefix in prefixes:
-            demos.append(
-                _demo_from_mapping(
-                    lambda k, p=prefix: load(f"{p}/{k}"),
-                    lambda k, p=prefix: f"{p}/{k}" in keys,
-                    source=f"{source}, {prefix}",
-                    **kwargs,
-                )
+        return [
+            _demo_from_mapping(
+                lambda k, p=prefix: load(f"{p}/{k}"),
+                lambda k, p=prefix: f"{p}/{k}" in keys,
+                source=f"{source}, {prefix}",
+                **opts,
             )
-        return demos
+            for prefix in prefixes
+        ]
 
 
 def _npz_arrays(demo: Demonstration, quat_order: str) -> dict[str, np.ndarray]:
@@ -736,22 +740,20 @@ def write_npz(
     -------
     Path
     """
-    quat_order = _check_quat_order(quat_order)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path, quat_order = _writer_setup(path, quat_order)
     arrays: dict[str, np.ndarray]
     if isinstance(demos, Sequence):
         arrays = {"format_version": np.array(FORMAT_VERSION)}
         for i, d in enumerate(demos):
             for k, v in _npz_arrays(Demonstration.from_any(d), quat_order).items():
                 arrays[f"demo_{i:04d}/{k}"] = v
-        if infeasible_contexts is not None and len(infeasible_contexts):
-            arrays["infeasible_contexts"] = np.asarray(infeasible_contexts, float).reshape(-1, 3)
+        infeasible = _infeasible_array(infeasible_contexts)
+        if infeasible is not None:
+            arrays["infeasible_contexts"] = infeasible
     else:
         arrays = _npz_arrays(Demonstration.from_any(demos), quat_order)
-    tmp = path.with_name(f".{path.name}.tmp.npz")
-    np.savez(tmp, **arrays)
-    tmp.replace(path)
+    with _atomic_output(path, ".npz") as tmp:
+        np.savez(tmp, **arrays)
     return path
 
 
@@ -769,45 +771,28 @@ def read_hdf5(
 ) -> list[Demonstration]:
     """Read demonstrations from an HDF5 file (layout in the module docstring).
 
-    Parameters
-    ----------
-    path : str or Path
-        The HDF5 file.
-    quat_order : {"wxyz", "xyzw"} or None
-        Needed only when a ``poses`` dataset has no ``quat_order`` attribute.
-    min_length, quat_tol
-        See :func:`validate_demonstration`.
-
-    Returns
-    -------
-    list of Demonstration
-        Ordered by group name.
-
-    Raises
-    ------
-    DemoFormatError
-        If the file is not HDF5, has no demonstration groups, or a demonstration fails
-        validation.
+    ``quat_order`` is needed only when a ``poses`` dataset has no ``quat_order`` attribute;
+    ``min_length`` and ``quat_tol`` are those of :func:`validate_demonstration`. Returns a list
+    of :class:`Demonstration` ordered by group name; raises :class:`DemoFormatError` if the
+    file is not HDF5, has no demonstration groups, or a demonstration fails validation.
     """
     import h5py
 
-    path = Path(path)
-    quat_order = _check_quat_order(quat_order, allow_none=True)
-    source = str(path)
+    path, quat_order, source = _reader_setup(path, quat_order)
     if not path.exists():
         raise DemoFormatError(f"{source}: no such file")
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
         raise DemoFormatError(f"{source}: not a readable HDF5 file ({exc})") from None
+    opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
     with f:
         root = f["data"] if "data" in f and isinstance(f["data"], h5py.Group) else f
-        names = sorted(k for k in root if isinstance(root[k], h5py.Group))
-        if not names:
+        groups = [root[k] for k in sorted(root) if isinstance(root[k], h5py.Group)]
+        if not groups:
             raise DemoFormatError(f"{source}: no demonstration groups (expected demo_0000, ...)")
         demos = []
-        for name in names:
-            g = root[name]
+        for g in groups:
             src = f"{source}, group {g.name}"
 
             def get(key: str, g: h5py.Group = g, src: str = src) -> Any:
@@ -827,16 +812,7 @@ def read_hdf5(
                     return key in g.attrs
                 return key in g
 
-            demos.append(
-                _demo_from_mapping(
-                    get,
-                    has,
-                    source=src,
-                    quat_order=quat_order,
-                    min_length=min_length,
-                    quat_tol=quat_tol,
-                )
-            )
+            demos.append(_demo_from_mapping(get, has, source=src, **opts))
         return demos
 
 
@@ -869,19 +845,17 @@ def write_hdf5(
     """
     import h5py
 
-    quat_order = _check_quat_order(quat_order)
+    path, quat_order = _writer_setup(path, quat_order)
     if not isinstance(demos, Sequence):
         demos = [demos]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with h5py.File(tmp, "w") as f:
+    infeasible = _infeasible_array(infeasible_contexts)
+    with _atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = HDF5_FORMAT
         f.attrs["format_version"] = FORMAT_VERSION
         for k, v in (attrs or {}).items():
             f.attrs[k] = v
-        if infeasible_contexts is not None and len(infeasible_contexts):
-            f.attrs["infeasible_contexts"] = np.asarray(infeasible_contexts, float).reshape(-1, 3)
+        if infeasible is not None:
+            f.attrs["infeasible_contexts"] = infeasible
         for i, d in enumerate(demos):
             d = Demonstration.from_any(d)
             g = f.create_group(f"demo_{i:04d}")
@@ -892,7 +866,6 @@ def write_hdf5(
             if d.context is not None:
                 g.attrs["context"] = np.asarray(d.context, dtype=float)
             g.attrs["metadata"] = json.dumps(d.metadata, sort_keys=True)
-    tmp.replace(path)
     return path
 
 
@@ -929,6 +902,15 @@ def guess_format(path: str | Path) -> str:
     return fmt
 
 
+def _output_format(path: Path, fmt: str | None) -> str:
+    """The format to write: ``fmt``, else from the extension (none means ``csv``)."""
+    if fmt is None:
+        fmt = "csv" if path.suffix == "" else guess_format(path)
+    if fmt not in ("csv", "npz", "hdf5"):
+        raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
+    return fmt
+
+
 def read_demos(
     path: str | Path,
     *,
@@ -954,19 +936,19 @@ def read_demos(
     """
     path = Path(path)
     fmt = fmt or guess_format(path)
-    kwargs = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
-    if fmt == "csv":
-        if path.is_dir():
-            files = sorted(path.glob("demo_*.csv"))
-            if not files:
-                raise DemoFormatError(f"{path}: directory holds no demo_*.csv files")
-            return [read_csv(p, **kwargs) for p in files]
-        return [read_csv(path, **kwargs)]
+    opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
     if fmt == "npz":
-        return read_npz(path, **kwargs)
+        return read_npz(path, **opts)
     if fmt == "hdf5":
-        return read_hdf5(path, **kwargs)
-    raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
+        return read_hdf5(path, **opts)
+    if fmt != "csv":
+        raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
+    if not path.is_dir():
+        return [read_csv(path, **opts)]
+    files = sorted(path.glob("demo_*.csv"))
+    if not files:
+        raise DemoFormatError(f"{path}: directory holds no demo_*.csv files")
+    return [read_csv(p, **opts) for p in files]
 
 
 def read_demo(path: str | Path, **kwargs: Any) -> Demonstration:
@@ -1014,22 +996,18 @@ def write_demos(
     """
     path = Path(path)
     demos = [Demonstration.from_any(d) for d in demos]
-    if fmt is None:
-        fmt = "csv" if path.suffix == "" else guess_format(path)
-    if fmt == "csv":
-        path.mkdir(parents=True, exist_ok=True)
-        out = [write_csv(path / f"demo_{i:04d}.csv", d, quat_order=quat_order) for i, d in enumerate(demos)]
-        if infeasible_contexts is not None and len(infeasible_contexts):
-            ctx = np.asarray(infeasible_contexts, dtype=float).reshape(-1, 3)
-            text = "x,y,yaw\n" + "".join(",".join(_fmt(v) for v in c) + "\n" for c in ctx)
-            _atomic_write_text(path / "infeasible.csv", text)
-            out.append(path / "infeasible.csv")
-        return out
-    if fmt == "npz":
-        return [write_npz(path, demos, quat_order=quat_order, infeasible_contexts=infeasible_contexts)]
-    if fmt == "hdf5":
-        return [write_hdf5(path, demos, quat_order=quat_order, infeasible_contexts=infeasible_contexts)]
-    raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
+    fmt = _output_format(path, fmt)
+    if fmt != "csv":
+        writer = write_npz if fmt == "npz" else write_hdf5
+        return [writer(path, demos, quat_order=quat_order, infeasible_contexts=infeasible_contexts)]
+    path.mkdir(parents=True, exist_ok=True)
+    out = [write_csv(path / f"demo_{i:04d}.csv", d, quat_order=quat_order) for i, d in enumerate(demos)]
+    infeasible = _infeasible_array(infeasible_contexts)
+    if infeasible is not None:
+        text = "x,y,yaw\n" + "".join(",".join(_fmt(v) for v in c) + "\n" for c in infeasible)
+        _atomic_write_text(path / "infeasible.csv", text)
+        out.append(path / "infeasible.csv")
+    return out
 
 
 def write_demo(path: str | Path, demo: Any, *, fmt: str | None = None, quat_order: str = "wxyz") -> Path:
@@ -1051,12 +1029,9 @@ def write_demo(path: str | Path, demo: Any, *, fmt: str | None = None, quat_orde
     Path
     """
     path = Path(path)
-    if fmt is None:
-        fmt = "csv" if path.suffix == "" else guess_format(path)
+    fmt = _output_format(path, fmt)
     if fmt == "csv":
         return write_csv(path, demo, quat_order=quat_order)
     if fmt == "npz":
         return write_npz(path, Demonstration.from_any(demo), quat_order=quat_order)
-    if fmt == "hdf5":
-        return write_hdf5(path, [demo], quat_order=quat_order)
-    raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
+    return write_hdf5(path, [demo], quat_order=quat_order)

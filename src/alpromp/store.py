@@ -62,7 +62,7 @@ import shutil
 import sqlite3
 import tempfile
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -415,10 +415,6 @@ def _region_of(params: Mapping[str, Any]) -> dict[str, Any]:
     if not isinstance(region, Mapping):
         raise SessionError("the stored learner parameters have no task region")
     return dict(region)
-
-
-def _result_fields(res: Any) -> tuple[int, bool, float]:
-    return int(res.promp_index), bool(res.is_new), float(res.distance)
 
 
 # --------------------------------------------------------------------------------------------
@@ -829,22 +825,28 @@ class Session:
         row = self.conn.execute("SELECT COALESCE(MAX(seq), 0) FROM events").fetchone()
         return int(row[0])
 
-    def _write_snapshot(self) -> None:
-        payload = {"learner_class": self.config["learner_class"], "state": self._learner.to_dict()}
-        text = _dumps(payload)
+    @contextlib.contextmanager
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
+        """``BEGIN IMMEDIATE`` ... ``COMMIT`` around the block; ``ROLLBACK`` if it fails."""
         conn = self.conn
         conn.execute("BEGIN IMMEDIATE")
         try:
-            conn.execute(
-                "INSERT OR REPLACE INTO snapshot (id, n_events, version, learner, created_at) "
-                "VALUES (1, ?, ?, ?, ?)",
-                (self._learner_events, __version__, text, _now()),
-            )
+            yield conn
             conn.execute("COMMIT")
         except BaseException:
             with contextlib.suppress(sqlite3.Error):
                 conn.execute("ROLLBACK")
             raise
+
+    def _write_snapshot(self) -> None:
+        payload = {"learner_class": self.config["learner_class"], "state": self._learner.to_dict()}
+        text = _dumps(payload)
+        with self._transaction() as conn:
+            conn.execute(
+                "INSERT OR REPLACE INTO snapshot (id, n_events, version, learner, created_at) "
+                "VALUES (1, ?, ?, ?, ?)",
+                (self._learner_events, __version__, text, _now()),
+            )
         self._snapshot_events = self._learner_events
 
     def snapshot(self) -> None:
@@ -859,6 +861,20 @@ class Session:
 
     # ---------------------------------------------------------------------------- writing
 
+    @contextlib.contextmanager
+    def _updating_learner(self) -> Iterator[Any]:
+        """Yield the learner for one change, which the block then logs with :meth:`_append`.
+
+        If the change or its commit fails, the in-memory learner is discarded (it is rebuilt
+        from the log on next use); after a successful block a snapshot may be written.
+        """
+        try:
+            yield self.learner
+        except BaseException:
+            self._learner = None
+            raise
+        self._maybe_snapshot()
+
     def _append(
         self,
         kind: str,
@@ -868,10 +884,11 @@ class Session:
         times: np.ndarray | None = None,
         poses: np.ndarray | None = None,
     ) -> int:
-        """Append one event in its own durable transaction; return its sequence number."""
-        conn = self.conn
-        conn.execute("BEGIN IMMEDIATE")
-        try:
+        """Append one event in its own durable transaction; return its sequence number.
+
+        The in-memory learner must already reflect the event (see :meth:`_updating_learner`).
+        """
+        with self._transaction() as conn:
             cur = conn.execute(
                 "INSERT INTO events (kind, created_at, context, data, times, poses) "
                 "VALUES (?, ?, ?, ?, ?, ?)",
@@ -884,12 +901,8 @@ class Session:
                     None if poses is None else _array_to_blob(poses),
                 ),
             )
-            seq = int(cur.lastrowid)
-            conn.execute("COMMIT")
-        except BaseException:
-            with contextlib.suppress(sqlite3.Error):
-                conn.execute("ROLLBACK")
-            raise
+        seq = int(cur.lastrowid)
+        self._learner_events = seq
         return seq
 
     def next(self, batch: int = 1) -> np.ndarray:
@@ -906,16 +919,9 @@ class Session:
         """
         if not isinstance(batch, int | np.integer) or batch < 1:
             raise ValueError(f"batch must be a positive integer, got {batch!r}")
-        learner = self.learner
-        try:
-            contexts = np.asarray(learner.propose(batch_size=int(batch)), dtype=float)
-            contexts = contexts.reshape(-1, 3)
-            seq = self._append("proposal", data={"batch_size": int(batch), "contexts": contexts.tolist()})
-        except BaseException:
-            self._learner = None
-            raise
-        self._learner_events = seq
-        self._maybe_snapshot()
+        with self._updating_learner() as learner:
+            contexts = np.asarray(learner.propose(batch_size=int(batch)), dtype=float).reshape(-1, 3)
+            self._append("proposal", data={"batch_size": int(batch), "contexts": contexts.tolist()})
         return contexts
 
     def add(
@@ -983,30 +989,17 @@ class Session:
             raise ValueError("the demonstration has no context; give one (x, y, yaw), e.g. --context")
         meta = {**d.metadata, **dict(metadata or {})}
         meta = validate_demonstration(d.times[:2], d.poses[:2], metadata=meta).metadata
-        learner = self.learner
-        try:
+        with self._updating_learner() as learner:
             res = learner.add_demonstration(ctx.copy(), d.poses.copy(), d.times.copy())
-            promp_index, is_new, distance = _result_fields(res)
+            promp_index, is_new, distance = int(res.promp_index), bool(res.is_new), float(res.distance)
+            result = {"promp_index": promp_index, "is_new": is_new, "distance": distance}
             seq = self._append(
                 "demonstration",
                 context=ctx,
-                data={
-                    "metadata": meta,
-                    "source": source,
-                    "result": {
-                        "promp_index": promp_index,
-                        "is_new": is_new,
-                        "distance": distance,
-                    },
-                },
+                data={"metadata": meta, "source": source, "result": result},
                 times=d.times,
                 poses=d.poses,
             )
-        except BaseException:
-            self._learner = None
-            raise
-        self._learner_events = seq
-        self._maybe_snapshot()
         return AddRecord(seq, promp_index, is_new, distance, ctx)
 
     def add_file(
@@ -1043,6 +1036,7 @@ class Session:
         Parameters
         ----------
         context : array-like of shape (3,) or str
+            The context ``(x, y, yaw)`` the teacher cannot demonstrate.
 
         Returns
         -------
@@ -1050,16 +1044,9 @@ class Session:
             Sequence number of the logged event.
         """
         ctx = parse_context(context)
-        learner = self.learner
-        try:
+        with self._updating_learner() as learner:
             learner.add_infeasible(ctx.copy())
-            seq = self._append("infeasible", context=ctx)
-        except BaseException:
-            self._learner = None
-            raise
-        self._learner_events = seq
-        self._maybe_snapshot()
-        return seq
+            return self._append("infeasible", context=ctx)
 
     # ---------------------------------------------------------------------------- reading
 
@@ -1110,6 +1097,7 @@ class Session:
         Parameters
         ----------
         context : array-like of shape (3,) or str
+            The new object pose ``(x, y, yaw)``.
 
         Returns
         -------
@@ -1163,10 +1151,8 @@ def replay_events(learner: Any, events: list[Event]) -> Any:
     for ev in events:
         if ev.kind == "proposal":
             got = np.asarray(learner.propose(batch_size=int(ev.data["batch_size"])), dtype=float)
-            logged = np.asarray(ev.data["contexts"], dtype=float)
-            if got.reshape(-1, 3).shape != logged.reshape(-1, 3).shape or not np.allclose(
-                got.reshape(-1, 3), logged.reshape(-1, 3), atol=1e-9, rtol=0
-            ):
+            got, logged = got.reshape(-1, 3), np.asarray(ev.data["contexts"], dtype=float).reshape(-1, 3)
+            if got.shape != logged.shape or not np.allclose(got, logged, atol=1e-9, rtol=0):
                 warnings.warn(
                     f"replaying proposal event {ev.seq} gave different contexts than logged "
                     f"(was the learner code changed?)",

@@ -71,6 +71,29 @@ def _fmt_ctx(c: Any) -> str:
 
 
 session_dir = click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
+json_option = click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+
+
+def _context_option(help: str, *, required: bool = True) -> Callable:
+    return click.option(
+        "--context", callback=_context_arg, required=required, default=None, metavar="X,Y,YAW", help=help
+    )
+
+
+def _int_option(*names: str, default: int, minimum: int, help: str) -> Callable:
+    return click.option(
+        *names, default=default, show_default=True, type=click.IntRange(min=minimum), help=help
+    )
+
+
+def _quat_order_option(help: str, *, default: str | None = "wxyz") -> Callable:
+    return click.option(
+        "--quat-order",
+        type=click.Choice(QUAT_ORDERS),
+        default=default,
+        show_default=default is not None,
+        help=help,
+    )
 
 
 @click.group(name="session")
@@ -102,14 +125,7 @@ def new(directory: Path, config_path: Path) -> None:
 
 @group.command(name="next")
 @session_dir
-@click.option(
-    "--batch",
-    "-k",
-    default=1,
-    show_default=True,
-    type=click.IntRange(min=1),
-    help="Number of contexts to propose.",
-)
+@_int_option("--batch", "-k", default=1, minimum=1, help="Number of contexts to propose.")
 @click.option(
     "--png",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -117,14 +133,8 @@ def new(directory: Path, config_path: Path) -> None:
     help="Where to write the top-down picture [default: DIRECTORY/next.png].",
 )
 @click.option("--no-png", is_flag=True, help="Do not draw the picture.")
-@click.option(
-    "--grid",
-    default=40,
-    show_default=True,
-    type=click.IntRange(min=2),
-    help="Heatmap resolution (cells per axis).",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_int_option("--grid", default=40, minimum=2, help="Heatmap resolution (cells per axis).")
+@json_option
 @_fail_cleanly
 def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int, as_json: bool) -> None:
     """Propose the next object pose(s) to demonstrate.
@@ -132,15 +142,11 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
     Prints the contexts (x, y in metres, yaw in radians, base frame) and writes a top-down
     PNG of the table with the proposals over the current acquisition heatmap.
     """
+    png_path = None if no_png else (png or directory / "next.png")
     with Session.open(directory) as s:
         contexts = s.next(batch)
-        png_path = None
-        warning = None
-        if not no_png:
-            png_path = png or (directory / "next.png")
-            warning = draw_proposal(s, contexts, png_path, grid=grid)
-            if warning:
-                click.echo(f"warning: {warning}", err=True)
+        if png_path is not None and (warning := draw_proposal(s, contexts, png_path, grid=grid)):
+            click.echo(f"warning: {warning}", err=True)
     if as_json:
         _emit({"contexts": contexts.tolist(), "png": None if png_path is None else str(png_path)})
         return
@@ -156,28 +162,14 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
 @group.command()
 @session_dir
 @click.argument("demo_file", type=click.Path(exists=True, path_type=Path))
-@click.option(
-    "--context",
-    callback=_context_arg,
-    default=None,
-    metavar="X,Y,YAW",
-    help="Object context; overrides the one in the file (required if it has none).",
-)
-@click.option(
-    "--quat-order",
-    type=click.Choice(QUAT_ORDERS),
-    default=None,
-    help="Quaternion order, for files that do not record it (CSV without header, "
+@_context_option("Object context; overrides the one in the file (required if it has none).", required=False)
+@_quat_order_option(
+    "Quaternion order, for files that do not record it (CSV without header, "
     "NPZ/HDF5 without a quat_order); ROS tf is xyzw.",
+    default=None,
 )
-@click.option(
-    "--min-length",
-    default=2,
-    show_default=True,
-    type=click.IntRange(min=2),
-    help="Minimum number of samples.",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_int_option("--min-length", default=2, minimum=2, help="Minimum number of samples.")
+@json_option
 @_fail_cleanly
 def add(
     directory: Path, demo_file: Path, context: Any, quat_order: str | None, min_length: int, as_json: bool
@@ -202,25 +194,15 @@ def add(
         )
         return
     if rec.is_new:
-        click.echo(
-            f"added demonstration {n_demos} ({_fmt_ctx(rec.context)}): created new ProMP {rec.promp_index}"
-        )
+        what = f"created new ProMP {rec.promp_index}"
     else:
-        click.echo(
-            f"added demonstration {n_demos} ({_fmt_ctx(rec.context)}): "
-            f"ProMP {rec.promp_index} took it (distance {rec.distance:.3g})"
-        )
+        what = f"ProMP {rec.promp_index} took it (distance {rec.distance:.3g})"
+    click.echo(f"added demonstration {n_demos} ({_fmt_ctx(rec.context)}): {what}")
 
 
 @group.command()
 @session_dir
-@click.option(
-    "--context",
-    callback=_context_arg,
-    required=True,
-    metavar="X,Y,YAW",
-    help="The object pose the teacher cannot demonstrate.",
-)
+@_context_option("The object pose the teacher cannot demonstrate.")
 @_fail_cleanly
 def infeasible(directory: Path, context: Any) -> None:
     """Label a context infeasible (it cannot be demonstrated)."""
@@ -232,7 +214,7 @@ def infeasible(directory: Path, context: Any) -> None:
 
 @group.command()
 @session_dir
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@json_option
 @_fail_cleanly
 def status(directory: Path, as_json: bool) -> None:
     """Demonstrations, ProMPs, max Greatest Mahalanobis Distance, coverage, stopping."""
@@ -260,23 +242,15 @@ def status(directory: Path, as_json: bool) -> None:
 
 @group.command()
 @session_dir
-@click.option(
-    "--context", callback=_context_arg, required=True, metavar="X,Y,YAW", help="The new object pose."
-)
+@_context_option("The new object pose.")
 @click.option(
     "--out",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
     help="CSV file for the planned trajectory (format of alpromp.formats).",
 )
-@click.option(
-    "--quat-order",
-    type=click.Choice(QUAT_ORDERS),
-    default="wxyz",
-    show_default=True,
-    help="Quaternion order in the written CSV.",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_quat_order_option("Quaternion order in the written CSV.")
+@json_option
 @_fail_cleanly
 def plan(directory: Path, context: Any, out: Path | None, quat_order: str, as_json: bool) -> None:
     """Plan the trajectory to execute for a new object pose, with its confidence."""
@@ -319,13 +293,7 @@ def plan(directory: Path, context: Any, out: Path | None, quat_order: str, as_js
     required=True,
     help="hdf5/npz: one file; csv: a directory of demo_XXXX.csv files.",
 )
-@click.option(
-    "--quat-order",
-    type=click.Choice(QUAT_ORDERS),
-    default="wxyz",
-    show_default=True,
-    help="Quaternion order in the written files.",
-)
+@_quat_order_option("Quaternion order in the written files.")
 @click.argument("out", type=click.Path(path_type=Path))
 @_fail_cleanly
 def export(directory: Path, fmt: str, quat_order: str, out: Path) -> None:
