@@ -79,6 +79,27 @@ def test_chosen_candidates_are_removed_and_never_proposed_again():
         assert not np.any(np.all(np.isclose(chosen, c), axis=1))
 
 
+def test_ties_are_broken_at_random_not_by_grid_order():
+    # with a single ProMP every posterior-based utility is constant over the candidates
+    picks = set()
+    for seed in range(4):
+        learner = teach(ActiveLearner(REGION, strategy="least_confident", seed=seed, n_initial=1), 1)
+        assert learner.library_.n_promps == 1
+        picks.add(tuple(np.round(learner.propose()[0], 6)))
+    assert len(picks) > 1
+
+
+def test_a_context_typed_back_from_a_printout_removes_its_candidate():
+    learner = teach(ActiveLearner(REGION, seed=0), 3)
+    proposal = learner.propose()[0]
+    typed = np.array([float(f"{v:.6g}") for v in proposal])
+    t, p = fake_demo(typed)
+    before = learner.available_.sum()
+    learner.add_demonstration(typed, p, t)
+    assert learner.available_.sum() == before - 1
+    assert not np.any(np.all(np.isclose(learner.grid_[learner.available_], proposal), axis=1))
+
+
 def test_stopping_criterion():
     learner = teach(ActiveLearner(REGION, seed=0, stop_threshold=1e9), 3)
     assert learner.status()["stop"] is True
@@ -160,6 +181,12 @@ def test_serialisation_round_trip_is_exact():
         ({"strategy": "nope"}, "unknown strategy"),
         ({"candidates": "sphere"}, "candidates"),
         ({"n_initial": 0}, "n_initial"),
+        ({"grid_step": 0}, "grid_step"),
+        ({"n_yaw": 0}, "n_yaw"),
+        ({"grasp_phase": 3}, "grasp_phase"),
+        ({"library_params": {"beta": "x"}}, "beta"),
+        ({"library_params": {"bogus": 1}}, "bad library"),
+        ({"grasp_params": {"max_components": 0}}, "max_components"),
     ],
 )
 def test_bad_parameters(kwargs, match):

@@ -149,6 +149,14 @@ class GraspPoseGMM:
         self.object_height = object_height
         self.seed = seed
 
+    def _check_params(self) -> None:
+        if not isinstance(self.max_components, (int, np.integer)) or self.max_components < 1:
+            raise ValueError(f"max_components must be an integer >= 1, got {self.max_components!r}")
+        if not (isinstance(self.reg_covar, (int, float)) and self.reg_covar > 0):
+            raise ValueError(f"reg_covar must be a positive number, got {self.reg_covar!r}")
+        if self.criterion not in ("bic", "aic"):
+            raise ValueError(f"criterion must be 'bic' or 'aic', got {self.criterion!r}")
+
     def fit(self, grasp_poses: object, contexts: object) -> GraspPoseGMM:
         """Fit from base-frame grasp poses ``(N, 7)`` and their contexts ``(N, 3)``."""
         poses = check_poses(np.atleast_2d(grasp_poses), "grasp_poses")
@@ -159,6 +167,7 @@ class GraspPoseGMM:
 
     def fit_object_frame(self, poses: object) -> GraspPoseGMM:
         """Fit from grasp poses ``(N, 7)`` already expressed in the object frame."""
+        self._check_params()
         x = check_poses(np.atleast_2d(poses), "grasp poses")
         if len(x) < 1:
             raise ValueError("the grasp GMM needs at least one grasp pose")

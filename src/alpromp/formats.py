@@ -66,6 +66,7 @@ from typing import Any
 
 import numpy as np
 
+from alpromp.context import wrap_yaw
 from alpromp.poses import wxyz_to_xyzw, xyzw_to_wxyz
 
 __all__ = [
@@ -245,11 +246,6 @@ def _infeasible_array(contexts: Any) -> np.ndarray | None:
     return np.asarray(contexts, dtype=float).reshape(-1, 3)
 
 
-def _wrap_yaw(yaw: float) -> float:
-    wrapped = (yaw + math.pi) % (2.0 * math.pi) - math.pi
-    return -math.pi if wrapped >= math.pi else wrapped
-
-
 def parse_context(value: Any, *, source: str = "context") -> np.ndarray:
     """Parse and validate a planar context ``(x, y, yaw)``.
 
@@ -285,7 +281,8 @@ def parse_context(value: Any, *, source: str = "context") -> np.ndarray:
         raise DemoFormatError(f"{source}: context must have 3 values (x, y, yaw), got {arr.size}")
     if not np.all(np.isfinite(arr)):
         raise DemoFormatError(f"{source}: context has non-finite values {arr.tolist()}")
-    return np.array([arr[0], arr[1], _wrap_yaw(float(arr[2]))])
+    yaw = float(arr[2])  # wrapped only when outside [-pi, pi), so a typed yaw is kept exactly
+    return np.array([arr[0], arr[1], yaw if -math.pi <= yaw < math.pi else float(wrap_yaw(yaw))])
 
 
 def validate_demonstration(

@@ -249,15 +249,28 @@ class ActiveLearner:
             )
         if self.candidates not in ("grid", "continuous"):
             raise ValueError(f"candidates must be 'grid' or 'continuous', got {self.candidates!r}")
-        if self.n_initial < 1:
-            raise ValueError("n_initial must be at least 1")
+        for name, low in (("n_initial", 1), ("n_yaw", 1), ("n_dense", 1), ("n_refine", 1)):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+        if not (isinstance(self.grid_step, (int, float)) and self.grid_step > 0):
+            raise ValueError(f"grid_step must be a positive number, got {self.grid_step!r}")
+        if not (isinstance(self.grasp_phase, (int, float)) and 0.0 <= self.grasp_phase <= 1.0):
+            raise ValueError(f"grasp_phase must lie in [0, 1], got {self.grasp_phase!r}")
+        if self.stop_threshold is not None and not isinstance(self.stop_threshold, (int, float)):
+            raise ValueError(f"stop_threshold must be a number or None, got {self.stop_threshold!r}")
+        try:
+            ProMPLibrary(**{"seed": self.seed, **(self.library_params or {})})._check_params()
+            self._grasp_model()._check_params()
+        except TypeError as exc:
+            raise ValueError(f"bad library or grasp parameters: {exc}") from None
 
     def _ensure_state(self) -> None:
         if hasattr(self, "library_"):
             return
         self._validate()
         self.library_ = ProMPLibrary(**{"seed": self.seed, **(self.library_params or {})})
-        self.grasp_model_: GraspPoseGMM | None = None
+        self.grasp_model_: GraspPoseGMM | None = None  # fitted from the first demonstration on
         self.contexts_: list[np.ndarray] = []
         self.grasp_poses_: list[np.ndarray] = []
         self.durations_: list[float] = []
@@ -265,6 +278,10 @@ class ActiveLearner:
         self.negative_model_: GaussianMixture | None = None
         self.grid_ = self.task_region.grid(self.grid_step, self.n_yaw)
         self.available_ = np.ones(len(self.grid_), dtype=bool)
+
+    def _grasp_model(self) -> GraspPoseGMM:
+        params = {"seed": self.seed, **(self.grasp_params or {}), "object_height": self.object_height}
+        return GraspPoseGMM(**params)
 
     @property
     def n_demos(self) -> int:
@@ -288,13 +305,15 @@ class ActiveLearner:
             raise ValueError("add_demonstration takes exactly one context")
         poses = check_poses(as_finite_array(poses, "poses", ndim=2))
         t = np.linspace(0.0, 1.0, len(poses)) if times is None else as_finite_array(times, "times", ndim=1)
+        # fit everything that can fail before changing any state
+        grasp_model = self._grasp_model().fit(
+            np.array([*self.grasp_poses_, poses[-1]]), np.array([*self.contexts_, ctx[0]])
+        )
         result = self.library_.add_demo(poses, t)
         self.contexts_.append(ctx[0].copy())
         self.grasp_poses_.append(poses[-1].copy())
         self.durations_.append(float(t[-1] - t[0]))
-        self.grasp_model_ = GraspPoseGMM(
-            **{"seed": self.seed, **(self.grasp_params or {}), "object_height": self.object_height}
-        ).fit(np.array(self.grasp_poses_), np.array(self.contexts_))
+        self.grasp_model_ = grasp_model
         self._remove_candidate(ctx[0])
         return result
 
@@ -309,9 +328,17 @@ class ActiveLearner:
         self._remove_candidate(ctx[0])
 
     def _remove_candidate(self, context: np.ndarray) -> None:
-        diff = self.grid_ - context
-        diff[:, 2] = wrap_yaw(diff[:, 2])
-        self.available_ &= ~np.all(np.abs(diff) < 1e-6, axis=1)
+        """Remove the grid candidate(s) within a quarter grid cell of ``context`` (so a context
+        typed back from a printed proposal, or placed by hand, still counts)."""
+        diff = np.abs(self.grid_ - context)
+        diff[:, 2] = np.abs(wrap_yaw(self.grid_[:, 2] - context[2]))
+        yaw_cell = (2 * np.pi if self.task_region.full_yaw else np.ptp(self.task_region.yaw)) / self.n_yaw
+        near = (
+            (diff[:, 0] <= self.grid_step / 4)
+            & (diff[:, 1] <= self.grid_step / 4)
+            & (diff[:, 2] <= yaw_cell / 4)
+        )
+        self.available_ &= ~near
 
     # ------------------------------------------------------------------ utilities
     def utilities(self, contexts: object, strategy: str | None = None) -> np.ndarray:
@@ -398,8 +425,11 @@ class ActiveLearner:
             k = min(k, len(pool))
             if self.n_labels < self.n_initial or self.n_demos == 0 or self.strategy == "random":
                 return pool[rng.choice(len(pool), size=k, replace=False)]
-            u = self.utilities(pool)
-            return pool[np.argsort(-u, kind="stable")[:k]]
+            # ties (e.g. LC / MM / ME with one ProMP, or saturated posteriors) are broken at
+            # random, not by grid order, which would push every such choice into one corner
+            order = rng.permutation(len(pool))
+            u = self.utilities(pool[order])
+            return pool[order[np.argsort(-u, kind="stable")[:k]]]
         if self.n_labels < self.n_initial or self.n_demos == 0 or self.strategy == "random":
             return self.task_region.sample(k, rng)
         return self._refine(self.task_region.sample(self.n_dense, rng), k, rng)

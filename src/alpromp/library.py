@@ -164,9 +164,19 @@ class ProMPLibrary:
         }
 
     def _check_params(self) -> None:
-        for name in ("gamma", "sigma"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        numbers = ("gamma", "sigma", "map_weight", "beta", "n_threshold_samples", "prior_nugget")
+        for name in numbers + ("threshold", "prior_length_scale"):
+            value = getattr(self, name)
+            if (value is not None or name in numbers) and not (
+                isinstance(value, (int, float, np.number)) and np.isfinite(value)
+            ):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        for name in ("gamma", "sigma", "threshold", "prior_length_scale"):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ValueError(f"{name} must be positive, got {value}")
+        if self.prior_nugget < 0:
+            raise ValueError(f"prior_nugget must be >= 0, got {self.prior_nugget}")
         if not 0.0 <= self.map_weight <= 1.0:
             raise ValueError(f"map_weight must lie in [0, 1], got {self.map_weight}")
         if self.threshold is None and (self.n_threshold_samples < 10 or not self.beta > 0):
@@ -222,10 +232,6 @@ class ProMPLibrary:
             if ref is not None and y[0, 3:] @ ref < 0:
                 y[:, 3:] *= -1.0
         return y, phase
-
-    def weights_of(self, trajectory: object, times: object | None = None) -> np.ndarray:
-        """Weight vector of a demonstration (after quaternion alignment)."""
-        return self._weights(*self.prepare(trajectory, times))
 
     def _weights(self, y: np.ndarray, phase: np.ndarray) -> np.ndarray:
         return fit_weights(self._new_promp().basis, y, phase, self.ridge)

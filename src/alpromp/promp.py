@@ -256,6 +256,9 @@ class ProMP:
 
     def sample_weights(self, n_samples: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
         """Draw weight vectors ``(n_samples, d * n_basis)`` from :math:`N(\\mu_w, \\Sigma_w)`."""
+        self._check_fitted()
+        if int(n_samples) < 0:
+            raise ValueError(f"n_samples must be >= 0, got {n_samples}")
         rng = np.random.default_rng(rng)
         z = rng.standard_normal((int(n_samples), self.mean_.shape[0]))
         return self.mean_ + z @ self.cov_cholesky_.T
@@ -278,6 +281,7 @@ class ProMP:
 
     def mahalanobis(self, weights: object) -> np.ndarray:
         """Mahalanobis distance(s) of weight vector(s) to this ProMP (Eq. ``mahalanobis``)."""
+        self._check_fitted()
         w = as_finite_array(weights, "weights")
         if w.shape[-1] != self.mean_.shape[0]:
             raise ValueError(f"weights must have {self.mean_.shape[0]} entries, got {w.shape[-1]}")

@@ -153,7 +153,7 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
     for i, c in enumerate(contexts):
         click.echo(
             f"demonstrate {i + 1}/{len(contexts)}: {_fmt_ctx(c)}   "
-            f"(--context {c[0]:.6g},{c[1]:.6g},{c[2]:.6g})"
+            f"(--context {c[0]:.12g},{c[1]:.12g},{c[2]:.12g})"
         )
     if png_path is not None:
         click.echo(f"picture: {png_path}")
