@@ -58,48 +58,68 @@ def write_report(out: str | Path, summary: dict) -> Path:
         )
     lines += [
         "",
-        "Beyond the paper: every library of every trial on every test pose, with a Wilson 95% interval.",
+        "Beyond the paper: every library of every trial on every test pose. Episodes of one library are "
+        "correlated, so the Wilson interval over pooled episodes is optimistic; the bootstrap interval "
+        "over trials and the paired per-trial difference to random selection (same seeds, same test "
+        "poses) are the ones to judge by.",
         "",
         _row(
             [
                 "strategy",
                 "success rate",
-                "95% CI",
-                "success",
-                "failure",
-                "infeasible",
-                "episodes",
+                "95% CI episodes",
+                "95% CI trials",
+                "minus random (paired, 95% CI)",
+                "success / failure / infeasible",
                 "ProMPs (median)",
+                "demos on region edge",
             ]
         ),
         _row(["---"] * 8),
     ]
     for name, v in s.items():
         lo, hi = v["success_rate_ci95"]
-        n_promps = sorted(v["n_promps"])[len(v["n_promps"]) // 2]
+        tlo, thi = v["success_rate_trials_ci95"]
+        diff = v.get("paired_difference_vs_random")
+        paired = (
+            "" if diff is None else f"{diff['mean']:+.2f} [{diff['ci95'][0]:+.2f}, {diff['ci95'][1]:+.2f}]"
+        )
+        n_promps = sorted(v["n_promps"])[(len(v["n_promps"]) - 1) // 2]
         lines.append(
             _row(
                 [
                     STRATEGY_LABELS[name],
                     f"{v['success_rate']:.2f}",
                     f"[{lo:.2f}, {hi:.2f}]",
-                    v["success"],
-                    v["failure"],
-                    v["infeasible"],
-                    v["n_episodes"],
+                    f"[{tlo:.2f}, {thi:.2f}]",
+                    paired,
+                    f"{v['success']} / {v['failure']} / {v['infeasible']}",
                     n_promps,
+                    f"{v['demo_boundary_share']:.0%}",
                 ]
             )
         )
+    lines += [
+        "",
+        f"(Of the grid itself, {summary['grid_boundary_share']:.0%} of the contexts lie on the edge.)",
+    ]
     if "greatest_mahalanobis_beats_random" in summary:
         gm, rnd = s["greatest_mahalanobis"], s["random"]
-        verdict = "beats" if summary["greatest_mahalanobis_beats_random"] else "does NOT beat"
+        diff = gm["paired_difference_vs_random"]
+        if diff["ci95"][0] > 0:
+            verdict = "beats random selection, beyond the trial-to-trial spread"
+        elif summary["greatest_mahalanobis_beats_random"]:
+            verdict = "beats random selection on average, but within the trial-to-trial spread"
+        else:
+            verdict = "does NOT beat random selection"
         lines += [
             "",
-            f"**Greatest Mahalanobis {verdict} random selection** at {settings['n_demos']} demonstrations: "
-            f"{gm['success_rate']:.2f} vs {rnd['success_rate']:.2f} success rate over all test episodes. "
-            "Whether the difference is meaningful: compare the confidence intervals above and the "
-            "trial-to-trial spread below.",
+            f"**Greatest Mahalanobis {verdict}** at {settings['n_demos']} demonstrations: "
+            f"{gm['success_rate']:.2f} vs {rnd['success_rate']:.2f} success rate over all test episodes, "
+            f"paired difference {diff['mean']:+.2f} (CI [{diff['ci95'][0]:+.2f}, {diff['ci95'][1]:+.2f}]). "
+            f"Greatest Mahalanobis put {gm['demo_boundary_share']:.0%} of its demonstrations on the region's "
+            f"edge (random: {rnd['demo_boundary_share']:.0%}); the failure reasons below say how the "
+            "remaining plans went wrong.",
         ]
     lines += ["", "Why episodes did not succeed (all libraries, all test poses):", ""]
     lines += [_row(["strategy", "reason", "episodes"]), _row(["---"] * 3)]

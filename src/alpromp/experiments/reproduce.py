@@ -110,8 +110,29 @@ def _median_trial(trials: list[dict]) -> dict:
     return trials[int(np.argsort(values, kind="stable")[(len(values) - 1) // 2])]
 
 
-def summarise(trials: list[dict], strategies: tuple[str, ...], n_demos: int) -> dict:
-    """Per-strategy numbers of ``summary.json``."""
+def bootstrap_mean_ci(values: np.ndarray, n_boot: int = 4000, seed: int = 0) -> tuple[float, float]:
+    """95% percentile-bootstrap interval of the mean of ``values`` (resampling trials)."""
+    values = np.asarray(values, dtype=float)
+    rng = np.random.default_rng(seed)
+    means = values[rng.integers(0, len(values), (n_boot, len(values)))].mean(axis=1)
+    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def boundary_share(contexts: np.ndarray, grid: np.ndarray) -> float:
+    """Share of ``contexts`` on the outer ring of the x-y grid (within a millimetre)."""
+    c = np.asarray(contexts, dtype=float).reshape(-1, 3)
+    lo, hi = grid[:, :2].min(axis=0), grid[:, :2].max(axis=0)
+    return float(np.mean(np.any((np.abs(c[:, :2] - lo) < 1e-3) | (np.abs(c[:, :2] - hi) < 1e-3), axis=1)))
+
+
+def summarise(trials: list[dict], strategies: tuple[str, ...], n_demos: int, grid: np.ndarray) -> dict:
+    """Per-strategy numbers of ``summary.json``.
+
+    Episodes of one library are correlated (and all trials share the test poses), so beside the
+    Wilson interval over pooled episodes the summary gives a bootstrap interval over trials and,
+    against random selection, the paired per-trial difference (trial ``k`` of every strategy
+    shares its seed: the same random first contexts, test poses and execution noise).
+    """
     from alpromp.experiments.trials import count_outcomes
 
     out = {}
@@ -125,8 +146,14 @@ def summarise(trials: list[dict], strategies: tuple[str, ...], n_demos: int) -> 
         per_trial = [
             count_outcomes(t["final"]["outcomes"])["success"] / len(t["final"]["outcomes"]) for t in mine
         ]
+        seeds = [t["seed"] for t in mine]
         out[s] = {
             "success_rate": counts["success"] / len(episodes),
+            "success_rate_trials_ci95": bootstrap_mean_ci(per_trial),
+            "seeds": seeds,
+            "demo_boundary_share": boundary_share(
+                np.array([c for t in mine for c in t["demo_contexts"]]), grid
+            ),
             **counts,
             "n_demos": n_demos,
             "n_trials": len(mine),
@@ -351,8 +378,15 @@ def reproduce(
     Finished trials are recorded under ``cache_dir/trials`` and reused by a rerun with the same
     settings (an interrupted run resumes); ``fresh=True`` discards those records first.
     """
+    if isinstance(preset, str) and preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
     base = PRESETS[preset] if isinstance(preset, str) else preset
     p = replace(base, **overrides)
+    unknown = [s for s in p.strategies if s not in STRATEGIES]
+    if unknown:
+        raise ValueError(f"unknown strategies {unknown}; choose from {', '.join(STRATEGIES)}")
+    if min(p.n_trials, p.n_demos, p.n_test) < 1:
+        raise ValueError("n_trials, n_demos and n_test must be at least 1")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cache = Path(cache_dir) if cache_dir is not None else out / "cache"
@@ -409,14 +443,27 @@ def reproduce(
     )
     timing["feasibility_s"] = time.perf_counter() - t0
 
-    strategies = summarise(trials, p.strategies, p.n_demos)
     grid = region.grid(p.grid_step, p.n_yaw)
+    strategies = summarise(trials, p.strategies, p.n_demos, grid)
+    if "random" in strategies:
+        base = dict(
+            zip(strategies["random"]["seeds"], strategies["random"]["per_trial_success_rate"], strict=True)
+        )
+        for v in strategies.values():
+            diffs = [
+                r - base[k] for k, r in zip(v["seeds"], v["per_trial_success_rate"], strict=True) if k in base
+            ]
+            v["paired_difference_vs_random"] = {
+                "mean": float(np.mean(diffs)),
+                "ci95": bootstrap_mean_ci(diffs),
+            }
     figs = _figures(out, trials, feas, grid, p, strategies)
     summary = {
         "preset": preset if isinstance(preset, str) else "custom",
         "settings": asdict(p),
         "seed": seed,
         "task_region": region.to_dict(),
+        "grid_boundary_share": boundary_share(grid, grid),
         "pool": {
             "contexts": int(len(pool.contexts)),
             "feasible": int(pool.feasible.sum()),
