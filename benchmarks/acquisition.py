@@ -142,15 +142,23 @@ def main() -> None:
     pick = np.random.default_rng(1).choice(len(grid), N_PEER, replace=False)
     subset = grid[pick]
     # both evaluation paths: the grid's shared per-yaw factorisations and the yaw polynomials
-    ours_sub = np.stack([acquisition.log_likelihoods(lib, gmm, grid)[pick],
-                         acquisition.log_likelihoods(lib, gmm, subset)])
+    ours_sub = np.stack(
+        [acquisition.log_likelihoods(lib, gmm, grid)[pick], acquisition.log_likelihoods(lib, gmm, subset)]
+    )
     t0 = time.perf_counter()
     peer_sub = peer_log_likelihoods(peers, lib.promps_[0].noise_, gmm, subset)
     peer_ms_per_candidate = 1e3 * (time.perf_counter() - t0) / N_PEER
     max_dev = float(np.max(np.abs(ours_sub - peer_sub) / np.maximum(1.0, np.abs(peer_sub))))
     gm_sub = acquisition.greatest_mahalanobis(lib, gmm, rand[:3000])
-    gm_dev = float(np.max(np.abs(gm_sub / acquisition.mahalanobis_distances(lib, gmm, rand[:3000])
-                                 .reshape(3000, -1).min(axis=1) - 1.0)))
+    gm_dev = float(
+        np.max(
+            np.abs(
+                gm_sub
+                / acquisition.mahalanobis_distances(lib, gmm, rand[:3000]).reshape(3000, -1).min(axis=1)
+                - 1.0
+            )
+        )
+    )
 
     grid_gm = best_time(lambda: acquisition.greatest_mahalanobis(lib, gmm, grid), 30)
     grid_me = best_time(lambda: max_entropy(lib, gmm, grid), 30)
@@ -162,11 +170,15 @@ def main() -> None:
     peer_grid_ms = peer_ms_per_candidate * len(grid)
     speedup = peer_grid_ms / grid_ms
 
-    print(f"library: {lib.n_promps} ProMPs x {lib.n_basis} basis functions, d = 7; "
-          f"grasp GMM: {gmm.n_components_} components; one thread")
-    print(f"peer loop (movement_primitives condition_position + scipy logpdf): timed on {N_PEER} "
-          f"grid candidates, {peer_ms_per_candidate:.2f} ms per candidate, extrapolated to "
-          f"{len(grid)} candidates: {peer_grid_ms:.0f} ms")
+    print(
+        f"library: {lib.n_promps} ProMPs x {lib.n_basis} basis functions, d = 7; "
+        f"grasp GMM: {gmm.n_components_} components; one thread"
+    )
+    print(
+        f"peer loop (movement_primitives condition_position + scipy logpdf): timed on {N_PEER} "
+        f"grid candidates, {peer_ms_per_candidate:.2f} ms per candidate, extrapolated to "
+        f"{len(grid)} candidates: {peer_grid_ms:.0f} ms"
+    )
     print(f"max relative deviation of log p(eta|z) from the peer loop on those candidates: {max_dev:.2e}")
     print(f"max relative deviation of the large-batch greatest_mahalanobis from direct solves: {gm_dev:.2e}")
     print()

@@ -158,8 +158,9 @@ def test_large_batch_paths_agree():
     exact = acq.mahalanobis_distances(lib, gmm, ctx).reshape(len(ctx), -1).min(axis=1)
     np.testing.assert_allclose(acq.greatest_mahalanobis(lib, gmm, ctx), exact, rtol=1e-9)
     sub = rng.choice(len(ctx), 5, replace=False)
-    np.testing.assert_allclose(acq.log_likelihoods(lib, gmm, ctx)[sub], ref_scores(lib, gmm, ctx[sub])[0],
-                               rtol=1e-7, atol=1e-6)
+    np.testing.assert_allclose(
+        acq.log_likelihoods(lib, gmm, ctx)[sub], ref_scores(lib, gmm, ctx[sub])[0], rtol=1e-7, atol=1e-6
+    )
 
 
 def test_exact_per_yaw_path_matches_reference(case, monkeypatch):

@@ -41,8 +41,12 @@ def group() -> None:
     type=click.Path(file_okay=False),
     help="Where the demonstration pool is cached (default: OUT/cache).",
 )
-@click.option("--trials", "n_trials", type=click.IntRange(min=1), default=None, help="Override: trials per strategy.")
-@click.option("--test-poses", "n_test", type=click.IntRange(min=1), default=None, help="Override: number of test poses.")
+@click.option(
+    "--trials", "n_trials", type=click.IntRange(min=1), default=None, help="Override: trials per strategy."
+)
+@click.option(
+    "--test-poses", "n_test", type=click.IntRange(min=1), default=None, help="Override: number of test poses."
+)
 @click.option("--strategies", default=None, help="Override: comma-separated strategies.")
 @click.option(
     "--paper-prior",
