@@ -483,7 +483,7 @@ def log_likelihoods(
 
     with :math:`\\delta = \\tilde y - m`, :math:`K = S + \\Sigma_y` and
     :math:`T = S K^{-1} \\Sigma_y`. The yaw dependence of every term is an exact trigonometric
-    polynomial (see :class:`_YawModel`), so after a fixed set-up cost each candidate costs a
+    polynomial (see :class:`_YawPolynomial`), so after a fixed set-up cost each candidate costs a
     few small matrix products.
     """
     ctx = check_contexts(contexts)

@@ -191,7 +191,8 @@ class AddRecord:
     is_new : bool
         Whether a new ProMP was created for it.
     distance : float
-        The learner's distance of the demonstration to that ProMP.
+        Mahalanobis distance of the demonstration to the closest ProMP before the update (which
+        need not be the ProMP that took it: a new ProMP is created when no threshold admits it).
     context : ndarray of shape (3,)
         The context recorded with it.
     """
@@ -873,7 +874,10 @@ class Session:
         except BaseException:
             self._learner = None
             raise
-        self._maybe_snapshot()
+        try:  # the event is committed: a failing cache write must not make it look lost
+            self._maybe_snapshot()
+        except (OSError, sqlite3.Error) as exc:
+            warnings.warn(f"could not write a snapshot (the event itself is saved): {exc}", stacklevel=3)
 
     def _append(
         self,

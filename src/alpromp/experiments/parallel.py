@@ -47,4 +47,6 @@ def parallel_map(
             results = (fn(x) for x in items)
         else:
             results = Parallel(n_jobs=n_jobs, return_as="generator")(delayed(fn)(x) for x in items)
-        return list(tqdm(results, total=len(items), desc=desc, disable=not progress, leave=False, mininterval=1.0))
+        return list(
+            tqdm(results, total=len(items), desc=desc, disable=not progress, leave=False, mininterval=1.0)
+        )
