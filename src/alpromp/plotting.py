@@ -74,12 +74,12 @@ def draw_heatmap(
     xs, ys, image = xy_aggregate(contexts, values, how)
     step_x = xs[1] - xs[0] if len(xs) > 1 else 0.05
     step_y = ys[1] - ys[0] if len(ys) > 1 else 0.05
-    # top-down: y to the left (so the image's horizontal axis is -y), x upwards
-    extent = (ys[-1] + step_y / 2, ys[0] - step_y / 2, xs[0] - step_x / 2, xs[-1] + step_x / 2)
+    # top-down: x upwards, y to the left (the horizontal axis is inverted after drawing)
+    extent = (ys[0] - step_y / 2, ys[-1] + step_y / 2, xs[0] - step_x / 2, xs[-1] + step_x / 2)
     im = ax.imshow(
         image.T, origin="lower", extent=extent, cmap="viridis", vmin=vmin, vmax=vmax, aspect="equal"
     )
-    ax.set_xlim(extent[0], extent[1])
+    ax.set_xlim(extent[1], extent[0])
     for pts, style in (
         (demos, dict(marker="o", facecolors="none", edgecolors="white", s=28, label="demonstrated")),
         (infeasible, dict(marker="x", color="red", s=28, label="infeasible")),

@@ -1,0 +1,46 @@
+"""Figures: heatmap orientation (top-down, x up, y to the left) and files written."""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from alpromp.learner import TaskRegion
+from alpromp.plotting import draw_heatmap, heatmap_figure, xy_aggregate
+
+
+def _value_at(ax, im, x: float, y: float) -> float:
+    """The image value drawn at data point (horizontal = y, vertical = x)."""
+    left, right, bottom, top = im.get_extent()
+    data = np.asarray(im.get_array())
+    col = int((y - left) / (right - left) * data.shape[1])
+    row = int((x - bottom) / (top - bottom) * data.shape[0])
+    return float(data[row, col])
+
+
+def test_heatmap_cells_sit_under_their_contexts_and_y_points_left():
+    grid = TaskRegion((0.4, 0.8), (-0.2, 0.2)).grid(0.1, 2)
+    fig, ax = plt.subplots()
+    im = draw_heatmap(ax, grid, grid[:, 1] + 10 * grid[:, 0])  # value encodes (x, y)
+    for x, y in ((0.4, 0.2), (0.8, -0.2), (0.6, 0.1)):
+        assert np.isclose(_value_at(ax, im, x, y), y + 10 * x)
+    lo, hi = ax.get_xlim()
+    assert lo > hi  # +y on the left, as seen from behind the robot
+    plt.close(fig)
+
+
+def test_aggregate_over_yaw():
+    grid = TaskRegion((0.4, 0.5), (0.0, 0.1)).grid(0.1, 4)
+    values = np.arange(len(grid), dtype=float)
+    xs, ys, image = xy_aggregate(grid, values, "max")
+    assert image.shape == (2, 2) and image[0, 0] == values[:4].max()
+    _, _, mean = xy_aggregate(grid, values, "mean")
+    assert mean[0, 0] == values[:4].mean()
+
+
+def test_heatmap_figure_writes_a_png(tmp_path):
+    grid = TaskRegion((0.4, 0.8), (-0.2, 0.2)).grid(0.1, 2)
+    path = heatmap_figure(
+        tmp_path / "sub" / "h.png", [{"contexts": grid, "values": grid[:, 0], "title": "x"}]
+    )
+    assert path.read_bytes()[:4] == b"\x89PNG"
