@@ -197,6 +197,10 @@ def test_bad_parameters(kwargs, match):
 def test_bad_inputs():
     with pytest.raises(ValueError, match="low < high"):
         TaskRegion(x=(1.0, 0.0), y=(0.0, 1.0))
+    with pytest.raises(ValueError, match="two numbers"):
+        TaskRegion(x=("a", 1.0), y=(0.0, 1.0))
+    with pytest.raises(ValueError, match="not a serialised ActiveLearner"):
+        ActiveLearner.from_dict({})
     learner = ActiveLearner(REGION)
     with pytest.raises(ValueError, match="no demonstrations"):
         learner.plan([0.5, 0.0, 0.0])

@@ -50,7 +50,12 @@ class TaskRegion:
 
     def __post_init__(self) -> None:
         for name in ("x", "y", "yaw"):
-            lo, hi = getattr(self, name)
+            try:
+                lo, hi = (float(v) for v in getattr(self, name))
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"task region bound {name} must be two numbers, got {getattr(self, name)!r}"
+                ) from None
             if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
                 raise ValueError(f"task region bound {name} must be finite with low < high, got {(lo, hi)}")
             object.__setattr__(self, name, (float(lo), float(hi)))
@@ -511,6 +516,13 @@ class ActiveLearner:
     @classmethod
     def from_dict(cls, data: dict) -> ActiveLearner:
         """Inverse of :meth:`to_dict`."""
+        try:
+            return cls._from_dict(data)
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"not a serialised ActiveLearner: {exc!r}") from None
+
+    @classmethod
+    def _from_dict(cls, data: dict) -> ActiveLearner:
         learner = cls.from_params(data["params"])
         learner._ensure_state()
         learner.library_ = ProMPLibrary.from_dict(data["library"])

@@ -328,6 +328,13 @@ class ProMPLibrary:
     @classmethod
     def from_dict(cls, data: dict) -> ProMPLibrary:
         """Inverse of :meth:`to_dict`."""
+        try:
+            return cls._from_dict(data)
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"not a serialised ProMPLibrary: {exc!r}") from None
+
+    @classmethod
+    def _from_dict(cls, data: dict) -> ProMPLibrary:
         lib = cls(**data["params"])
         state = data.get("state")
         if state:
