@@ -19,7 +19,8 @@ import sys
 import textwrap
 import threading
 import time
-from dataclasses import asdict, dataclass
+import warnings
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -30,10 +31,12 @@ from alpromp import formats as F
 from alpromp.formats import DemoFormatError
 from alpromp.poses import quat_multiply, yaw_quaternion
 from alpromp.store import (
+    ReplayWarning,
     SchemaVersionError,
     Session,
     SessionError,
     SessionLockedError,
+    replay_events,
 )
 
 TESTS_DIR = Path(__file__).resolve().parent
@@ -594,3 +597,19 @@ def test_kill9_never_loses_an_acknowledged_demo(tmp_path, kind):
         assert replayed == direct
     with Session.open(path) as s:  # snapshot (written by killed children) + replay
         assert state(s.learner) == direct
+
+
+def test_replay_warns_when_a_demonstration_lands_elsewhere_than_logged(tmp_path):
+    with new_session(tmp_path, "real") as s:
+        times, poses = synthetic_demo([0.5, 0.0, 0.0])
+        s.add(times=times, poses=poses, context=[0.5, 0.0, 0.0])
+        (event,) = s.events(kind="demonstration")
+        learner_params = s.learner.get_params()
+    from alpromp.learner import ActiveLearner
+
+    tampered = replace(event, data={**event.data, "result": {**event.data["result"], "promp_index": 7}})
+    with pytest.warns(ReplayWarning, match="the log says 7"):
+        replay_events(ActiveLearner.from_params(learner_params), [tampered])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        replay_events(ActiveLearner.from_params(learner_params), [event])

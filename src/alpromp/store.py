@@ -1164,7 +1164,19 @@ def replay_events(learner: Any, events: list[Event]) -> Any:
                     stacklevel=2,
                 )
         elif ev.kind == "demonstration":
-            learner.add_demonstration(ev.context.copy(), ev.poses.copy(), ev.times.copy())
+            res = learner.add_demonstration(ev.context.copy(), ev.poses.copy(), ev.times.copy())
+            logged = (ev.data or {}).get("result")
+            if logged and (int(res.promp_index), bool(res.is_new)) != (
+                logged["promp_index"],
+                logged["is_new"],
+            ):
+                warnings.warn(
+                    f"replaying demonstration event {ev.seq} put it in ProMP {res.promp_index} "
+                    f"(new: {res.is_new}), the log says {logged['promp_index']} (new: {logged['is_new']}); "
+                    "was the learner code changed?",
+                    ReplayWarning,
+                    stacklevel=2,
+                )
         elif ev.kind == "infeasible":
             learner.add_infeasible(ev.context.copy())
         else:  # pragma: no cover - guarded by the CHECK constraint
