@@ -10,16 +10,18 @@ name: pick-mug                 # free text, shown by `status` and on the picture
 description: top grasps of a mug on the table in front of the robot
 
 # Task region C_d: the box of object poses eta = (x, y, yaw) the robot should learn to grasp.
+# (These bounds and object_height are the simulator's, so `alpromp sim demonstrate` can stand in
+# for the teacher; use your own robot's.)
 region:
-  x: [0.35, 0.80]              # distance in front of the robot base
-  y: [-0.25, 0.25]             # left/right
+  x: [0.40, 0.80]              # distance in front of the robot base
+  y: [-0.225, 0.225]           # left/right
   yaw: [-pi, pi]               # object orientation about z; a 2*pi range wraps around
 
 # Acquisition strategy: greatest_mahalanobis (the paper's proposal), least_confident,
 # min_margin, max_entropy, random, or feasibility (two-class entropy, Sec. V-C).
 strategy: greatest_mahalanobis
 seed: 0                        # every random choice derives from it: sessions replay exactly
-object_height: 0.0             # height of the object frame origin above the base frame
+object_height: -0.10           # height of the object frame origin above the base frame
 n_initial: 3                   # the first proposals are random, then the strategy takes over
 
 # Further ActiveLearner parameters (see alpromp.learner.ActiveLearner); may also be given
