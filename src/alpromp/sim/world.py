@@ -15,8 +15,6 @@ from importlib import resources
 import mujoco
 import numpy as np
 
-from alpromp.sim._rot import yaw_mat
-
 __all__ = [
     "ARM_JOINTS",
     "GRIPPER_OPEN",
@@ -216,10 +214,6 @@ class World:
     def object_pose(self) -> np.ndarray:
         """Object-frame pose ``(7,)`` in the base frame."""
         return self.data.qpos[self.obj_qadr : self.obj_qadr + 7].copy()
-
-    def object_yaw_mat(self, context: np.ndarray) -> np.ndarray:
-        """Rotation matrix of the object frame of ``context``."""
-        return yaw_mat(float(context[2]))
 
     def contact_summary(self) -> dict[str, bool]:
         """Which contacts are active: fingers/object, object/table, robot/environment."""
