@@ -142,10 +142,6 @@ def run_trial(job: dict) -> dict:
             if job["strategy"] in QUALITATIVE and job["strategy"] != "greatest_mahalanobis":
                 maps[job["strategy"]] = learner.utilities(grid).tolist()
             heatmaps[str(n)] = maps  # string keys: the record round-trips through JSON
-        if n in config.checkpoints:
-            status = learner.status()
-            outcomes = evaluate(learner, job["curve_contexts"], job["exec_seed"], world)
-            checkpoints.append({"n_demos": n, **status, **count_outcomes(outcomes)})
         if n == config.n_demos:
             final = {
                 "validation_max_gm": learner.max_greatest_mahalanobis(),
@@ -154,6 +150,17 @@ def run_trial(job: dict) -> dict:
                     learner, job["test_contexts"], job["exec_seed"], world, job.get("render_first")
                 ),
             }
+        if n in config.checkpoints:
+            curve = np.atleast_2d(job["curve_contexts"])
+            if (
+                final is not None
+                and n == config.n_demos
+                and np.array_equal(curve, job["test_contexts"][: len(curve)])
+            ):
+                outcomes = final["outcomes"][: len(curve)]  # the same episodes: same contexts, same seeds
+            else:
+                outcomes = evaluate(learner, curve, job["exec_seed"], world)
+            checkpoints.append({"n_demos": n, **learner.status(), **count_outcomes(outcomes)})
     return {
         "strategy": job["strategy"],
         "seed": job["seed"],
