@@ -70,7 +70,8 @@ def draw_heatmap(
     vmax: float | None = None,
     how: str = "max",
 ) -> matplotlib.image.AxesImage:
-    """Top-down heatmap (``how`` over yaw) with demonstrated / infeasible / proposed contexts marked."""
+    """Top-down heatmap (``how`` over yaw) with demonstrated / infeasible / proposed contexts marked
+    (proposals with an arrow along the object's yaw)."""
     xs, ys, image = xy_aggregate(contexts, values, how)
     step_x = xs[1] - xs[0] if len(xs) > 1 else 0.05
     step_y = ys[1] - ys[0] if len(ys) > 1 else 0.05
@@ -88,6 +89,20 @@ def draw_heatmap(
         if pts is not None and len(pts):
             pts = np.atleast_2d(pts)
             ax.scatter(pts[:, 1], pts[:, 0], **style)
+    if proposals is not None and len(proposals):  # the object's +x axis: where its head points
+        p = np.atleast_2d(proposals)
+        length = 0.08 * max(extent[1] - extent[0], extent[3] - extent[2])
+        ax.quiver(
+            p[:, 1],
+            p[:, 0],
+            length * np.sin(p[:, 2]),
+            length * np.cos(p[:, 2]),
+            color="orange",
+            angles="xy",
+            scale_units="xy",
+            scale=1,
+            width=0.006,
+        )
     ax.set_xlabel("y [m]")
     ax.set_ylabel("x [m]")
     ax.set_title(title, fontsize=9)
@@ -100,12 +115,15 @@ def heatmap_figure(
     ncols: int | None = None,
     suptitle: str = "",
     shared_scale: bool = False,
+    panel_size: float = 3.0,
 ) -> Path:
     """Write a figure of heatmap panels; each panel is a dict of :func:`draw_heatmap` arguments."""
     n = len(panels)
     ncols = ncols or n
     nrows = int(np.ceil(n / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.0 * ncols, 3.3 * nrows), squeeze=False)
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(panel_size * ncols, 1.1 * panel_size * nrows), squeeze=False
+    )
     vmin = vmax = None
     if shared_scale:
         finite = np.concatenate([np.asarray(p["values"])[np.isfinite(p["values"])] for p in panels])

@@ -17,7 +17,6 @@ import functools
 import json
 import math
 import os
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -314,7 +313,8 @@ def draw_proposal(
 ) -> str | None:
     """Write a top-down PNG: acquisition heatmap, demonstrations, infeasible labels, proposals.
 
-    The heatmap shows, for each ``(x, y)`` cell of the task region, the maximum of
+    The heatmap (drawn by :func:`alpromp.plotting.heatmap_figure`) shows, for each ``(x, y)``
+    cell of a ``grid`` x ``grid`` raster of the task region, the maximum of
     ``learner.utilities`` over ``n_yaw`` yaw values.
 
     Returns
@@ -322,82 +322,37 @@ def draw_proposal(
     str or None
         A warning when the heatmap could not be computed (the picture is still written).
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    from alpromp import plotting
 
     region = session.region
     (x0, x1), (y0, y1) = region["x"], region["y"]
     yaw0, yaw1 = region.get("yaw", (-math.pi, math.pi))
-    warning = None
-    heat = None
-    xs, ys = np.linspace(x0, x1, grid), np.linspace(y0, y1, grid)
-    try:
-        yaws = np.linspace(yaw0, yaw1, n_yaw, endpoint=False)
-        gx, gy, gyaw = np.meshgrid(xs, ys, yaws, indexing="ij")
-        cand = np.stack([gx.ravel(), gy.ravel(), gyaw.ravel()], axis=1)
-        u = np.asarray(session.learner.utilities(cand), dtype=float).reshape(grid, grid, n_yaw)
-        heat = np.nanmax(np.where(np.isfinite(u), u, np.nan), axis=2).T
-    except Exception as exc:  # the picture is a convenience; never fail the proposal on it
-        warning = f"no acquisition heatmap ({type(exc).__name__}: {exc})"
-
-    fig, ax = plt.subplots(figsize=(6, 6 * (y1 - y0) / max(x1 - x0, 1e-9) + 0.8), dpi=100)
-    if heat is not None and np.isfinite(heat).any():
-        im = ax.imshow(
-            heat,
-            origin="lower",
-            extent=(x0, x1, y0, y1),
-            cmap="viridis",
-            aspect="equal",
-            interpolation="nearest",
-        )
-        fig.colorbar(
-            im,
-            ax=ax,
-            fraction=0.046,
-            pad=0.04,
-            label=f"utility ({session.config['learner_params'].get('strategy')})",
-        )
-    ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="k", lw=1))
-
-    def arrows(ctx: np.ndarray, **kw: Any) -> None:
-        if len(ctx):
-            L = 0.04 * max(x1 - x0, y1 - y0)
-            ax.quiver(
-                ctx[:, 0],
-                ctx[:, 1],
-                np.cos(ctx[:, 2]) * L,
-                np.sin(ctx[:, 2]) * L,
-                angles="xy",
-                scale_units="xy",
-                scale=1,
-                width=0.004,
-                **kw,
-            )
-
-    demos = np.array([e.context for e in session.events(kind="demonstration")]).reshape(-1, 3)
-    infeas = session.infeasible_contexts()
-    if len(demos):
-        ax.scatter(demos[:, 0], demos[:, 1], c="white", edgecolors="k", s=30, zorder=3, label="demonstrated")
-        arrows(demos, color="white")
-    if len(infeas):
-        ax.scatter(infeas[:, 0], infeas[:, 1], marker="x", c="red", s=40, zorder=3, label="infeasible")
-    ax.scatter(
-        contexts[:, 0], contexts[:, 1], marker="*", c="orange", edgecolors="k", s=250, zorder=4, label="next"
+    gx, gy, gyaw = np.meshgrid(
+        np.linspace(x0, x1, grid),
+        np.linspace(y0, y1, grid),
+        np.linspace(yaw0, yaw1, n_yaw, endpoint=False),
+        indexing="ij",
     )
-    arrows(contexts, color="orange")
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
-    ax.set_xlabel("x [m] (robot base frame)")
-    ax.set_ylabel("y [m]")
-    ax.set_title(f"{session.config.get('name')}: next object pose(s)")
-    ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, bbox_inches="tight")
-    plt.close(fig)
+    cand = np.stack([gx.ravel(), gy.ravel(), gyaw.ravel()], axis=1)
+    strategy = session.config["learner_params"].get("strategy")
+    try:
+        values = np.asarray(session.learner.utilities(cand), dtype=float)
+        warning, title = (
+            None,
+            f"{session.config.get('name')}: next object pose(s)\nheatmap: {strategy} utility",
+        )
+    except Exception as exc:  # the picture is a convenience; never fail the proposal on it
+        values = np.zeros(len(cand))
+        warning = f"no acquisition heatmap ({type(exc).__name__}: {exc})"
+        title = f"{session.config.get('name')}: next object pose(s) (no heatmap yet)"
+    demos = np.array([e.context for e in session.events(kind="demonstration")]).reshape(-1, 3)
+    panel = {
+        "contexts": cand,
+        "values": values,
+        "demos": demos,
+        "infeasible": session.infeasible_contexts(),
+        "proposals": contexts,
+        "title": title,
+    }
+    plotting.heatmap_figure(path, [panel], panel_size=6.0)
     return warning
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(group())
