@@ -40,6 +40,12 @@ on the candidate through its yaw alone, so
 
 :func:`greatest_mahalanobis` whitens with the Cholesky factors of :math:`S_j + \\Sigma_y` for
 small batches and uses the (degree 4) polynomial form for large ones.
+
+The via-points need not come from a grasp GMM: any *condition model* with ``weights_``,
+``n_components_`` and ``condition_poses(contexts) -> (means (C, R, 7), covs (C, R, 7, 7))``
+works, e.g. :class:`~alpromp.context.StartPoseModel` for ProMPs of object-frame trajectories
+(phase 0). The fast paths above rely on the grasp GMM's map; other models take a plain batched
+evaluation of the same formulas (:func:`_batched_log_likelihoods`).
 """
 
 from __future__ import annotations
@@ -57,15 +63,17 @@ from alpromp._linalg import (
     symmetrize,
 )
 from alpromp._validation import check_contexts
-from alpromp.context import GraspPoseGMM
+from alpromp.context import GraspPoseGMM, StartPoseModel
+
+ConditionModel = GraspPoseGMM | StartPoseModel
 from alpromp.library import ProMPLibrary
 from alpromp.promp import ProMP
 
 STRATEGIES = ("random", "least_confident", "min_margin", "max_entropy", "greatest_mahalanobis")
 _CHUNK_MATRICES = 4_096  # (candidate, ProMP, component) triples per vectorised block
-# entries (i, k) of a pose covariance that change sign when the quaternion is negated
-_CROSS = np.zeros((7, 7))
-_CROSS[:3, 3:] = _CROSS[3:, :3] = 1.0
+#: Entries (i, k) of a pose covariance that change sign when the quaternion is negated.
+CROSS = np.zeros((7, 7))
+CROSS[:3, 3:] = CROSS[3:, :3] = 1.0
 _FLIP = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0, -1.0])  # diagonal of D (quaternion negation)
 _LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -215,7 +223,7 @@ def _select_sign(per_q: np.ndarray, sign: np.ndarray) -> np.ndarray:
 
 
 def mahalanobis_distances(
-    library: ProMPLibrary, grasp_model: GraspPoseGMM, contexts: object, grasp_phase: float = 1.0
+    library: ProMPLibrary, grasp_model: ConditionModel, contexts: object, grasp_phase: float = 1.0
 ) -> np.ndarray:
     """Distances ``(C, J, R)`` of transformed grasp components to ProMP marginals at the grasp."""
     ctx = check_contexts(contexts)
@@ -227,7 +235,11 @@ def mahalanobis_distances(
     chunk = max(1, 8 * _CHUNK_MATRICES // (n_j * n_r))
     out = np.empty((len(ctx), n_j, n_r))
     for start in range(0, len(ctx), chunk):
-        means = grasp_model.base_frame_means(ctx[start : start + chunk])
+        block = ctx[start : start + chunk]
+        if isinstance(grasp_model, GraspPoseGMM):
+            means = grasp_model.base_frame_means(block)
+        else:
+            means = grasp_model.condition_poses(block)[0]
         c = len(means)
         d2 = _whitened_sq_norms(terms.chol_inv, bias, means.reshape(-1, 7))  # (Q, c R)
         d2 = np.moveaxis(d2.reshape(n_j, 2, c, n_r), (2, 3), (0, 1))  # (c, R, J, 2)
@@ -470,7 +482,7 @@ def _centre(ctx: np.ndarray) -> np.ndarray:
 
 
 def log_likelihoods(
-    library: ProMPLibrary, grasp_model: GraspPoseGMM, contexts: object, grasp_phase: float = 1.0
+    library: ProMPLibrary, grasp_model: ConditionModel, contexts: object, grasp_phase: float = 1.0
 ) -> np.ndarray:
     """``log p(eta | z = j)`` of Eq. ``p_feasible``, shape ``(C, J)``.
 
@@ -489,6 +501,8 @@ def log_likelihoods(
     ctx = check_contexts(contexts)
     marg = GraspMarginals.of(library, grasp_phase)
     grasp_model._check_fitted()
+    if not isinstance(grasp_model, GraspPoseGMM):
+        return _batched_log_likelihoods(marg, grasp_model, ctx)
     terms = _SignedTerms.of(marg)
     log_beta = np.log(grasp_model.weights_)
     n_j, n_r = len(marg.means), grasp_model.n_components_
@@ -513,6 +527,34 @@ def log_likelihoods(
         quad = q_k + num[1] / det[1] - num[0] / det[0]
         ll = -0.5 * (quad + ld_k + np.log(det[1] / det[0]) + 7.0 * _LOG_2PI)
         out[start : start + chunk] = _logsumexp(ll + log_beta[:, None], axis=1)
+    return out
+
+
+def _batched_log_likelihoods(marg: GraspMarginals, model: ConditionModel, ctx: np.ndarray) -> np.ndarray:
+    """Eq. ``p_feasible`` evaluated directly, batched over (candidate, component, ProMP).
+
+    With :math:`\\delta = \\tilde y - m`, :math:`M = \\tilde\\Sigma + S`, :math:`G = S M^{-1}`:
+    :math:`m' = m + G \\delta`, :math:`S' = S - G S`, and
+    :math:`\\log N(\\tilde y \\mid m', S' + \\Sigma_y)` with :math:`\\tilde y - m' = (I - G) \\delta`.
+    """
+    log_w = np.log(model.weights_)
+    n_j = len(marg.means)
+    out = np.empty((len(ctx), n_j))
+    chunk = max(1, _CHUNK_MATRICES // (n_j * model.n_components_))
+    for start in range(0, len(ctx), chunk):
+        means, covs = model.condition_poses(ctx[start : start + chunk])  # (c, R, 7), (c, R, 7, 7)
+        flip = np.swapaxes(_signs(marg, means), 1, 2)[..., None]  # (c, R, J, 1)
+        y = np.where(flip == 1, means[:, :, None] * _FLIP, means[:, :, None])  # (c, R, J, 7)
+        sig = np.where(flip[..., None] == 1, covs[:, :, None] * (1.0 - 2.0 * CROSS), covs[:, :, None])
+        delta = y - marg.means  # (c, R, J, 7)
+        gain = np.swapaxes(np.linalg.solve(sig + marg.covs, marg.covs), -1, -2)  # S M^{-1} (symmetric M)
+        resid = delta - np.einsum("...ik,...k->...i", gain, delta)
+        pred = symmetrize(marg.covs - gain @ marg.covs) + marg.noise
+        chol = np.linalg.cholesky(pred)
+        z = np.linalg.solve(chol, resid[..., None])[..., 0]
+        logdet = 2.0 * np.log(np.einsum("...ii->...i", chol)).sum(axis=-1)
+        ll = -0.5 * (np.einsum("...i,...i->...", z, z) + logdet + 7.0 * _LOG_2PI)  # (c, R, J)
+        out[start : start + len(means)] = _logsumexp(ll + log_w[None, :, None], axis=1)
     return out
 
 
@@ -542,7 +584,7 @@ def max_entropy(posteriors: np.ndarray) -> np.ndarray:
 
 
 def greatest_mahalanobis(
-    library: ProMPLibrary, grasp_model: GraspPoseGMM, contexts: object, grasp_phase: float = 1.0
+    library: ProMPLibrary, grasp_model: ConditionModel, contexts: object, grasp_phase: float = 1.0
 ) -> np.ndarray:
     """Utility of Eq. ``greatest_mahalanobis``: min over ProMPs and components, ``(C,)``.
 
@@ -551,7 +593,7 @@ def greatest_mahalanobis(
     otherwise by :func:`mahalanobis_distances`.
     """
     ctx = check_contexts(contexts)
-    if len(ctx) < _POLY_MIN_CANDIDATES:
+    if len(ctx) < _POLY_MIN_CANDIDATES or not isinstance(grasp_model, GraspPoseGMM):
         d = mahalanobis_distances(library, grasp_model, ctx, grasp_phase)
         return d.reshape(d.shape[0], -1).min(axis=1)
     marg = GraspMarginals.of(library, grasp_phase)
@@ -581,7 +623,7 @@ _POSTERIOR_UTILITIES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 def utilities(
     strategy: str,
     library: ProMPLibrary,
-    grasp_model: GraspPoseGMM,
+    grasp_model: ConditionModel,
     contexts: object,
     grasp_phase: float = 1.0,
     rng: np.random.Generator | int | None = None,
@@ -602,7 +644,7 @@ def query(
     candidates: object,
     strategy: str,
     library: ProMPLibrary,
-    grasp_model: GraspPoseGMM,
+    grasp_model: ConditionModel,
     batch_size: int = 1,
     return_utilities: bool = False,
     grasp_phase: float = 1.0,
@@ -645,7 +687,7 @@ class Match:
 
 
 def best_match(
-    library: ProMPLibrary, grasp_model: GraspPoseGMM, context: object, grasp_phase: float = 1.0
+    library: ProMPLibrary, grasp_model: ConditionModel, context: object, grasp_phase: float = 1.0
 ) -> Match:
     """Pick the (ProMP, component) pair with the smallest Mahalanobis distance and condition."""
     ctx = check_contexts(context, "context")
@@ -654,11 +696,11 @@ def best_match(
     d = mahalanobis_distances(library, grasp_model, ctx, grasp_phase)[0]
     j, r = np.unravel_index(int(np.argmin(d)), d.shape)
     marg_mean = library.promps_[j].marginal_at(grasp_phase)[0]
-    means, covs = grasp_model.in_base_frame(ctx)
+    means, covs = grasp_model.condition_poses(ctx)
     y, cov = means[0, r].copy(), covs[0, r].copy()
     if y[3:] @ marg_mean[3:] < 0:
         y[3:] *= -1.0
-        cov *= 1.0 - 2.0 * _CROSS
+        cov *= 1.0 - 2.0 * CROSS
     conditioned = library.promps_[j].condition(grasp_phase, y, cov)
     dist = float(d[j, r])
     return Match(int(j), int(r), dist, float(stats.chi2.sf(dist**2, df=7)), conditioned)

@@ -30,6 +30,7 @@ from sklearn.mixture import GaussianMixture
 
 from alpromp._validation import check_contexts
 from alpromp.poses import (
+    align_hemisphere,
     align_to_clusters,
     check_poses,
     compose,
@@ -199,6 +200,10 @@ class GraspPoseGMM:
         covs = a[:, None] @ self.covariances_[None] @ np.swapaxes(a, 1, 2)[:, None]
         return means, covs
 
+    def condition_poses(self, contexts: object) -> tuple[np.ndarray, np.ndarray]:
+        """The via-points of the base-frame ProMPs for each context: :meth:`in_base_frame`."""
+        return self.in_base_frame(contexts)
+
     def base_frame_means(self, contexts: object) -> np.ndarray:
         """Component means mapped to the base frame, ``(C, R, 7)`` (no covariances).
 
@@ -251,3 +256,72 @@ class GraspPoseGMM:
             gmm.covariances_ = np.asarray(data["covariances"], dtype=float)
             gmm.n_components_ = len(gmm.weights_)
         return gmm
+
+
+class StartPoseModel:
+    """The robot's start pose seen from the object frame: the context map of object-frame ProMPs.
+
+    When a library holds trajectories expressed in the object frame (``ActiveLearner(frame=
+    "object")``), the part of the state that depends on the context is not the grasp (the same
+    in every object frame) but the start: the robot starts from a fixed pose :math:`s` in the base
+    frame, which the object at context :math:`\\eta` sees as
+
+    .. math::
+        g_\\eta(s) = {}^0T_{obj}(\\eta)^{-1} \\cdot s = A'_\\eta s + b'_\\eta, \\quad
+        A'_\\eta = \\begin{pmatrix} R_z(\\psi)^T & 0 \\\\ 0 & L(q_\\psi^*) \\end{pmatrix}, \\quad
+        b'_\\eta = (-R_z(\\psi)^T (x, y, h), 0, 0, 0, 0),
+
+    the inverse of the map of :mod:`alpromp.context` (Sec. III-D), again affine in the pose, so
+    that a Gaussian :math:`N(\\mu_s, \\Sigma_s)` over start poses maps exactly to
+    :math:`N(A'\\mu_s + b', A'\\Sigma_s A'^T)`. This is the via-point at phase 0 of an
+    object-frame ProMP, in the role the grasp GMM's components play at the grasp phase for
+    base-frame ProMPs (a mixture of one component).
+
+    Parameters
+    ----------
+    reg_covar : float
+        Added to the diagonal of the start poses' sample covariance (default 1e-6: 1 mm).
+    object_height : float
+        Height of the object frame origin in the base frame.
+
+    Attributes
+    ----------
+    mean_ : ndarray (7,)
+        Mean start pose in the base frame (quaternions averaged in one hemisphere).
+    covariance_ : ndarray (7, 7)
+    weights_ : ndarray (1,)
+    n_components_ : int
+        Always 1.
+    """
+
+    def __init__(self, reg_covar: float = 1e-6, object_height: float = 0.0) -> None:
+        self.reg_covar = reg_covar
+        self.object_height = object_height
+
+    def fit(self, start_poses: object) -> StartPoseModel:
+        """Fit from the demonstrations' first poses ``(N, 7)`` in the base frame."""
+        if not (isinstance(self.reg_covar, (int, float)) and self.reg_covar > 0):
+            raise ValueError(f"reg_covar must be a positive number, got {self.reg_covar!r}")
+        x = check_poses(np.atleast_2d(start_poses), "start poses")
+        x = align_hemisphere(x, x[0, 3:])
+        mean = x.mean(axis=0)
+        mean[3:] /= np.linalg.norm(mean[3:])
+        centred = x - mean
+        self.mean_ = mean
+        self.covariance_ = centred.T @ centred / len(x) + self.reg_covar * np.eye(7)
+        self.weights_ = np.ones(1)
+        self.n_components_ = 1
+        return self
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "mean_"):
+            raise ValueError("the start-pose model is not fitted yet")
+
+    def condition_poses(self, contexts: object) -> tuple[np.ndarray, np.ndarray]:
+        """Start pose in the object frame of each context: means ``(C, 1, 7)``, covs ``(C, 1, 7, 7)``."""
+        self._check_fitted()
+        a, b = context_affine(contexts, self.object_height)
+        a_inv = np.swapaxes(a, 1, 2)  # both blocks are orthogonal
+        means = np.einsum("cij,cj->ci", a_inv, self.mean_[None] - b)
+        covs = a_inv @ self.covariance_ @ a
+        return means[:, None], covs[:, None]

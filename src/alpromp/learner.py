@@ -15,6 +15,19 @@ positive class (Eq. ``promp_mixture`` at the grasp, mixing weights :math:`\\pi_j
 a GMM over the *positions* ``(x, y)`` of contexts labelled infeasible is the negative class (a
 uniform density over the region until the first label); the utility is the two-class entropy.
 The two densities are calibrated against each other, see :meth:`ActiveLearner.feasible_probability`.
+
+Frames (``frame``): the paper's ProMPs hold trajectories in the robot base frame
+(``frame="base"``); the via-point that depends on the context is the grasp, the grasp GMM's
+components mapped to the base frame at the grasp phase (Sec. III-D). Their approach, a straight
+line along the grasp's own axis, rotates with the object's yaw, which a Gaussian over base-frame
+trajectories conditioned on the grasp alone cannot represent. With ``frame="object"`` (the
+default) each demonstration is expressed in its object's frame before it enters the library:
+there the grasp and the approach are the same for every pose of the object, and what depends on
+the context is where the robot *starts*, seen from the object
+(:class:`~alpromp.context.StartPoseModel`). Every acquisition function then compares that start
+pose with the ProMPs' marginals at phase 0 (the same equations, another via-point); a plan
+conditions the chosen ProMP on the start (phase 0) and on the nearest grasp component (grasp
+phase), both in the object frame, and maps the mean back to the base frame.
 """
 
 from __future__ import annotations
@@ -28,11 +41,20 @@ from sklearn.mixture import GaussianMixture
 
 from alpromp import acquisition
 from alpromp._validation import as_finite_array, check_contexts
-from alpromp.context import GraspPoseGMM, fit_gmm, wrap_yaw
+from alpromp.context import (
+    GraspPoseGMM,
+    StartPoseModel,
+    fit_gmm,
+    to_base_frame,
+    to_object_frame,
+    wrap_yaw,
+)
 from alpromp.library import AddResult, ProMPLibrary
-from alpromp.poses import check_poses
+from alpromp.poses import align_hemisphere, check_poses, make_continuous
+from alpromp.promp import ProMP
 
 LEARNER_STRATEGIES = (*acquisition.STRATEGIES, "feasibility")
+FRAMES = ("object", "base")
 # Mahalanobis radius of the 95% region of a 7-D Gaussian: "covered" contexts lie inside it.
 COVERAGE_RADIUS = float(np.sqrt(stats.chi2.ppf(0.95, df=7)))
 
@@ -184,6 +206,10 @@ class ActiveLearner:
     grasp_params : dict, optional
         Keyword arguments of :class:`~alpromp.context.GraspPoseGMM` (``object_height`` is set
         from this learner).
+    frame : {"object", "base"}
+        Frame of the trajectories in the library (see the module docstring): ``"base"`` is the
+        paper's; ``"object"`` (default) expresses each demonstration in its object's frame, and
+        the library's ``quaternion_anchor`` defaults to ``"end"`` there.
     """
 
     def __init__(
@@ -202,6 +228,7 @@ class ActiveLearner:
         grasp_phase: float = 1.0,
         library_params: dict | None = None,
         grasp_params: dict | None = None,
+        frame: str = "object",
     ) -> None:
         self.task_region = task_region
         self.strategy = strategy
@@ -217,6 +244,7 @@ class ActiveLearner:
         self.grasp_phase = grasp_phase
         self.library_params = library_params
         self.grasp_params = grasp_params
+        self.frame = frame
 
     # ------------------------------------------------------------------ parameters and state
     def get_params(self) -> dict:
@@ -236,12 +264,21 @@ class ActiveLearner:
             "grasp_phase": self.grasp_phase,
             "library_params": dict(self.library_params or {}),
             "grasp_params": dict(self.grasp_params or {}),
+            "frame": self.frame,
         }
 
     @classmethod
     def from_params(cls, params: dict) -> ActiveLearner:
-        """Build from :meth:`get_params` output (e.g. a session configuration)."""
+        """Build from :meth:`get_params` output (e.g. a session configuration).
+
+        Parameters written before ``frame`` existed describe the first version's learner (base
+        frame, the paper's decaying prior) and get those settings, so an old session replays as
+        it was recorded.
+        """
         p = dict(params)
+        if "frame" not in p:
+            p["frame"] = "base"
+            p["library_params"] = {"prior_update": "previous", **(p.get("library_params") or {})}
         region = p.pop("task_region")
         return cls(region if isinstance(region, TaskRegion) else TaskRegion.from_dict(region), **p)
 
@@ -252,6 +289,8 @@ class ActiveLearner:
             raise ValueError(
                 f"unknown strategy {self.strategy!r}; choose one of {', '.join(LEARNER_STRATEGIES)}"
             )
+        if self.frame not in FRAMES:
+            raise ValueError(f"frame must be one of {FRAMES}, got {self.frame!r}")
         if self.candidates not in ("grid", "continuous"):
             raise ValueError(f"candidates must be 'grid' or 'continuous', got {self.candidates!r}")
         for name, low in (("n_initial", 1), ("n_yaw", 1), ("n_dense", 1), ("n_refine", 1)):
@@ -265,7 +304,7 @@ class ActiveLearner:
         if self.stop_threshold is not None and not isinstance(self.stop_threshold, (int, float)):
             raise ValueError(f"stop_threshold must be a number or None, got {self.stop_threshold!r}")
         try:
-            ProMPLibrary(**{"seed": self.seed, **(self.library_params or {})})._check_params()
+            self._new_library()._check_params()
             self._grasp_model()._check_params()
         except TypeError as exc:
             raise ValueError(f"bad library or grasp parameters: {exc}") from None
@@ -274,8 +313,10 @@ class ActiveLearner:
         if hasattr(self, "library_"):
             return
         self._validate()
-        self.library_ = ProMPLibrary(**{"seed": self.seed, **(self.library_params or {})})
+        self.library_ = self._new_library()
         self.grasp_model_: GraspPoseGMM | None = None  # fitted from the first demonstration on
+        self.start_model_: StartPoseModel | None = None  # frame="object" only
+        self.start_poses_: list[np.ndarray] = []
         self.contexts_: list[np.ndarray] = []
         self.grasp_poses_: list[np.ndarray] = []
         self.durations_: list[float] = []
@@ -283,6 +324,24 @@ class ActiveLearner:
         self.negative_model_: GaussianMixture | None = None
         self.grid_ = self.task_region.grid(self.grid_step, self.n_yaw)
         self.available_ = np.ones(len(self.grid_), dtype=bool)
+
+    def _new_library(self) -> ProMPLibrary:
+        anchor = {"quaternion_anchor": "end"} if self.frame == "object" else {}
+        return ProMPLibrary(**{"seed": self.seed, **anchor, **(self.library_params or {})})
+
+    def _start_model(self, start_poses: list[np.ndarray]) -> StartPoseModel:
+        return StartPoseModel(object_height=self.object_height).fit(np.array(start_poses))
+
+    def _condition_model(self) -> tuple[GraspPoseGMM | StartPoseModel, float]:
+        """The via-point model of the library's ProMPs and its phase (see the module docstring)."""
+        if self.frame == "object":
+            return self.start_model_, 0.0
+        return self.grasp_model_, self.grasp_phase
+
+    def _library_trajectory(self, poses: np.ndarray, context: np.ndarray) -> np.ndarray:
+        if self.frame == "base":
+            return poses
+        return make_continuous(to_object_frame(poses, context[None], self.object_height))
 
     def _grasp_model(self) -> GraspPoseGMM:
         params = {"seed": self.seed, **(self.grasp_params or {}), "object_height": self.object_height}
@@ -314,11 +373,14 @@ class ActiveLearner:
         grasp_model = self._grasp_model().fit(
             np.array([*self.grasp_poses_, poses[-1]]), np.array([*self.contexts_, ctx[0]])
         )
-        result = self.library_.add_demo(poses, t)
+        start_model = self._start_model([*self.start_poses_, poses[0]])
+        result = self.library_.add_demo(self._library_trajectory(poses, ctx[0]), t)
         self.contexts_.append(ctx[0].copy())
         self.grasp_poses_.append(poses[-1].copy())
+        self.start_poses_.append(poses[0].copy())
         self.durations_.append(float(t[-1] - t[0]))
         self.grasp_model_ = grasp_model
+        self.start_model_ = start_model
         self._remove_candidate(ctx[0])
         return result
 
@@ -361,13 +423,13 @@ class ActiveLearner:
             return self._feasibility_entropy(ctx)
         if strategy != "random" and self.n_demos == 0:
             raise ValueError(f"strategy {strategy!r} needs at least one demonstration")
-        return acquisition.utilities(
-            strategy, self.library_, self.grasp_model_, ctx, self.grasp_phase, rng=self._rng(1)
-        )
+        model, phase = self._condition_model()
+        return acquisition.utilities(strategy, self.library_, model, ctx, phase, rng=self._rng(1))
 
     def _log_feasible_density(self, ctx: np.ndarray) -> np.ndarray:
         """``log p(eta | feasible)``: the ProMP mixture (weights N_j / N) at the grasp pose."""
-        log_lik = acquisition.log_likelihoods(self.library_, self.grasp_model_, ctx, self.grasp_phase)
+        model, phase = self._condition_model()
+        log_lik = acquisition.log_likelihoods(self.library_, model, ctx, phase)
         counts = np.bincount(self.library_.assignments_, minlength=self.library_.n_promps)
         return logsumexp(log_lik + np.log(counts / counts.sum()), axis=1)
 
@@ -407,9 +469,8 @@ class ActiveLearner:
         self._ensure_state()
         if self.n_demos == 0:
             return np.full(len(self.grid_), np.inf)
-        return acquisition.greatest_mahalanobis(
-            self.library_, self.grasp_model_, self.grid_, self.grasp_phase
-        )
+        model, phase = self._condition_model()
+        return acquisition.greatest_mahalanobis(self.library_, model, self.grid_, phase)
 
     def max_greatest_mahalanobis(self) -> float:
         """Max over the region grid of the Greatest Mahalanobis Distance (the validation metric)."""
@@ -484,19 +545,44 @@ class ActiveLearner:
         return out
 
     def plan(self, context: object, rate_hz: float = 100.0) -> Plan:
-        """Trajectory to execute for ``context``: the best (ProMP, grasp component) pair by the
-        Greatest Mahalanobis measure, conditioned on the grasp pose; timed like its demos."""
+        """Trajectory to execute for ``context``, timed like the chosen ProMP's demonstrations.
+
+        The (ProMP, via-point component) pair with the smallest Mahalanobis distance is chosen
+        (the Greatest Mahalanobis measure) and the ProMP conditioned on it: on the grasp pose in
+        the base frame (``frame="base"``), or on the start pose seen from the object at phase 0
+        and the nearest grasp component at the grasp phase, then mapped to the base frame
+        (``frame="object"``).
+        """
         self._ensure_state()
         if self.n_demos == 0:
             raise ValueError("no demonstrations yet: nothing to plan with")
-        match = acquisition.best_match(self.library_, self.grasp_model_, context, self.grasp_phase)
+        ctx = check_contexts(context, "context")
+        model, phase = self._condition_model()
+        match = acquisition.best_match(self.library_, model, ctx, phase)
+        promp = match.promp
+        if self.frame == "object":
+            promp = self._condition_on_grasp(promp)
         members = np.flatnonzero(np.array(self.library_.assignments_) == match.promp_index)
         duration = float(np.mean(np.array(self.durations_)[members]))
         n = max(2, int(round(duration * rate_hz)) + 1)
         times = np.linspace(0.0, duration, n)
-        poses = match.promp.mean_trajectory(np.linspace(0.0, 1.0, n))
+        poses = promp.mean_trajectory(np.linspace(0.0, 1.0, n))
         poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+        if self.frame == "object":
+            poses = make_continuous(to_base_frame(poses, ctx, self.object_height))
         return Plan(times, poses, match.confidence, match.promp_index, match.component, match.distance)
+
+    def _condition_on_grasp(self, promp: ProMP) -> ProMP:
+        """Condition an object-frame ProMP on the grasp component nearest its grasp marginal."""
+        gmm = self.grasp_model_
+        mean, cov = promp.marginal_at(self.grasp_phase)
+        means = align_hemisphere(gmm.means_, mean[3:])
+        flipped = gmm.means_[:, 3:] @ mean[3:] < 0
+        covs = np.where(flipped[:, None, None], gmm.covariances_ * (1.0 - 2.0 * acquisition.CROSS), gmm.covariances_)
+        diff = means - mean
+        d2 = np.einsum("ri,ri->r", diff, np.linalg.solve(covs + cov, diff[..., None])[..., 0])
+        r = int(np.argmin(d2))
+        return promp.condition(self.grasp_phase, means[r], covs[r])
 
     # ------------------------------------------------------------------ serialisation
     def to_dict(self) -> dict:
@@ -507,6 +593,7 @@ class ActiveLearner:
             "library": self.library_.to_dict(),
             "contexts": [c.tolist() for c in self.contexts_],
             "grasp_poses": [g.tolist() for g in self.grasp_poses_],
+            "start_poses": [g.tolist() for g in self.start_poses_],
             "durations": list(self.durations_),
             "infeasible": [c.tolist() for c in self.infeasible_],
             "grasp_model": None if self.grasp_model_ is None else self.grasp_model_.to_dict(),
@@ -528,6 +615,9 @@ class ActiveLearner:
         learner.library_ = ProMPLibrary.from_dict(data["library"])
         learner.contexts_ = [np.asarray(c, dtype=float) for c in data["contexts"]]
         learner.grasp_poses_ = [np.asarray(g, dtype=float) for g in data["grasp_poses"]]
+        learner.start_poses_ = [np.asarray(g, dtype=float) for g in data.get("start_poses", [])]
+        if learner.start_poses_:  # refitted deterministically from its poses
+            learner.start_model_ = learner._start_model(learner.start_poses_)
         learner.durations_ = [float(d) for d in data["durations"]]
         gm = data.get("grasp_model")
         learner.grasp_model_ = None if gm is None else GraspPoseGMM.from_dict(gm)

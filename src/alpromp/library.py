@@ -18,12 +18,20 @@ Updates of ProMP :math:`j` with :math:`N` demonstrations :math:`w_1..w_N` (the n
     \\mu_w = \\frac1N \\sum_i w_i, \\qquad
     \\Sigma_w = \\lambda \\Sigma_0 + \\frac{1 - \\lambda}{N} \\sum_i (w_i - \\mu_w)(w_i - \\mu_w)^T
 
-where :math:`\\Sigma_0` is the previous estimate (the MAP estimate under an inverse-Wishart prior,
-as in Wilbers et al. 2017); before the first update :math:`\\Sigma_0 = \\sigma I`.
+where, as in the paper (``prior_update="previous"``), :math:`\\Sigma_0` is the previous estimate
+(the MAP estimate under an inverse-Wishart prior, as in Wilbers et al. 2017) and before the first
+update :math:`\\Sigma_0 = \\sigma I`. Then the prior's share of :math:`\\Sigma_w` halves with every
+update (for :math:`\\lambda = 0.5`), so after a few updates the covariance is nearly the
+rank-deficient sample covariance: a new demonstration's distance along directions outside the
+span of the members explodes and it founds a new ProMP (the library fragments).
+With ``prior_update="fixed"`` the prior does not decay: :math:`\\Sigma_0 = \\gamma K` at every
+update (the prior a new ProMP starts from; :math:`\\sigma` is then unused).
 
 Quaternion handling: for pose states (``d = 7``), each demonstration's quaternions are made
 continuous in time and flipped, as a whole, into the hemisphere of the library's reference
-quaternion (the first sample of the first demonstration), so that weights are comparable.
+quaternion, so that weights are comparable. The reference is the first demonstration's first
+sample (``quaternion_anchor="start"``), or its last sample, compared with each demonstration's
+last (``"end"``: for trajectories in the object frame, whose ends agree and starts do not).
 """
 
 from __future__ import annotations
@@ -40,6 +48,8 @@ DEFAULT_GAMMA = 1e-2
 DEFAULT_SIGMA = 1e-3
 DEFAULT_LAMBDA = 0.5
 DEFAULT_BETA = 3.0
+PRIOR_UPDATES = ("fixed", "previous")
+QUATERNION_ANCHORS = ("start", "end")
 
 
 @dataclass(frozen=True)
@@ -98,6 +108,13 @@ class ProMPLibrary:
         Diagonal added to the smooth prior shape (default 0.01; unused without a length scale).
         It keeps distances in non-smooth weight directions finite: the smaller, the more a
         non-smooth difference between demonstrations counts, and the more ProMPs are created.
+    prior_update : {"fixed", "previous"}
+        :math:`\\Sigma_0` of the MAP update: ``"previous"`` is the paper's (the previous estimate,
+        :math:`\\sigma K` before the first update); ``"fixed"`` (default) keeps
+        :math:`\\Sigma_0 = \\gamma K`, so the prior never decays (see the module docstring).
+    quaternion_anchor : {"start", "end"}
+        Which sample of a demonstration is put into the reference quaternion's hemisphere
+        (default ``"start"``).
     seed : int
         Seed of the threshold sampling (each ProMP uses its own stream, derived from
         ``(seed, promp index, demonstrations in it)``, so results do not depend on call order).
@@ -127,6 +144,8 @@ class ProMPLibrary:
         seed: int = 0,
         prior_length_scale: float | None = None,
         prior_nugget: float = 1e-2,
+        prior_update: str = "fixed",
+        quaternion_anchor: str = "start",
     ) -> None:
         self.n_basis = n_basis
         self.width = width
@@ -141,6 +160,8 @@ class ProMPLibrary:
         self.seed = seed
         self.prior_length_scale = prior_length_scale
         self.prior_nugget = prior_nugget
+        self.prior_update = prior_update
+        self.quaternion_anchor = quaternion_anchor
 
     def get_params(self) -> dict:
         """Constructor parameters (scikit-learn style, JSON-safe)."""
@@ -160,6 +181,8 @@ class ProMPLibrary:
                 "seed",
                 "prior_length_scale",
                 "prior_nugget",
+                "prior_update",
+                "quaternion_anchor",
             )
         }
 
@@ -175,6 +198,12 @@ class ProMPLibrary:
             value = getattr(self, name)
             if value is not None and not value > 0:
                 raise ValueError(f"{name} must be positive, got {value}")
+        if self.prior_update not in PRIOR_UPDATES:
+            raise ValueError(f"prior_update must be one of {PRIOR_UPDATES}, got {self.prior_update!r}")
+        if self.quaternion_anchor not in QUATERNION_ANCHORS:
+            raise ValueError(
+                f"quaternion_anchor must be one of {QUATERNION_ANCHORS}, got {self.quaternion_anchor!r}"
+            )
         if self.prior_nugget < 0:
             raise ValueError(f"prior_nugget must be >= 0, got {self.prior_nugget}")
         if not 0.0 <= self.map_weight <= 1.0:
@@ -229,9 +258,13 @@ class ProMPLibrary:
             y[:, 3:] = check_unit_quaternions(y[:, 3:], "demonstration quaternions")
             y = make_continuous(y)
             ref = getattr(self, "reference_quat_", None)
-            if ref is not None and y[0, 3:] @ ref < 0:
+            if ref is not None and y[self._anchor, 3:] @ ref < 0:
                 y[:, 3:] *= -1.0
         return y, phase
+
+    @property
+    def _anchor(self) -> int:
+        return -1 if self.quaternion_anchor == "end" else 0
 
     def _weights(self, y: np.ndarray, phase: np.ndarray) -> np.ndarray:
         return fit_weights(self._new_promp().basis, y, phase, self.ridge)
@@ -263,7 +296,7 @@ class ProMPLibrary:
         if self.n_demos == 0:
             self._init_state(y.shape[1])
             if y.shape[1] == POSE_DIM:
-                self.reference_quat_ = y[0, 3:].copy()
+                self.reference_quat_ = y[self._anchor, 3:].copy()
         elif y.shape[1] != self.n_dims_:
             raise ValueError(f"demonstration has {y.shape[1]} state dimensions, library has {self.n_dims_}")
         w = self._weights(y, phase)
@@ -292,7 +325,7 @@ class ProMPLibrary:
         promp = self._new_promp().set_distribution(w, self.gamma * shape, self.n_dims_)
         self.promps_.append(promp)
         self.weights_.append(w[None, :].copy())
-        self.prior_covs_.append(self.sigma * shape)
+        self.prior_covs_.append((self.sigma if self.prior_update == "previous" else self.gamma) * shape)
         self.thresholds_.append(np.nan)
         j = len(self.promps_) - 1
         self.thresholds_[j] = self._threshold(j)
@@ -306,7 +339,8 @@ class ProMPLibrary:
         cov = lam * self.prior_covs_[j] + (1.0 - lam) * centred.T @ centred / len(weights)
         self.weights_[j] = weights
         self.promps_[j] = self._new_promp().set_distribution(mean, cov, self.n_dims_)
-        self.prior_covs_[j] = self.promps_[j].cov_
+        if self.prior_update == "previous":
+            self.prior_covs_[j] = self.promps_[j].cov_
         self.thresholds_[j] = self._threshold(j)
 
     # ------------------------------------------------------------------ serialisation
@@ -335,7 +369,8 @@ class ProMPLibrary:
 
     @classmethod
     def _from_dict(cls, data: dict) -> ProMPLibrary:
-        lib = cls(**data["params"])
+        # libraries serialised before prior_update existed used the paper's update
+        lib = cls(**{"prior_update": "previous", **data["params"]})
         state = data.get("state")
         if state:
             lib._init_state(int(state["n_dims"]))

@@ -3,9 +3,17 @@
 Pipeline of :func:`execute`:
 
 1. validate and normalise the plan (unit, sign-continuous quaternions);
-2. IK of the tcp waypoints into a joint trajectory (:func:`alpromp.sim.ik.solve_ik`);
-   waypoints over 5 mm / 3 deg make the attempt ``infeasible`` (unreachable);
-3. joint velocity limits of the resulting trajectory (``infeasible`` if exceeded);
+2. IK of the tcp waypoints into a joint trajectory (:func:`alpromp.sim.ik.solve_ik`), which
+   minimises the pose error at every waypoint. With ``ik_check="grasp"`` (the default, like
+   the paper's SQP, which minimised the error over the waypoints without a hard tolerance on
+   each) only the final approach, the last :data:`GRASP_SEGMENT` of the plan's duration, must
+   lie within 5 mm / 3 deg; elsewhere the arm follows the best joint solution and the safety
+   preview judges the motion it actually makes. With ``ik_check="every_waypoint"`` (the first
+   version) any waypoint over 5 mm / 3 deg makes the attempt ``infeasible`` (unreachable);
+3. joint velocity limits of the resulting trajectory. With ``over_speed="slow_down"`` (the
+   default, as a real controller would) a plan that is too fast is retimed uniformly by the
+   factor needed, up to :data:`MAX_SLOWDOWN`; a plan needing more (an IK jump) is
+   ``infeasible``. With ``over_speed="refuse"`` (the first version) any excess is;
 4. safety preview: a kinematic pass over the trajectory (before the closing phase) that
    flags contact of the hand or arm with the table, the object or the obstacle at a
    non-trivial tcp speed, or deep penetration at any speed (``infeasible``, not executed);
@@ -35,6 +43,14 @@ STATUSES = ("success", "failure", "infeasible")
 PREVIEW_SPEED = 0.05
 #: penetration depth (m) flagged by the preview at any speed.
 PREVIEW_DEPTH = 0.01
+#: Share of the plan's duration, at its end, that IK must reach within tolerance
+#: (``ik_check="grasp"``): the final approach and the grasp.
+GRASP_SEGMENT = 0.1
+#: Largest uniform slow-down of a plan that exceeds the joint velocity limits
+#: (``over_speed="slow_down"``); a plan needing more has an IK jump and is refused.
+MAX_SLOWDOWN = 3.0
+IK_CHECKS = ("grasp", "every_waypoint")
+OVER_SPEED = ("slow_down", "refuse")
 
 
 @dataclass
@@ -213,6 +229,8 @@ def execute(
     placement_noise: tuple[float, float] = (0.001, 0.005),
     ik_max_points: int = 80,
     drop_at: float | None = None,
+    ik_check: str = "grasp",
+    over_speed: str = "slow_down",
 ) -> Outcome:
     """Run a planned tcp trajectory ending at a grasp pose, then close the hand and lift.
 
@@ -240,6 +258,10 @@ def execute(
         Waypoints solved directly by IK (the rest are interpolated).
     drop_at : float, optional
         Fault injection for tests: open the hand at this fraction of the lift.
+    ik_check : {"grasp", "every_waypoint"}
+        Which waypoints must be reached within 5 mm / 3 deg (see the module docstring).
+    over_speed : {"slow_down", "refuse"}
+        What a plan over the joint velocity limits gets (see the module docstring).
 
     Returns
     -------
@@ -251,6 +273,10 @@ def execute(
         On malformed input (shapes, NaN, non-increasing times).
     """
     t_start = time.perf_counter()
+    if ik_check not in IK_CHECKS:
+        raise ValueError(f"ik_check must be one of {IK_CHECKS}, got {ik_check!r}")
+    if over_speed not in OVER_SPEED:
+        raise ValueError(f"over_speed must be one of {OVER_SPEED}, got {over_speed!r}")
     times, poses, context = validate_plan(times, poses, context)
     if world is None:
         world = World(seed, obstacle=obstacle)
@@ -269,13 +295,18 @@ def execute(
     ik_info = {
         "ik_pos_err": float(ik.pos_err.max()),
         "ik_rot_err": float(ik.rot_err.max()),
-        "ik_bad": ik.n_bad,
+        "ik_bad": int(ik.n_bad),
         "joint_positions": ik.q,
     }
-    if not ik.success:
+    checked = np.ones(len(times), dtype=bool)
+    if ik_check == "grasp":
+        checked = times >= times[-1] - GRASP_SEGMENT * (times[-1] - times[0])
+    n_bad = int(np.count_nonzero(checked & ~ik.ok))
+    if n_bad:
+        where = "waypoints" if ik_check == "every_waypoint" else "waypoints of the final approach"
         return done(
             "infeasible",
-            f"ik: {ik.n_bad} of {len(poses)} waypoints unreachable within "
+            f"ik: {n_bad} of {int(checked.sum())} {where} unreachable within "
             f"{POS_TOL * 1000:.0f} mm / {np.rad2deg(ROT_TOL):.0f} deg (worst "
             f"{ik.pos_err.max() * 1000:.1f} mm, {np.rad2deg(ik.rot_err.max()):.1f} deg)",
             wall_ik=wall_ik,
@@ -283,9 +314,10 @@ def execute(
         )
     dt = world.dt
     plan = JointTrajectory.from_waypoints(times, ik.q, dt)
-    if np.max(np.abs(ik.q[0] - HOME_Q)) > 1e-3:
-        plan = JointTrajectory.transit(HOME_Q, ik.q[0], dt).concat(plan)
-    ratio = np.max(np.abs(plan.qd) / VELOCITY_LIMITS)
+    ratio = float(np.max(np.abs(plan.qd) / VELOCITY_LIMITS))
+    if over_speed == "slow_down" and 1.0 < ratio <= MAX_SLOWDOWN:
+        plan = JointTrajectory.from_waypoints(times[0] + (times - times[0]) * ratio, ik.q, dt)
+        ratio = float(np.max(np.abs(plan.qd) / VELOCITY_LIMITS))
     if ratio > 1.05:
         return done(
             "infeasible",
@@ -293,6 +325,8 @@ def execute(
             wall_ik=wall_ik,
             **ik_info,
         )
+    if np.max(np.abs(ik.q[0] - HOME_Q)) > 1e-3:
+        plan = JointTrajectory.transit(HOME_Q, ik.q[0], dt).concat(plan)
 
     # --- safety preview ---------------------------------------------------------------
     danger = preview_collisions(world, plan, world.object_pose())
