@@ -92,17 +92,27 @@ def test_fixed_threshold_option():
     assert loose.n_promps == 1 and loose.assignments_ == [0, 0, 0, 0]
 
 
-def test_map_covariance_update_matches_direct_computation():
+@pytest.mark.parametrize("prior_update", ["previous", "fixed"])
+def test_map_covariance_update_matches_direct_computation(prior_update):
+    """Paper: Sigma_0 is the previous estimate (sigma I first); fixed: Sigma_0 = gamma I always."""
     rng = np.random.default_rng(3)
     n_basis, ridge, lam, sigma, gamma = 5, 1e-4, 0.3, 2e-3, 5e-2
-    lib = ProMPLibrary(n_basis=n_basis, ridge=ridge, map_weight=lam, sigma=sigma, gamma=gamma, threshold=1e9)
+    lib = ProMPLibrary(
+        n_basis=n_basis,
+        ridge=ridge,
+        map_weight=lam,
+        sigma=sigma,
+        gamma=gamma,
+        threshold=1e9,
+        prior_update=prior_update,
+    )
     demos = [curve(rng, offset=rng.normal(0, 0.02)) for _ in range(5)]
     ws = [ridge_weights(dm, n_basis, ridge) for dm in demos]
     dn = len(ws[0])
     lib.add_demo(demos[0])
     np.testing.assert_allclose(lib.promps_[0].mean_, ws[0], rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(lib.promps_[0].cov_, gamma * np.eye(dn))
-    prior = sigma * np.eye(dn)
+    prior = (sigma if prior_update == "previous" else gamma) * np.eye(dn)
     for k in range(1, 5):
         lib.add_demo(demos[k])
         w = np.stack(ws[: k + 1])
@@ -111,8 +121,25 @@ def test_map_covariance_update_matches_direct_computation():
         expected = lam * prior + (1 - lam) * scatter
         np.testing.assert_allclose(lib.promps_[0].mean_, mean, rtol=1e-8, atol=1e-10)
         np.testing.assert_allclose(lib.promps_[0].cov_, expected, rtol=1e-7, atol=1e-12)
-        prior = expected
+        if prior_update == "previous":
+            prior = expected
     np.testing.assert_allclose(lib.weights_[0], np.stack(ws), rtol=1e-8, atol=1e-10)
+
+
+def test_fixed_prior_does_not_fragment_one_family():
+    """Demonstrations drawn from one ProMP stay in one ProMP under the non-decaying prior, while
+    the paper's decaying prior splits them (its covariance collapses onto the members' span).
+    The prior is twice the family's variance: a ProMP founded by one member must reach the others."""
+    rng = np.random.default_rng(11)
+    n_basis = 8
+    true = ProMPLibrary(n_basis=n_basis, gamma=1e-2)._new_promp()
+    true.set_distribution(np.zeros(n_basis), 1e-2 * np.eye(n_basis), 1)
+    phase = np.linspace(0, 1, 60)
+    demos = list(true.sample_trajectories(phase, 30, rng, noise=False))
+    fixed = ProMPLibrary(n_basis=n_basis, gamma=2e-2, seed=0).fit(demos)
+    paper = ProMPLibrary(n_basis=n_basis, gamma=2e-2, seed=0, prior_update="previous").fit(demos)
+    assert fixed.n_promps == 1
+    assert paper.n_promps > 3
 
 
 def test_pose_demos_align_quaternion_signs():

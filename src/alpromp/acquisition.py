@@ -687,14 +687,30 @@ class Match:
 
 
 def best_match(
-    library: ProMPLibrary, grasp_model: ConditionModel, context: object, grasp_phase: float = 1.0
+    library: ProMPLibrary,
+    grasp_model: ConditionModel,
+    context: object,
+    grasp_phase: float = 1.0,
+    log_prior: np.ndarray | None = None,
 ) -> Match:
-    """Pick the (ProMP, component) pair with the smallest Mahalanobis distance and condition."""
+    """Pick the (ProMP, component) pair with the smallest Mahalanobis distance and condition.
+
+    With ``log_prior`` (``(J,)`` log mixing weights :math:`\\log \\pi_j`) the pair minimising
+    :math:`d_{jr}^2 - 2 \\log \\pi_j` is chosen instead: the most probable ProMP under the
+    mixture prior when the classes' Gaussian normalisers are taken as equal, so that a ProMP
+    with one demonstration needs a clearly smaller distance to win over a well-supported one.
+    """
     ctx = check_contexts(context, "context")
     if len(ctx) != 1:
         raise ValueError("best_match takes exactly one context")
     d = mahalanobis_distances(library, grasp_model, ctx, grasp_phase)[0]
-    j, r = np.unravel_index(int(np.argmin(d)), d.shape)
+    score = d**2
+    if log_prior is not None:
+        log_prior = np.asarray(log_prior, dtype=float)
+        if log_prior.shape != (library.n_promps,):
+            raise ValueError(f"log_prior must have shape ({library.n_promps},), got {log_prior.shape}")
+        score = score - 2.0 * log_prior[:, None]
+    j, r = np.unravel_index(int(np.argmin(score)), score.shape)
     marg_mean = library.promps_[j].marginal_at(grasp_phase)[0]
     means, covs = grasp_model.condition_poses(ctx)
     y, cov = means[0, r].copy(), covs[0, r].copy()

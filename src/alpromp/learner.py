@@ -55,6 +55,7 @@ from alpromp.promp import ProMP
 
 LEARNER_STRATEGIES = (*acquisition.STRATEGIES, "feasibility")
 FRAMES = ("object", "base")
+PLAN_SELECTIONS = ("weighted_mahalanobis", "mahalanobis")
 # Mahalanobis radius of the 95% region of a 7-D Gaussian: "covered" contexts lie inside it.
 COVERAGE_RADIUS = float(np.sqrt(stats.chi2.ppf(0.95, df=7)))
 
@@ -210,6 +211,12 @@ class ActiveLearner:
         Frame of the trajectories in the library (see the module docstring): ``"base"`` is the
         paper's; ``"object"`` (default) expresses each demonstration in its object's frame, and
         the library's ``quaternion_anchor`` defaults to ``"end"`` there.
+    plan_selection : {"weighted_mahalanobis", "mahalanobis"}
+        How :meth:`plan` picks the ProMP: ``"mahalanobis"`` is the paper's (the smallest
+        Greatest-Mahalanobis distance); ``"weighted_mahalanobis"`` (default) the smallest
+        :math:`d^2 - 2 \\log \\pi_j` with :math:`\\pi_j = N_j / N` (see
+        :func:`~alpromp.acquisition.best_match`), which keeps a ProMP of one unusual
+        demonstration from taking over contexts that a well-supported ProMP covers.
     """
 
     def __init__(
@@ -229,6 +236,7 @@ class ActiveLearner:
         library_params: dict | None = None,
         grasp_params: dict | None = None,
         frame: str = "object",
+        plan_selection: str = "weighted_mahalanobis",
     ) -> None:
         self.task_region = task_region
         self.strategy = strategy
@@ -245,6 +253,7 @@ class ActiveLearner:
         self.library_params = library_params
         self.grasp_params = grasp_params
         self.frame = frame
+        self.plan_selection = plan_selection
 
     # ------------------------------------------------------------------ parameters and state
     def get_params(self) -> dict:
@@ -265,6 +274,7 @@ class ActiveLearner:
             "library_params": dict(self.library_params or {}),
             "grasp_params": dict(self.grasp_params or {}),
             "frame": self.frame,
+            "plan_selection": self.plan_selection,
         }
 
     @classmethod
@@ -278,6 +288,7 @@ class ActiveLearner:
         p = dict(params)
         if "frame" not in p:
             p["frame"] = "base"
+            p["plan_selection"] = "mahalanobis"
             p["library_params"] = {"prior_update": "previous", **(p.get("library_params") or {})}
         region = p.pop("task_region")
         return cls(region if isinstance(region, TaskRegion) else TaskRegion.from_dict(region), **p)
@@ -291,6 +302,8 @@ class ActiveLearner:
             )
         if self.frame not in FRAMES:
             raise ValueError(f"frame must be one of {FRAMES}, got {self.frame!r}")
+        if self.plan_selection not in PLAN_SELECTIONS:
+            raise ValueError(f"plan_selection must be one of {PLAN_SELECTIONS}, got {self.plan_selection!r}")
         if self.candidates not in ("grid", "continuous"):
             raise ValueError(f"candidates must be 'grid' or 'continuous', got {self.candidates!r}")
         for name, low in (("n_initial", 1), ("n_yaw", 1), ("n_dense", 1), ("n_refine", 1)):
@@ -547,8 +560,9 @@ class ActiveLearner:
     def plan(self, context: object, rate_hz: float = 100.0) -> Plan:
         """Trajectory to execute for ``context``, timed like the chosen ProMP's demonstrations.
 
-        The (ProMP, via-point component) pair with the smallest Mahalanobis distance is chosen
-        (the Greatest Mahalanobis measure) and the ProMP conditioned on it: on the grasp pose in
+        The (ProMP, via-point component) pair is chosen by ``plan_selection`` (the paper: the
+        smallest Mahalanobis distance, the Greatest Mahalanobis measure) and the ProMP
+        conditioned on it: on the grasp pose in
         the base frame (``frame="base"``), or on the start pose seen from the object at phase 0
         and the nearest grasp component at the grasp phase, then mapped to the base frame
         (``frame="object"``).
@@ -558,7 +572,11 @@ class ActiveLearner:
             raise ValueError("no demonstrations yet: nothing to plan with")
         ctx = check_contexts(context, "context")
         model, phase = self._condition_model()
-        match = acquisition.best_match(self.library_, model, ctx, phase)
+        log_prior = None
+        if self.plan_selection == "weighted_mahalanobis":
+            counts = np.bincount(self.library_.assignments_, minlength=self.library_.n_promps)
+            log_prior = np.log(counts / counts.sum())
+        match = acquisition.best_match(self.library_, model, ctx, phase, log_prior)
         promp = match.promp
         if self.frame == "object":
             promp = self._condition_on_grasp(promp)
