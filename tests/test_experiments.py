@@ -67,7 +67,15 @@ def test_tiny_run_writes_every_artefact(tiny_run):
 def test_trials_record_checkpoints_and_the_paper_protocol(tiny_run):
     out, summary = tiny_run
     recorded = json.loads((out / "trials.json").read_text())
-    assert recorded["config"]["library_params"] == dict(PRESETS["quick"].library_params)
+    assert recorded["config"]["configuration"] == PRESETS["quick"].configuration == "default"
+    paper = recorded["paper_configuration_trials"]
+    assert sorted({t["strategy"] for t in paper}) == sorted(PRESETS["quick"].paper_strategies)
+    assert set(summary["paper_configuration"]) == set(PRESETS["quick"].paper_strategies)
+    # the paper's configuration is paired with the default: same seeds, same first random context
+    default_gm = {t["seed"]: t for t in recorded["trials"] if t["strategy"] == "greatest_mahalanobis"}
+    for t in paper:
+        if t["strategy"] == "greatest_mahalanobis":
+            assert t["selected"][0] == default_gm[t["seed"]]["selected"][0]
     trials = recorded["trials"]
     assert len(trials) == TINY["n_trials"] * len(TINY["strategies"])
     for t in trials:
@@ -85,7 +93,8 @@ def test_trials_record_checkpoints_and_the_paper_protocol(tiny_run):
 def test_rerun_reuses_finished_trials(tiny_run):
     out, summary = tiny_run
     records = sorted((out / "cache" / "trials").glob("trial-*.json"))
-    assert len(records) == TINY["n_trials"] * len(TINY["strategies"])
+    n_paper = len(PRESETS["quick"].paper_strategies)
+    assert len(records) == TINY["n_trials"] * (len(TINY["strategies"]) + n_paper)
     stamps = [r.stat().st_mtime_ns for r in records]
     again = reproduce(out, "quick", seed=0, n_jobs=1, progress=False, **TINY)
     assert again["strategies"] == summary["strategies"]
@@ -104,6 +113,27 @@ def test_pool_is_cached_and_reloaded_identically(tiny_run, tmp_path):
     assert pool.feasible.mean() > 0.8
     with pytest.raises(KeyError, match="not in the pool"):
         pool.index_of([9.0, 9.0, 0.0])
+
+
+def test_cache_keys_follow_the_source_code(tmp_path, monkeypatch):
+    """A changed source file changes the digest in every cache key, so no stale result is reused."""
+    from alpromp.experiments import cache
+
+    (tmp_path / "sim").mkdir()
+    (tmp_path / "sim" / "executor.py").write_text("TOL = 5\n")
+    (tmp_path / "notes.txt").write_text("not code")
+    monkeypatch.setattr(cache, "_ROOT", tmp_path)
+    cache.source_digest.cache_clear()
+    before, whole = cache.source_digest("sim"), cache.source_digest()
+    (tmp_path / "notes.txt").write_text("still not code")
+    cache.source_digest.cache_clear()
+    assert cache.source_digest("sim") == before and cache.source_digest() == whole
+    (tmp_path / "sim" / "executor.py").write_text("TOL = 50\n")
+    cache.source_digest.cache_clear()
+    assert cache.source_digest("sim") != before and cache.source_digest() != whole
+    with pytest.raises(ValueError, match="no such part"):
+        cache.source_digest("nope")
+    cache.source_digest.cache_clear()
 
 
 def test_wilson_interval():

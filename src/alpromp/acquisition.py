@@ -64,10 +64,10 @@ from alpromp._linalg import (
 )
 from alpromp._validation import check_contexts
 from alpromp.context import GraspPoseGMM, StartPoseModel
-
-ConditionModel = GraspPoseGMM | StartPoseModel
 from alpromp.library import ProMPLibrary
 from alpromp.promp import ProMP
+
+ConditionModel = GraspPoseGMM | StartPoseModel
 
 STRATEGIES = ("random", "least_confident", "min_margin", "max_entropy", "greatest_mahalanobis")
 _CHUNK_MATRICES = 4_096  # (candidate, ProMP, component) triples per vectorised block

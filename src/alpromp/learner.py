@@ -596,7 +596,9 @@ class ActiveLearner:
         mean, cov = promp.marginal_at(self.grasp_phase)
         means = align_hemisphere(gmm.means_, mean[3:])
         flipped = gmm.means_[:, 3:] @ mean[3:] < 0
-        covs = np.where(flipped[:, None, None], gmm.covariances_ * (1.0 - 2.0 * acquisition.CROSS), gmm.covariances_)
+        covs = np.where(
+            flipped[:, None, None], gmm.covariances_ * (1.0 - 2.0 * acquisition.CROSS), gmm.covariances_
+        )
         diff = means - mean
         d2 = np.einsum("ri,ri->r", diff, np.linalg.solve(covs + cov, diff[..., None])[..., 0])
         r = int(np.argmin(d2))

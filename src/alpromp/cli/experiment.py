@@ -49,9 +49,10 @@ def group() -> None:
 )
 @click.option("--strategies", default=None, help="Override: comma-separated strategies.")
 @click.option(
-    "--paper-prior",
-    is_flag=True,
-    help="Use the paper's identity prior covariances instead of the smooth prior (see report).",
+    "--configuration",
+    default=None,
+    help="Named configuration of every strategy (default: 'default'; 'paper' is the paper's method; "
+    "see alpromp.configurations). The paper's configuration also runs random and Greatest Mahalanobis.",
 )
 @click.option(
     "--fresh", is_flag=True, help="Rerun every trial instead of reusing finished ones from the cache."
@@ -67,13 +68,12 @@ def reproduce(
     n_trials,
     n_test,
     strategies,
-    paper_prior,
+    configuration,
     fresh,
     quiet,
 ):
     """Run the reproduction and write summary.json, report.md, CSVs and figures to OUT."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from alpromp.experiments.reproduce import PAPER_PRIOR
     from alpromp.experiments.reproduce import reproduce as run
 
     overrides = {}
@@ -82,8 +82,8 @@ def reproduce(
     if n_test is not None:
         overrides["n_test"] = n_test
         overrides["n_curve"] = min(n_test, 10 if preset == "quick" else 30)
-    if paper_prior:
-        overrides["library_params"] = PAPER_PRIOR
+    if configuration is not None:
+        overrides["configuration"] = configuration
     if strategies:
         overrides["strategies"] = tuple(s.strip() for s in strategies.split(","))
     start = time.perf_counter()
@@ -98,6 +98,12 @@ def reproduce(
         lo, hi = v["success_rate_ci95"]
         click.echo(
             f"  {name:22s} success {v['success_rate']:.2f} [{lo:.2f}, {hi:.2f}]  "
+            f"({v['success']}/{v['failure']}/{v['infeasible']} success/failure/infeasible)"
+        )
+    for name, v in summary["paper_configuration"].items():
+        lo, hi = v["success_rate_ci95"]
+        click.echo(
+            f"  paper: {name:15s} success {v['success_rate']:.2f} [{lo:.2f}, {hi:.2f}]  "
             f"({v['success']}/{v['failure']}/{v['infeasible']} success/failure/infeasible)"
         )
     if "greatest_mahalanobis_beats_random" in summary:

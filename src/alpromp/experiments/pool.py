@@ -3,7 +3,8 @@
 As in the paper, the task region is discretised (x and y every ``grid_step``, ``n_yaw`` yaws)
 and the teacher demonstrates every grid context once, so that every selection strategy sees the
 *same* demonstrations. The pool is recorded once and cached on disk as HDF5, keyed by
-everything that determines it (region, grid, teacher seed, simulator model file).
+everything that determines it (region, grid, teacher seed, and a hash of the simulator's source
+and model files and of this module, see :mod:`alpromp.experiments.cache`).
 """
 
 from __future__ import annotations
@@ -11,12 +12,12 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
 from alpromp.learner import TaskRegion
 
@@ -94,14 +95,6 @@ class DemoPool:
             )
 
 
-def _model_digest() -> str:
-    digest = hashlib.sha256()
-    for asset in sorted(resources.files("alpromp.sim").joinpath("assets").iterdir(), key=lambda p: p.name):
-        if asset.name.endswith(".xml"):
-            digest.update(asset.read_bytes())
-    return digest.hexdigest()[:12]
-
-
 def pool_key(region: TaskRegion, grid_step: float, n_yaw: int, seed: int) -> tuple[str, dict]:
     """Cache key and metadata of a pool."""
     meta = {
@@ -109,7 +102,7 @@ def pool_key(region: TaskRegion, grid_step: float, n_yaw: int, seed: int) -> tup
         "grid_step": grid_step,
         "n_yaw": n_yaw,
         "teacher_seed": seed,
-        "model": _model_digest(),
+        "code": source_digest("sim", "experiments/pool.py", "poses.py", "context.py"),
         "format": POOL_FORMAT,
     }
     key = hashlib.sha256(json.dumps(meta, sort_keys=True).encode()).hexdigest()[:16]

@@ -13,56 +13,8 @@ def _row(cells: list) -> str:
     return "| " + " | ".join(str(c) for c in cells) + " |"
 
 
-def write_report(out: str | Path, summary: dict) -> Path:
-    """Write ``report.md`` into ``out`` from a summary produced by
-    :func:`alpromp.experiments.reproduce.reproduce`."""
-    out = Path(out)
-    s = summary["strategies"]
-    settings = summary["settings"]
-    figs = summary["figures"]
+def _success_table(s: dict) -> list[str]:
     lines = [
-        "# Active learning of ProMPs: simulated reproduction",
-        "",
-        f"Preset `{summary['preset']}`, seed {summary['seed']}. Task region (base frame): "
-        f"x {summary['task_region']['x']}, y {summary['task_region']['y']} m, all yaws. "
-        f"Grid: {settings['grid_step']} m steps, {settings['n_yaw']} yaws; demonstration pool: "
-        f"{summary['pool']['feasible']} of {summary['pool']['contexts']} grid contexts demonstrated "
-        f"(grasp families {summary['pool']['families']}). "
-        f"{settings['n_trials']} trials per strategy, {settings['n_demos']} demonstrations each, "
-        f"{summary['n_test_poses']} random continuous test poses.",
-        "",
-        "ProMP library prior: "
-        + (
-            "the paper's identity covariances (gamma I for a new ProMP, sigma I as first MAP prior)."
-            if not settings["library_params"]
-            else f"smooth prior shape {dict(settings['library_params'])} (not the paper's identity "
-            "covariances, see README: with the identity prior, conditioning a ProMP learned from few "
-            "demonstrations on a new grasp pose bends only the end of the trajectory, and most plans in "
-            "simulation then exceed the arm's joint-velocity limits or hit the object; run with "
-            "`--paper-prior` to see it)."
-        ),
-        "",
-        "## Task success at the paper's budget",
-        "",
-        f"The paper's protocol: the median library by the validation metric, on {10} test poses "
-        "(real robot in the paper: random 2/3/5, Greatest Mahalanobis 6/3/1 success/failure/infeasible).",
-        "",
-        _row(["strategy", "median library: success / failure / infeasible", "paper (real robot)"]),
-        _row(["---"] * 3),
-    ]
-    for name, v in s.items():
-        m = v["median_library"]["test10"]
-        paper = "/".join(map(str, PAPER[name])) if name in PAPER else ""
-        lines.append(
-            _row([STRATEGY_LABELS[name], f"{m['success']} / {m['failure']} / {m['infeasible']}", paper])
-        )
-    lines += [
-        "",
-        "Beyond the paper: every library of every trial on every test pose. Episodes of one library are "
-        "correlated, so the Wilson interval over pooled episodes is optimistic; the bootstrap interval "
-        "over trials and the paired per-trial difference to random selection (same seeds, same test "
-        "poses) are the ones to judge by.",
-        "",
         _row(
             [
                 "strategy",
@@ -99,6 +51,61 @@ def write_report(out: str | Path, summary: dict) -> Path:
                 ]
             )
         )
+    return lines
+
+
+def write_report(out: str | Path, summary: dict) -> Path:
+    """Write ``report.md`` into ``out`` from a summary produced by
+    :func:`alpromp.experiments.reproduce.reproduce`."""
+    out = Path(out)
+    s = summary["strategies"]
+    settings = summary["settings"]
+    figs = summary["figures"]
+    lines = [
+        "# Active learning of ProMPs: simulated reproduction",
+        "",
+        f"Preset `{summary['preset']}`, seed {summary['seed']}. Task region (base frame): "
+        f"x {summary['task_region']['x']}, y {summary['task_region']['y']} m, all yaws. "
+        f"Grid: {settings['grid_step']} m steps, {settings['n_yaw']} yaws; demonstration pool: "
+        f"{summary['pool']['feasible']} of {summary['pool']['contexts']} grid contexts demonstrated "
+        f"(grasp families {summary['pool']['families']}). "
+        f"{settings['n_trials']} trials per strategy, {settings['n_demos']} demonstrations each, "
+        f"{summary['n_test_poses']} random continuous test poses.",
+        "",
+        f"Configuration `{summary['configuration']['name']}` for every strategy "
+        "(see `alpromp.configurations` and the README's ablation); the paper's method, configuration "
+        "`paper`, is reported beside it for the paper's comparison.",
+        "",
+        "## Task success at the paper's budget",
+        "",
+        f"The paper's protocol: the median library by the validation metric, on {10} test poses "
+        "(real robot in the paper: random 2/3/5, Greatest Mahalanobis 6/3/1 success/failure/infeasible).",
+        "",
+        _row(["strategy", "median library: success / failure / infeasible", "paper (real robot)"]),
+        _row(["---"] * 3),
+    ]
+    for name, v in s.items():
+        m = v["median_library"]["test10"]
+        paper = "/".join(map(str, PAPER[name])) if name in PAPER else ""
+        lines.append(
+            _row([STRATEGY_LABELS[name], f"{m['success']} / {m['failure']} / {m['infeasible']}", paper])
+        )
+    lines += [
+        "",
+        "Beyond the paper: every library of every trial on every test pose. Episodes of one library are "
+        "correlated, so the Wilson interval over pooled episodes is optimistic; the bootstrap interval "
+        "over trials and the paired per-trial difference to random selection (same seeds, same test "
+        "poses) are the ones to judge by.",
+        "",
+        *_success_table(s),
+    ]
+    if summary.get("paper_configuration"):
+        lines += [
+            "",
+            "The paper's method (configuration `paper`), same pool, seeds and test poses:",
+            "",
+            *_success_table(summary["paper_configuration"]),
+        ]
     lines += [
         "",
         f"(Of the grid itself, {summary['grid_boundary_share']:.0%} of the contexts lie on the edge.)",

@@ -30,6 +30,8 @@ from scipy import stats
 
 from alpromp import __version__, plotting
 from alpromp.acquisition import STRATEGIES
+from alpromp.configurations import get_configuration
+from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import build_pool, pool_key
 from alpromp.experiments.report import write_report
@@ -51,7 +53,10 @@ class Preset:
     n_curve: int
     feasibility_labels: int
     strategies: tuple[str, ...] = STRATEGIES
-    library_params: tuple[tuple[str, float], ...] = (("prior_length_scale", 0.4), ("prior_nugget", 0.01))
+    #: Named configuration of :mod:`alpromp.configurations` for every strategy.
+    configuration: str = "default"
+    #: Strategies also run with the paper's configuration, reported beside (the paper's comparison).
+    paper_strategies: tuple[str, ...] = ("random", "greatest_mahalanobis")
 
 
 PRESETS = {
@@ -79,8 +84,7 @@ PRESETS = {
     ),
 }
 PAPER_TEST_POSES = 10
-#: The paper's identity prior covariances (gamma I, sigma I): ``library_params=()``.
-PAPER_PRIOR: tuple = ()
+PAPER_CONFIGURATION = "paper"
 
 
 def sim_region() -> TaskRegion:
@@ -347,7 +351,7 @@ def _figures(
 
 
 def _trial_key(job: dict, pool_key: str) -> str:
-    """Everything that determines a trial's record, hashed (code changes excepted: see README)."""
+    """Everything that determines a trial's record, hashed, the package's source code included."""
     spec = {
         "strategy": job["strategy"],
         "seed": job["seed"],
@@ -357,8 +361,23 @@ def _trial_key(job: dict, pool_key: str) -> str:
         "curve": np.round(job["curve_contexts"], 12).tolist(),
         "exec_seed": job["exec_seed"],
         "version": __version__,
+        "code": source_digest(),
     }
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _paired_differences(strategies: dict) -> None:
+    """Add each strategy's paired per-trial difference to random selection (same seeds)."""
+    if "random" not in strategies:
+        return
+    base = dict(
+        zip(strategies["random"]["seeds"], strategies["random"]["per_trial_success_rate"], strict=True)
+    )
+    for v in strategies.values():
+        diffs = [
+            r - base[k] for k, r in zip(v["seeds"], v["per_trial_success_rate"], strict=True) if k in base
+        ]
+        v["paired_difference_vs_random"] = {"mean": float(np.mean(diffs)), "ci95": bootstrap_mean_ci(diffs)}
 
 
 def reproduce(
@@ -385,6 +404,7 @@ def reproduce(
     unknown = [s for s in p.strategies if s not in STRATEGIES]
     if unknown:
         raise ValueError(f"unknown strategies {unknown}; choose from {', '.join(STRATEGIES)}")
+    get_configuration(p.configuration)  # a clear error for an unknown name
     if min(p.n_trials, p.n_demos, p.n_test) < 1:
         raise ValueError("n_trials, n_demos and n_test must be at least 1")
     out = Path(out_dir)
@@ -408,8 +428,10 @@ def reproduce(
         object_height=OBJECT_HEIGHT,
         checkpoints=p.checkpoints,
         heatmap_at=p.heatmap_at,
-        library_params=dict(p.library_params),
+        configuration=p.configuration,
     )
+    paper_config = replace(config, configuration=PAPER_CONFIGURATION)
+    paper_strategies = () if p.configuration == PAPER_CONFIGURATION else p.paper_strategies
     rng = np.random.default_rng([seed, 7])
     test_contexts = region.sample(p.n_test, rng)
     curve_contexts = test_contexts[: p.n_curve]
@@ -418,12 +440,13 @@ def reproduce(
             "strategy": s,
             "seed": seed * 1000 + k,
             "pool": pool_path,
-            "config": config,
+            "config": conf,
             "test_contexts": test_contexts,
             "curve_contexts": curve_contexts,
             "exec_seed": seed,
         }
-        for s in p.strategies
+        for conf, names in ((config, p.strategies), (paper_config, paper_strategies))
+        for s in names
         for k in range(p.n_trials)
     ]
     records = cache / "trials"
@@ -432,10 +455,12 @@ def reproduce(
     records.mkdir(parents=True, exist_ok=True)
     for job in jobs:
         job["record"] = str(records / f"trial-{_trial_key(job, key)}.json")
-        if job["seed"] == seed * 1000:  # the first trial of each strategy shows its first test episode
+        if job["seed"] == seed * 1000 and job["config"] is config:  # first trial: its first test episode
             job["render_first"] = str(out / f"episode-{job['strategy']}.png")
     t0 = time.perf_counter()
-    trials = parallel_map(run_trial_cached, jobs, n_jobs, scheduler, "active-learning trials", progress)
+    records = parallel_map(run_trial_cached, jobs, n_jobs, scheduler, "active-learning trials", progress)
+    trials = [r for r, job in zip(records, jobs, strict=True) if job["config"] is config]
+    paper_trials = [r for r, job in zip(records, jobs, strict=True) if job["config"] is not config]
     timing["trials_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     feas = run_feasibility(
@@ -445,18 +470,9 @@ def reproduce(
 
     grid = region.grid(p.grid_step, p.n_yaw)
     strategies = summarise(trials, p.strategies, p.n_demos, grid)
-    if "random" in strategies:
-        base = dict(
-            zip(strategies["random"]["seeds"], strategies["random"]["per_trial_success_rate"], strict=True)
-        )
-        for v in strategies.values():
-            diffs = [
-                r - base[k] for k, r in zip(v["seeds"], v["per_trial_success_rate"], strict=True) if k in base
-            ]
-            v["paired_difference_vs_random"] = {
-                "mean": float(np.mean(diffs)),
-                "ci95": bootstrap_mean_ci(diffs),
-            }
+    paper = summarise(paper_trials, paper_strategies, p.n_demos, grid)
+    for summary_ in (strategies, paper):
+        _paired_differences(summary_)
     figs = _figures(out, trials, feas, grid, p, strategies)
     summary = {
         "preset": preset if isinstance(preset, str) else "custom",
@@ -470,7 +486,9 @@ def reproduce(
             "families": {f: pool.families.count(f) for f in sorted(set(pool.families)) if f},
         },
         "n_test_poses": int(p.n_test),
+        "configuration": get_configuration(p.configuration).to_dict(),
         "strategies": strategies,
+        "paper_configuration": paper,
         "timing_s": timing,
         "figures": figs,
     }
@@ -484,6 +502,7 @@ def reproduce(
         json.dump(
             {
                 "trials": trials,
+                "paper_configuration_trials": paper_trials,
                 "feasibility": feas,
                 "config": config.to_dict(),
                 "test_contexts": test_contexts.tolist(),

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from alpromp.configurations import get_configuration
 from alpromp.experiments.pool import DemoPool
 from alpromp.learner import ActiveLearner, TaskRegion
 
@@ -35,11 +36,17 @@ class TrialConfig:
     object_height: float = 0.0
     checkpoints: tuple[int, ...] = (5, 10, 15, 20, 25)
     heatmap_at: tuple[int, ...] = (3, 5, 10, 15, 25)
-    library_params: dict = field(default_factory=dict)
+    configuration: str = "default"
     grasp_params: dict = field(default_factory=dict)
 
+    @property
+    def executor(self) -> dict:
+        """Keyword arguments of :func:`alpromp.sim.execute` of the named configuration."""
+        return dict(get_configuration(self.configuration).executor)
+
     def learner(self, strategy: str, seed: int) -> ActiveLearner:
-        """A fresh learner for this configuration."""
+        """A fresh learner of the named configuration (:mod:`alpromp.configurations`)."""
+        conf = get_configuration(self.configuration)
         return ActiveLearner(
             TaskRegion.from_dict(self.region),
             strategy=strategy,
@@ -49,8 +56,9 @@ class TrialConfig:
             candidates="grid",
             grid_step=self.grid_step,
             n_yaw=self.n_yaw,
-            library_params=self.library_params,
+            library_params=dict(conf.library_params),
             grasp_params=self.grasp_params,
+            **conf.learner_params,
         )
 
     def to_dict(self) -> dict:
@@ -83,11 +91,17 @@ def label_from_pool(learner: ActiveLearner, pool: DemoPool, context: np.ndarray)
 
 
 def evaluate(
-    learner: ActiveLearner, contexts: np.ndarray, seed: int, world=None, render_first: str | None = None
+    learner: ActiveLearner,
+    contexts: np.ndarray,
+    seed: int,
+    world=None,
+    render_first: str | None = None,
+    executor: dict | None = None,
 ) -> list[dict]:
     """Plan with the library for each context, execute in the simulator, and report outcomes.
 
-    With ``render_first``, a PNG of the first episode's end state is written to that path.
+    With ``render_first``, a PNG of the first episode's end state is written to that path;
+    ``executor`` holds keyword arguments of :func:`alpromp.sim.execute`.
     """
     from alpromp.sim import World, execute, render_outcome
 
@@ -95,7 +109,9 @@ def evaluate(
     out = []
     for i, ctx in enumerate(np.atleast_2d(contexts)):
         plan = learner.plan(ctx)
-        outcome = execute(plan.times, plan.poses, ctx, seed=seed * 100_003 + i, world=world)
+        outcome = execute(
+            plan.times, plan.poses, ctx, seed=seed * 100_003 + i, world=world, **(executor or {})
+        )
         if render_first and i == 0:
             render_outcome(outcome, render_first)
         out.append(
@@ -147,7 +163,12 @@ def run_trial(job: dict) -> dict:
                 "validation_max_gm": learner.max_greatest_mahalanobis(),
                 "n_promps": learner.library_.n_promps,
                 "outcomes": evaluate(
-                    learner, job["test_contexts"], job["exec_seed"], world, job.get("render_first")
+                    learner,
+                    job["test_contexts"],
+                    job["exec_seed"],
+                    world,
+                    job.get("render_first"),
+                    config.executor,
                 ),
             }
         if n in config.checkpoints:
@@ -159,7 +180,7 @@ def run_trial(job: dict) -> dict:
             ):
                 outcomes = final["outcomes"][: len(curve)]  # the same episodes: same contexts, same seeds
             else:
-                outcomes = evaluate(learner, curve, job["exec_seed"], world)
+                outcomes = evaluate(learner, curve, job["exec_seed"], world, executor=config.executor)
             checkpoints.append({"n_demos": n, **learner.status(), **count_outcomes(outcomes)})
     return {
         "strategy": job["strategy"],

@@ -1,0 +1,122 @@
+"""Named configurations: the paper's method, the default, and the ablation steps between them.
+
+A configuration fixes everything about the method that the experiments vary: the learner's
+options (``frame``, ``plan_selection``), the ProMP library's (``library_params``) and how the
+simulated robot executes a plan (``executor``, keyword arguments of
+:func:`alpromp.sim.execute`). Every departure from the paper is one named option; the ablation
+adds them one at a time, in this order (:data:`ABLATION`):
+
+``paper-first-executor``
+    The paper's method (base-frame ProMPs conditioned on the grasp; :math:`\\gamma I` for a new
+    ProMP, :math:`\\Sigma_0` the previous estimate, :math:`\\sigma I` before the first update,
+    MAD thresholds; the plan's ProMP by the smallest Mahalanobis distance) executed by the first
+    version of the simulated robot, which refused a plan if any waypoint was more than
+    5 mm / 3 deg off after IK or if it exceeded a joint velocity limit.
+``paper``
+    The paper's method, executed as the paper's robot did: IK minimises the pose error without a
+    hard tolerance except on the final approach, and a plan that is too fast is slowed down (up
+    to 3x). The collision preview is unchanged. The reference for every comparison.
+``fixed-prior``
+    + a prior that does not decay: :math:`\\Sigma_0 = \\gamma I` at every MAP update.
+``object-frame``
+    + ProMPs over trajectories in the object frame, conditioned on the start pose seen from the
+    object (phase 0) and the grasp (see :mod:`alpromp.learner`).
+``default``
+    + the plan's ProMP chosen by the Mahalanobis distance weighted by the ProMP's support
+    (:math:`d^2 - 2 \\log \\pi_j`). What ``ActiveLearner()`` and the experiments use.
+
+Hyper-parameters were chosen on pool seed 0 and test seed 1 of ``benchmarks/generalisation.py``;
+its reported numbers use other seeds (see README).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+__all__ = ["ABLATION", "CONFIGURATIONS", "Configuration", "get_configuration"]
+
+FIRST_EXECUTOR = {"ik_check": "every_waypoint", "over_speed": "refuse"}
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One named configuration.
+
+    Attributes
+    ----------
+    name : str
+    description : str
+        One line for tables.
+    learner_params : dict
+        Keyword arguments of :class:`~alpromp.learner.ActiveLearner` (``frame``,
+        ``plan_selection``).
+    library_params : dict
+        Keyword arguments of :class:`~alpromp.library.ProMPLibrary`.
+    executor : dict
+        Keyword arguments of :func:`alpromp.sim.execute` (``ik_check``, ``over_speed``).
+    """
+
+    name: str
+    description: str
+    learner_params: dict = field(default_factory=dict)
+    library_params: dict = field(default_factory=dict)
+    executor: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """JSON-safe dictionary (for cache keys and records)."""
+        return {
+            "name": self.name,
+            "learner_params": dict(self.learner_params),
+            "library_params": dict(self.library_params),
+            "executor": dict(self.executor),
+        }
+
+
+_PAPER_LEARNER = {"frame": "base", "plan_selection": "mahalanobis"}
+_PAPER_LIBRARY = {"prior_update": "previous"}
+
+CONFIGURATIONS: dict[str, Configuration] = {
+    c.name: c
+    for c in (
+        Configuration(
+            "paper-first-executor",
+            "paper's method, first simulated executor (every waypoint within 5 mm / 3 deg, no slow-down)",
+            _PAPER_LEARNER,
+            _PAPER_LIBRARY,
+            FIRST_EXECUTOR,
+        ),
+        Configuration(
+            "paper", "paper's method (executor as the paper's robot)", _PAPER_LEARNER, _PAPER_LIBRARY
+        ),
+        Configuration(
+            "fixed-prior",
+            "+ non-decaying prior (Sigma_0 = gamma I at every update)",
+            _PAPER_LEARNER,
+            {"prior_update": "fixed"},
+        ),
+        Configuration(
+            "object-frame",
+            "+ ProMPs in the object frame, conditioned on the start pose",
+            {"frame": "object", "plan_selection": "mahalanobis"},
+            {"prior_update": "fixed"},
+        ),
+        Configuration(
+            "default",
+            "+ plan's ProMP by support-weighted Mahalanobis distance (the default)",
+            {"frame": "object", "plan_selection": "weighted_mahalanobis"},
+            {"prior_update": "fixed"},
+        ),
+    )
+}
+#: The ablation, from the paper's method to the default, one change at a time.
+ABLATION: tuple[str, ...] = tuple(CONFIGURATIONS)
+
+
+def get_configuration(name: str) -> Configuration:
+    """The configuration called ``name``; a clear ``ValueError`` for an unknown name."""
+    try:
+        return CONFIGURATIONS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown configuration {name!r}; choose one of {', '.join(CONFIGURATIONS)}"
+        ) from None

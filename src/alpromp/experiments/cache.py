@@ -1,0 +1,41 @@
+"""Cache keys that change whenever the code producing a cached result changes.
+
+The demonstration pool and the trial records are cached on disk so that a long run resumes and a
+rerun is cheap. A cached result is only valid for the code that produced it, so its key includes
+:func:`source_digest`: a hash of the source files (and the simulator's model files) that the
+result depends on. A changed method can then never be reported with stale numbers; a changed
+comment also starts afresh, which is the price of not guessing which edits matter.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from functools import lru_cache
+from pathlib import Path
+
+import alpromp
+
+_ROOT = Path(alpromp.__file__).resolve().parent
+
+
+@lru_cache(maxsize=8)
+def source_digest(*parts: str) -> str:
+    """Hash (12 hex digits) of the package's ``.py`` and ``.xml`` files under ``parts``.
+
+    ``parts`` are paths relative to the package (``"sim"``, ``"experiments/pool.py"``); none
+    means the whole package.
+    """
+    roots = [_ROOT / p for p in parts] if parts else [_ROOT]
+    files: set[Path] = set()
+    for root in roots:
+        if root.is_file():
+            files.add(root)
+        elif root.is_dir():
+            files.update(f for f in root.rglob("*") if f.suffix in (".py", ".xml"))
+        else:
+            raise ValueError(f"no such part of the package: {root.relative_to(_ROOT)}")
+    digest = hashlib.sha256()
+    for f in sorted(files):
+        digest.update(str(f.relative_to(_ROOT)).encode())
+        digest.update(f.read_bytes())
+    return digest.hexdigest()[:12]
