@@ -291,3 +291,81 @@ def test_bad_inputs():
         acq.best_match(lib, gmm, random_contexts(rng, 2))
     with pytest.raises(ValueError, match="not fitted"):
         acq.greatest_mahalanobis(lib, type(gmm)(), random_contexts(rng, 2))
+
+
+def ref_start_components(model, context):
+    """The start pose seen from the object at ``context``: inverse of ``ref_map``, Jacobian columns."""
+    x, y, yaw = context
+    rot = Rotation.from_euler("z", yaw)
+    qz = rot.as_quat()
+    conj = np.r_[qz[3], -qz[:3]]
+
+    def seen(pose):
+        return np.concatenate(
+            [rot.inv().apply(pose[:3] - np.array([x, y, model.object_height])), hamilton(conj, pose[3:])]
+        )
+
+    origin = seen(np.zeros(7))
+    jac = np.column_stack([seen(e) - origin for e in np.eye(7)])
+    return [(seen(model.mean_), jac @ model.covariance_ @ jac.T)]
+
+
+def ref_start_scores(lib, model, contexts):
+    """Reference log-likelihoods ``(C, J)`` and distances ``(C, J)`` of the start at phase 0."""
+    loglik = np.empty((len(contexts), lib.n_promps))
+    dist = np.empty((len(contexts), lib.n_promps))
+    for c, ctx in enumerate(contexts):
+        ((y0, cov0),) = ref_start_components(model, ctx)
+        for j, promp in enumerate(lib.promps_):
+            m, s = promp.marginal_at(0.0)
+            y, cov = (FLIP @ y0, FLIP @ cov0 @ FLIP) if y0[3:] @ m[3:] < 0 else (y0, cov0)
+            dist[c, j] = np.sqrt((y - m) @ np.linalg.solve(s, y - m))
+            cm, cs = promp.condition(0.0, y, cov).marginal_at(0.0)
+            loglik[c, j] = multivariate_normal.logpdf(y, cm, cs)
+    return loglik, dist
+
+
+def test_object_frame_via_points_match_the_reference(rng):
+    """Acquisition with the start-pose model (object-frame ProMPs, phase 0) against the reference."""
+    from alpromp.context import StartPoseModel
+
+    lib = build_library(rng, 4, per_cluster=3)
+    starts = np.tile([0.45, 0.0, 0.25, 0.0, 0.0, 1.0, 0.0], (6, 1))
+    starts[:, :3] += rng.normal(0, 0.02, (6, 3))
+    model = StartPoseModel(reg_covar=1e-4, object_height=-0.1).fit(starts)
+    ctx = random_contexts(rng, 40)
+    ref_ll, ref_d = ref_start_scores(lib, model, ctx)
+    np.testing.assert_allclose(acq.log_likelihoods(lib, model, ctx, 0.0), ref_ll, rtol=1e-7, atol=1e-6)
+    np.testing.assert_allclose(acq.mahalanobis_distances(lib, model, ctx, 0.0)[..., 0], ref_d, rtol=1e-8)
+    np.testing.assert_allclose(acq.greatest_mahalanobis(lib, model, ctx, 0.0), ref_d.min(axis=1), rtol=1e-8)
+    expected = ref_utilities(ref_ll)
+    for name in ("least_confident", "min_margin", "max_entropy"):
+        np.testing.assert_allclose(acq.utilities(name, lib, model, ctx, 0.0), expected[name], atol=1e-8)
+
+
+def test_batched_log_likelihoods_equal_the_fast_grasp_path(rng):
+    """The plain batched evaluation used for other via-point models agrees with the fast paths."""
+    lib = build_library(rng, 3, per_cluster=2)
+    gmm = build_gmm(rng, 3)
+    ctx = random_contexts(rng, 60)
+    marg = acq.GraspMarginals.of(lib, 1.0)
+    np.testing.assert_allclose(
+        acq._batched_log_likelihoods(marg, gmm, ctx), acq.log_likelihoods(lib, gmm, ctx), rtol=1e-8, atol=1e-7
+    )
+
+
+def test_best_match_with_a_support_prior_prefers_the_supported_promp(rng):
+    """d^2 - 2 log pi: a slightly closer ProMP of one demonstration loses to a well-supported one."""
+    lib = build_library(rng, 2, per_cluster=1)
+    gmm = build_gmm(rng, 1)
+    ctx = random_contexts(rng, 30)
+    d = acq.mahalanobis_distances(lib, gmm, ctx)[:, :, 0]
+    c = int(np.argmin(np.abs(d[:, 0] ** 2 - d[:, 1] ** 2)))  # nearly tied distances
+    close, far = (0, 1) if d[c, 0] < d[c, 1] else (1, 0)
+    assert acq.best_match(lib, gmm, ctx[c]).promp_index == close
+    gap = d[c, far] ** 2 - d[c, close] ** 2
+    prior = np.zeros(2)
+    prior[far] = gap / 2 + 0.1  # enough support to outweigh the gap
+    assert acq.best_match(lib, gmm, ctx[c], log_prior=prior).promp_index == far
+    with pytest.raises(ValueError, match="log_prior"):
+        acq.best_match(lib, gmm, ctx[c], log_prior=np.zeros(3))

@@ -158,3 +158,27 @@ def test_context_bad_input():
         GraspPoseGMM().fit_object_frame(np.zeros((3, 7)))
     with pytest.raises(ValueError, match="not a unit quaternion"):
         to_object_frame([[0, 0, 0, 2.0, 0, 0, 0]], [[0.5, 0, 0]])
+
+
+def test_start_pose_model_is_the_start_seen_from_each_object(rng):
+    """Means: the exact pose composition; covariances: a Monte-Carlo estimate of the mapped spread."""
+    from alpromp.context import StartPoseModel, object_poses
+    from alpromp.poses import compose, invert
+
+    start = np.array([0.45, 0.02, 0.25, 0.0, 0.0, 1.0, 0.0])
+    noisy = np.tile(start, (400, 1))
+    noisy[:, :3] += rng.normal(0, 0.01, (400, 3))
+    noisy[:, 3:] += rng.normal(0, 0.01, (400, 4))
+    noisy[:, 3:] /= np.linalg.norm(noisy[:, 3:], axis=1, keepdims=True)
+    model = StartPoseModel(object_height=-0.1).fit(noisy)
+    ctx = random_contexts(rng, 5)
+    means, covs = model.condition_poses(ctx)
+    assert means.shape == (5, 1, 7) and covs.shape == (5, 1, 7, 7)
+    seen = compose(invert(object_poses(ctx, -0.1)), model.mean_[None])
+    np.testing.assert_allclose(means[:, 0], seen, atol=1e-12)
+    for c in range(5):  # every noisy start, moved into the object frame, has the mapped spread
+        moved = compose(invert(object_poses(ctx[c : c + 1], -0.1)), noisy)
+        empirical = np.cov(moved.T, bias=True) + model.reg_covar * np.eye(7)
+        np.testing.assert_allclose(covs[c, 0], empirical, atol=2e-5)
+    with pytest.raises(ValueError, match="not fitted"):
+        StartPoseModel().condition_poses(ctx)

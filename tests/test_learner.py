@@ -187,6 +187,10 @@ def test_serialisation_round_trip_is_exact():
         ({"library_params": {"beta": "x"}}, "beta"),
         ({"library_params": {"bogus": 1}}, "bad library"),
         ({"grasp_params": {"max_components": 0}}, "max_components"),
+        ({"frame": "world"}, "frame"),
+        ({"plan_selection": "vote"}, "plan_selection"),
+        ({"library_params": {"prior_update": "sometimes"}}, "prior_update"),
+        ({"library_params": {"quaternion_anchor": "middle"}}, "quaternion_anchor"),
     ],
 )
 def test_bad_parameters(kwargs, match):
@@ -214,3 +218,82 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="zero quaternion"):
         learner.add_demonstration([0.5, 0.0, 0.0], bad, t)
     assert learner.n_demos == 0
+
+
+def object_frame_demo(context, n=150, duration=3.0):
+    """A demonstration that is the same approach in every object frame: from the fixed base-frame
+    START (seen from the object) down to a pre-grasp 10 cm above the top grasp, then straight
+    down into it; returns base-frame ``(times, poses)``."""
+    from alpromp.context import to_object_frame
+
+    t = np.linspace(0.0, duration, n)
+    s = t / duration
+    start = to_object_frame(START, np.asarray(context)[None], 0.0)[0]
+    pre = TOP_GRASP + np.array([0.0, 0.0, 0.10, 0, 0, 0, 0])
+    if start[3:] @ TOP_GRASP[3:] < 0:
+        start[3:] *= -1
+    a = np.clip(s / 0.7, 0, 1)[:, None]
+    a = a**3 * (10 - 15 * a + 6 * a**2)
+    b = np.clip((s - 0.7) / 0.3, 0, 1)[:, None]
+    b = b**3 * (10 - 15 * b + 6 * b**2)
+    obj = (1 - a) * start + a * pre + b * (TOP_GRASP - pre)
+    obj[:, 3:] /= np.linalg.norm(obj[:, 3:], axis=1, keepdims=True)
+    return t, to_base_frame(obj, np.asarray(context)[None], 0.0)
+
+
+def test_object_frame_library_learns_one_promp_and_generalises_the_approach():
+    """Demonstrations of one approach, fixed in the object frame: the object-frame learner keeps them
+    in one ProMP and its plan for a new pose follows the true approach; the paper's base-frame
+    learner, conditioned on the grasp alone, does not."""
+    rng = np.random.default_rng(3)
+    region = TaskRegion(x=(0.45, 0.75), y=(-0.2, 0.2), yaw=(-0.8, 0.8))
+    train = region.sample(15, rng)
+    learners = {
+        "object": ActiveLearner(region, seed=0),
+        "base": ActiveLearner(
+            region,
+            seed=0,
+            frame="base",
+            plan_selection="mahalanobis",
+            library_params={"prior_update": "previous"},
+        ),
+    }
+    for learner in learners.values():
+        for ctx in train:
+            learner.add_demonstration(ctx, *object_frame_demo(ctx)[::-1])
+    assert learners["object"].library_.n_promps == 1
+    errors = {}
+    for name, learner in learners.items():
+        err = []
+        for ctx in region.sample(10, np.random.default_rng(4)):
+            true = object_frame_demo(ctx)[1]
+            plan = learner.plan(ctx, rate_hz=(len(true) - 1) / 3.0)  # sampled like the truth
+            assert len(plan.poses) == len(true)
+            err.append(np.linalg.norm(plan.poses[:, :3] - true[:, :3], axis=1))
+        errors[name] = np.array(err)
+    approach = slice(int(0.6 * errors["object"].shape[1]), None)  # pre-grasp, approach, grasp
+    assert errors["object"][:, approach].max() < 0.01
+    assert errors["base"][:, approach].max() > 0.03
+    # the start is conditioned on exactly; the learned correlation with the early path is partial
+    # (the prior gamma I is as large as the members' spread), so the early path is off by cm
+    assert errors["object"][:, 0].max() < 1e-3 and errors["object"].max() < 0.1
+
+
+def test_parameters_from_before_the_frame_option_replay_as_the_first_version():
+    params = ActiveLearner(REGION).get_params()
+    assert params["frame"] == "object" and params["plan_selection"] == "weighted_mahalanobis"
+    for key in ("frame", "plan_selection"):
+        del params[key]
+    old = ActiveLearner.from_params(params)
+    assert old.frame == "base" and old.plan_selection == "mahalanobis"
+    assert old.library_params["prior_update"] == "previous"
+
+
+def test_object_frame_serialisation_round_trip_is_exact():
+    learner = ActiveLearner(REGION, seed=2)
+    for ctx in REGION.sample(4, np.random.default_rng(0)):
+        learner.add_demonstration(ctx, *object_frame_demo(ctx)[::-1])
+    clone = ActiveLearner.from_dict(json.loads(json.dumps(learner.to_dict())))
+    ctx = np.array([0.6, 0.05, 0.4])
+    assert np.array_equal(clone.plan(ctx).poses, learner.plan(ctx).poses)
+    assert np.array_equal(clone.utilities(clone.grid_), learner.utilities(learner.grid_))

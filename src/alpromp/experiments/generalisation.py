@@ -1,0 +1,412 @@
+"""Does a learned library generalise? Success at new object poses against demonstrations.
+
+``alpromp experiment generalisation`` and ``benchmarks/generalisation.py`` run this study on one
+demonstration pool (the teacher's demonstrations on a grid, as in :mod:`.pool`) and one set of
+random continuous test poses, all executed in the simulator:
+
+* **learning curves**: demonstrations added in random order (``n_orders`` orders), success on
+  every test pose after 5, 10, 25, 50, 100 and all demonstrations, for the default and the
+  paper's configuration (:mod:`alpromp.configurations`);
+* **ablation**: every configuration from the paper's method to the default, one change at a
+  time, at 25 and at all demonstrations, with the number of ProMPs and their purity;
+* **baselines** on the same demonstrations: the nearest demonstration moved with the object,
+  and ``movement_primitives``' contextual ProMP (:mod:`.baselines`);
+* **active learning**: 25 demonstrations chosen by Greatest Mahalanobis (``n_orders`` trials);
+* **ceiling**: the teacher's own success on the test poses.
+
+Library structure: a demonstration's *grasp mode* is its grasp family with the orientation of
+its grasp in the object frame, rounded to a cluster (orientations within 50 degrees of a mode's
+first member). A ProMP's purity is the share of its members in its most common mode (and
+family); the library's is the mean over demonstrations.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from alpromp.configurations import ABLATION, get_configuration
+from alpromp.context import to_object_frame
+from alpromp.experiments.parallel import parallel_map
+from alpromp.experiments.pool import DemoPool, build_pool, pool_key
+from alpromp.experiments.trials import label_from_pool, resolve_pool
+from alpromp.learner import ActiveLearner, TaskRegion
+
+BASELINES = ("nearest-demonstration", "contextual-promp")
+CURVE_CONFIGURATIONS = ("default", "paper")
+#: Cosine of half the angle (50 degrees) that separates grasp modes.
+_MODE_DOT = float(np.cos(np.deg2rad(25.0)))
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Size and seeds of a generalisation study (``0`` in ``curve`` / ``ablation_at`` = all)."""
+
+    pool_seed: int = 1
+    test_seed: int = 2
+    grid_step: float = 0.075
+    n_yaw: int = 4
+    n_test: int = 100
+    n_orders: int = 3
+    curve: tuple[int, ...] = (5, 10, 25, 50, 100, 0)
+    ablation_at: tuple[int, ...] = (25, 0)
+    gmd_demos: int = 25
+
+
+def grasp_modes(pool: DemoPool, object_height: float) -> list[str]:
+    """Mode label per pool context (``""`` where infeasible), see the module docstring."""
+    labels, reps = [], []
+    for i in range(len(pool.contexts)):
+        if not pool.feasible[i]:
+            labels.append("")
+            continue
+        q = to_object_frame(pool.poses[i][-1], pool.contexts[i], object_height)[0, 3:]
+        family = pool.families[i]
+        for k, (fam, r) in enumerate(reps):
+            if fam == family and abs(q @ r) >= _MODE_DOT:
+                labels.append(f"{family}-{k}")
+                break
+        else:
+            reps.append((family, q))
+            labels.append(f"{family}-{len(reps) - 1}")
+    return labels
+
+
+def purity(assignments: list[int], labels: list[str]) -> float:
+    """Share of demonstrations in their ProMP's most common label."""
+    members: dict[int, Counter] = {}
+    for a, lab in zip(assignments, labels, strict=True):
+        members.setdefault(a, Counter())[lab] += 1
+    return sum(c.most_common(1)[0][1] for c in members.values()) / max(len(assignments), 1)
+
+
+def _learner(name: str, region: TaskRegion, object_height: float, settings: Settings, seed: int):
+    conf = get_configuration(name)
+    return ActiveLearner(
+        region,
+        strategy="greatest_mahalanobis",
+        seed=seed,
+        object_height=object_height,
+        grid_step=settings.grid_step,
+        n_yaw=settings.n_yaw,
+        library_params=dict(conf.library_params),
+        **conf.learner_params,
+    )
+
+
+def _baseline(name: str, object_height: float):
+    from alpromp.experiments.baselines import ContextualProMP, NearestDemonstration
+
+    if name == "nearest-demonstration":
+        return NearestDemonstration(object_height=object_height)
+    return ContextualProMP(object_height=object_height)
+
+
+def _execute_all(plan, tests: np.ndarray, seed: int, world, executor: dict) -> dict:
+    from alpromp.sim import execute
+
+    counts = Counter()
+    reasons = Counter()
+    for i, ctx in enumerate(tests):
+        times, poses = plan(ctx)
+        out = execute(times, poses, ctx, seed=seed * 100_003 + i, world=world, **executor)
+        counts[out.status] += 1
+        if not out.success:
+            from alpromp.experiments.reproduce import reason_category
+
+            reasons[reason_category(out.reason)] += 1
+    return {
+        "success": counts["success"],
+        "failure": counts["failure"],
+        "infeasible": counts["infeasible"],
+        "success_rate": counts["success"] / len(tests),
+        "reasons": dict(reasons.most_common()),
+    }
+
+
+def run_curve(job: dict) -> list[dict]:
+    """Add the pool's feasible demonstrations in the order ``job["order"]``; evaluate at checkpoints."""
+    from alpromp.sim import World
+
+    pool = resolve_pool(job["pool"])
+    settings: Settings = job["settings"]
+    tests = np.asarray(job["tests"])
+    name, order = job["name"], list(job["order"])
+    checkpoints = sorted({len(order) if n == 0 else min(n, len(order)) for n in job["checkpoints"]})
+    world = World(settings.test_seed)
+    out = []
+    if name in BASELINES:
+        for n in checkpoints:
+            idx = order[:n]
+            planner = _baseline(name, job["object_height"]).fit(
+                pool.contexts[idx], [pool.times[i] for i in idx], [pool.poses[i] for i in idx]
+            )
+            result = _execute_all(planner.plan, tests, settings.test_seed, world, {})
+            out.append({"name": name, "n_demos": n, **result})
+        return out
+    learner = _learner(name, TaskRegion.from_dict(job["region"]), job["object_height"], settings, 0)
+    executor = dict(get_configuration(name).executor)
+    t0 = time.perf_counter()
+    for k, i in enumerate(order, start=1):
+        learner.add_demonstration(pool.contexts[i], pool.poses[i], pool.times[i])
+        if k not in checkpoints:
+            continue
+        learn_s = time.perf_counter() - t0
+
+        def plan(ctx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            p = learner.plan(ctx)
+            return p.times, p.poses
+
+        result = _execute_all(plan, tests, settings.test_seed, world, executor)
+        assignments = list(learner.library_.assignments_)
+        out.append(
+            {
+                "name": name,
+                "n_demos": k,
+                "n_promps": learner.library_.n_promps,
+                "mode_purity": purity(assignments, [job["modes"][i] for i in order[:k]]),
+                "family_purity": purity(assignments, [pool.families[i] for i in order[:k]]),
+                "learn_s": learn_s,
+                **result,
+            }
+        )
+    return out
+
+
+def run_active(job: dict) -> dict:
+    """One Greatest-Mahalanobis trial of ``job["n_demos"]`` demonstrations, then the test poses."""
+    from alpromp.sim import World
+
+    pool = resolve_pool(job["pool"])
+    settings: Settings = job["settings"]
+    learner = _learner(
+        job["name"], TaskRegion.from_dict(job["region"]), job["object_height"], settings, job["seed"]
+    )
+    while learner.n_demos < job["n_demos"]:
+        label_from_pool(learner, pool, learner.propose()[0])
+
+    def plan(ctx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = learner.plan(ctx)
+        return p.times, p.poses
+
+    world = World(settings.test_seed)
+    executor = dict(get_configuration(job["name"]).executor)
+    result = _execute_all(plan, np.asarray(job["tests"]), settings.test_seed, world, executor)
+    return {"name": job["name"], "seed": job["seed"], "n_promps": learner.library_.n_promps, **result}
+
+
+def run_teacher(job: dict) -> dict:
+    """The teacher's own success on the test poses (the ceiling)."""
+    from alpromp.sim import InfeasibleContextError, Teacher
+
+    teacher = Teacher(seed=job["seed"])
+    success = 0
+    for ctx in np.asarray(job["tests"]):
+        try:
+            teacher.demonstrate(ctx)
+            success += 1
+        except InfeasibleContextError:
+            pass
+    return {"success": success, "success_rate": success / len(job["tests"])}
+
+
+def _median_range(values: list[float]) -> dict:
+    v = np.asarray(values, dtype=float)
+    return {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max()), "values": v.tolist()}
+
+
+def run_generalisation(
+    out_dir: str | Path,
+    settings: Settings | None = None,
+    n_jobs: int = -1,
+    progress: bool = True,
+    cache_dir: str | Path | None = None,
+) -> dict:
+    """Run the study; writes ``generalisation.json``, ``generalisation.md`` and a figure to ``out_dir``."""
+    from alpromp import plotting
+    from alpromp.experiments.reproduce import sim_region
+    from alpromp.sim.world import OBJECT_HEIGHT
+
+    s = settings or Settings()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cache = Path(cache_dir) if cache_dir is not None else out / "cache"
+    region = sim_region()
+    t0 = time.perf_counter()
+    pool = build_pool(region, s.grid_step, s.n_yaw, s.pool_seed, cache, n_jobs, progress=progress)
+    pool_path = str(cache / f"pool-{pool_key(region, s.grid_step, s.n_yaw, s.pool_seed)[0]}.h5")
+    modes = grasp_modes(pool, OBJECT_HEIGHT)
+    tests = region.sample(s.n_test, np.random.default_rng([s.test_seed, 777]))
+    feasible = np.flatnonzero(pool.feasible)
+    orders = [
+        np.random.default_rng([s.test_seed, k]).permutation(feasible).tolist() for k in range(s.n_orders)
+    ]
+    common = {
+        "pool": pool_path,
+        "settings": s,
+        "tests": tests,
+        "region": region.to_dict(),
+        "object_height": OBJECT_HEIGHT,
+        "modes": modes,
+    }
+    curve_jobs = []
+    for name in (*ABLATION, *BASELINES):
+        checkpoints = s.curve if name in CURVE_CONFIGURATIONS else s.ablation_at
+        for k, order in enumerate(orders):
+            curve_jobs.append(
+                {**common, "name": name, "order": order, "order_index": k, "checkpoints": checkpoints}
+            )
+    active_jobs = [
+        {**common, "name": name, "seed": k, "n_demos": s.gmd_demos}
+        for name in CURVE_CONFIGURATIONS
+        for k in range(s.n_orders)
+    ]
+    jobs = [("curve", j) for j in curve_jobs] + [("active", j) for j in active_jobs]
+    jobs.append(("teacher", {"tests": tests, "seed": s.test_seed + 1000}))
+    results = parallel_map(_run_job, jobs, n_jobs, desc="generalisation", progress=progress)
+    rows = [r for (kind, _), res in zip(jobs, results, strict=True) if kind == "curve" for r in res]
+    active = [res for (kind, _), res in zip(jobs, results, strict=True) if kind == "active"]
+    teacher = results[-1]
+    n_all = len(feasible)
+
+    def summary_of(name: str, n: int) -> dict:
+        mine = [r for r in rows if r["name"] == name and r["n_demos"] == n]
+        out_ = {"success_rate": _median_range([r["success_rate"] for r in mine])}
+        if mine and "n_promps" in mine[0]:
+            out_["n_promps"] = _median_range([r["n_promps"] for r in mine])
+            out_["mode_purity"] = _median_range([r["mode_purity"] for r in mine])
+            out_["family_purity"] = _median_range([r["family_purity"] for r in mine])
+        out_["reasons"] = dict(sum((Counter(r["reasons"]) for r in mine), Counter()).most_common(4))
+        return out_
+
+    def ns(spec: tuple[int, ...]) -> list[int]:
+        return sorted({n_all if n == 0 else min(n, n_all) for n in spec})
+
+    summary = {
+        "settings": asdict(s),
+        "pool": {
+            "feasible": int(len(feasible)),
+            "contexts": int(len(pool.contexts)),
+            "families": dict(Counter(f for f in pool.families if f)),
+            "grasp_modes": len({m for m in modes if m}),
+        },
+        "teacher": teacher,
+        "curves": {name: {str(n): summary_of(name, n) for n in ns(s.curve)} for name in CURVE_CONFIGURATIONS},
+        "ablation": {name: {str(n): summary_of(name, n) for n in ns(s.ablation_at)} for name in ABLATION},
+        "baselines": {name: {str(n): summary_of(name, n) for n in ns(s.ablation_at)} for name in BASELINES},
+        "active": {
+            name: _median_range([a["success_rate"] for a in active if a["name"] == name])
+            | {"mean": float(np.mean([a["success_rate"] for a in active if a["name"] == name]))}
+            for name in CURVE_CONFIGURATIONS
+        },
+        "rows": rows,
+        "active_trials": active,
+        "wall_s": time.perf_counter() - t0,
+    }
+    summary["headline"] = {
+        "all_demos_success": float(
+            np.mean([r["success_rate"] for r in rows if r["name"] == "default" and r["n_demos"] == n_all])
+        ),
+        "gmd25_success": summary["active"]["default"]["mean"],
+        "paper_all_demos_success": float(
+            np.mean([r["success_rate"] for r in rows if r["name"] == "paper" and r["n_demos"] == n_all])
+        ),
+        "n_promps_all": int(summary["ablation"]["default"][str(n_all)]["n_promps"]["median"]),
+    }
+    curves = {
+        name: {
+            "x": ns(s.curve),
+            "median": [summary["curves"][name][str(n)]["success_rate"]["median"] for n in ns(s.curve)],
+            "low": [summary["curves"][name][str(n)]["success_rate"]["min"] for n in ns(s.curve)],
+            "high": [summary["curves"][name][str(n)]["success_rate"]["max"] for n in ns(s.curve)],
+        }
+        for name in CURVE_CONFIGURATIONS
+    }
+    plotting.learning_curves(
+        out / "generalisation_curves.png",
+        curves,
+        "success rate on new object poses",
+        f"random demonstrations (median and range over {s.n_orders} orders)",
+    )
+    with open(out / "generalisation.json", "w") as f:
+        json.dump(summary, f, indent=2)
+    (out / "generalisation.md").write_text(markdown_report(summary))
+    return summary
+
+
+def _run_job(job: tuple[str, dict]):
+    kind, spec = job
+    return {"curve": run_curve, "active": run_active, "teacher": run_teacher}[kind](spec)
+
+
+def _cell(entry: dict, key: str, fmt: str = "{:.2f}") -> str:
+    if key not in entry:
+        return ""
+    v = entry[key]
+    if v["min"] == v["max"]:
+        return fmt.format(v["median"])
+    return f"{fmt.format(v['median'])} ({fmt.format(v['min'])}-{fmt.format(v['max'])})"
+
+
+def markdown_report(summary: dict) -> str:
+    """The study's tables as Markdown (median and range over demonstration orders)."""
+    s = summary["settings"]
+    n_all = summary["pool"]["feasible"]
+    lines = [
+        "# Generalisation to new object poses",
+        "",
+        f"Pool seed {s['pool_seed']}: {n_all} demonstrations on a {s['grid_step']} m x {s['n_yaw']}-yaw grid "
+        f"(families {summary['pool']['families']}, {summary['pool']['grasp_modes']} grasp modes). "
+        f"{s['n_test']} random continuous test poses (test seed {s['test_seed']}), executed in the "
+        f"simulator. Cells: median (range) over {s['n_orders']} random demonstration orders. The "
+        f"teacher's own success on the test poses (the ceiling): {summary['teacher']['success_rate']:.2f}.",
+        "",
+        "## Ablation: from the paper's method to the default, one change at a time",
+        "",
+    ]
+    at = [str(n_all if n == 0 else min(n, n_all)) for n in s["ablation_at"]]
+    heads = [f"{'all' if n == str(n_all) else n} demos" for n in at]
+    lines += [
+        "| configuration | "
+        + " | ".join(f"success, {h}" for h in heads)
+        + " | "
+        + " | ".join(f"ProMPs, {h}" for h in heads)
+        + f" | mode purity, {heads[-1]} |",
+        "| --- |" + " --- |" * (2 * len(at) + 1),
+    ]
+    for name, per_n in {**summary["ablation"], **summary["baselines"]}.items():
+        label = get_configuration(name).description if name in ABLATION else f"baseline: {name}"
+        cells = [_cell(per_n.get(n, {}), "success_rate") for n in at]
+        cells += [_cell(per_n.get(n, {}), "n_promps", "{:.0f}") for n in at]
+        cells.append(_cell(per_n.get(at[-1], {}), "mode_purity"))
+        lines.append(f"| `{name}`: {label} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "## Learning curves (random demonstrations)",
+        "",
+        "| demonstrations | " + " | ".join(f"`{n}`" for n in summary["curves"]) + " |",
+        "| --- |" + " --- |" * len(summary["curves"]),
+    ]
+    first = next(iter(summary["curves"].values()))
+    for n in first:
+        lines.append(
+            f"| {n} | " + " | ".join(_cell(c[n], "success_rate") for c in summary["curves"].values()) + " |"
+        )
+    lines += [
+        "",
+        "![learning curves](generalisation_curves.png)",
+        "",
+        f"## {s['gmd_demos']} demonstrations chosen by Greatest Mahalanobis",
+        "",
+        "| configuration | mean success | per trial |",
+        "| --- | --- | --- |",
+    ]
+    for name, v in summary["active"].items():
+        lines.append(f"| `{name}` | {v['mean']:.2f} | {', '.join(f'{x:.2f}' for x in v['values'])} |")
+    lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,58 @@
+"""Named configurations: the default is what the classes default to; the ablation is one step at a time."""
+
+from __future__ import annotations
+
+import inspect
+
+import pytest
+
+from alpromp.configurations import ABLATION, CONFIGURATIONS, get_configuration
+from alpromp.learner import ActiveLearner, TaskRegion
+from alpromp.library import ProMPLibrary
+from alpromp.sim import execute
+
+
+def _defaults(fn) -> dict:
+    return {k: p.default for k, p in inspect.signature(fn).parameters.items() if p.default is not p.empty}
+
+
+def _flat(name: str) -> dict:
+    c = get_configuration(name)
+    return {**c.learner_params, **c.library_params, **{f"executor.{k}": v for k, v in c.executor.items()}}
+
+
+def test_default_configuration_is_what_the_classes_default_to():
+    conf = get_configuration("default")
+    learner = ActiveLearner(TaskRegion(x=(0.4, 0.8), y=(-0.2, 0.2)))
+    for key, value in conf.learner_params.items():
+        assert getattr(learner, key) == value, key
+    library = _defaults(ProMPLibrary.__init__)
+    for key, value in conf.library_params.items():
+        assert library[key] == value, key
+    executor = _defaults(execute)
+    assert conf.executor == {} and executor["ik_check"] == "grasp" and executor["over_speed"] == "slow_down"
+
+
+def test_paper_configuration_is_the_paper():
+    conf = get_configuration("paper")
+    assert conf.learner_params == {"frame": "base", "plan_selection": "mahalanobis"}
+    assert conf.library_params == {"prior_update": "previous"}  # gamma I, sigma I, MAD: library defaults
+    library = _defaults(ProMPLibrary.__init__)
+    assert library["prior_length_scale"] is None and library["threshold"] is None
+
+
+def test_ablation_changes_one_option_group_at_a_time():
+    assert ABLATION[0] == "paper-first-executor" and ABLATION[1] == "paper" and ABLATION[-1] == "default"
+    keys = set().union(*(_flat(n) for n in ABLATION))
+    for before, after in zip(ABLATION, ABLATION[1:], strict=False):
+        a, b = _flat(before), _flat(after)
+        changed = {k for k in keys if a.get(k) != b.get(k)}
+        assert len(changed) in (1, 2), (before, after, changed)  # the executor step changes its two knobs
+        if len(changed) == 2:
+            assert all(k.startswith("executor.") for k in changed)
+
+
+def test_unknown_configuration():
+    with pytest.raises(ValueError, match="unknown configuration"):
+        get_configuration("best")
+    assert set(CONFIGURATIONS) == set(ABLATION)
