@@ -255,3 +255,45 @@ def test_worlds_are_independent() -> None:
     assert np.allclose(b.object_pose()[:2], [0.7, -0.1])
     assert a.object_pose()[2] == pytest.approx(OBJECT_HEIGHT)
     assert np.allclose(a.tcp_pose()[:3], START_POSE[:3], atol=1e-4)
+
+
+def test_executor_slows_a_fast_plan_down_or_refuses_it(demos: list[Demo | None], world: World) -> None:
+    """over_speed: a real controller slows a too-fast plan down (up to MAX_SLOWDOWN); the first
+    version refused it. A plan needing more than MAX_SLOWDOWN is refused either way."""
+    from alpromp.sim.executor import MAX_SLOWDOWN
+
+    from alpromp.sim.control import VELOCITY_LIMITS
+
+    demo = next(d for d in demos if d is not None)
+    speed = np.abs(np.diff(demo.joint_positions, axis=0) / np.diff(demo.times)[:, None])
+    fast = demo.times * float(np.max(speed / VELOCITY_LIMITS)) / 2.0  # twice the limit
+    refused = execute(fast, demo.poses, demo.context, seed=1, world=world, over_speed="refuse")
+    assert refused.status == "infeasible" and refused.reason.startswith("joint velocity")
+    slowed = execute(fast, demo.poses, demo.context, seed=1, world=world)
+    assert slowed.status == "success", slowed.reason
+    too_fast = fast / MAX_SLOWDOWN
+    out = execute(too_fast, demo.poses, demo.context, seed=1, world=world)
+    assert out.status == "infeasible" and out.reason.startswith("joint velocity")
+    with pytest.raises(ValueError, match="over_speed"):
+        execute(demo.times, demo.poses, demo.context, over_speed="ignore")
+
+
+def test_executor_checks_ik_tolerance_on_the_final_approach(demos: list[Demo | None], world: World) -> None:
+    """ik_check="grasp" (the paper's SQP: least squares, no hard tolerance per waypoint) accepts an
+    unreachable waypoint early in the plan that "every_waypoint" refuses; the grasp itself must be
+    reached under both."""
+    demo = next(d for d in demos if d is not None)
+    poses = demo.poses.copy()
+    k = len(poses) // 3
+    poses[k, 2] += 1.0  # one waypoint a metre above the reachable workspace
+    strict = execute(demo.times, poses, demo.context, seed=1, world=world, ik_check="every_waypoint")
+    assert strict.status == "infeasible" and strict.reason.startswith("ik:")
+    relaxed = execute(demo.times, poses, demo.context, seed=1, world=world)
+    assert not relaxed.reason.startswith("ik:"), relaxed.reason
+    far = demo.poses.copy()
+    far[-3:, 0] += 1.0  # the grasp out of reach
+    for check in ("grasp", "every_waypoint"):
+        out = execute(demo.times, far, demo.context, seed=1, world=world, ik_check=check)
+        assert out.status == "infeasible" and out.reason.startswith("ik:"), check
+    with pytest.raises(ValueError, match="ik_check"):
+        execute(demo.times, demo.poses, demo.context, ik_check="none")
