@@ -260,9 +260,8 @@ def test_worlds_are_independent() -> None:
 def test_executor_slows_a_fast_plan_down_or_refuses_it(demos: list[Demo | None], world: World) -> None:
     """over_speed: a real controller slows a too-fast plan down (up to MAX_SLOWDOWN); the first
     version refused it. A plan needing more than MAX_SLOWDOWN is refused either way."""
-    from alpromp.sim.executor import MAX_SLOWDOWN
-
     from alpromp.sim.control import VELOCITY_LIMITS
+    from alpromp.sim.executor import MAX_SLOWDOWN
 
     demo = next(d for d in demos if d is not None)
     speed = np.abs(np.diff(demo.joint_positions, axis=0) / np.diff(demo.times)[:, None])

@@ -9,6 +9,17 @@ import time
 import click
 
 
+def _out_option(default: str):
+    return click.option(
+        "--out",
+        "out_dir",
+        default=default,
+        show_default=True,
+        type=click.Path(file_okay=False),
+        help="Output folder.",
+    )
+
+
 @click.group(name="experiment")
 def group() -> None:
     """Reproduce the paper's experiments in the simulated KUKA grasping world."""
@@ -22,14 +33,7 @@ def group() -> None:
     "--full", "preset", flag_value="full", help="Paper-scale run: ~700-context pool, 10 trials per strategy."
 )
 @click.option("--seed", default=0, show_default=True, help="Seed of everything (pool, trials, test poses).")
-@click.option(
-    "--out",
-    "out_dir",
-    default="results/reproduce",
-    show_default=True,
-    type=click.Path(file_okay=False),
-    help="Output folder.",
-)
+@_out_option("results/reproduce")
 @click.option("--jobs", "n_jobs", default=-1, show_default=True, help="Parallel processes (-1 = all cores).")
 @click.option(
     "--scheduler", default=None, help="Address of a Dask scheduler (tcp://host:port) to run trials on."
@@ -110,3 +114,30 @@ def reproduce(
         click.echo(
             json.dumps({"greatest_mahalanobis_beats_random": summary["greatest_mahalanobis_beats_random"]})
         )
+
+
+@group.command()
+@click.option("--pool-seed", default=1, show_default=True, help="Seed of the teacher's demonstration pool.")
+@click.option("--test-seed", default=2, show_default=True, help="Seed of the test poses and demo orders.")
+@click.option("--test-poses", "n_test", type=click.IntRange(min=1), default=100, show_default=True)
+@click.option(
+    "--orders",
+    "n_orders",
+    type=click.IntRange(min=1),
+    default=3,
+    show_default=True,
+    help="Demonstration orders.",
+)
+@_out_option("results/generalisation")
+@click.option("--jobs", "n_jobs", default=-1, show_default=True, help="Parallel processes (-1 = all cores).")
+@click.option("--quiet", is_flag=True, help="No progress bars.")
+def generalisation(pool_seed, test_seed, n_test, n_orders, out_dir, n_jobs, quiet):
+    """Success at new object poses against demonstrations: curves, ablation, baselines (issue 8)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from alpromp.experiments.generalisation import Settings, run_generalisation
+
+    settings = Settings(pool_seed=pool_seed, test_seed=test_seed, n_test=n_test, n_orders=n_orders)
+    start = time.perf_counter()
+    summary = run_generalisation(out_dir, settings, n_jobs=n_jobs, progress=not quiet)
+    click.echo(f"wrote {out_dir}/generalisation.md in {time.perf_counter() - start:.0f} s")
+    click.echo(json.dumps(summary["headline"]))

@@ -357,23 +357,9 @@ class ContextualProMP:
     def fit(self, contexts: object, times: list, poses: list) -> ContextualProMP:
         """Fit the demonstrations' ProMP weights and the mixture over features and weights.
 
-        Parameters
-        ----------
-        contexts : array_like, shape (N, 3)
-            Context ``(x, y, yaw)`` of each demonstration.
-        times : list of array_like
-            Strictly increasing time vector ``(T_i,)`` of each demonstration.
-        poses : list of array_like
-            Base-frame pose trajectory ``(T_i, 7)`` of each demonstration.
-
-        Returns
-        -------
-        self : ContextualProMP
-
-        Raises
-        ------
-        ValueError
-            On bad parameters, shapes, non-finite values or non-unit quaternions.
+        Takes the demonstrations as :meth:`NearestDemonstration.fit` does and returns ``self``;
+        raises ``ValueError`` on bad parameters, shapes, non-finite values or non-unit
+        quaternions.
         """
         self._check_params()
         ctx, ts, ps = _check_demonstrations(contexts, times, poses)
