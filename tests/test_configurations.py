@@ -36,7 +36,8 @@ def test_default_configuration_is_what_the_classes_default_to():
 def test_paper_configuration_is_the_paper():
     conf = get_configuration("paper")
     assert conf.learner_params == {"frame": "base", "plan_selection": "mahalanobis"}
-    assert conf.library_params == {"prior_update": "previous"}  # gamma I, sigma I, MAD: library defaults
+    # gamma I, sigma I and MAD thresholds are library defaults; lambda 0.5 was the first version's
+    assert conf.library_params == {"prior_update": "previous", "map_weight": 0.5}
     library = _defaults(ProMPLibrary.__init__)
     assert library["prior_length_scale"] is None and library["threshold"] is None
 
@@ -47,9 +48,13 @@ def test_ablation_changes_one_option_group_at_a_time():
     for before, after in zip(ABLATION, ABLATION[1:], strict=False):
         a, b = _flat(before), _flat(after)
         changed = {k for k in keys if a.get(k) != b.get(k)}
-        assert len(changed) in (1, 2), (before, after, changed)  # the executor step changes its two knobs
+        # the executor step changes its two knobs, the prior step the update and its weight
+        assert len(changed) in (1, 2), (before, after, changed)
         if len(changed) == 2:
-            assert all(k.startswith("executor.") for k in changed)
+            assert all(k.startswith("executor.") for k in changed) or changed == {
+                "prior_update",
+                "map_weight",
+            }
 
 
 def test_unknown_configuration():

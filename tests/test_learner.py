@@ -49,16 +49,37 @@ def test_proposing_twice_without_new_data_gives_the_same_context():
     assert np.array_equal(learner.propose(), learner.propose())
 
 
-def test_greatest_mahalanobis_proposes_far_from_the_data():
-    learner = teach(ActiveLearner(REGION, seed=0, n_initial=3), 6)
+PAPER_FRAME = {
+    "frame": "base",
+    "plan_selection": "mahalanobis",
+    "library_params": {"prior_update": "previous"},
+}
+
+
+def _start_seen_from(contexts):
+    from alpromp.context import to_object_frame
+
+    return to_object_frame(np.tile(START, (len(contexts), 1)), contexts, 0.0)
+
+
+@pytest.mark.parametrize("frame", ["base", "object"])
+def test_greatest_mahalanobis_proposes_far_from_the_data(frame):
+    """The proposal is farther from the data than most of the grid: in context space for the
+    paper's base-frame ProMPs (via-point: the grasp), in the space of the start pose seen from the
+    object for object-frame ProMPs (their via-point)."""
+    params = PAPER_FRAME if frame == "base" else {}
+    learner = teach(ActiveLearner(REGION, seed=0, n_initial=3, **params), 6)
     proposal = learner.propose()[0]
-    # distance (position, yaw) from the proposal to its nearest demonstrated context vs a typical
-    # grid context's: the proposal must be farther from the data than most of the grid.
     demos = np.array(learner.contexts_)
 
     def nearest(c):
-        dpos = np.linalg.norm(demos[:, :2] - c[:2], axis=1)
-        dyaw = np.abs((demos[:, 2] - c[2] + np.pi) % (2 * np.pi) - np.pi)
+        if frame == "base":
+            dpos = np.linalg.norm(demos[:, :2] - c[:2], axis=1)
+            dyaw = np.abs((demos[:, 2] - c[2] + np.pi) % (2 * np.pi) - np.pi)
+        else:
+            seen, mine = _start_seen_from(demos), _start_seen_from(c[None])[0]
+            dpos = np.linalg.norm(seen[:, :3] - mine[:3], axis=1)
+            dyaw = 2 * np.arccos(np.clip(np.abs(seen[:, 3:] @ mine[3:]), 0, 1))
         return np.min(dpos / 0.1 + dyaw / (np.pi / 4))
 
     grid_far = np.array([nearest(c) for c in learner.grid_[learner.available_]])
@@ -276,7 +297,7 @@ def test_object_frame_library_learns_one_promp_and_generalises_the_approach():
     assert errors["base"][:, approach].max() > 0.03
     # the start is conditioned on exactly; the learned correlation with the early path is partial
     # (the prior gamma I is as large as the members' spread), so the early path is off by cm
-    assert errors["object"][:, 0].max() < 1e-3 and errors["object"].max() < 0.1
+    assert errors["object"][:, 0].max() < 1e-3 and errors["object"].max() < 0.15
 
 
 def test_parameters_from_before_the_frame_option_replay_as_the_first_version():

@@ -9,15 +9,17 @@ adds them one at a time, in this order (:data:`ABLATION`):
 ``paper-first-executor``
     The paper's method (base-frame ProMPs conditioned on the grasp; :math:`\\gamma I` for a new
     ProMP, :math:`\\Sigma_0` the previous estimate, :math:`\\sigma I` before the first update,
-    MAD thresholds; the plan's ProMP by the smallest Mahalanobis distance) executed by the first
-    version of the simulated robot, which refused a plan if any waypoint was more than
+    :math:`\\lambda = 0.5`, MAD thresholds; the plan's ProMP by the smallest Mahalanobis
+    distance) executed by the first version of the simulated robot, which refused a plan if any waypoint was more than
     5 mm / 3 deg off after IK or if it exceeded a joint velocity limit.
 ``paper``
     The paper's method, executed as the paper's robot did: IK minimises the pose error without a
     hard tolerance except on the final approach, and a plan that is too fast is slowed down (up
     to 3x). The collision preview is unchanged. The reference for every comparison.
 ``fixed-prior``
-    + a prior that does not decay: :math:`\\Sigma_0 = \\gamma I` at every MAP update.
+    + a prior that does not decay: :math:`\\Sigma_0 = \\gamma I` at every MAP update, with
+    weight :math:`\\lambda = 0.8` (the paper gives no value for :math:`\\lambda`; the first
+    version, and so ``paper``, used 0.5).
 ``object-frame``
     + ProMPs over trajectories in the object frame, conditioned on the start pose seen from the
     object (phase 0) and the grasp (see :mod:`alpromp.learner`).
@@ -73,7 +75,8 @@ class Configuration:
 
 
 _PAPER_LEARNER = {"frame": "base", "plan_selection": "mahalanobis"}
-_PAPER_LIBRARY = {"prior_update": "previous"}
+_PAPER_LIBRARY = {"prior_update": "previous", "map_weight": 0.5}
+_FIXED_PRIOR = {"prior_update": "fixed", "map_weight": 0.8}
 
 CONFIGURATIONS: dict[str, Configuration] = {
     c.name: c
@@ -90,21 +93,21 @@ CONFIGURATIONS: dict[str, Configuration] = {
         ),
         Configuration(
             "fixed-prior",
-            "+ non-decaying prior (Sigma_0 = gamma I at every update)",
+            "+ non-decaying prior (Sigma_0 = gamma I at every update, weight 0.8)",
             _PAPER_LEARNER,
-            {"prior_update": "fixed"},
+            _FIXED_PRIOR,
         ),
         Configuration(
             "object-frame",
             "+ ProMPs in the object frame, conditioned on the start pose",
             {"frame": "object", "plan_selection": "mahalanobis"},
-            {"prior_update": "fixed"},
+            _FIXED_PRIOR,
         ),
         Configuration(
             "default",
             "+ plan's ProMP by support-weighted Mahalanobis distance (the default)",
             {"frame": "object", "plan_selection": "weighted_mahalanobis"},
-            {"prior_update": "fixed"},
+            _FIXED_PRIOR,
         ),
     )
 }

@@ -46,7 +46,7 @@ from alpromp.promp import DEFAULT_NOISE, DEFAULT_RIDGE, ProMP, check_trajectory,
 
 DEFAULT_GAMMA = 1e-2
 DEFAULT_SIGMA = 1e-3
-DEFAULT_LAMBDA = 0.5
+DEFAULT_LAMBDA = 0.8
 DEFAULT_BETA = 3.0
 PRIOR_UPDATES = ("fixed", "previous")
 QUATERNION_ANCHORS = ("start", "end")
@@ -94,7 +94,8 @@ class ProMPLibrary:
     sigma : float
         Initial prior :math:`\\Sigma_0 = \\sigma I` of the MAP update (default 1e-3).
     map_weight : float
-        :math:`\\lambda \\in [0, 1]`, weight of the prior in the MAP update (default 0.5).
+        :math:`\\lambda \\in [0, 1]`, weight of the prior in the MAP update (default 0.8, chosen
+        with the non-decaying prior; the paper gives no value, the first version used 0.5).
     beta : float
         MAD outlier cut-off :math:`\\beta` (default 3).
     n_threshold_samples : int
