@@ -10,8 +10,8 @@ adds them one at a time, in this order (:data:`ABLATION`):
     The paper's method (base-frame ProMPs conditioned on the grasp; :math:`\\gamma I` for a new
     ProMP, :math:`\\Sigma_0` the previous estimate, :math:`\\sigma I` before the first update,
     :math:`\\lambda = 0.5`, MAD thresholds; the plan's ProMP by the smallest Mahalanobis
-    distance) executed by the first version of the simulated robot, which refused a plan if any waypoint was more than
-    5 mm / 3 deg off after IK or if it exceeded a joint velocity limit.
+    distance) executed by the first version of the simulated robot, which refused a plan if any
+    waypoint was more than 5 mm / 3 deg off after IK or if it exceeded a joint velocity limit.
 ``paper``
     The paper's method, executed as the paper's robot did: IK minimises the pose error without a
     hard tolerance except on the final approach, and a plan that is too fast is slowed down (up
