@@ -32,6 +32,8 @@ hyper:
   n_yaw: 8                     # yaw values per grid position
   stop_threshold: 3.0          # stop once the max Greatest Mahalanobis Distance is below it
   grasp_phase: 1.0             # the grasp is the end of a demonstration
+  frame: object                # object: ProMPs of object-frame trajectories (default); base: the paper's
+  plan_selection: weighted_mahalanobis   # or mahalanobis (the paper's): how a plan picks its ProMP
   library_params: {}           # keyword arguments of alpromp.library.ProMPLibrary
   grasp_params: {}             # keyword arguments of alpromp.context.GraspPoseGMM
 

@@ -369,3 +369,33 @@ def test_best_match_with_a_support_prior_prefers_the_supported_promp(rng):
     assert acq.best_match(lib, gmm, ctx[c], log_prior=prior).promp_index == far
     with pytest.raises(ValueError, match="log_prior"):
         acq.best_match(lib, gmm, ctx[c], log_prior=np.zeros(3))
+
+
+def test_marginal_likelihood_matches_the_reference_and_the_conditioned_one_degenerates(rng):
+    """likelihood="marginal": sum_r beta_r N(y_r | m_j, S_j + Sigma_r + Sigma_y) (reference with
+    scipy). For an exact via-point (the start pose of object-frame ProMPs) the paper's conditioned
+    density is nearly the same for every ProMP, while the marginal one separates them."""
+    from alpromp.context import StartPoseModel
+
+    lib = build_library(rng, 4, per_cluster=3)
+    gmm = build_gmm(rng, 2)
+    ctx = random_contexts(rng, 25)
+    expected = np.empty((len(ctx), lib.n_promps))
+    for c, context in enumerate(ctx):
+        comps = ref_components(gmm, context)
+        for j, promp in enumerate(lib.promps_):
+            m, s = promp.marginal_at(1.0)
+            terms = []
+            for r, (y, cov) in enumerate(comps):
+                if y[3:] @ m[3:] < 0:
+                    y, cov = FLIP @ y, FLIP @ cov @ FLIP
+                terms.append(np.log(gmm.weights_[r]) + multivariate_normal.logpdf(y, m, s + cov))
+            expected[c, j] = logsumexp(terms)
+    got = acq.log_likelihoods(lib, gmm, ctx, 1.0, likelihood="marginal")
+    np.testing.assert_allclose(got, expected, rtol=1e-8, atol=1e-7)
+    exact = StartPoseModel(reg_covar=1e-8, object_height=-0.1).fit([[0.45, 0.0, 0.25, 0.0, 0.0, 1.0, 0.0]])
+    cond = acq.log_likelihoods(lib, exact, ctx, 0.0, likelihood="conditioned")
+    marg = acq.log_likelihoods(lib, exact, ctx, 0.0, likelihood="marginal")
+    assert np.ptp(cond, axis=1).max() < 1e-2 < np.ptp(marg, axis=1).min()
+    with pytest.raises(ValueError, match="likelihood"):
+        acq.log_likelihoods(lib, gmm, ctx, 1.0, likelihood="posterior")

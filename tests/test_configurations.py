@@ -35,7 +35,11 @@ def test_default_configuration_is_what_the_classes_default_to():
 
 def test_paper_configuration_is_the_paper():
     conf = get_configuration("paper")
-    assert conf.learner_params == {"frame": "base", "plan_selection": "mahalanobis"}
+    assert conf.learner_params == {
+        "frame": "base",
+        "plan_selection": "mahalanobis",
+        "likelihood": "conditioned",
+    }
     # gamma I, sigma I and MAD thresholds are library defaults; lambda 0.5 was the first version's
     assert conf.library_params == {"prior_update": "previous", "map_weight": 0.5}
     library = _defaults(ProMPLibrary.__init__)
@@ -48,13 +52,14 @@ def test_ablation_changes_one_option_group_at_a_time():
     for before, after in zip(ABLATION, ABLATION[1:], strict=False):
         a, b = _flat(before), _flat(after)
         changed = {k for k in keys if a.get(k) != b.get(k)}
-        # the executor step changes its two knobs, the prior step the update and its weight
-        assert len(changed) in (1, 2), (before, after, changed)
-        if len(changed) == 2:
-            assert all(k.startswith("executor.") for k in changed) or changed == {
-                "prior_update",
-                "map_weight",
-            }
+        # two-knob steps: the executor's two options; the prior update and its weight; the frame
+        # and the density of LC/MM/ME (the paper's conditioned one degenerates in the object frame)
+        pairs = (
+            {"executor.ik_check", "executor.over_speed"},
+            {"prior_update", "map_weight"},
+            {"frame", "likelihood"},
+        )
+        assert len(changed) == 1 or changed in pairs, (before, after, changed)
 
 
 def test_unknown_configuration():

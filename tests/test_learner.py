@@ -210,6 +210,7 @@ def test_serialisation_round_trip_is_exact():
         ({"grasp_params": {"max_components": 0}}, "max_components"),
         ({"frame": "world"}, "frame"),
         ({"plan_selection": "vote"}, "plan_selection"),
+        ({"likelihood": "posterior"}, "likelihood"),
         ({"library_params": {"prior_update": "sometimes"}}, "prior_update"),
         ({"library_params": {"quaternion_anchor": "middle"}}, "quaternion_anchor"),
     ],
@@ -303,10 +304,10 @@ def test_object_frame_library_learns_one_promp_and_generalises_the_approach():
 def test_parameters_from_before_the_frame_option_replay_as_the_first_version():
     params = ActiveLearner(REGION).get_params()
     assert params["frame"] == "object" and params["plan_selection"] == "weighted_mahalanobis"
-    for key in ("frame", "plan_selection"):
+    for key in ("frame", "plan_selection", "likelihood"):
         del params[key]
     old = ActiveLearner.from_params(params)
-    assert old.frame == "base" and old.plan_selection == "mahalanobis"
+    assert old.frame == "base" and old.plan_selection == "mahalanobis" and old.likelihood == "conditioned"
     assert old.library_params["prior_update"] == "previous"
 
 

@@ -481,10 +481,26 @@ def _centre(ctx: np.ndarray) -> np.ndarray:
     return 0.5 * (ctx[:, :2].min(axis=0) + ctx[:, :2].max(axis=0))
 
 
+LIKELIHOODS = ("conditioned", "marginal")
+
+
 def log_likelihoods(
-    library: ProMPLibrary, grasp_model: ConditionModel, contexts: object, grasp_phase: float = 1.0
+    library: ProMPLibrary,
+    grasp_model: ConditionModel,
+    contexts: object,
+    grasp_phase: float = 1.0,
+    likelihood: str = "conditioned",
 ) -> np.ndarray:
-    """``log p(eta | z = j)`` of Eq. ``p_feasible``, shape ``(C, J)``.
+    """``log p(eta | z = j)``, shape ``(C, J)``: Eq. ``p_feasible`` or the ProMP's marginal.
+
+    ``likelihood="conditioned"`` is the paper's Eq. ``p_feasible``: the density of the via-point
+    under ProMP ``j`` *after* conditioning on it. For a via-point much tighter than the ProMP's
+    marginal (the start pose of object-frame ProMPs) that density hardly depends on ``j``: the
+    conditioned marginal collapses onto the via-point whatever the ProMP, and the class
+    posteriors become uniform. ``likelihood="marginal"`` is the ProMP's marginal at the
+    via-point's phase (Eq. ``promp_mixture``, the density the paper's feasibility extension
+    uses), :math:`\\sum_r \\beta_r N(\\tilde y_r \\mid m_j, S_j + \\tilde\\Sigma_r + \\Sigma_y)`,
+    informative for any via-point (always evaluated by :func:`_batched_log_likelihoods`).
 
     Evaluated through the exact identity (joint Gaussian of the conditioning observation and
     the predicted state, both equal to :math:`\\tilde y_r`)
@@ -498,11 +514,13 @@ def log_likelihoods(
     polynomial (see :class:`_YawPolynomial`), so after a fixed set-up cost each candidate costs a
     few small matrix products.
     """
+    if likelihood not in LIKELIHOODS:
+        raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {likelihood!r}")
     ctx = check_contexts(contexts)
     marg = GraspMarginals.of(library, grasp_phase)
     grasp_model._check_fitted()
-    if not isinstance(grasp_model, GraspPoseGMM):
-        return _batched_log_likelihoods(marg, grasp_model, ctx)
+    if likelihood == "marginal" or not isinstance(grasp_model, GraspPoseGMM):
+        return _batched_log_likelihoods(marg, grasp_model, ctx, conditioned=likelihood == "conditioned")
     terms = _SignedTerms.of(marg)
     log_beta = np.log(grasp_model.weights_)
     n_j, n_r = len(marg.means), grasp_model.n_components_
@@ -530,12 +548,15 @@ def log_likelihoods(
     return out
 
 
-def _batched_log_likelihoods(marg: GraspMarginals, model: ConditionModel, ctx: np.ndarray) -> np.ndarray:
+def _batched_log_likelihoods(
+    marg: GraspMarginals, model: ConditionModel, ctx: np.ndarray, conditioned: bool = True
+) -> np.ndarray:
     """Eq. ``p_feasible`` evaluated directly, batched over (candidate, component, ProMP).
 
     With :math:`\\delta = \\tilde y - m`, :math:`M = \\tilde\\Sigma + S`, :math:`G = S M^{-1}`:
     :math:`m' = m + G \\delta`, :math:`S' = S - G S`, and
     :math:`\\log N(\\tilde y \\mid m', S' + \\Sigma_y)` with :math:`\\tilde y - m' = (I - G) \\delta`.
+    With ``conditioned=False``, the marginal :math:`\\log N(\\tilde y \\mid m, M + \\Sigma_y)`.
     """
     log_w = np.log(model.weights_)
     n_j = len(marg.means)
@@ -547,9 +568,12 @@ def _batched_log_likelihoods(marg: GraspMarginals, model: ConditionModel, ctx: n
         y = np.where(flip == 1, means[:, :, None] * _FLIP, means[:, :, None])  # (c, R, J, 7)
         sig = np.where(flip[..., None] == 1, covs[:, :, None] * (1.0 - 2.0 * CROSS), covs[:, :, None])
         delta = y - marg.means  # (c, R, J, 7)
-        gain = np.swapaxes(np.linalg.solve(sig + marg.covs, marg.covs), -1, -2)  # S M^{-1} (symmetric M)
-        resid = delta - np.einsum("...ik,...k->...i", gain, delta)
-        pred = symmetrize(marg.covs - gain @ marg.covs) + marg.noise
+        if conditioned:
+            gain = np.swapaxes(np.linalg.solve(sig + marg.covs, marg.covs), -1, -2)  # S M^{-1} (symmetric M)
+            resid = delta - np.einsum("...ik,...k->...i", gain, delta)
+            pred = symmetrize(marg.covs - gain @ marg.covs) + marg.noise
+        else:
+            resid, pred = delta, symmetrize(sig + marg.covs) + marg.noise
         chol = np.linalg.cholesky(pred)
         z = np.linalg.solve(chol, resid[..., None])[..., 0]
         logdet = 2.0 * np.log(np.einsum("...ii->...i", chol)).sum(axis=-1)
@@ -627,8 +651,10 @@ def utilities(
     contexts: object,
     grasp_phase: float = 1.0,
     rng: np.random.Generator | int | None = None,
+    likelihood: str = "conditioned",
 ) -> np.ndarray:
-    """Utilities ``(C,)`` of ``strategy`` (one of :data:`STRATEGIES`) for candidate contexts."""
+    """Utilities ``(C,)`` of ``strategy`` (one of :data:`STRATEGIES`) for candidate contexts
+    (``likelihood``: see :func:`log_likelihoods`)."""
     if strategy not in STRATEGIES:
         raise ValueError(f"unknown strategy {strategy!r}; choose one of {', '.join(STRATEGIES)}")
     ctx = check_contexts(contexts)
@@ -636,7 +662,7 @@ def utilities(
         return np.random.default_rng(rng).random(len(ctx))
     if strategy == "greatest_mahalanobis":
         return greatest_mahalanobis(library, grasp_model, ctx, grasp_phase)
-    log_lik = log_likelihoods(library, grasp_model, ctx, grasp_phase)
+    log_lik = log_likelihoods(library, grasp_model, ctx, grasp_phase, likelihood)
     return _POSTERIOR_UTILITIES[strategy](class_posteriors(log_lik))
 
 

@@ -22,7 +22,10 @@ adds them one at a time, in this order (:data:`ABLATION`):
     version, and so ``paper``, used 0.5).
 ``object-frame``
     + ProMPs over trajectories in the object frame, conditioned on the start pose seen from the
-    object (phase 0) and the grasp (see :mod:`alpromp.learner`).
+    object (phase 0) and the grasp (see :mod:`alpromp.learner`). Least Confident, Minimum Margin,
+    Max Entropy and the feasibility class then use the ProMPs' marginal density at the start
+    (``likelihood="marginal"``): the paper's conditioned density (Eq. ``p_feasible``) is the same
+    for every ProMP when the via-point is exact (see :func:`alpromp.acquisition.log_likelihoods`).
 ``default``
     + the plan's ProMP chosen by the Mahalanobis distance weighted by the ProMP's support
     (:math:`d^2 - 2 \\log \\pi_j`). What ``ActiveLearner()`` and the experiments use.
@@ -74,7 +77,7 @@ class Configuration:
         }
 
 
-_PAPER_LEARNER = {"frame": "base", "plan_selection": "mahalanobis"}
+_PAPER_LEARNER = {"frame": "base", "plan_selection": "mahalanobis", "likelihood": "conditioned"}
 _PAPER_LIBRARY = {"prior_update": "previous", "map_weight": 0.5}
 _FIXED_PRIOR = {"prior_update": "fixed", "map_weight": 0.8}
 
@@ -99,14 +102,14 @@ CONFIGURATIONS: dict[str, Configuration] = {
         ),
         Configuration(
             "object-frame",
-            "+ ProMPs in the object frame, conditioned on the start pose",
-            {"frame": "object", "plan_selection": "mahalanobis"},
+            "+ ProMPs in the object frame, conditioned on the start pose (marginal density for LC/MM/ME)",
+            {"frame": "object", "plan_selection": "mahalanobis", "likelihood": "marginal"},
             _FIXED_PRIOR,
         ),
         Configuration(
             "default",
             "+ plan's ProMP by support-weighted Mahalanobis distance (the default)",
-            {"frame": "object", "plan_selection": "weighted_mahalanobis"},
+            {"frame": "object", "plan_selection": "weighted_mahalanobis", "likelihood": "marginal"},
             _FIXED_PRIOR,
         ),
     )

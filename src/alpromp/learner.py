@@ -56,6 +56,7 @@ from alpromp.promp import ProMP
 LEARNER_STRATEGIES = (*acquisition.STRATEGIES, "feasibility")
 FRAMES = ("object", "base")
 PLAN_SELECTIONS = ("weighted_mahalanobis", "mahalanobis")
+LIKELIHOODS = acquisition.LIKELIHOODS
 # Mahalanobis radius of the 95% region of a 7-D Gaussian: "covered" contexts lie inside it.
 COVERAGE_RADIUS = float(np.sqrt(stats.chi2.ppf(0.95, df=7)))
 
@@ -217,6 +218,12 @@ class ActiveLearner:
         :math:`d^2 - 2 \\log \\pi_j` with :math:`\\pi_j = N_j / N` (see
         :func:`~alpromp.acquisition.best_match`), which keeps a ProMP of one unusual
         demonstration from taking over contexts that a well-supported ProMP covers.
+    likelihood : {"marginal", "conditioned"}
+        :math:`p(\\eta \\mid z = j)` of Least Confident, Minimum Margin, Max Entropy and the
+        feasibility class: ``"conditioned"`` is the paper's Eq. ``p_feasible``, ``"marginal"``
+        (default) the ProMP's marginal at the via-point's phase, see
+        :func:`~alpromp.acquisition.log_likelihoods` (the paper's density is uninformative for
+        the start pose of object-frame ProMPs).
     """
 
     def __init__(
@@ -237,6 +244,7 @@ class ActiveLearner:
         grasp_params: dict | None = None,
         frame: str = "object",
         plan_selection: str = "weighted_mahalanobis",
+        likelihood: str = "marginal",
     ) -> None:
         self.task_region = task_region
         self.strategy = strategy
@@ -254,6 +262,7 @@ class ActiveLearner:
         self.grasp_params = grasp_params
         self.frame = frame
         self.plan_selection = plan_selection
+        self.likelihood = likelihood
 
     # ------------------------------------------------------------------ parameters and state
     def get_params(self) -> dict:
@@ -275,6 +284,7 @@ class ActiveLearner:
             "grasp_params": dict(self.grasp_params or {}),
             "frame": self.frame,
             "plan_selection": self.plan_selection,
+            "likelihood": self.likelihood,
         }
 
     @classmethod
@@ -289,6 +299,7 @@ class ActiveLearner:
         if "frame" not in p:
             p["frame"] = "base"
             p["plan_selection"] = "mahalanobis"
+            p["likelihood"] = "conditioned"
             p["library_params"] = {"prior_update": "previous", **(p.get("library_params") or {})}
         region = p.pop("task_region")
         return cls(region if isinstance(region, TaskRegion) else TaskRegion.from_dict(region), **p)
@@ -304,6 +315,8 @@ class ActiveLearner:
             raise ValueError(f"frame must be one of {FRAMES}, got {self.frame!r}")
         if self.plan_selection not in PLAN_SELECTIONS:
             raise ValueError(f"plan_selection must be one of {PLAN_SELECTIONS}, got {self.plan_selection!r}")
+        if self.likelihood not in LIKELIHOODS:
+            raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {self.likelihood!r}")
         if self.candidates not in ("grid", "continuous"):
             raise ValueError(f"candidates must be 'grid' or 'continuous', got {self.candidates!r}")
         for name, low in (("n_initial", 1), ("n_yaw", 1), ("n_dense", 1), ("n_refine", 1)):
@@ -437,12 +450,14 @@ class ActiveLearner:
         if strategy != "random" and self.n_demos == 0:
             raise ValueError(f"strategy {strategy!r} needs at least one demonstration")
         model, phase = self._condition_model()
-        return acquisition.utilities(strategy, self.library_, model, ctx, phase, rng=self._rng(1))
+        return acquisition.utilities(
+            strategy, self.library_, model, ctx, phase, rng=self._rng(1), likelihood=self.likelihood
+        )
 
     def _log_feasible_density(self, ctx: np.ndarray) -> np.ndarray:
         """``log p(eta | feasible)``: the ProMP mixture (weights N_j / N) at the grasp pose."""
         model, phase = self._condition_model()
-        log_lik = acquisition.log_likelihoods(self.library_, model, ctx, phase)
+        log_lik = acquisition.log_likelihoods(self.library_, model, ctx, phase, self.likelihood)
         counts = np.bincount(self.library_.assignments_, minlength=self.library_.n_promps)
         return logsumexp(log_lik + np.log(counts / counts.sum()), axis=1)
 
