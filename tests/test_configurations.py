@@ -39,6 +39,7 @@ def test_paper_configuration_is_the_paper():
         "frame": "base",
         "plan_selection": "mahalanobis",
         "likelihood": "conditioned",
+        "grasp_source": "gmm",
     }
     # gamma I, sigma I and MAD thresholds are library defaults; lambda 0.5 was the first version's
     assert conf.library_params == {"prior_update": "previous", "map_weight": 0.5}

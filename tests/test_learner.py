@@ -211,6 +211,7 @@ def test_serialisation_round_trip_is_exact():
         ({"frame": "world"}, "frame"),
         ({"plan_selection": "vote"}, "plan_selection"),
         ({"likelihood": "posterior"}, "likelihood"),
+        ({"grasp_source": "elsewhere"}, "grasp_source"),
         ({"library_params": {"prior_update": "sometimes"}}, "prior_update"),
         ({"library_params": {"quaternion_anchor": "middle"}}, "quaternion_anchor"),
     ],
@@ -304,10 +305,11 @@ def test_object_frame_library_learns_one_promp_and_generalises_the_approach():
 def test_parameters_from_before_the_frame_option_replay_as_the_first_version():
     params = ActiveLearner(REGION).get_params()
     assert params["frame"] == "object" and params["plan_selection"] == "weighted_mahalanobis"
-    for key in ("frame", "plan_selection", "likelihood"):
+    for key in ("frame", "plan_selection", "likelihood", "grasp_source"):
         del params[key]
     old = ActiveLearner.from_params(params)
     assert old.frame == "base" and old.plan_selection == "mahalanobis" and old.likelihood == "conditioned"
+    assert old.grasp_source == "gmm"
     assert old.library_params["prior_update"] == "previous"
 
 
@@ -319,3 +321,32 @@ def test_object_frame_serialisation_round_trip_is_exact():
     ctx = np.array([0.6, 0.05, 0.4])
     assert np.array_equal(clone.plan(ctx).poses, learner.plan(ctx).poses)
     assert np.array_equal(clone.utilities(clone.grid_), learner.utilities(learner.grid_))
+
+
+def test_grasp_source_promp_keeps_the_promps_grasp_gmm_conditions_on_a_component():
+    from alpromp.context import to_object_frame
+
+    rng = np.random.default_rng(8)
+    learners = {g: ActiveLearner(REGION, seed=0, grasp_source=g) for g in ("promp", "gmm")}
+    for ctx in REGION.sample(6, rng):
+        t, p = object_frame_demo(ctx)
+        p = p.copy()
+        p[-30:, 2] += rng.normal(0, 0.01)  # grasp heights differ a little from demo to demo
+        for learner in learners.values():
+            learner.add_demonstration(ctx, p, t)
+    ctx = np.array([0.6, 0.05, 0.3])
+    own = learners["promp"]
+    plan = own.plan(ctx)
+    j = plan.promp_index
+    start = to_object_frame(START, ctx[None], 0.0)[0]
+    promp = own.library_.promps_[j]
+    if start[3:] @ promp.marginal_at(0.0)[0][3:] < 0:
+        start[3:] *= -1
+    expected = promp.condition(0.0, start, own.start_model_.covariance_).marginal_at(1.0)[0]
+    got = to_object_frame(plan.poses[-1], ctx[None], 0.0)[0]
+    np.testing.assert_allclose(got[:3], expected[:3], atol=1e-6)
+    gmm_plan = learners["gmm"].plan(ctx)
+    gmm = learners["gmm"].grasp_model_
+    end = to_object_frame(gmm_plan.poses[-1], ctx[None], 0.0)[0]
+    nearest = np.min(np.linalg.norm(gmm.means_[:, :3] - end[:3], axis=1))
+    assert nearest < np.linalg.norm(gmm.means_[:, :3] - got[:3], axis=1).min() + 1e-9

@@ -26,6 +26,11 @@ adds them one at a time, in this order (:data:`ABLATION`):
     Max Entropy and the feasibility class then use the ProMPs' marginal density at the start
     (``likelihood="marginal"``): the paper's conditioned density (Eq. ``p_feasible``) is the same
     for every ProMP when the via-point is exact (see :func:`alpromp.acquisition.log_likelihoods`).
+    A plan is conditioned on the start and, as in the paper, on the nearest grasp-GMM component.
+``own-grasp``
+    + a plan keeps the ProMP's own grasp instead of conditioning on a grasp-GMM component
+    (``grasp_source="promp"``): with few demonstrations a component can average grasps of
+    different tilts.
 ``default``
     + the plan's ProMP chosen by the Mahalanobis distance weighted by the ProMP's support
     (:math:`d^2 - 2 \\log \\pi_j`). What ``ActiveLearner()`` and the experiments use.
@@ -77,7 +82,12 @@ class Configuration:
         }
 
 
-_PAPER_LEARNER = {"frame": "base", "plan_selection": "mahalanobis", "likelihood": "conditioned"}
+_PAPER_LEARNER = {
+    "frame": "base",
+    "plan_selection": "mahalanobis",
+    "likelihood": "conditioned",
+    "grasp_source": "gmm",
+}
 _PAPER_LIBRARY = {"prior_update": "previous", "map_weight": 0.5}
 _FIXED_PRIOR = {"prior_update": "fixed", "map_weight": 0.8}
 
@@ -103,13 +113,34 @@ CONFIGURATIONS: dict[str, Configuration] = {
         Configuration(
             "object-frame",
             "+ ProMPs in the object frame, conditioned on the start pose (marginal density for LC/MM/ME)",
-            {"frame": "object", "plan_selection": "mahalanobis", "likelihood": "marginal"},
+            {
+                "frame": "object",
+                "plan_selection": "mahalanobis",
+                "likelihood": "marginal",
+                "grasp_source": "gmm",
+            },
+            _FIXED_PRIOR,
+        ),
+        Configuration(
+            "own-grasp",
+            "+ the ProMP's own grasp instead of conditioning on the grasp GMM",
+            {
+                "frame": "object",
+                "plan_selection": "mahalanobis",
+                "likelihood": "marginal",
+                "grasp_source": "promp",
+            },
             _FIXED_PRIOR,
         ),
         Configuration(
             "default",
             "+ plan's ProMP by support-weighted Mahalanobis distance (the default)",
-            {"frame": "object", "plan_selection": "weighted_mahalanobis", "likelihood": "marginal"},
+            {
+                "frame": "object",
+                "plan_selection": "weighted_mahalanobis",
+                "likelihood": "marginal",
+                "grasp_source": "promp",
+            },
             _FIXED_PRIOR,
         ),
     )

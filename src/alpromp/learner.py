@@ -26,8 +26,9 @@ there the grasp and the approach are the same for every pose of the object, and 
 the context is where the robot *starts*, seen from the object
 (:class:`~alpromp.context.StartPoseModel`). Every acquisition function then compares that start
 pose with the ProMPs' marginals at phase 0 (the same equations, another via-point); a plan
-conditions the chosen ProMP on the start (phase 0) and on the nearest grasp component (grasp
-phase), both in the object frame, and maps the mean back to the base frame.
+conditions the chosen ProMP on the start (phase 0), keeps the ProMP's own grasp (or, with
+``grasp_source="gmm"``, conditions on the nearest grasp component too), all in the object
+frame, and maps the mean back to the base frame.
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ LEARNER_STRATEGIES = (*acquisition.STRATEGIES, "feasibility")
 FRAMES = ("object", "base")
 PLAN_SELECTIONS = ("weighted_mahalanobis", "mahalanobis")
 LIKELIHOODS = acquisition.LIKELIHOODS
+GRASP_SOURCES = ("promp", "gmm")
 # Mahalanobis radius of the 95% region of a 7-D Gaussian: "covered" contexts lie inside it.
 COVERAGE_RADIUS = float(np.sqrt(stats.chi2.ppf(0.95, df=7)))
 
@@ -224,6 +226,12 @@ class ActiveLearner:
         (default) the ProMP's marginal at the via-point's phase, see
         :func:`~alpromp.acquisition.log_likelihoods` (the paper's density is uninformative for
         the start pose of object-frame ProMPs).
+    grasp_source : {"promp", "gmm"}
+        Where an object-frame plan's grasp comes from: the chosen ProMP's own grasp marginal
+        (``"promp"``, default), or, as the paper conditions its base-frame ProMPs, also the
+        nearest grasp-GMM component (``"gmm"``). With few demonstrations a GMM component can
+        average grasps of different tilts, and its mean then sends the gripper into the object.
+        Base-frame plans always condition on the GMM (their only via-point).
     """
 
     def __init__(
@@ -245,6 +253,7 @@ class ActiveLearner:
         frame: str = "object",
         plan_selection: str = "weighted_mahalanobis",
         likelihood: str = "marginal",
+        grasp_source: str = "promp",
     ) -> None:
         self.task_region = task_region
         self.strategy = strategy
@@ -263,6 +272,7 @@ class ActiveLearner:
         self.frame = frame
         self.plan_selection = plan_selection
         self.likelihood = likelihood
+        self.grasp_source = grasp_source
 
     # ------------------------------------------------------------------ parameters and state
     def get_params(self) -> dict:
@@ -285,6 +295,7 @@ class ActiveLearner:
             "frame": self.frame,
             "plan_selection": self.plan_selection,
             "likelihood": self.likelihood,
+            "grasp_source": self.grasp_source,
         }
 
     @classmethod
@@ -300,6 +311,7 @@ class ActiveLearner:
             p["frame"] = "base"
             p["plan_selection"] = "mahalanobis"
             p["likelihood"] = "conditioned"
+            p["grasp_source"] = "gmm"
             p["library_params"] = {"prior_update": "previous", **(p.get("library_params") or {})}
         region = p.pop("task_region")
         return cls(region if isinstance(region, TaskRegion) else TaskRegion.from_dict(region), **p)
@@ -315,6 +327,8 @@ class ActiveLearner:
             raise ValueError(f"frame must be one of {FRAMES}, got {self.frame!r}")
         if self.plan_selection not in PLAN_SELECTIONS:
             raise ValueError(f"plan_selection must be one of {PLAN_SELECTIONS}, got {self.plan_selection!r}")
+        if self.grasp_source not in GRASP_SOURCES:
+            raise ValueError(f"grasp_source must be one of {GRASP_SOURCES}, got {self.grasp_source!r}")
         if self.likelihood not in LIKELIHOODS:
             raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {self.likelihood!r}")
         if self.candidates not in ("grid", "continuous"):
@@ -577,9 +591,9 @@ class ActiveLearner:
 
         The (ProMP, via-point component) pair is chosen by ``plan_selection`` (the paper: the
         smallest Mahalanobis distance, the Greatest Mahalanobis measure) and the ProMP
-        conditioned on it: on the grasp pose in
-        the base frame (``frame="base"``), or on the start pose seen from the object at phase 0
-        and the nearest grasp component at the grasp phase, then mapped to the base frame
+        conditioned on it: on the grasp pose in the base frame (``frame="base"``), or on the
+        start pose seen from the object at phase 0 (with ``grasp_source="gmm"`` also on the
+        nearest grasp component at the grasp phase), then mapped to the base frame
         (``frame="object"``).
         """
         self._ensure_state()
@@ -593,7 +607,7 @@ class ActiveLearner:
             log_prior = np.log(counts / counts.sum())
         match = acquisition.best_match(self.library_, model, ctx, phase, log_prior)
         promp = match.promp
-        if self.frame == "object":
+        if self.frame == "object" and self.grasp_source == "gmm":
             promp = self._condition_on_grasp(promp)
         members = np.flatnonzero(np.array(self.library_.assignments_) == match.promp_index)
         duration = float(np.mean(np.array(self.durations_)[members]))
