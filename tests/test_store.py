@@ -523,8 +523,9 @@ def test_second_process_is_refused_until_holder_dies(tmp_path):
 CHILD = textwrap.dedent(
     """
     import sys
-    from alpromp.store import Session
-    from test_store import context_of, synthetic_demo
+    from alpromp.store import Session, register_learner
+    from test_store import FakeLearner, context_of, synthetic_demo
+    register_learner(FakeLearner)  # the test stand-in, as the creating process registered it
     s = Session.open(sys.argv[1])
     n = len(s.events(kind="demonstration"))
     print("OPEN", n, flush=True)
@@ -613,3 +614,27 @@ def test_replay_warns_when_a_demonstration_lands_elsewhere_than_logged(tmp_path)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         replay_events(ActiveLearner.from_params(learner_params), [event])
+
+
+def test_a_crafted_session_file_cannot_run_code(tmp_path):
+    """Issue 9.1: a session naming ``os.system`` as its learner, with a command as parameters,
+    must be refused without running anything, by the API and by the CLI."""
+    new_session(tmp_path, "real").close()
+    db = tmp_path / "sess" / "session.sqlite"
+    marker = tmp_path / "pwned"
+    run_sql(
+        db,
+        "UPDATE config SET value = json_quote('os.system') WHERE key = 'learner_class'",
+        f"UPDATE config SET value = json_object('command', 'touch {marker}') WHERE key = 'learner_params'",
+        "DELETE FROM snapshot",
+    )
+    with pytest.raises(SessionError, match="not a registered learner"), Session.open(tmp_path / "sess") as s:
+        s.status()
+    cli = subprocess.run(
+        [sys.executable, "-m", "alpromp.cli", "session", "status", str(tmp_path / "sess")],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MUJOCO_GL": "egl"},
+    )
+    assert cli.returncode != 0 and "not a registered learner" in cli.stderr
+    assert not marker.exists()

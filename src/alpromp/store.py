@@ -365,13 +365,36 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     return kwargs, options
 
 
+#: Learner classes a session may name, by dotted path. Opening a session imports and calls
+#: nothing else: a session file is data, and session folders travel between labs, so a crafted
+#: ``learner_class`` (say ``os.system``) must not choose the code that runs. alpromp's own
+#: learner is always known; a class passed to :meth:`Session.create` by the calling program is
+#: registered for that process.
+_LEARNERS: dict[str, type] = {}
+
+
+def register_learner(cls: type) -> str:
+    """Allow sessions to name ``cls`` (in this process); returns its dotted path."""
+    if not isinstance(cls, type):
+        raise SessionError(f"a learner must be a class, got {cls!r}")
+    path = _class_path(cls)
+    _LEARNERS[path] = cls
+    return path
+
+
 def _import_class(path: str) -> type:
-    module_name, _, attr = path.rpartition(".")
+    if path == DEFAULT_LEARNER and path not in _LEARNERS:
+        from alpromp.learner import ActiveLearner
+
+        register_learner(ActiveLearner)
     try:
-        module = importlib.import_module(module_name)
-        return getattr(module, attr)
-    except (ImportError, AttributeError, ValueError) as exc:
-        raise SessionError(f"cannot import the learner class {path!r}: {exc}") from None
+        return _LEARNERS[str(path)]
+    except (KeyError, TypeError):
+        known = ", ".join(sorted(_LEARNERS)) or DEFAULT_LEARNER
+        raise SessionError(
+            f"the session names the learner class {path!r}, which is not a registered learner "
+            f"(known: {known}); a session file cannot choose the code that runs"
+        ) from None
 
 
 def _class_path(cls: type) -> str:
@@ -509,8 +532,9 @@ class Session:
             User configuration, see :func:`learner_kwargs_from_config` and
             ``examples/task.yaml``.
         learner_cls : type or str or None
-            Learner class (or its dotted path); default :data:`DEFAULT_LEARNER`. It is
-            recorded in the session and imported again on :meth:`open`.
+            Learner class (registered for this process, see :func:`register_learner`) or the
+            dotted path of a registered one; default :data:`DEFAULT_LEARNER`. Its path is
+            recorded in the session; :meth:`open` accepts only registered paths.
 
         Returns
         -------
@@ -527,9 +551,10 @@ class Session:
         if isinstance(learner_cls, str):
             class_path = learner_cls
             lcls = _import_class(class_path)
-        else:
-            lcls = learner_cls or _import_class(DEFAULT_LEARNER)
-            class_path = DEFAULT_LEARNER if learner_cls is None else _class_path(lcls)
+        elif learner_cls is None:
+            class_path, lcls = DEFAULT_LEARNER, _import_class(DEFAULT_LEARNER)
+        else:  # a class handed over by the calling program: trusted, registered for this process
+            class_path, lcls = register_learner(learner_cls), learner_cls
         kwargs, options = learner_kwargs_from_config(config)
         kwargs[_region_key(lcls)] = {k: list(v) for k, v in kwargs.pop("region").items()}
         try:
