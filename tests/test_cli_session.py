@@ -136,6 +136,22 @@ def test_whole_session(tmp_path):
         assert len(demos) == n_demos
         np.testing.assert_allclose(demos[1].poses, source.poses, atol=1e-12)
 
+    # issue 9.2: no output onto the session's own files, none over an existing file without --force
+    db_before = (sess / "session.sqlite").read_bytes()
+    for args in (
+        ("plan", sess, "--context", "0.55,0.0,0.3", "--out", sess / "session.sqlite"),
+        ("export", sess, "--format", "hdf5", sess / "session.sqlite"),
+        ("export", sess, "--format", "csv", sess),
+    ):
+        proc = alpromp("session", *args, check=False)
+        assert proc.returncode == 1 and "inside the session folder" in proc.stderr, args
+    assert (sess / "session.sqlite").read_bytes() == db_before
+    proc = alpromp("session", "plan", sess, "--context", "0.55,0.0,0.3", "--out", traj, check=False)
+    assert proc.returncode == 1 and "--force" in proc.stderr
+    alpromp("session", "plan", sess, "--context", "0.55,0.0,0.3", "--out", traj, "--force")
+    proc = alpromp("session", "export", sess, "--format", "npz", tmp_path / "all.npz", check=False)
+    assert proc.returncode == 1 and "already exists" in proc.stderr
+
     # the session still opens and replays to the same state (prose status)
     out = alpromp("session", "status", sess).stdout
     assert f"demonstrations: {n_demos}\n" in out and "stopping criterion" in out

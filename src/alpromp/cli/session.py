@@ -70,6 +70,19 @@ def _fmt_ctx(c: Any) -> str:
 
 
 session_dir = click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
+force_option = click.option("--force", is_flag=True, help="Overwrite an existing output file.")
+
+
+def _check_output(out: Path, session: Path, force: bool) -> None:
+    """Refuse an output inside the session folder (it would destroy the session's own files) or
+    over an existing file or folder without ``--force``."""
+    target, folder = out.expanduser().resolve(), session.expanduser().resolve()
+    if target == folder or target.is_relative_to(folder):
+        raise SessionError(f"{out}: inside the session folder {session}; write the output elsewhere")
+    if out.exists() and not force:
+        raise SessionError(f"{out} already exists; pass --force to overwrite it")
+
+
 json_option = click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 
 
@@ -249,10 +262,15 @@ def status(directory: Path, as_json: bool) -> None:
     help="CSV file for the planned trajectory (format of alpromp.formats).",
 )
 @_quat_order_option("Quaternion order in the written CSV.")
+@force_option
 @json_option
 @_fail_cleanly
-def plan(directory: Path, context: Any, out: Path | None, quat_order: str, as_json: bool) -> None:
+def plan(
+    directory: Path, context: Any, out: Path | None, quat_order: str, force: bool, as_json: bool
+) -> None:
     """Plan the trajectory to execute for a new object pose, with its confidence."""
+    if out is not None:
+        _check_output(out, directory, force)
     with Session.open(directory) as s:
         p = s.plan(context)
     meta = {
@@ -294,9 +312,11 @@ def plan(directory: Path, context: Any, out: Path | None, quat_order: str, as_js
 )
 @_quat_order_option("Quaternion order in the written files.")
 @click.argument("out", type=click.Path(path_type=Path))
+@force_option
 @_fail_cleanly
-def export(directory: Path, fmt: str, quat_order: str, out: Path) -> None:
+def export(directory: Path, fmt: str, quat_order: str, out: Path, force: bool) -> None:
     """Export all demonstrations (and infeasible labels) to OUT."""
+    _check_output(out, directory, force)
     with Session.open(directory) as s:
         files = s.export(fmt, out, quat_order=quat_order)
         n = len(s.events(kind="demonstration"))
