@@ -388,7 +388,7 @@ def test_bad_files_leave_session_unchanged(tmp_path, kind):
             assert state(s.learner) == before_state
         # a demonstration the learner refuses is not logged either
         with pytest.raises(ValueError):
-            s.add(times=times, poses=poses, context=[1e3, 0, 0]) if kind == "fake" else (
+            s.add(times=times, poses=poses, context=[1e3, 0, 0], allow_outside=True) if kind == "fake" else (
                 s.add(times=times, poses=np.full_like(poses, np.nan), context=[0.5, 0, 0])
             )
         assert s.n_events == before_events
@@ -638,3 +638,23 @@ def test_a_crafted_session_file_cannot_run_code(tmp_path):
     )
     assert cli.returncode != 0 and "not a registered learner" in cli.stderr
     assert not marker.exists()
+
+
+def test_contexts_outside_the_task_region_are_refused(tmp_path):
+    """Issue 9.9: cm typed as m, or a pose far off the table, is refused with the region named;
+    nothing is logged; --allow-outside (allow_outside=True) overrides."""
+    with new_session(tmp_path, "fake") as s:
+        n_events = len(s.events())
+        times, poses = synthetic_demo(context_of(0))
+        for call in (
+            lambda: s.add(times=times, poses=poses, context=[60.0, 10.0, 0.3]),
+            lambda: s.infeasible([0.6, 5.0, 0.0]),
+            lambda: s.plan([100.0, 100.0, 0.0]),
+        ):
+            with pytest.raises(SessionError, match="outside the task region x"):
+                call()
+        assert len(s.events()) == n_events
+        x1 = s.region["x"][1]
+        s.infeasible([x1 + 0.01, 0.0, 0.0])  # within the stated tolerance
+        s.infeasible([x1 + 0.5, 0.0, 0.0], allow_outside=True)
+        assert len(s.events()) == n_events + 2

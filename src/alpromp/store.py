@@ -104,6 +104,9 @@ LOCK_NAME = "session.lock"
 EVENT_KINDS = ("proposal", "demonstration", "infeasible")
 SESSION_KEYS = ("name", "description", "snapshot_every")
 DEFAULT_SNAPSHOT_EVERY = 20
+#: How far (m in x, y; rad in yaw) a context may lie outside the task region before ``add``,
+#: ``infeasible`` and ``plan`` refuse it (a typo such as cm for m is far outside).
+REGION_TOLERANCE = (0.02, 0.05)
 
 _SCHEMA = """
 CREATE TABLE config (
@@ -963,6 +966,7 @@ class Session:
         metadata: Mapping[str, Any] | None = None,
         quat_order: str = "wxyz",
         source: str | None = None,
+        allow_outside: bool = False,
     ) -> AddRecord:
         """Validate a demonstration, give it to the learner and log it durably.
 
@@ -986,6 +990,8 @@ class Session:
             Quaternion order of ``poses`` (a ``demo`` object is always ``wxyz``).
         source : str or None
             Where it came from (e.g. the file name), stored with the event.
+        allow_outside : bool
+            Accept a context outside the task region (see :meth:`check_context`).
 
         Returns
         -------
@@ -997,6 +1003,8 @@ class Session:
             If the demonstration fails validation (nothing is logged).
         ValueError
             If no context is known.
+        SessionError
+            If the context lies outside the task region (nothing is logged).
         """
         if demo is not None:
             if times is not None or poses is not None:
@@ -1016,6 +1024,7 @@ class Session:
             ctx = parse_context(context)
         if ctx is None:
             raise ValueError("the demonstration has no context; give one (x, y, yaw), e.g. --context")
+        self.check_context(ctx, allow_outside)
         meta = {**d.metadata, **dict(metadata or {})}
         meta = validate_demonstration(d.times[:2], d.poses[:2], metadata=meta).metadata
         with self._updating_learner() as learner:
@@ -1038,6 +1047,7 @@ class Session:
         context: Any = None,
         quat_order: str | None = None,
         min_length: int = 2,
+        allow_outside: bool = False,
     ) -> AddRecord:
         """Read one demonstration file (CSV, NPZ, HDF5) and :meth:`add` it.
 
@@ -1051,21 +1061,51 @@ class Session:
             Quaternion order, where the file does not say.
         min_length : int
             Minimum number of samples.
+        allow_outside : bool
+            Accept a context outside the task region.
 
         Returns
         -------
         AddRecord
         """
         d = read_demo(path, quat_order=quat_order, min_length=min_length)
-        return self.add(d, context=context, source=str(path))
+        return self.add(d, context=context, source=str(path), allow_outside=allow_outside)
 
-    def infeasible(self, context: Any) -> int:
+    def check_context(self, context: np.ndarray, allow_outside: bool = False) -> None:
+        """Refuse a context outside the task region by more than :data:`REGION_TOLERANCE`.
+
+        Raises
+        ------
+        SessionError
+            Naming the region, unless ``allow_outside``.
+        """
+        if allow_outside:
+            return
+        tol_xy, tol_yaw = REGION_TOLERANCE
+        region = self.region
+        x, y, yaw = (float(v) for v in np.asarray(context, dtype=float).reshape(3))
+        (x0, x1), (y0, y1) = region["x"], region["y"]
+        yaw0, yaw1 = region.get("yaw", (-math.pi, math.pi))
+        inside = x0 - tol_xy <= x <= x1 + tol_xy and y0 - tol_xy <= y <= y1 + tol_xy
+        if yaw1 - yaw0 < 2 * math.pi - 1e-9:
+            inside &= (yaw - yaw0 + tol_yaw) % (2 * math.pi) <= yaw1 - yaw0 + 2 * tol_yaw
+        if not inside:
+            raise SessionError(
+                f"context ({x:.4g}, {y:.4g}, {yaw:.4g}) lies outside the task region x [{x0:g}, {x1:g}], "
+                f"y [{y0:g}, {y1:g}] m, yaw [{yaw0:.4g}, {yaw1:.4g}] rad (tolerance {tol_xy:g} m, "
+                f"{tol_yaw:g} rad); units are metres and radians. Pass --allow-outside "
+                "(allow_outside=True) if it is meant"
+            )
+
+    def infeasible(self, context: Any, allow_outside: bool = False) -> int:
         """Label a context infeasible (the teacher cannot demonstrate it) and log it.
 
         Parameters
         ----------
         context : array-like of shape (3,) or str
             The context ``(x, y, yaw)`` the teacher cannot demonstrate.
+        allow_outside : bool
+            Accept a context outside the task region.
 
         Returns
         -------
@@ -1073,6 +1113,7 @@ class Session:
             Sequence number of the logged event.
         """
         ctx = parse_context(context)
+        self.check_context(ctx, allow_outside)
         with self._updating_learner() as learner:
             learner.add_infeasible(ctx.copy())
             return self._append("infeasible", context=ctx)
@@ -1120,20 +1161,24 @@ class Session:
         )
         return st
 
-    def plan(self, context: Any) -> Any:
+    def plan(self, context: Any, allow_outside: bool = False) -> Any:
         """The trajectory to execute for a new object pose (not logged).
 
         Parameters
         ----------
         context : array-like of shape (3,) or str
             The new object pose ``(x, y, yaw)``.
+        allow_outside : bool
+            Plan for a context outside the task region, where the library was not taught.
 
         Returns
         -------
         Plan
             ``times``, ``poses``, ``confidence``, ``promp_index``, ``component``.
         """
-        return self.learner.plan(parse_context(context))
+        ctx = parse_context(context)
+        self.check_context(ctx, allow_outside)
+        return self.learner.plan(ctx)
 
     def export(self, fmt: str, out: str | Path, *, quat_order: str = "wxyz") -> list[Path]:
         """Export all demonstrations (and infeasible contexts).

@@ -71,6 +71,11 @@ def _fmt_ctx(c: Any) -> str:
 
 session_dir = click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
 force_option = click.option("--force", is_flag=True, help="Overwrite an existing output file.")
+outside_option = click.option(
+    "--allow-outside",
+    is_flag=True,
+    help="Accept a context outside the task region (by more than 2 cm / 0.05 rad).",
+)
 
 
 def _check_output(out: Path, session: Path, force: bool) -> None:
@@ -181,17 +186,30 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
     default=None,
 )
 @_int_option("--min-length", default=2, minimum=2, help="Minimum number of samples.")
+@outside_option
 @json_option
 @_fail_cleanly
 def add(
-    directory: Path, demo_file: Path, context: Any, quat_order: str | None, min_length: int, as_json: bool
+    directory: Path,
+    demo_file: Path,
+    context: Any,
+    quat_order: str | None,
+    min_length: int,
+    allow_outside: bool,
+    as_json: bool,
 ) -> None:
     """Add the demonstration in DEMO_FILE (CSV, NPZ or HDF5) to the session.
 
     The file is validated first; nothing is written to the session if it is malformed.
     """
     with Session.open(directory) as s:
-        rec = s.add_file(demo_file, context=context, quat_order=quat_order, min_length=min_length)
+        rec = s.add_file(
+            demo_file,
+            context=context,
+            quat_order=quat_order,
+            min_length=min_length,
+            allow_outside=allow_outside,
+        )
         n_demos = len(s.events(kind="demonstration"))
     if as_json:
         _emit(
@@ -215,11 +233,12 @@ def add(
 @group.command()
 @session_dir
 @_context_option("The object pose the teacher cannot demonstrate.")
+@outside_option
 @_fail_cleanly
-def infeasible(directory: Path, context: Any) -> None:
+def infeasible(directory: Path, context: Any, allow_outside: bool) -> None:
     """Label a context infeasible (it cannot be demonstrated)."""
     with Session.open(directory) as s:
-        s.infeasible(context)
+        s.infeasible(context, allow_outside=allow_outside)
         n = s.learner.status().get("n_infeasible")
     click.echo(f"labelled {_fmt_ctx(context)} infeasible ({n} infeasible so far)")
 
@@ -263,16 +282,23 @@ def status(directory: Path, as_json: bool) -> None:
 )
 @_quat_order_option("Quaternion order in the written CSV.")
 @force_option
+@outside_option
 @json_option
 @_fail_cleanly
 def plan(
-    directory: Path, context: Any, out: Path | None, quat_order: str, force: bool, as_json: bool
+    directory: Path,
+    context: Any,
+    out: Path | None,
+    quat_order: str,
+    force: bool,
+    allow_outside: bool,
+    as_json: bool,
 ) -> None:
     """Plan the trajectory to execute for a new object pose, with its confidence."""
     if out is not None:
         _check_output(out, directory, force)
     with Session.open(directory) as s:
-        p = s.plan(context)
+        p = s.plan(context, allow_outside=allow_outside)
     meta = {
         "confidence": float(p.confidence),
         "promp_index": int(p.promp_index),
