@@ -152,6 +152,11 @@ def test_whole_session(tmp_path):
     proc = alpromp("session", "export", sess, "--format", "npz", tmp_path / "all.npz", check=False)
     assert proc.returncode == 1 and "already exists" in proc.stderr
 
+    # issue 9.7: an unwritable picture is a warning; the logged proposal is still printed (exit 0)
+    (tmp_path / "a_file").write_text("not a folder")
+    proc = alpromp("session", "next", sess, "--png", tmp_path / "a_file" / "x.png")
+    assert proc.stdout.count("demonstrate ") == 1 and "could not be written" in proc.stderr
+
     # the session still opens and replays to the same state (prose status)
     out = alpromp("session", "status", sess).stdout
     assert f"demonstrations: {n_demos}\n" in out and "stopping criterion" in out

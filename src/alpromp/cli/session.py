@@ -161,9 +161,14 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
     """
     png_path = None if no_png else (png or directory / "next.png")
     with Session.open(directory) as s:
-        contexts = s.next(batch)
-        if png_path is not None and (warning := draw_proposal(s, contexts, png_path, grid=grid)):
-            click.echo(f"warning: {warning}", err=True)
+        contexts = s.next(batch)  # logged: from here on, a failing picture is only a warning
+        if png_path is not None:
+            try:
+                warning = draw_proposal(s, contexts, png_path, grid=grid)
+            except OSError as exc:  # an unwritable --png must not hide the logged proposal
+                warning, png_path = f"the picture could not be written ({exc})", None
+            if warning:
+                click.echo(f"warning: {warning}", err=True)
     if as_json:
         _emit({"contexts": contexts.tolist(), "png": None if png_path is None else str(png_path)})
         return
