@@ -658,3 +658,26 @@ def test_contexts_outside_the_task_region_are_refused(tmp_path):
         s.infeasible([x1 + 0.01, 0.0, 0.0])  # within the stated tolerance
         s.infeasible([x1 + 0.5, 0.0, 0.0], allow_outside=True)
         assert len(s.events()) == n_events + 2
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        "UPDATE snapshot SET learner = CAST(X'7B2280FF22' AS TEXT)",  # not UTF-8
+        "UPDATE snapshot SET learner = '{\"learner_class\": '",  # truncated JSON
+        "UPDATE snapshot SET learner = '[1, 2]'",  # JSON, not a record
+        "UPDATE snapshot SET n_events = 'many'",
+    ],
+)
+def test_a_corrupt_snapshot_falls_back_to_replay(tmp_path, damage):
+    """Issue 9.5: the snapshot is a cache; damage to it warns and replays, never blocks."""
+    with new_session(tmp_path, "fake", snapshot_every=2) as s:
+        for i in range(3):
+            times, poses = synthetic_demo(context_of(i))
+            s.add(times=times, poses=poses, context=context_of(i))
+        s.snapshot()
+        live = state(s.learner)
+    run_sql(tmp_path / "sess" / "session.sqlite", damage)
+    with pytest.warns(UserWarning, match="snapshot"), Session.open(tmp_path / "sess") as s:
+        assert state(s.learner) == live
+        s.status()

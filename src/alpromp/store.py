@@ -822,16 +822,23 @@ class Session:
 
     def _snapshot_n_events(self) -> int:
         row = self.conn.execute("SELECT n_events FROM snapshot WHERE id = 1").fetchone()
-        return int(row[0]) if row else 0
+        return row[0] if row and isinstance(row[0], int) else 0  # a damaged count: no snapshot
 
     def _load_snapshot(self) -> tuple[Any, int]:
-        row = self.conn.execute("SELECT n_events, version, learner FROM snapshot WHERE id = 1").fetchone()
-        if row is None:
-            return None, 0
-        n_events, version, blob = row
-        try:
+        try:  # the snapshot is only a cache: whatever is wrong with it, replay the log instead
+            row = self.conn.execute("SELECT n_events, version, learner FROM snapshot WHERE id = 1").fetchone()
+            if row is None:
+                return None, 0
+            n_events, version, blob = row
             payload = json.loads(blob)
-        except json.JSONDecodeError:
+            if not isinstance(payload, dict) or not isinstance(n_events, int):
+                raise ValueError("not a snapshot record")
+        except (sqlite3.Error, ValueError, TypeError) as exc:  # e.g. bytes that are not UTF-8
+            warnings.warn(
+                f"{self.path}: the learner snapshot is unreadable ({exc}); replaying the log",
+                ReplayWarning,
+                stacklevel=3,
+            )
             return None, 0
         if (
             version != __version__
