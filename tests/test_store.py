@@ -681,3 +681,19 @@ def test_a_corrupt_snapshot_falls_back_to_replay(tmp_path, damage):
     with pytest.warns(UserWarning, match="snapshot"), Session.open(tmp_path / "sess") as s:
         assert state(s.learner) == live
         s.status()
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"region": {"x": [0.4, 0.8], "y": [-0.2, 0.2], "yaww": [0, 1]}}, "did you mean 'yaw'"),
+        ({"seed": -1}, "seed"),
+        ({"seed": "abc"}, "seed"),
+        ({"object_height": float("nan")}, "object_height"),
+    ],
+)
+def test_new_refuses_configurations_that_would_break_later_commands(tmp_path, change, match):
+    """Issue 9.8: such configurations are refused by `session new`, and nothing is created."""
+    with pytest.raises(SessionError, match=match):
+        Session.create(tmp_path / "s", {**CONFIG, **change})
+    assert not (tmp_path / "s" / "session.sqlite").exists()

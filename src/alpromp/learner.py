@@ -333,12 +333,17 @@ class ActiveLearner:
             raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {self.likelihood!r}")
         if self.candidates not in ("grid", "continuous"):
             raise ValueError(f"candidates must be 'grid' or 'continuous', got {self.candidates!r}")
+        if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if not (isinstance(self.object_height, (int, float)) and np.isfinite(self.object_height)):
+            raise ValueError(f"object_height must be a finite number (metres), got {self.object_height!r}")
         for name, low in (("n_initial", 1), ("n_yaw", 1), ("n_dense", 1), ("n_refine", 1)):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
         if not (isinstance(self.grid_step, (int, float)) and self.grid_step > 0):
-            raise ValueError(f"grid_step must be a positive number, got {self.grid_step!r}")
+            hint = " (YAML reads 1e-2 as text: write 1.0e-2)" if isinstance(self.grid_step, str) else ""
+            raise ValueError(f"grid_step must be a positive number, got {self.grid_step!r}{hint}")
         if not (isinstance(self.grasp_phase, (int, float)) and 0.0 <= self.grasp_phase <= 1.0):
             raise ValueError(f"grasp_phase must lie in [0, 1], got {self.grasp_phase!r}")
         if self.stop_threshold is not None and not isinstance(self.stop_threshold, (int, float)):

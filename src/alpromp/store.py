@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import difflib
 import errno
 import fcntl
 import importlib
@@ -348,6 +349,11 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     if not isinstance(region, Mapping):
         raise SessionError("config: 'region' must be a mapping with keys x, y and yaw")
     clean = {}
+    for key in region:
+        if key not in ("x", "y", "yaw"):
+            close = difflib.get_close_matches(str(key), ["x", "y", "yaw"], n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise SessionError(f"config: unknown region key {key!r} (the keys are x, y and yaw){hint}")
     for key, bounds in region.items():
         try:
             lo, hi = (_number(b, f"config: region.{key}") for b in bounds)
