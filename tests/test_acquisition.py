@@ -49,8 +49,9 @@ def ref_components(gmm, context):
     return out
 
 
-def ref_scores(lib, gmm, contexts):
-    """Reference log p(eta | z=j) ``(C, J)`` and Mahalanobis distances ``(C, J, R)``."""
+def ref_scores(lib, gmm, contexts, marginal=False):
+    """Reference log p(eta | z=j) ``(C, J)`` (Eq. p_feasible, or with ``marginal`` the ProMP's
+    marginal density) and Mahalanobis distances ``(C, J, R)``."""
     n_c, n_j, n_r = len(contexts), lib.n_promps, gmm.n_components_
     loglik = np.empty((n_c, n_j))
     dist = np.empty((n_c, n_j, n_r))
@@ -64,8 +65,7 @@ def ref_scores(lib, gmm, contexts):
                     y, cov = FLIP @ y, FLIP @ cov @ FLIP
                 diff = y - m
                 dist[c, j, r] = np.sqrt(diff @ np.linalg.solve(s, diff))
-                cond = promp.condition(1.0, y, cov)
-                cm, cs = cond.marginal_at(1.0)
+                cm, cs = (m, s + cov) if marginal else promp.condition(1.0, y, cov).marginal_at(1.0)
                 terms.append(np.log(gmm.weights_[r]) + multivariate_normal.logpdf(y, cm, cs))
             loglik[c, j] = logsumexp(terms)
     return loglik, dist
@@ -380,17 +380,7 @@ def test_marginal_likelihood_matches_the_reference_and_the_conditioned_one_degen
     lib = build_library(rng, 4, per_cluster=3)
     gmm = build_gmm(rng, 2)
     ctx = random_contexts(rng, 25)
-    expected = np.empty((len(ctx), lib.n_promps))
-    for c, context in enumerate(ctx):
-        comps = ref_components(gmm, context)
-        for j, promp in enumerate(lib.promps_):
-            m, s = promp.marginal_at(1.0)
-            terms = []
-            for r, (y, cov) in enumerate(comps):
-                if y[3:] @ m[3:] < 0:
-                    y, cov = FLIP @ y, FLIP @ cov @ FLIP
-                terms.append(np.log(gmm.weights_[r]) + multivariate_normal.logpdf(y, m, s + cov))
-            expected[c, j] = logsumexp(terms)
+    expected = ref_scores(lib, gmm, ctx, marginal=True)[0]
     got = acq.log_likelihoods(lib, gmm, ctx, 1.0, likelihood="marginal")
     np.testing.assert_allclose(got, expected, rtol=1e-8, atol=1e-7)
     exact = StartPoseModel(reg_covar=1e-8, object_height=-0.1).fit([[0.45, 0.0, 0.25, 0.0, 0.0, 1.0, 0.0]])
