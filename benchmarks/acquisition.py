@@ -33,7 +33,7 @@ from scipy.special import logsumexp  # noqa: E402
 from scipy.stats import multivariate_normal  # noqa: E402
 
 from alpromp import acquisition  # noqa: E402
-from alpromp.context import GraspPoseGMM  # noqa: E402
+from alpromp.context import GraspPoseGMM, StartPoseModel  # noqa: E402
 from alpromp.library import ProMPLibrary  # noqa: E402
 
 N_PROMPS = 10
@@ -52,7 +52,8 @@ def _demo(rng: np.random.Generator, end: np.ndarray, key: Rotation, n_steps: int
 
 def build_library(rng: np.random.Generator) -> ProMPLibrary:
     """10 ProMPs, each grown from 4 demonstrations around its own grasp pose."""
-    lib = ProMPLibrary(n_basis=20, threshold=25.0, seed=0)
+    # the first version's (paper's) update keeps these clusters apart at this fixed threshold
+    lib = ProMPLibrary(n_basis=20, threshold=25.0, seed=0, prior_update="previous", map_weight=0.5)
     for _ in range(N_PROMPS):
         end = np.array([rng.uniform(0.35, 0.8), rng.uniform(-0.25, 0.25), 0.1])
         other = Rotation.random(random_state=rng.integers(1 << 30))
@@ -165,6 +166,13 @@ def main() -> None:
     rand_gm = best_time(lambda: acquisition.greatest_mahalanobis(lib, gmm, rand), 3)
     rand_me = best_time(lambda: max_entropy(lib, gmm, rand), 3)
 
+    # the default object-frame learner's via-point (the start pose seen from the object, phase 0)
+    # takes the plain batched path; its cost depends on the sizes only, so this library will do
+    start = StartPoseModel(object_height=0.05).fit(np.array([[0.45, 0.0, 0.25, 0.0, 0.0, 1.0, 0.0]]))
+    start_gm = best_time(lambda: acquisition.greatest_mahalanobis(lib, start, grid, 0.0), 10)
+    start_me = best_time(
+        lambda: acquisition.utilities("max_entropy", lib, start, grid, 0.0, likelihood="marginal"), 10
+    )
     grid_ms = max(grid_gm, grid_me)
     rand_ms = max(rand_gm, rand_me)
     peer_grid_ms = peer_ms_per_candidate * len(grid)
@@ -186,10 +194,14 @@ def main() -> None:
     print(f"{'-' * 22}-+-{'-' * 21}-+-{'-' * 12}")
     print(f"{f'grid ({len(grid)})':>22} | {grid_gm:18.2f} ms | {grid_me:9.2f} ms")
     print(f"{f'random ({N_RANDOM})':>22} | {rand_gm:18.1f} ms | {rand_me:9.1f} ms")
+    print(f"{'grid, start via-point':>22} | {start_gm:18.2f} ms | {start_me:9.2f} ms")
     print()
     status = ["met" if ok else "MISSED" for ok in (grid_ms < 5, rand_ms < 1000, speedup >= 1000)]
     print(f"targets: grid < 5 ms ({status[0]}), 100k < 1000 ms ({status[1]}), >= 1000x peer ({status[2]})")
-    print(f"grid700_ms={grid_ms:.3f} random100k_ms={rand_ms:.1f} speedup_vs_peer={speedup:.0f}")
+    print(
+        f"grid700_ms={grid_ms:.3f} random100k_ms={rand_ms:.1f} speedup_vs_peer={speedup:.0f} "
+        f"start_grid700_ms={max(start_gm, start_me):.3f}"
+    )
 
 
 if __name__ == "__main__":
