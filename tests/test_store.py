@@ -344,7 +344,9 @@ def test_add_demo_object_and_file(tmp_path, kind):
         path = F.write_csv(tmp_path / "d.csv", F.Demonstration(times, poses, None), quat_order="xyzw")
         with pytest.raises(ValueError, match="no context"):
             s.add_file(path)
-        r2 = s.add_file(path, context=",".join(map(str, ctx)))
+        with pytest.raises(SessionError, match="identical"):  # the same demonstration again
+            s.add_file(path, context=",".join(map(str, ctx)))
+        r2 = s.add_file(path, context=",".join(map(str, ctx)), allow_duplicate=True)
         ev = s.events(kind="demonstration")
         assert [e.seq for e in ev] == [r1.event, r2.event]
         np.testing.assert_array_equal(ev[1].poses, poses)
@@ -388,7 +390,9 @@ def test_bad_files_leave_session_unchanged(tmp_path, kind):
             assert state(s.learner) == before_state
         # a demonstration the learner refuses is not logged either
         with pytest.raises(ValueError):
-            s.add(times=times, poses=poses, context=[1e3, 0, 0], allow_outside=True) if kind == "fake" else (
+            s.add(
+                times=times, poses=poses, context=[1e3, 0, 0], allow_outside=True, allow_duplicate=True
+            ) if kind == "fake" else (
                 s.add(times=times, poses=np.full_like(poses, np.nan), context=[0.5, 0, 0])
             )
         assert s.n_events == before_events
@@ -697,3 +701,19 @@ def test_new_refuses_configurations_that_would_break_later_commands(tmp_path, ch
     with pytest.raises(SessionError, match=match):
         Session.create(tmp_path / "s", {**CONFIG, **change})
     assert not (tmp_path / "s" / "session.sqlite").exists()
+
+
+def test_the_same_demonstration_twice_is_refused(tmp_path):
+    """Issue 9.3: adding the same file again (a retry) does not count it twice, unless asked."""
+    with new_session(tmp_path, "fake") as s:
+        times, poses = synthetic_demo(context_of(0))
+        first = s.add(times=times, poses=poses, context=context_of(0))
+        n_events = s.n_events
+        with pytest.raises(SessionError, match=f"identical to the one logged as event {first.event}"):
+            s.add(times=times, poses=poses, context=context_of(0))
+        assert s.n_events == n_events
+        s.add(times=times, poses=poses, context=context_of(0), allow_duplicate=True)
+        assert s.n_events == n_events + 1
+        poses2 = poses.copy()
+        poses2[3, 0] += 1e-9  # any difference is a new demonstration
+        s.add(times=times, poses=poses2, context=context_of(0))

@@ -980,6 +980,7 @@ class Session:
         quat_order: str = "wxyz",
         source: str | None = None,
         allow_outside: bool = False,
+        allow_duplicate: bool = False,
     ) -> AddRecord:
         """Validate a demonstration, give it to the learner and log it durably.
 
@@ -1005,6 +1006,9 @@ class Session:
             Where it came from (e.g. the file name), stored with the event.
         allow_outside : bool
             Accept a context outside the task region (see :meth:`check_context`).
+        allow_duplicate : bool
+            Accept a demonstration whose times and poses equal a logged one's (by default a
+            second ``add`` of the same file is refused: a retry must not count it twice).
 
         Returns
         -------
@@ -1038,6 +1042,16 @@ class Session:
         if ctx is None:
             raise ValueError("the demonstration has no context; give one (x, y, yaw), e.g. --context")
         self.check_context(ctx, allow_outside)
+        if not allow_duplicate:
+            same = self.conn.execute(
+                "SELECT seq FROM events WHERE kind = 'demonstration' AND times = ? AND poses = ? LIMIT 1",
+                (_array_to_blob(d.times), _array_to_blob(d.poses)),
+            ).fetchone()
+            if same is not None:
+                raise SessionError(
+                    f"this demonstration is identical to the one logged as event {same[0]}; pass "
+                    "--allow-duplicate (allow_duplicate=True) to add it again"
+                )
         meta = {**d.metadata, **dict(metadata or {})}
         meta = validate_demonstration(d.times[:2], d.poses[:2], metadata=meta).metadata
         with self._updating_learner() as learner:
@@ -1061,6 +1075,7 @@ class Session:
         quat_order: str | None = None,
         min_length: int = 2,
         allow_outside: bool = False,
+        allow_duplicate: bool = False,
     ) -> AddRecord:
         """Read one demonstration file (CSV, NPZ, HDF5) and :meth:`add` it.
 
@@ -1074,15 +1089,17 @@ class Session:
             Quaternion order, where the file does not say.
         min_length : int
             Minimum number of samples.
-        allow_outside : bool
-            Accept a context outside the task region.
+        allow_outside, allow_duplicate : bool
+            See :meth:`add`.
 
         Returns
         -------
         AddRecord
         """
         d = read_demo(path, quat_order=quat_order, min_length=min_length)
-        return self.add(d, context=context, source=str(path), allow_outside=allow_outside)
+        return self.add(
+            d, context=context, source=str(path), allow_outside=allow_outside, allow_duplicate=allow_duplicate
+        )
 
     def check_context(self, context: np.ndarray, allow_outside: bool = False) -> None:
         """Refuse a context outside the task region by more than :data:`REGION_TOLERANCE`.

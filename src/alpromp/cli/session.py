@@ -192,6 +192,7 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
 )
 @_int_option("--min-length", default=2, minimum=2, help="Minimum number of samples.")
 @outside_option
+@click.option("--allow-duplicate", is_flag=True, help="Add a demonstration identical to a logged one.")
 @json_option
 @_fail_cleanly
 def add(
@@ -201,6 +202,7 @@ def add(
     quat_order: str | None,
     min_length: int,
     allow_outside: bool,
+    allow_duplicate: bool,
     as_json: bool,
 ) -> None:
     """Add the demonstration in DEMO_FILE (CSV, NPZ or HDF5) to the session.
