@@ -717,3 +717,25 @@ def test_the_same_demonstration_twice_is_refused(tmp_path):
         poses2 = poses.copy()
         poses2[3, 0] += 1e-9  # any difference is a new demonstration
         s.add(times=times, poses=poses2, context=context_of(0))
+
+
+def test_a_second_writer_behind_a_deleted_lock_cannot_write_a_stale_view(tmp_path):
+    """Issue 9.4: with session.lock deleted, a second writer gets in; the first writer's next
+    write is refused by the database check, and status and export agree afterwards."""
+    path = tmp_path / "sess"
+    new_session(tmp_path, "fake", snapshot_every=1).close()
+    first = Session.open(path)
+    try:
+        times, poses = synthetic_demo(context_of(0))
+        first.add(times=times, poses=poses, context=context_of(0))
+        (path / "session.lock").unlink()
+        with Session.open(path) as second:
+            times, poses = synthetic_demo(context_of(1))
+            second.add(times=times, poses=poses, context=context_of(1))
+        times, poses = synthetic_demo(context_of(2))
+        with pytest.raises(SessionError, match="another command changed the session"):
+            first.add(times=times, poses=poses, context=context_of(2))
+    finally:
+        first.close()
+    with Session.open(path) as s:
+        assert s.status()["n_demos"] == len(s.demonstrations()) == 2

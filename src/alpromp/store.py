@@ -932,8 +932,18 @@ class Session:
         """Append one event in its own durable transaction; return its sequence number.
 
         The in-memory learner must already reflect the event (see :meth:`_updating_learner`).
+        Writers are serialised by the database, not only by the lock file: inside the write
+        transaction the log must still end at the last event this learner reflects; if another
+        command appended meanwhile (say ``session.lock`` was deleted), nothing is logged.
         """
         with self._transaction() as conn:
+            last = int(conn.execute("SELECT COALESCE(MAX(seq), 0) FROM events").fetchone()[0])
+            if last != self._learner_events:
+                raise SessionError(
+                    f"{self.path}: another command changed the session meanwhile (event {last} is "
+                    f"newer than this command's view, event {self._learner_events}); nothing was "
+                    "logged, run the command again"
+                )
             cur = conn.execute(
                 "INSERT INTO events (kind, created_at, context, data, times, poses) "
                 "VALUES (?, ?, ?, ?, ?, ?)",
