@@ -739,3 +739,38 @@ def test_a_second_writer_behind_a_deleted_lock_cannot_write_a_stale_view(tmp_pat
         first.close()
     with Session.open(path) as s:
         assert s.status()["n_demos"] == len(s.demonstrations()) == 2
+
+
+def test_bit_rot_in_a_stored_demonstration_is_detected(tmp_path):
+    """Issue 9.6: a z of 0.13 that became 2.4e307 in the stored poses is caught on opening and by
+    `session verify`, which names the event; an intact session verifies clean."""
+    from alpromp.store import _array_to_blob, _blob_to_array
+
+    with new_session(tmp_path, "fake", snapshot_every=0) as s:
+        for i in range(3):
+            times, poses = synthetic_demo(context_of(i))
+            s.add(times=times, poses=poses, context=context_of(i))
+        assert s.verify() == []
+        target = s.events(kind="demonstration")[1].seq
+    db = tmp_path / "sess" / "session.sqlite"
+    con = sqlite3.connect(db)
+    poses = _blob_to_array(con.execute("SELECT poses FROM events WHERE seq = ?", (target,)).fetchone()[0])
+    poses[5, 2] = 2.4e307
+    con.execute("DROP TRIGGER events_append_only_update")  # bit rot does not ask the triggers
+    con.execute("UPDATE events SET poses = ? WHERE seq = ?", (_array_to_blob(poses), target))
+    con.commit()
+    con.close()
+    with (
+        pytest.raises(SessionError, match=f"event {target} .* damaged"),
+        Session.open(tmp_path / "sess") as s,
+    ):
+        s.status()
+    with Session.open(tmp_path / "sess", use_snapshot=False) as s:
+        assert [seq for seq, _ in s.verify()] == [target]
+    cli = subprocess.run(
+        [sys.executable, "-m", "alpromp.cli", "session", "verify", str(tmp_path / "sess")],
+        capture_output=True,
+        text=True,
+        env=_child_env(),
+    )
+    assert cli.returncode == 1 and f"event {target}: checksum mismatch" in cli.stderr

@@ -52,6 +52,7 @@ import datetime as _dt
 import difflib
 import errno
 import fcntl
+import hashlib
 import importlib
 import inspect
 import io
@@ -247,6 +248,35 @@ def jsonable(obj: Any) -> Any:
         return o
 
     return fix(obj)
+
+
+def _event_checksum(
+    kind: str, context: str | None, data: str, times: bytes | None, poses: bytes | None
+) -> str:
+    """SHA-256 (16 hex digits) over an event's stored columns, ``data`` without its checksum."""
+    digest = hashlib.sha256()
+    for part in (kind, context, data):
+        digest.update(b"\x00" if part is None else part.encode())
+        digest.update(b"\x1f")
+    for blob in (times, poses):
+        digest.update(b"\x00" if blob is None else blob)
+        digest.update(b"\x1f")
+    return digest.hexdigest()[:16]
+
+
+def _verify_row(
+    seq: int, kind: str, context: str | None, data: str, times: bytes | None, poses: bytes | None
+):
+    """``(parsed data, problem or None)`` for one stored event; events logged before checksums
+    existed (no ``checksum`` in their data) are accepted as they are."""
+    try:
+        parsed = json.loads(data)
+        stored = parsed.pop("checksum", None) if isinstance(parsed, dict) else None
+    except ValueError:
+        return None, "its data is not JSON"
+    if stored is not None and stored != _event_checksum(kind, context, _dumps(parsed), times, poses):
+        return parsed, "checksum mismatch (the stored bytes changed after it was logged)"
+    return parsed, None
 
 
 def _array_to_blob(arr: np.ndarray) -> bytes:
@@ -751,18 +781,29 @@ class Session:
             args.append(kind)
         out = []
         for seq, k, created, ctx, data, times, poses in self.conn.execute(sql + " ORDER BY seq", args):
+            parsed, problem = _verify_row(seq, k, ctx, data, times, poses)
+            if problem is not None:
+                raise SessionError(
+                    f"{self.path}: event {seq} ({k}) is damaged: {problem}; "
+                    "`alpromp session verify` lists every damaged event"
+                )
             out.append(
                 Event(
                     seq=seq,
                     kind=k,
                     created_at=created,
                     context=None if ctx is None else np.array(json.loads(ctx), dtype=float),
-                    data=json.loads(data),
+                    data=parsed,
                     times=_blob_to_array(times),
                     poses=_blob_to_array(poses),
                 )
             )
         return out
+
+    def verify(self) -> list[tuple[int, str]]:
+        """Check every event's checksum; returns ``(seq, problem)`` for each damaged event."""
+        rows = self.conn.execute("SELECT seq, kind, context, data, times, poses FROM events ORDER BY seq")
+        return [(seq, p) for seq, *row in rows if (p := _verify_row(seq, *row)[1]) is not None]
 
     def demonstrations(self) -> list[Demonstration]:
         """All logged demonstrations, with ``alpromp_event`` and ``recorded_at`` metadata."""
@@ -944,17 +985,15 @@ class Session:
                     f"newer than this command's view, event {self._learner_events}); nothing was "
                     "logged, run the command again"
                 )
+            ctx_text = None if context is None else _dumps([float(v) for v in context])
+            payload = json.loads(_dumps(dict(data or {})))  # as it will read back
+            times_blob = None if times is None else _array_to_blob(times)
+            poses_blob = None if poses is None else _array_to_blob(poses)
+            payload["checksum"] = _event_checksum(kind, ctx_text, _dumps(payload), times_blob, poses_blob)
             cur = conn.execute(
                 "INSERT INTO events (kind, created_at, context, data, times, poses) "
                 "VALUES (?, ?, ?, ?, ?, ?)",
-                (
-                    kind,
-                    _now(),
-                    None if context is None else _dumps([float(v) for v in context]),
-                    _dumps(dict(data or {})),
-                    None if times is None else _array_to_blob(times),
-                    None if poses is None else _array_to_blob(poses),
-                ),
+                (kind, _now(), ctx_text, _dumps(payload), times_blob, poses_blob),
             )
         seq = int(cur.lastrowid)
         self._learner_events = seq

@@ -252,6 +252,21 @@ def infeasible(directory: Path, context: Any, allow_outside: bool) -> None:
 
 @group.command()
 @session_dir
+@_fail_cleanly
+def verify(directory: Path) -> None:
+    """Check the checksum of every logged event; exit 1 naming each damaged one."""
+    with Session.open(directory, use_snapshot=False) as s:
+        damaged = s.verify()
+        n = s.n_events
+    if damaged:
+        for seq, problem in damaged:
+            click.echo(f"event {seq}: {problem}", err=True)
+        raise click.ClickException(f"{len(damaged)} of {n} events are damaged")
+    click.echo(f"all {n} events intact")
+
+
+@group.command()
+@session_dir
 @json_option
 @_fail_cleanly
 def status(directory: Path, as_json: bool) -> None:
