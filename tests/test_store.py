@@ -774,3 +774,21 @@ def test_bit_rot_in_a_stored_demonstration_is_detected(tmp_path):
         env=_child_env(),
     )
     assert cli.returncode == 1 and f"event {target}: checksum mismatch" in cli.stderr
+
+
+def test_a_failing_snapshot_on_close_does_not_fail_a_committed_add(tmp_path, monkeypatch):
+    """Issue 9.3: on a full disk the snapshot written on close failed and `add` exited 1 although
+    the demonstration was committed (so a retry duplicated it). Now it is a warning."""
+
+    def disk_full(self):
+        raise sqlite3.OperationalError("disk I/O error")
+
+    with new_session(tmp_path, "fake", snapshot_every=0) as s:
+        times, poses = synthetic_demo(context_of(0))
+        s.add(times=times, poses=poses, context=context_of(0))
+        monkeypatch.setattr(Session, "_write_snapshot", disk_full)
+        with pytest.warns(UserWarning, match="every event is saved"):
+            s.close()
+    monkeypatch.undo()
+    with Session.open(tmp_path / "sess") as s:
+        assert len(s.demonstrations()) == 1

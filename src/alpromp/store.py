@@ -715,6 +715,8 @@ class Session:
         try:
             if self._learner is not None and self._learner_events > self._snapshot_events:
                 self._write_snapshot()
+        except (OSError, sqlite3.Error) as exc:  # every event is committed: the cache can wait
+            warnings.warn(f"could not write a snapshot (every event is saved): {exc}", stacklevel=2)
         finally:
             conn, self._conn = self._conn, None
             try:
