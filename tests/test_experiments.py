@@ -115,6 +115,42 @@ def test_pool_is_cached_and_reloaded_identically(tiny_run, tmp_path):
         pool.index_of([9.0, 9.0, 0.0])
 
 
+def test_damaged_caches_are_rebuilt_with_a_warning(tiny_run):
+    """Issue 9.10: a truncated trial record and a corrupt pool cache are caches: rerun, warn."""
+    out, summary = tiny_run
+    record = sorted((out / "cache" / "trials").glob("trial-*.json"))[0]
+    record.write_text(record.read_text()[:40])
+    pool_file = next((out / "cache").glob("pool-*.h5"))
+    pool_bytes = pool_file.read_bytes()
+    with pytest.warns(UserWarning, match="unreadable trial record"):
+        again = reproduce(out, "quick", seed=0, n_jobs=1, progress=False, **TINY)
+    assert again["strategies"] == summary["strategies"]
+    json.loads(record.read_text())  # rewritten whole
+    pool_file.write_bytes(b"not an HDF5 file")
+    with pytest.warns(UserWarning, match="unreadable pool cache"):
+        pool = build_pool(sim_region(), TINY["grid_step"], TINY["n_yaw"], 0, out / "cache", progress=False)
+    assert pool.feasible.any() and pool_file.read_bytes()[:4] == pool_bytes[:4]
+
+
+def test_cli_refuses_an_empty_strategy_list(tmp_path):
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "alpromp.cli",
+            "experiment",
+            "reproduce",
+            "--strategies",
+            "",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and "at least one strategy" in proc.stderr
+
+
 def test_cache_keys_follow_the_source_code(tmp_path, monkeypatch):
     """A changed source file changes the digest in every cache key, so no stale result is reused."""
     from alpromp.experiments import cache

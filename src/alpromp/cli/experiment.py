@@ -88,8 +88,10 @@ def reproduce(
         overrides["n_curve"] = min(n_test, 10 if preset == "quick" else 30)
     if configuration is not None:
         overrides["configuration"] = configuration
-    if strategies:
-        overrides["strategies"] = tuple(s.strip() for s in strategies.split(","))
+    if strategies is not None:
+        overrides["strategies"] = tuple(s.strip() for s in strategies.split(",") if s.strip())
+        if not overrides["strategies"]:
+            raise click.BadParameter("give at least one strategy", param_hint="--strategies")
     start = time.perf_counter()
     try:
         summary = run(
@@ -97,6 +99,8 @@ def reproduce(
         )
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
+    except OSError as exc:
+        raise click.ClickException(f"cannot write the results: {exc}") from None
     click.echo(f"wrote {out_dir}/report.md and summary.json in {time.perf_counter() - start:.0f} s")
     for name, v in summary["strategies"].items():
         lo, hi = v["success_rate_ci95"]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -135,7 +136,10 @@ def build_pool(
     key, meta = pool_key(region, grid_step, n_yaw, seed)
     path = None if cache_dir is None else Path(cache_dir) / f"pool-{key}.h5"
     if path is not None and path.exists():
-        return DemoPool.load(path)
+        try:
+            return DemoPool.load(path)
+        except (OSError, KeyError, ValueError) as exc:  # a damaged cache: record the pool again
+            warnings.warn(f"{path}: unreadable pool cache ({exc}); recording the pool again", stacklevel=2)
     contexts = region.grid(grid_step, n_yaw)
     jobs = [(i, c, seed) for i, c in enumerate(contexts)]
     results = parallel_map(

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import json
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -202,7 +203,10 @@ def run_trial_cached(job: dict) -> dict:
     """
     path = job.get("record")
     if path is not None and Path(path).exists():
-        return json.loads(Path(path).read_text())
+        try:
+            return json.loads(Path(path).read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:  # a cache: rerun the trial
+            warnings.warn(f"{path}: unreadable trial record ({exc}); running the trial again", stacklevel=2)
     result = run_trial(job)
     if path is not None:
         tmp = Path(f"{path}.tmp")
