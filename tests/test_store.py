@@ -293,7 +293,7 @@ def test_bad_config(tmp_path):
         Session.create(tmp_path / "a", {"strategy": "x"}, learner_cls=FakeLearner)
     with pytest.raises(SessionError, match="lo < hi"):
         Session.create(tmp_path / "b", {"region": {"x": [1, 0], "y": [0, 1]}}, learner_cls=FakeLearner)
-    with pytest.raises(SessionError, match="invalid learner parameters"):
+    with pytest.raises(SessionError, match="unknown parameter"):
         Session.create(tmp_path / "c", {**CONFIG, "bogus_param": 1}, learner_cls=FakeLearner)
     assert not (tmp_path / "c").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
@@ -694,6 +694,7 @@ def test_a_corrupt_snapshot_falls_back_to_replay(tmp_path, damage):
         ({"seed": -1}, "seed"),
         ({"seed": "abc"}, "seed"),
         ({"object_height": float("nan")}, "object_height"),
+        ({"straetgy": "random"}, "did you mean 'strategy'"),
     ],
 )
 def test_new_refuses_configurations_that_would_break_later_commands(tmp_path, change, match):

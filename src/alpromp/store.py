@@ -597,6 +597,15 @@ class Session:
         kwargs, options = learner_kwargs_from_config(config)
         kwargs[_region_key(lcls)] = {k: list(v) for k, v in kwargs.pop("region").items()}
         try:
+            known = set(inspect.signature(lcls).parameters)
+        except (TypeError, ValueError):  # pragma: no cover - builtins
+            known = set()
+        unknown = sorted(set(kwargs) - known) if known else []
+        if unknown:
+            close = difflib.get_close_matches(unknown[0], sorted(known | set(SESSION_KEYS)), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise SessionError(f"config: unknown parameter(s) {unknown}{hint}")
+        try:
             learner = _make_learner(lcls, kwargs)
             params = learner.get_params()
             learner.status()  # learners validate their parameters lazily; fail now, not later
