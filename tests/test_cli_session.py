@@ -157,6 +157,12 @@ def test_whole_session(tmp_path):
     proc = alpromp("session", "next", sess, "--png", tmp_path / "a_file" / "x.png")
     assert proc.stdout.count("demonstrate ") == 1 and "could not be written" in proc.stderr
 
+    # issue 9.3: the same file again is refused, unless --allow-duplicate
+    proc = alpromp("session", "add", sess, tmp_path / "demo0.csv", check=False)
+    assert proc.returncode == 1 and "--allow-duplicate" in proc.stderr
+    alpromp("session", "add", sess, tmp_path / "demo0.csv", "--allow-duplicate")
+    n_demos += 1
+
     # the session still opens and replays to the same state (prose status)
     out = alpromp("session", "status", sess).stdout
     assert f"demonstrations: {n_demos}\n" in out and "stopping criterion" in out

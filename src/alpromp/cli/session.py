@@ -216,6 +216,7 @@ def add(
             quat_order=quat_order,
             min_length=min_length,
             allow_outside=allow_outside,
+            allow_duplicate=allow_duplicate,
         )
         n_demos = len(s.events(kind="demonstration"))
     if as_json:
