@@ -42,10 +42,11 @@ on the candidate through its yaw alone, so
 small batches and uses the (degree 4) polynomial form for large ones.
 
 The via-points need not come from a grasp GMM: any *condition model* with ``weights_``,
-``n_components_`` and ``condition_poses(contexts) -> (means (C, R, 7), covs (C, R, 7, 7))``
-works, e.g. :class:`~alpromp.context.StartPoseModel` for ProMPs of object-frame trajectories
-(phase 0). The fast paths above rely on the grasp GMM's map; other models take a plain batched
-evaluation of the same formulas (:func:`_batched_log_likelihoods`).
+``n_components_``, ``condition_poses(contexts) -> (means (C, R, 7), covs (C, R, 7, 7))`` and
+``condition_means(contexts)`` (the first of those, possibly cheaper) works, e.g.
+:class:`~alpromp.context.StartPoseModel` for ProMPs of object-frame trajectories (phase 0).
+The fast paths above rely on the grasp GMM's map; other models take a plain batched evaluation
+of the same formulas (:func:`_batched_log_likelihoods`).
 """
 
 from __future__ import annotations
@@ -71,9 +72,9 @@ ConditionModel = GraspPoseGMM | StartPoseModel
 
 STRATEGIES = ("random", "least_confident", "min_margin", "max_entropy", "greatest_mahalanobis")
 _CHUNK_MATRICES = 4_096  # (candidate, ProMP, component) triples per vectorised block
-#: Entries (i, k) of a pose covariance that change sign when the quaternion is negated.
-CROSS = np.zeros((7, 7))
-CROSS[:3, 3:] = CROSS[3:, :3] = 1.0
+# entries (i, k) of a pose covariance that change sign when the quaternion is negated
+_CROSS = np.zeros((7, 7))
+_CROSS[:3, 3:] = _CROSS[3:, :3] = 1.0
 _FLIP = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0, -1.0])  # diagonal of D (quaternion negation)
 _LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -197,6 +198,21 @@ def _signs(marg: GraspMarginals, means: np.ndarray) -> np.ndarray:
     return (np.swapaxes(dots, 1, 2) < 0.0).astype(np.intp)
 
 
+def align_via_points(
+    means: np.ndarray, covs: np.ndarray, reference: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Flip pose Gaussians into the hemisphere of reference quaternion(s), exactly.
+
+    ``means`` ``(..., 7)`` and ``covs`` ``(..., 7, 7)`` broadcast against ``reference``
+    ``(..., 4)``; where ``mean[3:] . reference < 0`` the quaternion part is negated (``D mean``)
+    and so are the cross-covariances (``D cov D``). Returns new arrays.
+    """
+    flip = np.einsum("...i,...i->...", means[..., 3:], reference) < 0
+    means = np.where(flip[..., None], means * _FLIP, means)
+    covs = np.where(flip[..., None, None], covs * (1.0 - 2.0 * _CROSS), covs)
+    return means, covs
+
+
 def _sign_coefficients(marg: GraspMarginals, grasp_model: GraspPoseGMM) -> np.ndarray:
     """``(2, R J)`` with ``q_r(psi) . m_j = cos(psi/2) a + sin(psi/2) b`` (columns (R, J)).
 
@@ -235,11 +251,7 @@ def mahalanobis_distances(
     chunk = max(1, 8 * _CHUNK_MATRICES // (n_j * n_r))
     out = np.empty((len(ctx), n_j, n_r))
     for start in range(0, len(ctx), chunk):
-        block = ctx[start : start + chunk]
-        if isinstance(grasp_model, GraspPoseGMM):
-            means = grasp_model.base_frame_means(block)
-        else:
-            means = grasp_model.condition_poses(block)[0]
+        means = grasp_model.condition_means(ctx[start : start + chunk])
         c = len(means)
         d2 = _whitened_sq_norms(terms.chol_inv, bias, means.reshape(-1, 7))  # (Q, c R)
         d2 = np.moveaxis(d2.reshape(n_j, 2, c, n_r), (2, 3), (0, 1))  # (c, R, J, 2)
@@ -564,9 +576,8 @@ def _batched_log_likelihoods(
     chunk = max(1, _CHUNK_MATRICES // (n_j * model.n_components_))
     for start in range(0, len(ctx), chunk):
         means, covs = model.condition_poses(ctx[start : start + chunk])  # (c, R, 7), (c, R, 7, 7)
-        flip = np.swapaxes(_signs(marg, means), 1, 2)[..., None]  # (c, R, J, 1)
-        y = np.where(flip == 1, means[:, :, None] * _FLIP, means[:, :, None])  # (c, R, J, 7)
-        sig = np.where(flip[..., None] == 1, covs[:, :, None] * (1.0 - 2.0 * CROSS), covs[:, :, None])
+        # (c, R, J, 7), (c, R, J, 7, 7): each component in the hemisphere of each ProMP's mean
+        y, sig = align_via_points(means[:, :, None], covs[:, :, None], marg.means[:, 3:])
         delta = y - marg.means  # (c, R, J, 7)
         if conditioned:
             gain = np.swapaxes(np.linalg.solve(sig + marg.covs, marg.covs), -1, -2)  # S M^{-1} (symmetric M)
@@ -739,10 +750,7 @@ def best_match(
     j, r = np.unravel_index(int(np.argmin(score)), score.shape)
     marg_mean = library.promps_[j].marginal_at(grasp_phase)[0]
     means, covs = grasp_model.condition_poses(ctx)
-    y, cov = means[0, r].copy(), covs[0, r].copy()
-    if y[3:] @ marg_mean[3:] < 0:
-        y[3:] *= -1.0
-        cov *= 1.0 - 2.0 * CROSS
+    y, cov = align_via_points(means[0, r], covs[0, r], marg_mean[3:])
     conditioned = library.promps_[j].condition(grasp_phase, y, cov)
     dist = float(d[j, r])
     return Match(int(j), int(r), dist, float(stats.chi2.sf(dist**2, df=7)), conditioned)

@@ -204,6 +204,10 @@ class GraspPoseGMM:
         """The via-points of the base-frame ProMPs for each context: :meth:`in_base_frame`."""
         return self.in_base_frame(contexts)
 
+    def condition_means(self, contexts: object) -> np.ndarray:
+        """The via-points' means alone, ``(C, R, 7)``: :meth:`base_frame_means`."""
+        return self.base_frame_means(contexts)
+
     def base_frame_means(self, contexts: object) -> np.ndarray:
         """Component means mapped to the base frame, ``(C, R, 7)`` (no covariances).
 
@@ -325,3 +329,7 @@ class StartPoseModel:
         means = np.einsum("cij,cj->ci", a_inv, self.mean_[None] - b)
         covs = a_inv @ self.covariance_ @ a
         return means[:, None], covs[:, None]
+
+    def condition_means(self, contexts: object) -> np.ndarray:
+        """The via-points' means alone, ``(C, 1, 7)``."""
+        return self.condition_poses(contexts)[0]

@@ -51,7 +51,7 @@ from alpromp.context import (
     wrap_yaw,
 )
 from alpromp.library import AddResult, ProMPLibrary
-from alpromp.poses import align_hemisphere, check_poses, make_continuous
+from alpromp.poses import check_poses, make_continuous
 from alpromp.promp import ProMP
 
 LEARNER_STRATEGIES = (*acquisition.STRATEGIES, "feasibility")
@@ -477,8 +477,12 @@ class ActiveLearner:
         """``log p(eta | feasible)``: the ProMP mixture (weights N_j / N) at the grasp pose."""
         model, phase = self._condition_model()
         log_lik = acquisition.log_likelihoods(self.library_, model, ctx, phase, self.likelihood)
+        return logsumexp(log_lik + self._log_mixing_weights(), axis=1)
+
+    def _log_mixing_weights(self) -> np.ndarray:
+        """``log pi_j`` with :math:`\\pi_j = N_j / N`, the ProMPs' shares of the demonstrations."""
         counts = np.bincount(self.library_.assignments_, minlength=self.library_.n_promps)
-        return logsumexp(log_lik + np.log(counts / counts.sum()), axis=1)
+        return np.log(counts / counts.sum())
 
     def feasible_probability(self, contexts: object) -> np.ndarray:
         """Two-class posterior ``p(feasible | eta)`` (uniform class prior), ``(C,)``.
@@ -606,10 +610,7 @@ class ActiveLearner:
             raise ValueError("no demonstrations yet: nothing to plan with")
         ctx = check_contexts(context, "context")
         model, phase = self._condition_model()
-        log_prior = None
-        if self.plan_selection == "weighted_mahalanobis":
-            counts = np.bincount(self.library_.assignments_, minlength=self.library_.n_promps)
-            log_prior = np.log(counts / counts.sum())
+        log_prior = self._log_mixing_weights() if self.plan_selection == "weighted_mahalanobis" else None
         match = acquisition.best_match(self.library_, model, ctx, phase, log_prior)
         promp = match.promp
         if self.frame == "object" and self.grasp_source == "gmm":
@@ -628,11 +629,7 @@ class ActiveLearner:
         """Condition an object-frame ProMP on the grasp component nearest its grasp marginal."""
         gmm = self.grasp_model_
         mean, cov = promp.marginal_at(self.grasp_phase)
-        means = align_hemisphere(gmm.means_, mean[3:])
-        flipped = gmm.means_[:, 3:] @ mean[3:] < 0
-        covs = np.where(
-            flipped[:, None, None], gmm.covariances_ * (1.0 - 2.0 * acquisition.CROSS), gmm.covariances_
-        )
+        means, covs = acquisition.align_via_points(gmm.means_, gmm.covariances_, mean[3:])
         diff = means - mean
         d2 = np.einsum("ri,ri->r", diff, np.linalg.solve(covs + cov, diff[..., None])[..., 0])
         r = int(np.argmin(d2))

@@ -264,9 +264,7 @@ def _event_checksum(
     return digest.hexdigest()[:16]
 
 
-def _verify_row(
-    seq: int, kind: str, context: str | None, data: str, times: bytes | None, poses: bytes | None
-):
+def _verify_row(kind: str, context: str | None, data: str, times: bytes | None, poses: bytes | None):
     """``(parsed data, problem or None)`` for one stored event; events logged before checksums
     existed (no ``checksum`` in their data) are accepted as they are."""
     try:
@@ -792,7 +790,7 @@ class Session:
             args.append(kind)
         out = []
         for seq, k, created, ctx, data, times, poses in self.conn.execute(sql + " ORDER BY seq", args):
-            parsed, problem = _verify_row(seq, k, ctx, data, times, poses)
+            parsed, problem = _verify_row(k, ctx, data, times, poses)
             if problem is not None:
                 raise SessionError(
                     f"{self.path}: event {seq} ({k}) is damaged: {problem}; "
@@ -814,7 +812,7 @@ class Session:
     def verify(self) -> list[tuple[int, str]]:
         """Check every event's checksum; returns ``(seq, problem)`` for each damaged event."""
         rows = self.conn.execute("SELECT seq, kind, context, data, times, poses FROM events ORDER BY seq")
-        return [(seq, p) for seq, *row in rows if (p := _verify_row(seq, *row)[1]) is not None]
+        return [(seq, p) for seq, *row in rows if (p := _verify_row(*row)[1]) is not None]
 
     def demonstrations(self) -> list[Demonstration]:
         """All logged demonstrations, with ``alpromp_event`` and ``recorded_at`` metadata."""

@@ -34,8 +34,8 @@ from alpromp.configurations import ABLATION, get_configuration
 from alpromp.context import to_object_frame
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import DemoPool, build_pool, pool_key
-from alpromp.experiments.trials import label_from_pool, resolve_pool
-from alpromp.learner import ActiveLearner, TaskRegion
+from alpromp.experiments.trials import TrialConfig, label_from_pool, resolve_pool, run_episode
+from alpromp.learner import ActiveLearner
 
 BASELINES = ("nearest-demonstration", "contextual-promp")
 CURVE_CONFIGURATIONS = ("default", "paper")
@@ -85,18 +85,27 @@ def purity(assignments: list[int], labels: list[str]) -> float:
     return sum(c.most_common(1)[0][1] for c in members.values()) / max(len(assignments), 1)
 
 
-def _learner(name: str, region: TaskRegion, object_height: float, settings: Settings, seed: int):
-    conf = get_configuration(name)
-    return ActiveLearner(
-        region,
-        strategy="greatest_mahalanobis",
-        seed=seed,
-        object_height=object_height,
+def _learner(name: str, job: dict, seed: int) -> ActiveLearner:
+    """A Greatest-Mahalanobis learner of configuration ``name`` on the study's grid."""
+    settings: Settings = job["settings"]
+    config = TrialConfig(
+        region=job["region"],
         grid_step=settings.grid_step,
         n_yaw=settings.n_yaw,
-        library_params=dict(conf.library_params),
-        **conf.learner_params,
+        object_height=job["object_height"],
+        configuration=name,
     )
+    return config.learner("greatest_mahalanobis", seed)
+
+
+def _plan_of(learner: ActiveLearner):
+    """``context -> (times, poses)`` of the learner's plans (the baselines' ``plan`` signature)."""
+
+    def plan(ctx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = learner.plan(ctx)
+        return p.times, p.poses
+
+    return plan
 
 
 def _baseline(name: str, object_height: float):
@@ -108,17 +117,13 @@ def _baseline(name: str, object_height: float):
 
 
 def _execute_all(plan, tests: np.ndarray, seed: int, world, executor: dict) -> dict:
-    from alpromp.sim import execute
+    from alpromp.experiments.reproduce import reason_category
 
-    counts = Counter()
-    reasons = Counter()
+    counts, reasons = Counter(), Counter()
     for i, ctx in enumerate(tests):
-        times, poses = plan(ctx)
-        out = execute(times, poses, ctx, seed=seed * 100_003 + i, world=world, **executor)
+        out = run_episode(*plan(ctx), ctx, seed, i, world, executor)
         counts[out.status] += 1
         if not out.success:
-            from alpromp.experiments.reproduce import reason_category
-
             reasons[reason_category(out.reason)] += 1
     return {
         "success": counts["success"],
@@ -149,7 +154,7 @@ def run_curve(job: dict) -> list[dict]:
             result = _execute_all(planner.plan, tests, settings.test_seed, world, {})
             out.append({"name": name, "n_demos": n, **result})
         return out
-    learner = _learner(name, TaskRegion.from_dict(job["region"]), job["object_height"], settings, 0)
+    learner = _learner(name, job, 0)
     executor = dict(get_configuration(name).executor)
     t0 = time.perf_counter()
     for k, i in enumerate(order, start=1):
@@ -157,12 +162,7 @@ def run_curve(job: dict) -> list[dict]:
         if k not in checkpoints:
             continue
         learn_s = time.perf_counter() - t0
-
-        def plan(ctx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            p = learner.plan(ctx)
-            return p.times, p.poses
-
-        result = _execute_all(plan, tests, settings.test_seed, world, executor)
+        result = _execute_all(_plan_of(learner), tests, settings.test_seed, world, executor)
         assignments = list(learner.library_.assignments_)
         out.append(
             {
@@ -184,19 +184,12 @@ def run_active(job: dict) -> dict:
 
     pool = resolve_pool(job["pool"])
     settings: Settings = job["settings"]
-    learner = _learner(
-        job["name"], TaskRegion.from_dict(job["region"]), job["object_height"], settings, job["seed"]
-    )
+    learner = _learner(job["name"], job, job["seed"])
     while learner.n_demos < job["n_demos"]:
         label_from_pool(learner, pool, learner.propose()[0])
-
-    def plan(ctx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p = learner.plan(ctx)
-        return p.times, p.poses
-
     world = World(settings.test_seed)
     executor = dict(get_configuration(job["name"]).executor)
-    result = _execute_all(plan, np.asarray(job["tests"]), settings.test_seed, world, executor)
+    result = _execute_all(_plan_of(learner), np.asarray(job["tests"]), settings.test_seed, world, executor)
     return {"name": job["name"], "seed": job["seed"], "n_promps": learner.library_.n_promps, **result}
 
 

@@ -91,6 +91,17 @@ def label_from_pool(learner: ActiveLearner, pool: DemoPool, context: np.ndarray)
     return False
 
 
+def run_episode(times, poses, context, seed: int, index: int, world, executor: dict | None = None):
+    """Execute one plan in the simulator; episode ``index`` of a test set seeded by ``seed``.
+
+    Every evaluation seeds its episodes this way, so that two methods tested on the same poses
+    with the same seed meet the same placement noise (paired comparisons).
+    """
+    from alpromp.sim import execute
+
+    return execute(times, poses, context, seed=seed * 100_003 + index, world=world, **(executor or {}))
+
+
 def evaluate(
     learner: ActiveLearner,
     contexts: np.ndarray,
@@ -104,15 +115,13 @@ def evaluate(
     With ``render_first``, a PNG of the first episode's end state is written to that path;
     ``executor`` holds keyword arguments of :func:`alpromp.sim.execute`.
     """
-    from alpromp.sim import World, execute, render_outcome
+    from alpromp.sim import World, render_outcome
 
     world = world if world is not None else World(seed)
     out = []
     for i, ctx in enumerate(np.atleast_2d(contexts)):
         plan = learner.plan(ctx)
-        outcome = execute(
-            plan.times, plan.poses, ctx, seed=seed * 100_003 + i, world=world, **(executor or {})
-        )
+        outcome = run_episode(plan.times, plan.poses, ctx, seed, i, world, executor)
         if render_first and i == 0:
             render_outcome(outcome, render_first)
         out.append(
