@@ -218,3 +218,19 @@ def test_cli_help():
         check=True,
     )
     assert "--full" in out.stdout and "--scheduler" in out.stdout
+
+
+def test_cli_refuses_both_presets_and_an_unreachable_scheduler(tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    from alpromp.cli import main
+    from alpromp.experiments import parallel
+
+    runner = CliRunner()
+    both = runner.invoke(main, ["experiment", "reproduce", "--quick", "--full", "--out", str(tmp_path / "a")])
+    assert both.exit_code == 2 and "--quick and --full exclude each other" in both.output
+    assert not (tmp_path / "a").exists()
+    monkeypatch.setattr(parallel, "SCHEDULER_TIMEOUT", 1)
+    for address in ("tcp://127.0.0.1:9", "nonsense"):
+        with pytest.raises(ValueError, match=f"cannot reach the Dask scheduler at '{address}'"):
+            parallel.parallel_map(abs, [1, 2], scheduler=address, progress=False)

@@ -283,3 +283,35 @@ def test_demonstration_from_any_duck_typing():
     assert d.n_samples == 3 and d.metadata == {}
     with pytest.raises(TypeError):
         Demonstration.from_any(object())
+
+
+def test_truncated_complex_far_and_malformed_files_get_clear_errors(tmp_path):
+    """Issue 9, items 10 and 12: each of these went through or ended in a bare traceback."""
+    d = make_demo()
+    good = tmp_path / "good.npz"
+    F.write_npz(good, d)
+    data = good.read_bytes()
+    for name, cut in (("head.npz", len(data) // 2), ("tail.npz", len(data) - 30)):
+        (tmp_path / name).write_bytes(data[:cut])
+        with pytest.raises(DemoFormatError, match=name.replace(".", r"\.") + ".*truncated or corrupt"):
+            F.read_npz(tmp_path / name)
+    np.savez(tmp_path / "complex.npz", times=d.times, poses=d.poses + 1e-3j, quat_order="wxyz")
+    with pytest.raises(DemoFormatError, match="poses are complex numbers"):
+        F.read_npz(tmp_path / "complex.npz")
+    far = d.poses.copy()
+    far[3, 1] = 1e200
+    with pytest.raises(DemoFormatError, match=r"sample 3: position .* more than 100 m .*metres"):
+        F.validate_demonstration(d.times, far, source="far")
+    F.write_hdf5(tmp_path / "arr.h5", [d])
+    with h5py.File(tmp_path / "arr.h5", "a") as f:
+        f["demo_0000/poses"].attrs["quat_order"] = np.array([b"wxyz", b"xyzw"])
+    with pytest.raises(DemoFormatError, match=r"quat_order must be one string, got an array of shape \(2,\)"):
+        F.read_hdf5(tmp_path / "arr.h5")
+
+
+def test_numbers_with_digit_separators_are_refused():
+    with pytest.raises(DemoFormatError, match="cannot parse context"):
+        F.parse_context("0_0.25, 0, 0")
+    with pytest.raises(ValueError, match="'_'"):
+        F.parse_number("1_000")
+    assert F.parse_number("1e-2") == 0.01

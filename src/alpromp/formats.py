@@ -59,6 +59,8 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import zipfile
+import zlib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,6 +77,7 @@ __all__ = [
     "Demonstration",
     "validate_demonstration",
     "parse_context",
+    "parse_number",
     "read_csv",
     "write_csv",
     "read_npz",
@@ -93,6 +96,8 @@ QUAT_ORDERS = ("wxyz", "xyzw")
 
 #: Default tolerance on ``| ||q|| - 1 |`` below which a quaternion is renormalised.
 QUAT_TOL = 1e-2
+#: Largest accepted position coordinate (m): anything farther is not a robot arm's pose in metres.
+MAX_POSITION = 100.0
 
 HDF5_FORMAT = "alpromp-demos"
 FORMAT_VERSION = 1
@@ -246,6 +251,19 @@ def _infeasible_array(contexts: Any) -> np.ndarray | None:
     return np.asarray(contexts, dtype=float).reshape(-1, 3)
 
 
+def parse_number(text: str) -> float:
+    """A float from text, as :func:`float` but refusing digit separators (``0_0.25`` is a typo).
+
+    Raises
+    ------
+    ValueError
+        If ``text`` is not a number or contains ``_``.
+    """
+    if "_" in text:
+        raise ValueError(f"{text!r} is not a number (it contains '_')")
+    return float(text)
+
+
 def parse_context(value: Any, *, source: str = "context") -> np.ndarray:
     """Parse and validate a planar context ``(x, y, yaw)``.
 
@@ -269,7 +287,7 @@ def parse_context(value: Any, *, source: str = "context") -> np.ndarray:
     if isinstance(value, str):
         parts = [p for p in value.replace(",", " ").split() if p]
         try:
-            arr = np.array([float(p) for p in parts], dtype=float)
+            arr = np.array([parse_number(p) for p in parts], dtype=float)
         except ValueError:
             raise DemoFormatError(f"{source}: cannot parse context {value!r}; expected 'x,y,yaw'") from None
     else:
@@ -333,6 +351,9 @@ def validate_demonstration(
     """
     quat_order = _check_quat_order(quat_order)
     row = row_name or (lambda i: f"sample {i}")
+    for name, value in (("times", times), ("poses", poses)):
+        if np.iscomplexobj(value):
+            raise DemoFormatError(f"{source}: {name} are complex numbers; expected real values")
     try:
         times = np.array(times, dtype=float)
         poses = np.array(poses, dtype=float)
@@ -360,6 +381,13 @@ def validate_demonstration(
         i, j = (int(v) for v in bad_p[0])
         name = _CSV_COLUMNS[quat_order][1 + j]
         raise DemoFormatError(f"{source}, {row(i)}: non-finite value in column {name}")
+    far = np.flatnonzero(np.max(np.abs(poses[:, :3]), axis=1) > MAX_POSITION)
+    if far.size:
+        i = int(far[0])
+        raise DemoFormatError(
+            f"{source}, {row(i)}: position {poses[i, :3].tolist()} is more than {MAX_POSITION:g} m "
+            f"from the robot base (positions are in metres)"
+        )
     dt = np.diff(times)
     bad_dt = np.flatnonzero(dt <= 0)
     if bad_dt.size:
@@ -521,7 +549,7 @@ def read_csv(
         if len(cells) != 8:
             raise DemoFormatError(f"{source}, line {lineno}: expected 8 columns, got {len(cells)}")
         try:
-            values = [float(c) for c in cells]
+            values = [parse_number(c) for c in cells]
         except ValueError:
             bad = next(c for c in cells if not _is_float(c))
             raise DemoFormatError(f"{source}, line {lineno}: not a number: {bad!r}") from None
@@ -545,7 +573,7 @@ def read_csv(
 
 def _is_float(s: str) -> bool:
     try:
-        float(s)
+        parse_number(s)
     except ValueError:
         return False
     return True
@@ -597,7 +625,9 @@ def _atomic_write_text(path: Path, text: str) -> None:
 # --------------------------------------------------------------------------------------------
 
 
-def _str_value(arr: np.ndarray) -> str:
+def _str_value(arr: np.ndarray, what: str) -> str:
+    if isinstance(arr, np.ndarray) and arr.size != 1:
+        raise DemoFormatError(f"{what} must be one string, got an array of shape {arr.shape}")
     val = arr.item() if isinstance(arr, np.ndarray) else arr
     return val.decode() if isinstance(val, bytes) else str(val)
 
@@ -616,7 +646,7 @@ def _demo_from_mapping(
         raise DemoFormatError(f"{source}: missing 'times' or 'poses' array")
     order = quat_order
     if has("quat_order"):
-        stored = _str_value(get("quat_order"))
+        stored = _str_value(get("quat_order"), f"{source}: quat_order")
         if stored not in QUAT_ORDERS:
             raise DemoFormatError(f"{source}: unknown quat_order {stored!r}")
         if quat_order is not None and quat_order != stored:
@@ -630,7 +660,7 @@ def _demo_from_mapping(
     metadata: dict[str, Any] = {}
     if has("metadata"):
         try:
-            metadata = json.loads(_str_value(get("metadata")))
+            metadata = json.loads(_str_value(get("metadata"), f"{source}: metadata"))
         except (json.JSONDecodeError, ValueError):
             raise DemoFormatError(f"{source}: metadata is not a valid JSON string") from None
         if not isinstance(metadata, dict):
@@ -666,8 +696,9 @@ def read_npz(
         archive = np.load(path, allow_pickle=False)
     except FileNotFoundError:
         raise DemoFormatError(f"{source}: no such file") from None
-    except (OSError, ValueError) as exc:
-        raise DemoFormatError(f"{source}: not a readable .npz archive ({exc})") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        msg = f"{source}: not a readable .npz archive, truncated or corrupt ({exc})"
+        raise DemoFormatError(msg) from None
     if not isinstance(archive, np.lib.npyio.NpzFile):
         raise DemoFormatError(f"{source}: not an .npz archive (a single .npy array)")
     opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
@@ -679,6 +710,8 @@ def read_npz(
                 return archive[key]
             except ValueError as exc:  # object arrays need pickle
                 raise DemoFormatError(f"{source}: array {key!r} cannot be loaded ({exc})") from None
+            except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+                raise DemoFormatError(f"{source}: array {key!r} is truncated or corrupt ({exc})") from None
 
         if "poses" in keys:
             return [_demo_from_mapping(load, keys.__contains__, source=source, **opts)]

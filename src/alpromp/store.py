@@ -75,6 +75,7 @@ from alpromp import __version__
 from alpromp.formats import (
     Demonstration,
     parse_context,
+    parse_number,
     read_demo,
     validate_demonstration,
     write_demos,
@@ -300,7 +301,7 @@ def _number(value: Any, what: str) -> float:
         return float(value)
     if isinstance(value, str):
         with contextlib.suppress(ValueError):
-            return float(value)
+            return parse_number(value)
         m = _PI_RE.match(value.lower())
         if m:
             sign, factor, divisor = m.groups()

@@ -26,12 +26,8 @@ def group() -> None:
 
 
 @group.command()
-@click.option(
-    "--quick", "preset", flag_value="quick", default=True, help="Small run, minutes on 2 cores (default)."
-)
-@click.option(
-    "--full", "preset", flag_value="full", help="Paper-scale run: ~700-context pool, 10 trials per strategy."
-)
+@click.option("--quick", is_flag=True, help="Small run, minutes on 2 cores (default).")
+@click.option("--full", is_flag=True, help="Paper-scale run: ~700-context pool, 10 trials per strategy.")
 @click.option("--seed", default=0, show_default=True, help="Seed of everything (pool, trials, test poses).")
 @_out_option("results/reproduce")
 @click.option("--jobs", "n_jobs", default=-1, show_default=True, help="Parallel processes (-1 = all cores).")
@@ -63,7 +59,8 @@ def group() -> None:
 )
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def reproduce(
-    preset,
+    quick,
+    full,
     seed,
     out_dir,
     n_jobs,
@@ -77,6 +74,9 @@ def reproduce(
     quiet,
 ):
     """Run the reproduction and write summary.json, report.md, CSVs and figures to OUT."""
+    if quick and full:
+        raise click.UsageError("--quick and --full exclude each other: choose one")
+    preset = "full" if full else "quick"
     os.environ.setdefault("MUJOCO_GL", "egl")
     from alpromp.experiments.reproduce import reproduce as run
 

@@ -16,6 +16,10 @@ from joblib import Parallel, delayed, parallel_config
 from tqdm.auto import tqdm
 
 
+#: Seconds to wait for a Dask scheduler to answer before giving up.
+SCHEDULER_TIMEOUT = 10
+
+
 @contextlib.contextmanager
 def _backend(scheduler: str | None) -> Iterator[None]:
     if scheduler is None:
@@ -25,8 +29,14 @@ def _backend(scheduler: str | None) -> Iterator[None]:
         from distributed import Client
     except ImportError as exc:  # pragma: no cover - depends on the installation
         raise ValueError("--scheduler needs Dask: pip install 'alpromp[dask]'") from exc
-    with Client(scheduler) as client, parallel_config(backend="dask", wait_for_workers_timeout=60):
-        del client
+    try:
+        client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise ValueError(
+            f"cannot reach the Dask scheduler at {scheduler!r} within {SCHEDULER_TIMEOUT} s ({exc}); "
+            "give the address a running scheduler prints, e.g. tcp://host:8786"
+        ) from None
+    with client, parallel_config(backend="dask", wait_for_workers_timeout=60):
         yield
 
 
