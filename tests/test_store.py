@@ -6,6 +6,7 @@ when ``alpromp.learner`` exists, with the real ``ActiveLearner`` as well.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import json
 import math
@@ -793,3 +794,90 @@ def test_a_failing_snapshot_on_close_does_not_fail_a_committed_add(tmp_path, mon
     monkeypatch.undo()
     with Session.open(tmp_path / "sess") as s:
         assert len(s.demonstrations()) == 1
+
+
+def _folder_state(path: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(path.iterdir())}
+
+
+@contextlib.contextmanager
+def _unwritable(path: Path):
+    """Make a folder and its files unwritable, for root too (the immutable attribute)."""
+    items = [path, *path.iterdir()]
+    if os.geteuid() != 0:
+        modes = {p: p.stat().st_mode for p in items}
+        for p in items:
+            p.chmod(0o555 if p.is_dir() else 0o444)
+        try:
+            yield
+        finally:
+            for p, m in modes.items():
+                p.chmod(m)
+        return
+    subprocess.run(["chattr", "+i", *map(str, items)], check=True)
+    try:
+        yield
+    finally:
+        subprocess.run(["chattr", "-i", *map(str, items)], check=True)
+
+
+def test_read_only_commands_work_on_an_unwritable_folder_and_change_nothing(tmp_path):
+    """Issue 9.11: status, plan and export on a folder nobody may write; a change is refused."""
+    with new_session(tmp_path, "fake", snapshot_every=0) as s:
+        for i in range(3):
+            times, poses = synthetic_demo(context_of(i))
+            s.add(times=times, poses=poses, context=context_of(i))
+        s.next()
+        expected = s.status()
+        plan = s.plan(context_of(5))
+    path = tmp_path / "sess"
+    before = _folder_state(path)
+    with _unwritable(path):
+        with pytest.raises((PermissionError, OSError)):
+            (path / "probe").write_text("x")
+        with pytest.raises(OSError):
+            Session.open(path)  # a writer needs the lock file and the WAL files
+        with Session.open(path, read_only=True) as r:
+            assert r.read_only
+            st = r.status()
+            assert {k: st[k] for k in ("n_demos", "n_events", "pending")} == {
+                k: expected[k] for k in ("n_demos", "n_events", "pending")
+            }
+            np.testing.assert_array_equal(r.plan(context_of(5)).poses, plan.poses)
+            r.export("npz", tmp_path / "out.npz")
+            assert r.verify() == []
+            times, poses = synthetic_demo(context_of(4))
+            with pytest.raises(SessionError, match="read-only"):
+                r.add(times=times, poses=poses, context=context_of(4))
+            with pytest.raises(SessionError, match="read-only"):
+                r.next()
+    assert len(F.read_npz(tmp_path / "out.npz")) == 3
+    assert _folder_state(path) == before
+
+
+def test_read_only_access_while_another_command_holds_the_session(tmp_path):
+    """Issue 9.11: status and export are not refused while a writer has the session open; they
+    see every committed event, and closing them leaves the writer's lock in place."""
+    path = tmp_path / "sess"
+    writer = new_session(tmp_path, "real")
+    try:
+        times, poses = synthetic_demo(context_of(0))
+        writer.add(times=times, poses=poses, context=context_of(0))
+        with Session.open(path, read_only=True) as r:
+            assert r.status()["n_demos"] == 1
+        times, poses = synthetic_demo(context_of(1))
+        writer.add(times=times, poses=poses, context=context_of(1))
+        with Session.open(path, read_only=True) as r:
+            assert r.status()["n_demos"] == 2 and len(r.demonstrations()) == 2
+        with pytest.raises(SessionLockedError):
+            Session.open(path)
+        proc = subprocess.run(
+            [sys.executable, "-m", "alpromp.cli", "session", "status", str(path), "--json"],
+            capture_output=True,
+            text=True,
+            env=_child_env(),
+        )
+        assert proc.returncode == 0, proc.stderr
+        assert json.loads(proc.stdout)["n_demos"] == 2
+    finally:
+        writer.close()

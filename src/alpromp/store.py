@@ -38,7 +38,10 @@ Concurrency. Opening a session takes an exclusive, non-blocking ``fcntl.flock`` 
 ``session.lock`` for as long as the session is open; a second opener (another process or the
 same one) gets :class:`SessionLockedError` naming the holder's pid. The kernel releases the
 lock when the holder dies, so a crashed session can be reopened at once. SQLite's own locking
-(``BEGIN IMMEDIATE`` with a busy timeout) is a second line of defence.
+(``BEGIN IMMEDIATE`` with a busy timeout) is a second line of defence. ``Session.open(path,
+read_only=True)`` takes no lock and writes nothing (no snapshot, no event): ``status``, ``plan``,
+``export`` and ``verify`` use it, so they work on a folder you may not write and while another
+process has the session open for writing.
 
 Schema. ``PRAGMA application_id`` marks the file as an alpromp session and ``PRAGMA
 user_version`` holds :data:`SCHEMA_VERSION`; a newer or unknown version raises
@@ -520,6 +523,25 @@ class _Lock:
             self.fd = None
 
 
+def _connect_read_only(db: Path) -> sqlite3.Connection:
+    """A read-only connection; ``immutable`` where the folder cannot hold WAL's shared memory.
+
+    A WAL database is read through its ``-shm`` file. A writer keeps one; after the last writer
+    closed, a reader must create it, which a folder it may not write forbids: such a folder can
+    have no writer either, so SQLite may then read the file as immutable.
+    """
+    uri = f"{db.resolve().as_uri()}?mode=ro"
+    conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=5.0)
+    try:
+        conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+        return conn
+    except sqlite3.OperationalError:
+        conn.close()
+        if os.access(db.parent, os.W_OK):
+            raise
+    return sqlite3.connect(uri + "&immutable=1", uri=True, isolation_level=None)
+
+
 # --------------------------------------------------------------------------------------------
 # session
 # --------------------------------------------------------------------------------------------
@@ -539,7 +561,7 @@ class Session:
         The stored configuration (``learner_class``, ``learner_params``, ``name``, ...).
     """
 
-    def __init__(self, path: Path, conn: sqlite3.Connection, lock: _Lock, use_snapshot: bool):
+    def __init__(self, path: Path, conn: sqlite3.Connection, lock: _Lock | None, use_snapshot: bool):
         self.path = path
         self._conn: sqlite3.Connection | None = conn
         self._lock = lock
@@ -654,8 +676,8 @@ class Session:
         return cls.open(path)
 
     @classmethod
-    def open(cls, path: str | Path, *, use_snapshot: bool = True) -> Session:
-        """Open an existing session for reading and writing.
+    def open(cls, path: str | Path, *, use_snapshot: bool = True, read_only: bool = False) -> Session:
+        """Open an existing session, for reading and writing or only for reading.
 
         Parameters
         ----------
@@ -664,6 +686,12 @@ class Session:
         use_snapshot : bool
             Restore the learner from the cached snapshot when valid (otherwise replay the
             whole log).
+        read_only : bool
+            Open without the lock and without writing anything (no snapshot, no event): for
+            ``status``, ``plan``, ``export`` and ``verify``, which then work on a folder you may
+            not write and while another process has the session open for writing (SQLite's WAL
+            lets readers see the last committed event). A change (``add``, ``next``, ...)
+            raises :class:`SessionError`.
 
         Returns
         -------
@@ -674,7 +702,7 @@ class Session:
         SessionError
             If ``path`` is not a session.
         SessionLockedError
-            If the session is open elsewhere.
+            If the session is open elsewhere (not with ``read_only``).
         SchemaVersionError
             If the database has a newer or unknown schema version.
         """
@@ -682,12 +710,17 @@ class Session:
         db = path / DB_NAME
         if not db.is_file():
             raise SessionError(f"{path}: not a session directory (no {DB_NAME})")
-        lock = _Lock(path / LOCK_NAME)
-        lock.acquire()
+        lock = None
+        if not read_only:
+            lock = _Lock(path / LOCK_NAME)
+            lock.acquire()
         conn = None
         try:
-            conn = sqlite3.connect(db, isolation_level=None, timeout=5.0)
             try:
+                if read_only:
+                    conn = _connect_read_only(db)
+                else:
+                    conn = sqlite3.connect(db, isolation_level=None, timeout=5.0)
                 app_id = conn.execute("PRAGMA application_id").fetchone()[0]
                 version = conn.execute("PRAGMA user_version").fetchone()[0]
             except sqlite3.DatabaseError as exc:
@@ -704,15 +737,22 @@ class Session:
                     f"{db}: unknown session schema version {version} "
                     f"(this alpromp supports version {SCHEMA_VERSION})"
                 )
-            conn.execute("PRAGMA journal_mode=WAL")
-            conn.execute("PRAGMA synchronous=FULL")
+            if not read_only:
+                conn.execute("PRAGMA journal_mode=WAL")
+                conn.execute("PRAGMA synchronous=FULL")
             conn.execute("PRAGMA busy_timeout=5000")
             return cls(path, conn, lock, use_snapshot)
         except BaseException:
             if conn is not None:
                 conn.close()
-            lock.release()
+            if lock is not None:
+                lock.release()
             raise
+
+    @property
+    def read_only(self) -> bool:
+        """Whether the session was opened with ``read_only=True``."""
+        return self._lock is None
 
     # ------------------------------------------------------------------------ life cycle
 
@@ -721,7 +761,11 @@ class Session:
         if self._conn is None:
             return
         try:
-            if self._learner is not None and self._learner_events > self._snapshot_events:
+            if (
+                not self.read_only
+                and self._learner is not None
+                and self._learner_events > self._snapshot_events
+            ):
                 self._write_snapshot()
         except (OSError, sqlite3.Error) as exc:  # every event is committed: the cache can wait
             warnings.warn(f"could not write a snapshot (every event is saved): {exc}", stacklevel=2)
@@ -730,7 +774,8 @@ class Session:
             try:
                 conn.close()
             finally:
-                self._lock.release()
+                if self._lock is not None:
+                    self._lock.release()
 
     @property
     def closed(self) -> bool:
@@ -921,6 +966,8 @@ class Session:
     @contextlib.contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
         """``BEGIN IMMEDIATE`` ... ``COMMIT`` around the block; ``ROLLBACK`` if it fails."""
+        if self.read_only:
+            raise SessionError(f"session {self.path} is open read-only: nothing can be changed")
         conn = self.conn
         conn.execute("BEGIN IMMEDIATE")
         try:

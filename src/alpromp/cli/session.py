@@ -256,7 +256,7 @@ def infeasible(directory: Path, context: Any, allow_outside: bool) -> None:
 @_fail_cleanly
 def verify(directory: Path) -> None:
     """Check the checksum of every logged event; exit 1 naming each damaged one."""
-    with Session.open(directory, use_snapshot=False) as s:
+    with Session.open(directory, use_snapshot=False, read_only=True) as s:
         damaged = s.verify()
         n = s.n_events
     if damaged:
@@ -272,7 +272,7 @@ def verify(directory: Path) -> None:
 @_fail_cleanly
 def status(directory: Path, as_json: bool) -> None:
     """Demonstrations, ProMPs, max Greatest Mahalanobis Distance, coverage, stopping."""
-    with Session.open(directory) as s:
+    with Session.open(directory, read_only=True) as s:
         st = s.status()
     if as_json:
         _emit(st)
@@ -320,7 +320,7 @@ def plan(
     """Plan the trajectory to execute for a new object pose, with its confidence."""
     if out is not None:
         _check_output(out, directory, force)
-    with Session.open(directory) as s:
+    with Session.open(directory, read_only=True) as s:
         p = s.plan(context, allow_outside=allow_outside)
     meta = {
         "confidence": float(p.confidence),
@@ -366,7 +366,7 @@ def plan(
 def export(directory: Path, fmt: str, quat_order: str, out: Path, force: bool) -> None:
     """Export all demonstrations (and infeasible labels) to OUT."""
     _check_output(out, directory, force)
-    with Session.open(directory) as s:
+    with Session.open(directory, read_only=True) as s:
         files = s.export(fmt, out, quat_order=quat_order)
         n = len(s.events(kind="demonstration"))
     click.echo(f"exported {n} demonstrations to {out} ({len(files)} file(s))")
