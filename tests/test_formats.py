@@ -315,3 +315,27 @@ def test_numbers_with_digit_separators_are_refused():
     with pytest.raises(ValueError, match="'_'"):
         F.parse_number("1_000")
     assert F.parse_number("1e-2") == 0.01
+
+
+def test_oversized_recordings_are_refused_early(tmp_path, monkeypatch):
+    """Issue 9.12: a 1e6-row CSV took ~1 GB before any check; reading now stops at MAX_SAMPLES
+    rows, reading line by line (shown with a smaller limit, to keep the test fast)."""
+    import tracemalloc
+
+    monkeypatch.setattr(F, "MAX_SAMPLES", 2_000)
+    path = tmp_path / "long.csv"
+    with open(path, "w") as f:
+        f.write("t,x,y,z,qw,qx,qy,qz\n")
+        f.writelines(f"{i * 1e-3:.3f},0.5,0.1,0.3,1,0,0,0\n" for i in range(200_000))
+    tracemalloc.start()
+    with pytest.raises(DemoFormatError, match="more than 2000 samples"):
+        F.read_csv(path)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < path.stat().st_size / 4  # 2000 rows in memory, not the file's 200 000
+    d = make_demo(n=2_001)
+    with pytest.raises(DemoFormatError, match="cut the recording first"):
+        F.validate_demonstration(d.times, d.poses)
+    monkeypatch.setattr(F, "MAX_FILE_BYTES", 1000)
+    with pytest.raises(DemoFormatError, match="larger than a demonstration file may be"):
+        F.read_demos(path)

@@ -98,6 +98,10 @@ QUAT_ORDERS = ("wxyz", "xyzw")
 QUAT_TOL = 1e-2
 #: Largest accepted position coordinate (m): anything farther is not a robot arm's pose in metres.
 MAX_POSITION = 100.0
+#: Most samples in one demonstration (over 3 minutes at 1 kHz); longer recordings are refused.
+MAX_SAMPLES = 200_000
+#: Largest demonstration file read (bytes).
+MAX_FILE_BYTES = 256 * 2**20
 
 HDF5_FORMAT = "alpromp-demos"
 FORMAT_VERSION = 1
@@ -225,6 +229,15 @@ def _from_wxyz(poses: np.ndarray, quat_order: str) -> np.ndarray:
 def _reader_setup(path: str | Path, quat_order: str | None) -> tuple[Path, str | None, str]:
     """What every reader starts with: the path, the checked (optional) order, the source name."""
     path = Path(path)
+    try:
+        size = path.stat().st_size
+    except OSError:
+        size = 0  # the reader itself reports a missing or unreadable file
+    if size > MAX_FILE_BYTES:
+        raise DemoFormatError(
+            f"{path}: {size / 2**20:.0f} MiB, larger than a demonstration file may be "
+            f"({MAX_FILE_BYTES / 2**20:.0f} MiB)"
+        )
     return path, _check_quat_order(quat_order, allow_none=True), str(path)
 
 
@@ -372,6 +385,8 @@ def validate_demonstration(
     n = times.shape[0]
     if n < min_length:
         raise DemoFormatError(f"{source}: too few samples: {n} (at least {min_length} required)")
+    if n > MAX_SAMPLES:
+        raise DemoFormatError(f"{source}: {n} samples, more than {MAX_SAMPLES}; cut the recording first")
     bad_t = np.flatnonzero(~np.isfinite(times))
     if bad_t.size:
         i = int(bad_t[0])
@@ -492,7 +507,8 @@ def read_csv(
     """
     path, quat_order, source = _reader_setup(path, quat_order)
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        with open(path, encoding="utf-8-sig") as f:  # line by line: memory bounded by MAX_SAMPLES
+            return _parse_csv(f, source, quat_order, min_length, quat_tol)
     except FileNotFoundError:
         raise DemoFormatError(f"{source}: no such file") from None
     except UnicodeDecodeError:
@@ -500,13 +516,17 @@ def read_csv(
     except OSError as exc:
         raise DemoFormatError(f"{source}: cannot read ({exc.strerror})") from None
 
+
+def _parse_csv(
+    lines: Iterable[str], source: str, quat_order: str | None, min_length: int, quat_tol: float
+) -> Demonstration:
     context = None
     metadata: dict[str, Any] = {}
     perm: list[int] | None = None
     file_order: str | None = None
     rows: list[list[float]] = []
     linenos: list[int] = []
-    for lineno, raw in enumerate(text.splitlines(), start=1):
+    for lineno, raw in enumerate(lines, start=1):
         line = raw.strip()
         if not line:
             continue
@@ -555,6 +575,8 @@ def read_csv(
             raise DemoFormatError(f"{source}, line {lineno}: not a number: {bad!r}") from None
         rows.append([values[k] for k in perm])
         linenos.append(lineno)
+        if len(rows) > MAX_SAMPLES:
+            raise DemoFormatError(f"{source}: more than {MAX_SAMPLES} samples; cut the recording first")
     if perm is None:
         raise DemoFormatError(f"{source}: no data rows")
     data = np.array(rows, dtype=float).reshape(-1, 8)

@@ -1263,11 +1263,13 @@ class Session:
         ``1e-6``. Returns an array of shape ``(n, 3)``.
         """
         open_: list[np.ndarray] = []
-        for ev in self.events():
-            if ev.kind == "proposal":
-                open_.extend(np.asarray(ev.data["contexts"], dtype=float).reshape(-1, 3))
-            else:
-                open_ = [c for c in open_ if not np.allclose(c, ev.context, atol=1e-6, rtol=0)]
+        # contexts only: the demonstrations' arrays are not read (status stays cheap)
+        for kind, ctx, data in self.conn.execute("SELECT kind, context, data FROM events ORDER BY seq"):
+            if kind == "proposal":
+                open_.extend(np.asarray(json.loads(data)["contexts"], dtype=float).reshape(-1, 3))
+            elif ctx is not None:
+                c = np.array(json.loads(ctx), dtype=float)
+                open_ = [p for p in open_ if not np.allclose(p, c, atol=1e-6, rtol=0)]
         return np.array(open_, dtype=float).reshape(-1, 3)
 
     def status(self) -> dict[str, Any]:
@@ -1281,6 +1283,13 @@ class Session:
             ``strategy``, ``n_events``, ``n_proposals``, ``pending``, ``created_at``,
             ``last_event_at``.
         """
+        damaged = self.verify()  # hashes every event's bytes; parses none of the arrays
+        if damaged:
+            seq, problem = damaged[0]
+            raise SessionError(
+                f"{self.path}: event {seq} is damaged: {problem}; "
+                "`alpromp session verify` lists every damaged event"
+            )
         st = dict(self.learner.status())
         counts = dict(self.conn.execute("SELECT kind, COUNT(*) FROM events GROUP BY kind"))
         last = self.conn.execute("SELECT MAX(created_at) FROM events").fetchone()[0]
