@@ -389,3 +389,26 @@ def test_marginal_likelihood_matches_the_reference_and_the_conditioned_one_degen
     assert np.ptp(cond, axis=1).max() < 1e-2 < np.ptp(marg, axis=1).min()
     with pytest.raises(ValueError, match="likelihood"):
         acq.log_likelihoods(lib, gmm, ctx, 1.0, likelihood="posterior")
+
+
+def test_ranked_matches_sort_every_pair_by_its_score_best_match_is_the_first():
+    rng = np.random.default_rng(21)
+    lib, gmm = build_library(rng, 4, per_cluster=2), build_gmm(rng, 3)
+    prior = np.log(rng.dirichlet(np.ones(lib.n_promps)))
+    for ctx in random_contexts(rng, 3):
+        d = acq.mahalanobis_distances(lib, gmm, ctx)[0]
+        for log_prior in (None, prior):
+            ranked = acq.ranked_matches(lib, gmm, ctx, log_prior=log_prior)
+            score = d**2 if log_prior is None else d**2 - 2.0 * prior[:, None]
+            brute = sorted(
+                ((score[j, r], j, r) for j in range(d.shape[0]) for r in range(d.shape[1])),
+                key=lambda t: t[0],
+            )
+            assert [(j, r) for j, r, _ in ranked] == [(j, r) for _, j, r in brute]
+            assert all(dist == pytest.approx(d[j, r], rel=1e-12) for j, r, dist in ranked)
+            best = acq.best_match(lib, gmm, ctx, log_prior=log_prior)
+            assert (best.promp_index, best.component) == ranked[0][:2]
+            second = acq.condition_match(lib, gmm, ctx, ranked[1])
+            assert (second.promp_index, second.component) == ranked[1][:2]
+    with pytest.raises(ValueError, match="exactly one context"):
+        acq.ranked_matches(lib, gmm, random_contexts(rng, 2))

@@ -237,3 +237,21 @@ def test_contextual_promp_bad_input_raises():
         model.plan([0.5, 0.0, 0.0, 1.0])
     with pytest.raises(ValueError, match="rate_hz"):
         model.plan(contexts[0], rate_hz=0.0)
+
+
+def test_nearest_with_a_check_tries_the_next_nearest_demonstration(nearest_fitted):
+    planner, contexts, times, poses = nearest_fitted
+    c = contexts[2] + np.array([0.01, 0.0, 0.0])
+    order = np.argsort(planner.distances(c))
+    plans = [planner._moved_copy(int(i), c) for i in order]
+    np.testing.assert_array_equal(planner.plan(c)[1], plans[0][1])
+    refused = []
+
+    def refuse_twice(t, p, ctx):
+        refused.append(p)
+        return "no" if len(refused) <= 2 else None
+
+    np.testing.assert_array_equal(planner.plan(c, check=refuse_twice)[1], plans[2][1])
+    np.testing.assert_array_equal(planner.plan(c, check=lambda *a: "no", max_tries=3)[1], plans[0][1])
+    with pytest.raises(ValueError, match="max_tries"):
+        planner.plan(c, check=lambda *a: None, max_tries=0)

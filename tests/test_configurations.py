@@ -18,7 +18,8 @@ def _defaults(fn) -> dict:
 
 def _flat(name: str) -> dict:
     c = get_configuration(name)
-    return {**c.learner_params, **c.library_params, **{f"executor.{k}": v for k, v in c.executor.items()}}
+    executor = {f"executor.{k}": v for k, v in c.executor.items()}
+    return {**c.learner_params, **c.library_params, **executor, "plan_check": c.plan_check}
 
 
 def test_default_configuration_is_what_the_classes_default_to():
@@ -31,6 +32,9 @@ def test_default_configuration_is_what_the_classes_default_to():
         assert library[key] == value, key
     executor = _defaults(execute)
     assert conf.executor == {} and executor["ik_check"] == "grasp" and executor["over_speed"] == "slow_down"
+    # the experiments' robot checks its plans; the check is an argument of plan, not a parameter
+    assert conf.plan_check and not get_configuration("support-weighted").plan_check
+    assert _defaults(ActiveLearner.plan)["check"] is None
 
 
 def test_paper_configuration_is_the_paper():

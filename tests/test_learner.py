@@ -354,3 +354,33 @@ def test_grasp_source_promp_keeps_the_promps_grasp_gmm_conditions_on_a_component
     end = to_object_frame(gmm_plan.poses[-1], ctx[None], 0.0)[0]
     nearest = np.min(np.linalg.norm(gmm.means_[:, :3] - end[:3], axis=1))
     assert nearest < np.linalg.norm(gmm.means_[:, :3] - got[:3], axis=1).min() + 1e-9
+
+
+def test_a_plan_check_falls_back_to_the_next_ranked_pair():
+    """``check`` refuses plans by the ProMP they come from: the plan returned is the best-ranked
+    one that passes, and its refusals are those of the pairs ranked above it."""
+    rng = np.random.default_rng(5)
+    learner = ActiveLearner(REGION, seed=0, library_params={"threshold": 1e-6})
+    for ctx in REGION.sample(4, rng):
+        learner.add_demonstration(ctx, *object_frame_demo(ctx)[::-1])
+    assert learner.library_.n_promps >= 3
+    ctx = np.array([0.6, 0.05, 0.3])
+    unchecked = learner.plan(ctx)
+    assert unchecked.rank == 0 and unchecked.passed and unchecked.refusals == ()
+    seen = []
+
+    def refuse_first_two(times, poses, context):
+        np.testing.assert_array_equal(context, ctx)
+        seen.append(poses[-1].copy())
+        return f"refused {len(seen)}" if len(seen) <= 2 else None
+
+    plan = learner.plan(ctx, check=refuse_first_two)
+    assert plan.rank == 2 and plan.passed and plan.refusals == ("refused 1", "refused 2")
+    np.testing.assert_array_equal(seen[0], unchecked.poses[-1])
+    assert plan.promp_index != unchecked.promp_index
+    np.testing.assert_array_equal(plan.poses[-1], seen[2])
+    refused = learner.plan(ctx, check=lambda *a: "no", max_tries=2)
+    assert not refused.passed and refused.rank == 0 and refused.refusals == ("no", "no")
+    np.testing.assert_array_equal(refused.poses, unchecked.poses)
+    with pytest.raises(ValueError, match="max_tries"):
+        learner.plan(ctx, check=lambda *a: None, max_tries=0)

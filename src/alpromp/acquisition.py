@@ -723,23 +723,24 @@ class Match:
     promp: ProMP
 
 
-def best_match(
+def ranked_matches(
     library: ProMPLibrary,
     grasp_model: ConditionModel,
     context: object,
     grasp_phase: float = 1.0,
     log_prior: np.ndarray | None = None,
-) -> Match:
-    """Pick the (ProMP, component) pair with the smallest Mahalanobis distance and condition.
+) -> list[tuple[int, int, float]]:
+    """Every (ProMP, component) pair for one context, best first, with its Mahalanobis distance.
 
-    With ``log_prior`` (``(J,)`` log mixing weights :math:`\\log \\pi_j`) the pair minimising
-    :math:`d_{jr}^2 - 2 \\log \\pi_j` is chosen instead: the most probable ProMP under the
-    mixture prior when the classes' Gaussian normalisers are taken as equal, so that a ProMP
-    with one demonstration needs a clearly smaller distance to win over a well-supported one.
+    The order is by :math:`d_{jr}^2` (Eq. ``mahalanobis``, as in Eq. ``greatest_mahalanobis``),
+    or with ``log_prior`` (``(J,)`` log mixing weights :math:`\\log \\pi_j`) by
+    :math:`d_{jr}^2 - 2 \\log \\pi_j`: the most probable ProMP under the mixture prior when
+    the classes' Gaussian normalisers are taken as equal, so that a ProMP with one
+    demonstration needs a clearly smaller distance to win over a well-supported one.
     """
     ctx = check_contexts(context, "context")
     if len(ctx) != 1:
-        raise ValueError("best_match takes exactly one context")
+        raise ValueError("ranked_matches takes exactly one context")
     d = mahalanobis_distances(library, grasp_model, ctx, grasp_phase)[0]
     score = d**2
     if log_prior is not None:
@@ -747,10 +748,34 @@ def best_match(
         if log_prior.shape != (library.n_promps,):
             raise ValueError(f"log_prior must have shape ({library.n_promps},), got {log_prior.shape}")
         score = score - 2.0 * log_prior[:, None]
-    j, r = np.unravel_index(int(np.argmin(score)), score.shape)
+    js, rs = np.unravel_index(np.argsort(score, axis=None, kind="stable"), score.shape)
+    return [(int(j), int(r), float(d[j, r])) for j, r in zip(js, rs, strict=True)]
+
+
+def condition_match(
+    library: ProMPLibrary,
+    grasp_model: ConditionModel,
+    context: object,
+    pair: tuple[int, int, float],
+    grasp_phase: float = 1.0,
+) -> Match:
+    """ProMP ``j`` of a ranked ``(j, r, distance)`` pair conditioned on component ``r``."""
+    ctx = check_contexts(context, "context")
+    j, r, dist = pair
     marg_mean = library.promps_[j].marginal_at(grasp_phase)[0]
     means, covs = grasp_model.condition_poses(ctx)
     y, cov = align_via_points(means[0, r], covs[0, r], marg_mean[3:])
     conditioned = library.promps_[j].condition(grasp_phase, y, cov)
-    dist = float(d[j, r])
     return Match(int(j), int(r), dist, float(stats.chi2.sf(dist**2, df=7)), conditioned)
+
+
+def best_match(
+    library: ProMPLibrary,
+    grasp_model: ConditionModel,
+    context: object,
+    grasp_phase: float = 1.0,
+    log_prior: np.ndarray | None = None,
+) -> Match:
+    """The first pair of :func:`ranked_matches`, its ProMP conditioned (:func:`condition_match`)."""
+    pair = ranked_matches(library, grasp_model, context, grasp_phase, log_prior)[0]
+    return condition_match(library, grasp_model, context, pair, grasp_phase)

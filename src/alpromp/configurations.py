@@ -31,9 +31,16 @@ adds them one at a time, in this order (:data:`ABLATION`):
     + a plan keeps the ProMP's own grasp instead of conditioning on a grasp-GMM component
     (``grasp_source="promp"``): with few demonstrations a component can average grasps of
     different tilts.
-``default``
+``support-weighted``
     + the plan's ProMP chosen by the Mahalanobis distance weighted by the ProMP's support
-    (:math:`d^2 - 2 \\log \\pi_j`). What ``ActiveLearner()`` and the experiments use.
+    (:math:`d^2 - 2 \\log \\pi_j`). What ``ActiveLearner()`` uses.
+``default``
+    + the robot checks each plan before it moves (IK, joint velocity, collisions with the object
+    where the context says it is: :func:`alpromp.sim.check_plan`, what a planning stack such as
+    MoveIt checks) and, if it refuses the plan, takes the next pair in the ranking of
+    ``plan_selection`` (up to 5; ``check`` of :meth:`alpromp.learner.ActiveLearner.plan`). The
+    paper executes the best pair's plan whatever happens. What the experiments use; the check
+    is the robot's, so the learner takes it as an argument of ``plan``.
 
 Hyper-parameters were chosen on pool seed 0 and test seed 1 of ``benchmarks/generalisation.py``;
 its reported numbers use other seeds (see README).
@@ -64,6 +71,10 @@ class Configuration:
         Keyword arguments of :class:`~alpromp.library.ProMPLibrary`.
     executor : dict
         Keyword arguments of :func:`alpromp.sim.execute` (``ik_check``, ``over_speed``).
+    plan_check : bool
+        Whether the robot checks each plan before it moves (:func:`alpromp.sim.check_plan`
+        with the same ``executor`` settings) and falls back to the next-best ProMP
+        (``check`` of :meth:`alpromp.learner.ActiveLearner.plan`).
     """
 
     name: str
@@ -71,6 +82,7 @@ class Configuration:
     learner_params: dict = field(default_factory=dict)
     library_params: dict = field(default_factory=dict)
     executor: dict = field(default_factory=dict)
+    plan_check: bool = False
 
     def to_dict(self) -> dict:
         """JSON-safe dictionary (for cache keys and records)."""
@@ -79,6 +91,7 @@ class Configuration:
             "learner_params": dict(self.learner_params),
             "library_params": dict(self.library_params),
             "executor": dict(self.executor),
+            "plan_check": self.plan_check,
         }
 
 
@@ -90,6 +103,12 @@ _PAPER_LEARNER = {
 }
 _PAPER_LIBRARY = {"prior_update": "previous", "map_weight": 0.5}
 _FIXED_PRIOR = {"prior_update": "fixed", "map_weight": 0.8}
+_DEFAULT_LEARNER = {
+    "frame": "object",
+    "plan_selection": "weighted_mahalanobis",
+    "likelihood": "marginal",
+    "grasp_source": "promp",
+}
 
 CONFIGURATIONS: dict[str, Configuration] = {
     c.name: c
@@ -133,15 +152,17 @@ CONFIGURATIONS: dict[str, Configuration] = {
             _FIXED_PRIOR,
         ),
         Configuration(
-            "default",
-            "+ plan's ProMP by support-weighted Mahalanobis distance (the default)",
-            {
-                "frame": "object",
-                "plan_selection": "weighted_mahalanobis",
-                "likelihood": "marginal",
-                "grasp_source": "promp",
-            },
+            "support-weighted",
+            "+ plan's ProMP by support-weighted Mahalanobis distance",
+            _DEFAULT_LEARNER,
             _FIXED_PRIOR,
+        ),
+        Configuration(
+            "default",
+            "+ each plan checked by the robot before it moves, else the next-best ProMP (the default)",
+            _DEFAULT_LEARNER,
+            _FIXED_PRIOR,
+            plan_check=True,
         ),
     )
 }

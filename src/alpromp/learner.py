@@ -33,7 +33,8 @@ frame, and maps the mean back to the base frame.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from scipy import stats
@@ -59,6 +60,8 @@ FRAMES = ("object", "base")
 PLAN_SELECTIONS = ("weighted_mahalanobis", "mahalanobis")
 LIKELIHOODS = acquisition.LIKELIHOODS
 GRASP_SOURCES = ("promp", "gmm")
+#: ``check(times, poses, context) -> reason or None``, see :meth:`ActiveLearner.plan`.
+PlanCheck = Callable[[np.ndarray, np.ndarray, np.ndarray], "str | None"]
 # Mahalanobis radius of the 95% region of a 7-D Gaussian: "covered" contexts lie inside it.
 COVERAGE_RADIUS = float(np.sqrt(stats.chi2.ppf(0.95, df=7)))
 
@@ -167,6 +170,13 @@ class Plan:
         The ProMP and grasp component chosen (Greatest Mahalanobis measure).
     distance : float
         Their Mahalanobis distance.
+    rank : int
+        Place of the pair in the ranking of ``plan_selection`` (0: the best); higher when a
+        ``check`` refused the better ones.
+    refusals : tuple of str
+        Why the ``check`` refused each better-ranked plan; with ``passed`` False, this plan's too.
+    passed : bool
+        False when no plan tried passed the ``check`` (this is then the best-ranked one).
     """
 
     times: np.ndarray
@@ -175,6 +185,9 @@ class Plan:
     promp_index: int
     component: int
     distance: float
+    rank: int = 0
+    refusals: tuple[str, ...] = ()
+    passed: bool = True
 
 
 def _features(contexts: np.ndarray) -> np.ndarray:
@@ -595,7 +608,13 @@ class ActiveLearner:
             out["stop"] = bool(self.stop_threshold is not None and gm.max() < self.stop_threshold)
         return out
 
-    def plan(self, context: object, rate_hz: float = 100.0) -> Plan:
+    def plan(
+        self,
+        context: object,
+        rate_hz: float = 100.0,
+        check: PlanCheck | None = None,
+        max_tries: int = 5,
+    ) -> Plan:
         """Trajectory to execute for ``context``, timed like the chosen ProMP's demonstrations.
 
         The (ProMP, via-point component) pair is chosen by ``plan_selection`` (the paper: the
@@ -604,14 +623,48 @@ class ActiveLearner:
         start pose seen from the object at phase 0 (with ``grasp_source="gmm"`` also on the
         nearest grasp component at the grasp phase), then mapped to the base frame
         (``frame="object"``).
+
+        Parameters
+        ----------
+        context : array_like, shape (3,)
+        rate_hz : float
+            Sample rate of the returned trajectory.
+        check : callable, optional
+            ``check(times, poses, context) -> str | None``: the robot's own test of a plan before
+            it moves (IK, joint limits, collisions with the object in its planning scene; for the
+            simulator :func:`alpromp.sim.check_plan`), returning why it refuses the plan or None.
+            A departure from the paper, which executes the best pair's plan: here the pairs are
+            tried in ranked order and the first plan that passes is returned. If none of the
+            first ``max_tries`` passes, the best-ranked plan is returned with ``passed=False``.
+        max_tries : int
+            Most pairs whose plans are checked.
         """
         self._ensure_state()
         if self.n_demos == 0:
             raise ValueError("no demonstrations yet: nothing to plan with")
+        if not isinstance(max_tries, (int, np.integer)) or max_tries < 1:
+            raise ValueError(f"max_tries must be an integer >= 1, got {max_tries!r}")
         ctx = check_contexts(context, "context")
+        if len(ctx) != 1:
+            raise ValueError("plan takes exactly one context")
         model, phase = self._condition_model()
         log_prior = self._log_mixing_weights() if self.plan_selection == "weighted_mahalanobis" else None
-        match = acquisition.best_match(self.library_, model, ctx, phase, log_prior)
+        ranked = acquisition.ranked_matches(self.library_, model, ctx, phase, log_prior)
+        refusals: list[str] = []
+        first: Plan | None = None
+        for rank, pair in enumerate(ranked[: 1 if check is None else max_tries]):
+            match = acquisition.condition_match(self.library_, model, ctx, pair, phase)
+            plan = self._plan_from(match, ctx, rate_hz, rank)
+            if check is None:
+                return plan
+            reason = check(plan.times, plan.poses, ctx[0])
+            if reason is None:
+                return replace(plan, refusals=tuple(refusals))
+            refusals.append(reason)
+            first = first or plan
+        return replace(first, refusals=tuple(refusals), passed=False)
+
+    def _plan_from(self, match: acquisition.Match, ctx: np.ndarray, rate_hz: float, rank: int) -> Plan:
         promp = match.promp
         if self.frame == "object" and self.grasp_source == "gmm":
             promp = self._condition_on_grasp(promp)
@@ -623,7 +676,7 @@ class ActiveLearner:
         poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
         if self.frame == "object":
             poses = make_continuous(to_base_frame(poses, ctx, self.object_height))
-        return Plan(times, poses, match.confidence, match.promp_index, match.component, match.distance)
+        return Plan(times, poses, match.confidence, match.promp_index, match.component, match.distance, rank)
 
     def _condition_on_grasp(self, promp: ProMP) -> ProMP:
         """Condition an object-frame ProMP on the grasp component nearest its grasp marginal."""

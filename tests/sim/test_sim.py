@@ -296,3 +296,28 @@ def test_executor_checks_ik_tolerance_on_the_final_approach(demos: list[Demo | N
         assert out.status == "infeasible" and out.reason.startswith("ik:"), check
     with pytest.raises(ValueError, match="ik_check"):
         execute(demo.times, demo.poses, demo.context, ik_check="none")
+
+
+def test_check_plan_refuses_what_execute_refuses_before_moving(demos: list[Demo | None], world: World) -> None:
+    """check_plan is execute's kinematic half: the same verdict and reason as an execution with the
+    object exactly in place, without running the physics."""
+    from alpromp.sim import check_plan
+
+    demo = next(d for d in demos if d is not None)
+    far = demo.poses.copy()
+    far[-3:, 0] += 1.0  # the grasp out of reach
+    into_table = demo.poses.copy()
+    into_table[len(into_table) // 2 :, 2] = TABLE_HEIGHT - 0.05
+    plans = {"demo": demo.poses, "far": far, "into the table": into_table}
+    for name, poses in plans.items():
+        reason = check_plan(demo.times, poses, demo.context, world=world)
+        out = execute(demo.times, poses, demo.context, seed=1, world=world, placement_noise=(0.0, 0.0))
+        if name == "demo":
+            assert reason is None and out.status == "success", out.reason
+        else:
+            assert out.status == "infeasible" and out.sim_time == 0.0, (name, out.reason)
+            assert reason == out.reason, name
+    strict = check_plan(demo.times, far, demo.context, world=world, ik_check="every_waypoint")
+    assert strict.startswith("ik:") and "of the final approach" not in strict
+    with pytest.raises(ValueError, match="ik_check"):
+        check_plan(demo.times, demo.poses, demo.context, ik_check="none")

@@ -32,6 +32,7 @@ import numpy as np
 
 from alpromp._validation import as_finite_array, check_contexts, check_times
 from alpromp.context import to_base_frame, to_object_frame, wrap_yaw
+from alpromp.learner import PlanCheck
 from alpromp.poses import check_poses, make_continuous
 
 __all__ = ["ContextualProMP", "NearestDemonstration", "context_features"]
@@ -205,13 +206,22 @@ class NearestDemonstration:
         """Index of the demonstration with the nearest context (the first one on ties)."""
         return int(np.argmin(self.distances(context)))
 
-    def plan(self, context: object) -> tuple[np.ndarray, np.ndarray]:
+    def plan(
+        self, context: object, check: PlanCheck | None = None, max_tries: int = 5
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Trajectory for ``context``: the nearest demonstration blended into its moved copy.
 
         Parameters
         ----------
         context : array_like, shape (3,)
             The new object context ``(x, y, yaw)``.
+        check : callable, optional
+            ``check(times, poses, context) -> str | None`` as in
+            :meth:`alpromp.learner.ActiveLearner.plan`: the demonstrations are then tried from
+            the nearest on, and the first plan that passes is returned (the nearest one's if
+            none of the ``max_tries`` nearest passes).
+        max_tries : int
+            Most demonstrations whose plans are checked.
 
         Returns
         -------
@@ -225,10 +235,20 @@ class NearestDemonstration:
         ValueError
             If the planner is not fitted or ``context`` does not have shape ``(3,)``.
         """
-        b0, b1 = self._check_params()
+        self._check_params()
         self._check_fitted()
         c = _check_context(context)
-        i = self.nearest(c)
+        if not isinstance(max_tries, (int, np.integer)) or max_tries < 1:
+            raise ValueError(f"max_tries must be an integer >= 1, got {max_tries!r}")
+        order = np.argsort(self.distances(c), kind="stable")[: 1 if check is None else max_tries]
+        for i in order:
+            times, poses = self._moved_copy(int(i), c)
+            if check is None or check(times, poses, c) is None:
+                return times, poses
+        return self._moved_copy(int(order[0]), c)
+
+    def _moved_copy(self, i: int, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        b0, b1 = self._check_params()
         times, original = self.times_[i], self.poses_[i]
         moved = to_base_frame(self.object_frame_poses_[i], c, self.object_height)
         flip = np.einsum("ti,ti->t", moved[:, 3:], original[:, 3:]) < 0

@@ -22,6 +22,7 @@ family); the library's is the mean over demonstrations.
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from collections import Counter
@@ -34,10 +35,15 @@ from alpromp.configurations import ABLATION, get_configuration
 from alpromp.context import to_object_frame
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import DemoPool, build_pool, pool_key
-from alpromp.experiments.trials import TrialConfig, label_from_pool, resolve_pool, run_episode
+from alpromp.experiments.trials import TrialConfig, label_from_pool, plan_check, resolve_pool, run_episode
 from alpromp.learner import ActiveLearner
 
-BASELINES = ("nearest-demonstration", "contextual-promp")
+#: The baselines and their descriptions for tables.
+BASELINES = {
+    "nearest-demonstration": "the nearest demonstration moved with the object (no learning)",
+    "nearest-demonstration-checked": "the same, each plan checked like the default's, else the next-nearest",
+    "contextual-promp": "movement_primitives' contextual ProMP (GMM over context and weights, gmr)",
+}
 CURVE_CONFIGURATIONS = ("default", "paper")
 #: Cosine of half the angle (50 degrees) that separates grasp modes.
 _MODE_DOT = float(np.cos(np.deg2rad(25.0)))
@@ -98,22 +104,33 @@ def _learner(name: str, job: dict, seed: int) -> ActiveLearner:
     return config.learner("greatest_mahalanobis", seed)
 
 
-def _plan_of(learner: ActiveLearner):
+def _plan_of(learner: ActiveLearner, check=None):
     """``context -> (times, poses)`` of the learner's plans (the baselines' ``plan`` signature)."""
 
     def plan(ctx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p = learner.plan(ctx)
+        p = learner.plan(ctx, check=check)
         return p.times, p.poses
 
     return plan
 
 
-def _baseline(name: str, object_height: float):
+def plan_check_of(name: str, world):
+    """The simulated robot's plan check for configuration or baseline ``name``, or None."""
+    if name in BASELINES:
+        from alpromp.sim import check_plan
+
+        return functools.partial(check_plan, world=world) if name.endswith("-checked") else None
+    return plan_check(name, world)
+
+
+def _baseline(name: str, object_height: float, check):
     from alpromp.experiments.baselines import ContextualProMP, NearestDemonstration
 
-    if name == "nearest-demonstration":
-        return NearestDemonstration(object_height=object_height)
-    return ContextualProMP(object_height=object_height)
+    if name.startswith("nearest-demonstration"):
+        nearest = NearestDemonstration(object_height=object_height)
+        return nearest, functools.partial(nearest.plan, check=check)
+    contextual = ContextualProMP(object_height=object_height)
+    return contextual, contextual.plan
 
 
 def _execute_all(plan, tests: np.ndarray, seed: int, world, executor: dict) -> dict:
@@ -145,13 +162,13 @@ def run_curve(job: dict) -> list[dict]:
     checkpoints = sorted({len(order) if n == 0 else min(n, len(order)) for n in job["checkpoints"]})
     world = World(settings.test_seed)
     out = []
+    check = plan_check_of(name, world)
     if name in BASELINES:
         for n in checkpoints:
             idx = order[:n]
-            planner = _baseline(name, job["object_height"]).fit(
-                pool.contexts[idx], [pool.times[i] for i in idx], [pool.poses[i] for i in idx]
-            )
-            result = _execute_all(planner.plan, tests, settings.test_seed, world, {})
+            planner, plan = _baseline(name, job["object_height"], check)
+            planner.fit(pool.contexts[idx], [pool.times[i] for i in idx], [pool.poses[i] for i in idx])
+            result = _execute_all(plan, tests, settings.test_seed, world, {})
             out.append({"name": name, "n_demos": n, **result})
         return out
     learner = _learner(name, job, 0)
@@ -162,7 +179,7 @@ def run_curve(job: dict) -> list[dict]:
         if k not in checkpoints:
             continue
         learn_s = time.perf_counter() - t0
-        result = _execute_all(_plan_of(learner), tests, settings.test_seed, world, executor)
+        result = _execute_all(_plan_of(learner, check), tests, settings.test_seed, world, executor)
         assignments = list(learner.library_.assignments_)
         out.append(
             {
@@ -189,7 +206,8 @@ def run_active(job: dict) -> dict:
         label_from_pool(learner, pool, learner.propose()[0])
     world = World(settings.test_seed)
     executor = dict(get_configuration(job["name"]).executor)
-    result = _execute_all(_plan_of(learner), np.asarray(job["tests"]), settings.test_seed, world, executor)
+    plan = _plan_of(learner, plan_check_of(job["name"], world))
+    result = _execute_all(plan, np.asarray(job["tests"]), settings.test_seed, world, executor)
     return {"name": job["name"], "seed": job["seed"], "n_promps": learner.library_.n_promps, **result}
 
 
@@ -373,7 +391,7 @@ def markdown_report(summary: dict) -> str:
         "| --- |" + " --- |" * (2 * len(at) + 1),
     ]
     for name, per_n in {**summary["ablation"], **summary["baselines"]}.items():
-        label = get_configuration(name).description if name in ABLATION else f"baseline: {name}"
+        label = get_configuration(name).description if name in ABLATION else f"baseline: {BASELINES[name]}"
         cells = [_cell(per_n.get(n, {}), "success_rate") for n in at]
         cells += [_cell(per_n.get(n, {}), "n_promps", "{:.0f}") for n in at]
         cells.append(_cell(per_n.get(at[-1], {}), "mode_purity"))

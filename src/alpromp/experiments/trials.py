@@ -20,7 +20,7 @@ import numpy as np
 
 from alpromp.configurations import get_configuration
 from alpromp.experiments.pool import DemoPool
-from alpromp.learner import ActiveLearner, TaskRegion
+from alpromp.learner import ActiveLearner, PlanCheck, TaskRegion
 
 QUALITATIVE = ("least_confident", "min_margin", "max_entropy", "greatest_mahalanobis")
 
@@ -44,6 +44,10 @@ class TrialConfig:
     def executor(self) -> dict:
         """Keyword arguments of :func:`alpromp.sim.execute` of the named configuration."""
         return dict(get_configuration(self.configuration).executor)
+
+    def plan_check(self, world) -> PlanCheck | None:
+        """The simulated robot's check of a plan (:func:`plan_check`) in this configuration."""
+        return plan_check(self.configuration, world)
 
     def learner(self, strategy: str, seed: int) -> ActiveLearner:
         """A fresh learner of the named configuration (:mod:`alpromp.configurations`)."""
@@ -91,6 +95,18 @@ def label_from_pool(learner: ActiveLearner, pool: DemoPool, context: np.ndarray)
     return False
 
 
+def plan_check(configuration: str, world) -> PlanCheck | None:
+    """:func:`alpromp.sim.check_plan` in ``world`` with the configuration's executor settings, for
+    ``check`` of :meth:`~alpromp.learner.ActiveLearner.plan`; None if the configuration's robot
+    does not check its plans."""
+    conf = get_configuration(configuration)
+    if not conf.plan_check:
+        return None
+    from alpromp.sim import check_plan
+
+    return functools.partial(check_plan, world=world, **conf.executor)
+
+
 def run_episode(times, poses, context, seed: int, index: int, world, executor: dict | None = None):
     """Execute one plan in the simulator; episode ``index`` of a test set seeded by ``seed``.
 
@@ -109,18 +125,20 @@ def evaluate(
     world=None,
     render_first: str | None = None,
     executor: dict | None = None,
+    check: PlanCheck | None = None,
 ) -> list[dict]:
     """Plan with the library for each context, execute in the simulator, and report outcomes.
 
     With ``render_first``, a PNG of the first episode's end state is written to that path;
-    ``executor`` holds keyword arguments of :func:`alpromp.sim.execute`.
+    ``executor`` holds keyword arguments of :func:`alpromp.sim.execute`, ``check`` the robot's
+    check of a plan (``check`` of :meth:`~alpromp.learner.ActiveLearner.plan`).
     """
     from alpromp.sim import World, render_outcome
 
     world = world if world is not None else World(seed)
     out = []
     for i, ctx in enumerate(np.atleast_2d(contexts)):
-        plan = learner.plan(ctx)
+        plan = learner.plan(ctx, check=check)
         outcome = run_episode(plan.times, plan.poses, ctx, seed, i, world, executor)
         if render_first and i == 0:
             render_outcome(outcome, render_first)
@@ -131,6 +149,7 @@ def evaluate(
                 "reason": outcome.reason,
                 "promp": plan.promp_index,
                 "confidence": plan.confidence,
+                "rank": plan.rank,
             }
         )
     return out
@@ -179,6 +198,7 @@ def run_trial(job: dict) -> dict:
                     world,
                     job.get("render_first"),
                     config.executor,
+                    config.plan_check(world),
                 ),
             }
         if n in config.checkpoints:
@@ -190,7 +210,14 @@ def run_trial(job: dict) -> dict:
             ):
                 outcomes = final["outcomes"][: len(curve)]  # the same episodes: same contexts, same seeds
             else:
-                outcomes = evaluate(learner, curve, job["exec_seed"], world, executor=config.executor)
+                outcomes = evaluate(
+                    learner,
+                    curve,
+                    job["exec_seed"],
+                    world,
+                    executor=config.executor,
+                    check=config.plan_check(world),
+                )
             checkpoints.append({"n_demos": n, **learner.status(), **count_outcomes(outcomes)})
     return {
         "strategy": job["strategy"],

@@ -22,7 +22,7 @@ import sys
 if "mujoco" not in sys.modules:  # headless rendering needs a backend chosen before import
     os.environ.setdefault("MUJOCO_GL", "egl")
 
-from alpromp.sim.executor import STATUSES, Outcome, execute, validate_plan  # noqa: E402
+from alpromp.sim.executor import STATUSES, Outcome, check_plan, execute, validate_plan  # noqa: E402
 from alpromp.sim.ik import IKResult, forward_kinematics, solve_ik  # noqa: E402
 from alpromp.sim.render import render_context, render_outcome, render_world  # noqa: E402
 from alpromp.sim.teacher import (  # noqa: E402
@@ -63,6 +63,7 @@ __all__ = [
     "Outcome",
     "Teacher",
     "World",
+    "check_plan",
     "execute",
     "forward_kinematics",
     "grasp_candidates",

@@ -32,10 +32,10 @@ import numpy as np
 
 from alpromp.poses import make_continuous
 from alpromp.sim.control import VELOCITY_LIMITS, JointTrajectory, close_gripper, min_jerk, track
-from alpromp.sim.ik import POS_TOL, ROT_TOL, solve_ik
+from alpromp.sim.ik import POS_TOL, ROT_TOL, IKResult, solve_ik
 from alpromp.sim.world import GRIPPER_OPEN, HOME_Q, World
 
-__all__ = ["STATUSES", "Outcome", "execute", "preview_collisions", "validate_plan"]
+__all__ = ["STATUSES", "Outcome", "check_plan", "execute", "preview_collisions", "validate_plan"]
 
 STATUSES = ("success", "failure", "infeasible")
 
@@ -216,6 +216,95 @@ def preview_collisions(
     return None
 
 
+@dataclass
+class _Kinematics:
+    """The kinematic half of an execution: IK, timing and the safety preview."""
+
+    ik: IKResult
+    plan: JointTrajectory | None
+    refusal: str | None
+    wall_ik: float
+
+    def ik_info(self) -> dict:
+        return {
+            "ik_pos_err": float(self.ik.pos_err.max()),
+            "ik_rot_err": float(self.ik.rot_err.max()),
+            "ik_bad": int(self.ik.n_bad),
+            "joint_positions": self.ik.q,
+        }
+
+
+def _kinematic_plan(
+    world: World,
+    times: np.ndarray,
+    poses: np.ndarray,
+    ik_check: str,
+    over_speed: str,
+    ik_max_points: int,
+) -> _Kinematics:
+    """Steps 2 to 4 of :func:`execute` on a world already reset: IK, velocity, preview."""
+    if ik_check not in IK_CHECKS:
+        raise ValueError(f"ik_check must be one of {IK_CHECKS}, got {ik_check!r}")
+    if over_speed not in OVER_SPEED:
+        raise ValueError(f"over_speed must be one of {OVER_SPEED}, got {over_speed!r}")
+    t0 = time.perf_counter()
+    ik = solve_ik(world.model, poses, HOME_Q, times=times, max_points=ik_max_points)
+    wall_ik = time.perf_counter() - t0
+    checked = np.ones(len(times), dtype=bool)
+    if ik_check == "grasp":
+        checked = times >= times[-1] - GRASP_SEGMENT * (times[-1] - times[0])
+    n_bad = int(np.count_nonzero(checked & ~ik.ok))
+    if n_bad:
+        where = "waypoints" if ik_check == "every_waypoint" else "waypoints of the final approach"
+        reason = (
+            f"ik: {n_bad} of {int(checked.sum())} {where} unreachable within "
+            f"{POS_TOL * 1000:.0f} mm / {np.rad2deg(ROT_TOL):.0f} deg (worst "
+            f"{ik.pos_err.max() * 1000:.1f} mm, {np.rad2deg(ik.rot_err.max()):.1f} deg)"
+        )
+        return _Kinematics(ik, None, reason, wall_ik)
+    dt = world.dt
+    plan = JointTrajectory.from_waypoints(times, ik.q, dt)
+    ratio = float(np.max(np.abs(plan.qd) / VELOCITY_LIMITS))
+    if over_speed == "slow_down" and 1.0 < ratio <= MAX_SLOWDOWN:
+        plan = JointTrajectory.from_waypoints(times[0] + (times - times[0]) * ratio, ik.q, dt)
+        ratio = float(np.max(np.abs(plan.qd) / VELOCITY_LIMITS))
+    if ratio > 1.05:
+        reason = f"joint velocity {ratio:.1f}x over the iiwa limits (plan too fast or IK jump)"
+        return _Kinematics(ik, None, reason, wall_ik)
+    if np.max(np.abs(ik.q[0] - HOME_Q)) > 1e-3:
+        plan = JointTrajectory.transit(HOME_Q, ik.q[0], dt).concat(plan)
+    return _Kinematics(ik, plan, preview_collisions(world, plan, world.object_pose()), wall_ik)
+
+
+def check_plan(
+    times: np.ndarray,
+    poses: np.ndarray,
+    context: np.ndarray,
+    *,
+    world: World | None = None,
+    ik_check: str = "grasp",
+    over_speed: str = "slow_down",
+    ik_max_points: int = 80,
+) -> str | None:
+    """Would :func:`execute` refuse this plan? The checks a robot can make before moving.
+
+    Runs the kinematic steps of :func:`execute` (IK, joint velocity limits, the collision
+    preview) with the object exactly at ``context`` and no physics: what a real planning stack
+    (e.g. MoveIt with the object in its scene) checks before it executes. Used by
+    :meth:`alpromp.learner.ActiveLearner.plan` to fall back to the next-best ProMP.
+
+    Returns
+    -------
+    str or None
+        The reason :func:`execute` would give for refusing the plan, or None if it passes. The
+        placement noise of :func:`execute` can still make a plan that passes here fail there.
+    """
+    times, poses, context = validate_plan(times, poses, context)
+    world = world if world is not None else World(0)
+    world.reset(context, HOME_Q, GRIPPER_OPEN, (0.0, 0.0))
+    return _kinematic_plan(world, times, poses, ik_check, over_speed, ik_max_points).refusal
+
+
 def execute(
     times: np.ndarray,
     poses: np.ndarray,
@@ -273,10 +362,6 @@ def execute(
         On malformed input (shapes, NaN, non-increasing times).
     """
     t_start = time.perf_counter()
-    if ik_check not in IK_CHECKS:
-        raise ValueError(f"ik_check must be one of {IK_CHECKS}, got {ik_check!r}")
-    if over_speed not in OVER_SPEED:
-        raise ValueError(f"over_speed must be one of {OVER_SPEED}, got {over_speed!r}")
     times, poses, context = validate_plan(times, poses, context)
     if world is None:
         world = World(seed, obstacle=obstacle)
@@ -288,50 +373,11 @@ def execute(
         kw.setdefault("wall_total", time.perf_counter() - t_start)
         return Outcome(status, reason, **base, **kw)  # type: ignore[arg-type]
 
-    # --- IK -------------------------------------------------------------------------
-    t0 = time.perf_counter()
-    ik = solve_ik(world.model, poses, HOME_Q, times=times, max_points=ik_max_points)
-    wall_ik = time.perf_counter() - t0
-    ik_info = {
-        "ik_pos_err": float(ik.pos_err.max()),
-        "ik_rot_err": float(ik.rot_err.max()),
-        "ik_bad": int(ik.n_bad),
-        "joint_positions": ik.q,
-    }
-    checked = np.ones(len(times), dtype=bool)
-    if ik_check == "grasp":
-        checked = times >= times[-1] - GRASP_SEGMENT * (times[-1] - times[0])
-    n_bad = int(np.count_nonzero(checked & ~ik.ok))
-    if n_bad:
-        where = "waypoints" if ik_check == "every_waypoint" else "waypoints of the final approach"
-        return done(
-            "infeasible",
-            f"ik: {n_bad} of {int(checked.sum())} {where} unreachable within "
-            f"{POS_TOL * 1000:.0f} mm / {np.rad2deg(ROT_TOL):.0f} deg (worst "
-            f"{ik.pos_err.max() * 1000:.1f} mm, {np.rad2deg(ik.rot_err.max()):.1f} deg)",
-            wall_ik=wall_ik,
-            **ik_info,
-        )
-    dt = world.dt
-    plan = JointTrajectory.from_waypoints(times, ik.q, dt)
-    ratio = float(np.max(np.abs(plan.qd) / VELOCITY_LIMITS))
-    if over_speed == "slow_down" and 1.0 < ratio <= MAX_SLOWDOWN:
-        plan = JointTrajectory.from_waypoints(times[0] + (times - times[0]) * ratio, ik.q, dt)
-        ratio = float(np.max(np.abs(plan.qd) / VELOCITY_LIMITS))
-    if ratio > 1.05:
-        return done(
-            "infeasible",
-            f"joint velocity {ratio:.1f}x over the iiwa limits (plan too fast or IK jump)",
-            wall_ik=wall_ik,
-            **ik_info,
-        )
-    if np.max(np.abs(ik.q[0] - HOME_Q)) > 1e-3:
-        plan = JointTrajectory.transit(HOME_Q, ik.q[0], dt).concat(plan)
-
-    # --- safety preview ---------------------------------------------------------------
-    danger = preview_collisions(world, plan, world.object_pose())
-    if danger is not None:
-        return done("infeasible", danger, wall_ik=wall_ik, **ik_info)
+    kin = _kinematic_plan(world, times, poses, ik_check, over_speed, ik_max_points)
+    ik_info = kin.ik_info()
+    if kin.refusal is not None:
+        return done("infeasible", kin.refusal, wall_ik=kin.wall_ik, **ik_info)
+    ik, plan, wall_ik, dt = kin.ik, kin.plan, kin.wall_ik, world.dt
 
     # --- lift plan (pre-defined sequence: tcp straight up) -----------------------------
     t0 = time.perf_counter()
