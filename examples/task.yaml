@@ -6,12 +6,13 @@
 # Units: metres and radians, robot base frame (z up). Angles may be written as numbers or
 # as expressions like pi, -pi, pi/2, 2*pi.
 
-name: pick-mug                 # free text, shown by `status` and on the pictures
-description: top grasps of a mug on the table in front of the robot
+name: grasp-drill              # free text, shown by `status` and on the pictures
+description: grasp the drill on the table in front of the robot (top grasps near, side grasps far)
 
 # Task region C_d: the box of object poses eta = (x, y, yaw) the robot should learn to grasp.
-# (These bounds and object_height are the simulator's, so `alpromp sim demonstrate` can stand in
-# for the teacher; use your own robot's.)
+# These bounds and object_height are the simulator's (alpromp.sim.TASK_REGION and OBJECT_HEIGHT:
+# the drill standing on the table), so `alpromp sim demonstrate` can stand in for the teacher;
+# for your own robot and object, measure yours.
 region:
   x: [0.40, 0.80]              # distance in front of the robot base
   y: [-0.225, 0.225]           # left/right
@@ -21,7 +22,7 @@ region:
 # min_margin, max_entropy, random, or feasibility (two-class entropy, Sec. V-C).
 strategy: greatest_mahalanobis
 seed: 0                        # every random choice derives from it: sessions replay exactly
-object_height: -0.10           # height of the object frame origin above the base frame
+object_height: -0.10           # z of the object frame origin in the base frame (sim: drill handle centre)
 n_initial: 3                   # the first proposals are random, then the strategy takes over
 
 # Further ActiveLearner parameters (see alpromp.learner.ActiveLearner); may also be given

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -176,3 +177,29 @@ def test_errors_are_clean(tmp_path):
     cfg.write_text("region: {x: [1, 0], y: [0, 1]}\n")
     proc = alpromp("session", "new", tmp_path / "s", "--config", cfg, check=False)
     assert proc.returncode != 0 and "lo < hi" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_example_config_matches_the_simulator():
+    """examples/task.yaml describes the simulated task, so `alpromp sim demonstrate` can teach it."""
+    from alpromp.sim import OBJECT_HEIGHT, TASK_REGION
+    from alpromp.store import learner_kwargs_from_config, load_config
+
+    kwargs, options = learner_kwargs_from_config(load_config(EXAMPLE))
+    assert kwargs["region"] == TASK_REGION
+    assert kwargs["object_height"] == OBJECT_HEIGHT
+    assert "drill" in options["name"] and "drill" in options["description"]
+
+
+def test_first_next_draws_region_and_proposal_without_warning(tmp_path):
+    """Before any demonstration there is no acquisition heatmap to draw; that is no failure, so
+    the first `next` warns of nothing and its picture shows the region and the proposal."""
+    sess, png = tmp_path / "sess", tmp_path / "first.png"
+    alpromp("session", "new", sess, "--config", EXAMPLE)
+    proc = alpromp("session", "next", sess, "--png", png, "--grid", "12")
+    assert proc.stdout.count("demonstrate ") == 1
+    assert "warning" not in proc.stderr and "heatmap" not in proc.stderr, proc.stderr
+    image = plt.imread(png)[..., :3]
+    assert image.shape[0] > 300 and image.shape[1] > 300
+    # the proposal is drawn: an orange star (and arrow)
+    orange = np.all(np.abs(image - np.array([1.0, 0.647, 0.0])) < 0.08, axis=-1)
+    assert orange.sum() > 50

@@ -44,3 +44,17 @@ def test_heatmap_figure_writes_a_png(tmp_path):
         tmp_path / "sub" / "h.png", [{"contexts": grid, "values": grid[:, 0], "title": "x"}]
     )
     assert path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_panel_without_values_shows_the_region_and_marks_only(tmp_path):
+    """No utilities yet (before the first demonstration): a plain region, no colour bar."""
+    grid = TaskRegion((0.4, 0.8), (-0.2, 0.2)).grid(0.1, 2)
+    fig, ax = plt.subplots()
+    assert draw_heatmap(ax, grid, None, proposals=np.array([[0.6, 0.1, 0.0]])) is None
+    assert np.allclose(ax.get_ylim(), (0.35, 0.85)) and ax.get_xlim()[0] > ax.get_xlim()[1]
+    (image,) = ax.get_images()
+    assert np.ptp(np.asarray(image.get_array())) == 0  # one grey, no pattern
+    plt.close(fig)
+    panels = [{"contexts": grid, "values": None}, {"contexts": grid, "values": grid[:, 0]}]
+    path = heatmap_figure(tmp_path / "h.png", panels, shared_scale=True)
+    assert path.read_bytes()[:4] == b"\x89PNG"

@@ -61,7 +61,7 @@ def xy_aggregate(contexts: np.ndarray, values: np.ndarray, how: str = "max") -> 
 def draw_heatmap(
     ax: plt.Axes,
     contexts: np.ndarray,
-    values: np.ndarray,
+    values: np.ndarray | None,
     demos: np.ndarray | None = None,
     infeasible: np.ndarray | None = None,
     proposals: np.ndarray | None = None,
@@ -69,17 +69,20 @@ def draw_heatmap(
     vmin: float | None = None,
     vmax: float | None = None,
     how: str = "max",
-) -> matplotlib.image.AxesImage:
+) -> matplotlib.image.AxesImage | None:
     """Top-down heatmap (``how`` over yaw) with demonstrated / infeasible / proposed contexts marked
-    (proposals with an arrow along the object's yaw)."""
-    xs, ys, image = xy_aggregate(contexts, values, how)
+    (proposals with an arrow along the object's yaw).
+
+    With ``values=None`` (no utilities yet, e.g. before the first demonstration) the region of
+    ``contexts`` is drawn in plain grey with the marks, and None is returned (no colour scale).
+    """
+    xs, ys, image = xy_aggregate(contexts, np.zeros(len(contexts)) if values is None else values, how)
     step_x = xs[1] - xs[0] if len(xs) > 1 else 0.05
     step_y = ys[1] - ys[0] if len(ys) > 1 else 0.05
     # top-down: x upwards, y to the left (the horizontal axis is inverted after drawing)
     extent = (ys[0] - step_y / 2, ys[-1] + step_y / 2, xs[0] - step_x / 2, xs[-1] + step_x / 2)
-    im = ax.imshow(
-        image.T, origin="lower", extent=extent, cmap="viridis", vmin=vmin, vmax=vmax, aspect="equal"
-    )
+    cmap = "viridis" if values is not None else matplotlib.colors.ListedColormap(["0.85"])
+    im = ax.imshow(image.T, origin="lower", extent=extent, cmap=cmap, vmin=vmin, vmax=vmax, aspect="equal")
     ax.set_xlim(extent[1], extent[0])
     for pts, style in (
         (demos, dict(marker="o", facecolors="none", edgecolors="white", s=28, label="demonstrated")),
@@ -106,7 +109,7 @@ def draw_heatmap(
     ax.set_xlabel("y [m]")
     ax.set_ylabel("x [m]")
     ax.set_title(title, fontsize=9)
-    return im
+    return None if values is None else im
 
 
 def heatmap_figure(
@@ -117,7 +120,10 @@ def heatmap_figure(
     shared_scale: bool = False,
     panel_size: float = 3.0,
 ) -> Path:
-    """Write a figure of heatmap panels; each panel is a dict of :func:`draw_heatmap` arguments."""
+    """Write a figure of heatmap panels; each panel is a dict of :func:`draw_heatmap` arguments.
+
+    Panels with ``values=None`` show the region only, without a colour bar.
+    """
     n = len(panels)
     ncols = ncols or n
     nrows = int(np.ceil(n / ncols))
@@ -126,11 +132,13 @@ def heatmap_figure(
     )
     vmin = vmax = None
     if shared_scale:
-        finite = np.concatenate([np.asarray(p["values"])[np.isfinite(p["values"])] for p in panels])
+        drawn = [np.asarray(p["values"], dtype=float) for p in panels if p["values"] is not None]
+        finite = np.concatenate([v[np.isfinite(v)] for v in drawn])
         vmin, vmax = float(finite.min()), float(finite.max())
     for ax, panel in zip(axes.ravel(), panels, strict=False):
         im = draw_heatmap(ax, vmin=vmin, vmax=vmax, **panel)
-        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+        if im is not None:
+            fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
     for ax in axes.ravel()[n:]:
         ax.axis("off")
     if suptitle:

@@ -384,7 +384,9 @@ def draw_proposal(
 
     The heatmap (drawn by :func:`alpromp.plotting.heatmap_figure`) shows, for each ``(x, y)``
     cell of a ``grid`` x ``grid`` raster of the task region, the maximum of
-    ``learner.utilities`` over ``n_yaw`` yaw values.
+    ``learner.utilities`` over ``n_yaw`` yaw values. Before the first demonstration a
+    model-based strategy has no utilities yet (the first proposals are random): the picture then
+    shows the task region and the proposals without a heatmap, and that is no warning.
 
     Returns
     -------
@@ -404,17 +406,18 @@ def draw_proposal(
     )
     cand = np.stack([gx.ravel(), gy.ravel(), gyaw.ravel()], axis=1)
     strategy = session.config["learner_params"].get("strategy")
-    try:
-        values = np.asarray(session.learner.utilities(cand), dtype=float)
-        warning, title = (
-            None,
-            f"{session.config.get('name')}: next object pose(s)\nheatmap: {strategy} utility",
-        )
-    except Exception as exc:  # the picture is a convenience; never fail the proposal on it
-        values = np.zeros(len(cand))
-        warning = f"no acquisition heatmap ({type(exc).__name__}: {exc})"
-        title = f"{session.config.get('name')}: next object pose(s) (no heatmap yet)"
     demos = np.array([e.context for e in session.events(kind="demonstration")]).reshape(-1, 3)
+    values, warning = None, None
+    title = f"{session.config.get('name')}: next object pose(s)\n"
+    if len(demos) == 0 and strategy != "random":
+        title += "(no heatmap before the first demonstration)"
+    else:
+        try:
+            values = np.asarray(session.learner.utilities(cand), dtype=float)
+            title += f"heatmap: {strategy} utility"
+        except Exception as exc:  # the picture is a convenience; never fail the proposal on it
+            warning = f"no acquisition heatmap ({type(exc).__name__}: {exc})"
+            title += "(no heatmap)"
     panel = {
         "contexts": cand,
         "values": values,
