@@ -298,7 +298,9 @@ def test_executor_checks_ik_tolerance_on_the_final_approach(demos: list[Demo | N
         execute(demo.times, demo.poses, demo.context, ik_check="none")
 
 
-def test_check_plan_refuses_what_execute_refuses_before_moving(demos: list[Demo | None], world: World) -> None:
+def test_check_plan_refuses_what_execute_refuses_before_moving(
+    demos: list[Demo | None], world: World
+) -> None:
     """check_plan is execute's kinematic half: the same verdict and reason as an execution with the
     object exactly in place, without running the physics."""
     from alpromp.sim import check_plan
