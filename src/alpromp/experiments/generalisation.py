@@ -9,8 +9,9 @@ random continuous test poses, all executed in the simulator:
   paper's configuration (:mod:`alpromp.configurations`);
 * **ablation**: every configuration from the paper's method to the default, one change at a
   time, at 25 and at all demonstrations, with the number of ProMPs and their purity;
-* **baselines** on the same demonstrations: the nearest demonstration moved with the object,
-  and ``movement_primitives``' contextual ProMP (:mod:`.baselines`);
+* **baselines** on the same demonstrations: the nearest demonstration moved with the object
+  (also with the default's plan check, falling back to the next-nearest demonstration), and
+  ``movement_primitives``' contextual ProMP (:mod:`.baselines`);
 * **active learning**: 25 demonstrations chosen by Greatest Mahalanobis (``n_orders`` trials);
 * **ceiling**: the teacher's own success on the test poses.
 
