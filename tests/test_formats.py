@@ -269,8 +269,8 @@ def test_bad_hdf5(tmp_path):
 
 
 def test_unknown_extension(tmp_path):
-    with pytest.raises(DemoFormatError, match="unknown demonstration file type '.bag'"):
-        F.read_demos(tmp_path / "x.bag")
+    with pytest.raises(DemoFormatError, match="unknown demonstration file type '.mat'"):
+        F.read_demos(tmp_path / "x.mat")  # (.bag is a ROS bag: tests/test_rosbag.py)
 
 
 def test_demonstration_from_any_duck_typing():

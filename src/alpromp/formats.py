@@ -44,6 +44,17 @@ HDF5 (via h5py), the layout common in robot-learning datasets
     attributes ``format = "alpromp-demos"`` and ``format_version`` identify the layout, and
     ``infeasible_contexts`` ``(n, 3)`` may list contexts labelled infeasible.
 
+ROS bags (via the pure-Python ``rosbags`` package: ``pip install 'alpromp[ros]'``)
+    A ROS 1 ``.bag`` file or a ROS 2 bag (a folder with ``metadata.yaml``, SQLite or MCAP
+    storage, or a bare ``.mcap``/``.db3`` file) holds one demonstration on a topic of
+    ``geometry_msgs/msg/PoseStamped`` or ``tf2_msgs/msg/TFMessage`` (``/tf``, with a parent
+    and a child frame; chains of transforms and ``/tf_static`` are composed). Read with
+    :func:`read_rosbag` (or :func:`read_demos` with ``bag_options={"topic": ...}``): times
+    are header stamps relative to the first sample, ROS ``xyzw`` quaternions become ``wxyz``,
+    ``start``/``end`` cut a part of the recording (seconds after its first message). Bags
+    carry no context. :func:`alpromp.rosbag.write_rosbag` writes a trajectory as a ROS 2 bag
+    of ``PoseStamped`` messages. Details in :mod:`alpromp.rosbag`.
+
 Validation on import
 --------------------
 Every reader validates what it loads and raises :class:`DemoFormatError` (a ``ValueError``)
@@ -84,6 +95,7 @@ __all__ = [
     "write_npz",
     "read_hdf5",
     "write_hdf5",
+    "read_rosbag",
     "read_demos",
     "read_demo",
     "write_demos",
@@ -932,11 +944,15 @@ _EXTENSIONS = {
     ".h5": "hdf5",
     ".hdf5": "hdf5",
     ".hdf": "hdf5",
+    ".bag": "rosbag",
+    ".mcap": "rosbag",
+    ".db3": "rosbag",
 }
 
 
 def guess_format(path: str | Path) -> str:
-    """Format name (``"csv"``, ``"npz"`` or ``"hdf5"``) from a file extension or directory.
+    """Format name (``"csv"``, ``"npz"``, ``"hdf5"`` or ``"rosbag"``) from a file extension or
+    directory (a directory with ``metadata.yaml`` is a ROS 2 bag, any other one holds CSV files).
 
     Raises
     ------
@@ -945,11 +961,12 @@ def guess_format(path: str | Path) -> str:
     """
     path = Path(path)
     if path.is_dir():
-        return "csv"
+        return "rosbag" if (path / "metadata.yaml").is_file() else "csv"
     fmt = _EXTENSIONS.get(path.suffix.lower())
     if fmt is None:
         raise DemoFormatError(
-            f"{path}: unknown demonstration file type {path.suffix!r} (use .csv, .npz, .h5/.hdf5)"
+            f"{path}: unknown demonstration file type {path.suffix!r} "
+            "(use .csv, .npz, .h5/.hdf5, or a ROS bag: .bag, .mcap, .db3 or a folder with metadata.yaml)"
         )
     return fmt
 
@@ -958,9 +975,50 @@ def _output_format(path: Path, fmt: str | None) -> str:
     """The format to write: ``fmt``, else from the extension (none means ``csv``)."""
     if fmt is None:
         fmt = "csv" if path.suffix == "" else guess_format(path)
+    if fmt == "rosbag":
+        raise ValueError(f"{path}: write ROS bags with alpromp.rosbag.write_rosbag")
     if fmt not in ("csv", "npz", "hdf5"):
         raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
     return fmt
+
+
+def read_rosbag(
+    path: str | Path,
+    *,
+    topic: str | None = None,
+    parent: str | None = None,
+    child: str | None = None,
+    start: float | None = None,
+    end: float | None = None,
+    context: Any = None,
+    min_length: int = 2,
+    quat_tol: float = QUAT_TOL,
+) -> Demonstration:
+    """Read one demonstration from a ROS 1 or ROS 2 bag; see :func:`alpromp.rosbag.read_rosbag`.
+
+    ``topic`` names a ``geometry_msgs/msg/PoseStamped`` or ``tf2_msgs/msg/TFMessage`` topic
+    (default ``/tf`` when ``parent`` and ``child`` frames are given); ``start``/``end`` keep
+    the messages recorded that many seconds after the first message of the recording. Times
+    start at 0 (header stamps minus the first); needs the ``rosbags`` package.
+
+    Raises
+    ------
+    DemoFormatError
+        If the bag cannot be read, lacks the topic or a frame, or fails validation.
+    """
+    from alpromp import rosbag
+
+    return rosbag.read_rosbag(
+        path,
+        topic=topic,
+        parent=parent,
+        child=child,
+        start=start,
+        end=end,
+        context=context,
+        min_length=min_length,
+        quat_tol=quat_tol,
+    )
 
 
 def read_demos(
@@ -970,17 +1028,22 @@ def read_demos(
     quat_order: str | None = None,
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
+    bag_options: Mapping[str, Any] | None = None,
 ) -> list[Demonstration]:
     """Read all demonstrations from a file (or a directory of ``demo_*.csv`` files).
 
     Parameters
     ----------
     path : str or Path
-        File or directory.
-    fmt : {"csv", "npz", "hdf5"} or None
+        File or directory (a directory with ``metadata.yaml`` is a ROS 2 bag).
+    fmt : {"csv", "npz", "hdf5", "rosbag"} or None
         Format; guessed from the extension when ``None``.
     quat_order, min_length, quat_tol
-        See the format readers.
+        See the format readers. A ROS bag always stores ``xyzw``; ``quat_order="wxyz"`` is
+        refused for one.
+    bag_options : mapping or None
+        Keyword arguments of :func:`read_rosbag` (``topic``, ``parent``, ``child``,
+        ``start``, ``end``) for a ROS bag; refused for other formats.
 
     Returns
     -------
@@ -988,13 +1051,25 @@ def read_demos(
     """
     path = Path(path)
     fmt = fmt or guess_format(path)
+    bag_options = {k: v for k, v in (bag_options or {}).items() if v is not None}
+    if fmt == "rosbag":
+        if quat_order == "wxyz":
+            raise DemoFormatError(
+                f"{path}: ROS bags store quaternions as xyzw, not quat_order {quat_order!r}"
+            )
+        return [read_rosbag(path, min_length=min_length, quat_tol=quat_tol, **bag_options)]
+    if bag_options:
+        raise DemoFormatError(
+            f"{path}: {', '.join(sorted(bag_options))} apply to ROS bags only "
+            "(.bag, .mcap, .db3 or a folder with metadata.yaml)"
+        )
     opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
     if fmt == "npz":
         return read_npz(path, **opts)
     if fmt == "hdf5":
         return read_hdf5(path, **opts)
     if fmt != "csv":
-        raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
+        raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz', 'hdf5' or 'rosbag'")
     if not path.is_dir():
         return [read_csv(path, **opts)]
     files = sorted(path.glob("demo_*.csv"))

@@ -1182,27 +1182,31 @@ class Session:
         min_length: int = 2,
         allow_outside: bool = False,
         allow_duplicate: bool = False,
+        bag_options: Mapping[str, Any] | None = None,
     ) -> AddRecord:
-        """Read one demonstration file (CSV, NPZ, HDF5) and :meth:`add` it.
+        """Read one demonstration file (CSV, NPZ, HDF5 or a ROS bag) and :meth:`add` it.
 
         Parameters
         ----------
         path : str or Path
-            The file; it must hold exactly one demonstration.
+            The file (or ROS 2 bag folder); it must hold exactly one demonstration.
         context : array-like, str or None
-            Context, overriding the one in the file.
+            Context, overriding the one in the file (a ROS bag has none).
         quat_order : {"wxyz", "xyzw"} or None
             Quaternion order, where the file does not say.
         min_length : int
             Minimum number of samples.
         allow_outside, allow_duplicate : bool
             See :meth:`add`.
+        bag_options : mapping or None
+            For a ROS bag: ``topic``, ``parent``, ``child``, ``start``, ``end`` of
+            :func:`alpromp.formats.read_rosbag`.
 
         Returns
         -------
         AddRecord
         """
-        d = read_demo(path, quat_order=quat_order, min_length=min_length)
+        d = read_demo(path, quat_order=quat_order, min_length=min_length, bag_options=bag_options)
         return self.add(
             d, context=context, source=str(path), allow_outside=allow_outside, allow_duplicate=allow_duplicate
         )

@@ -5,9 +5,11 @@ A typical loop::
     alpromp session new my-task --config examples/task.yaml
     alpromp session next my-task            # prints the object pose to demonstrate, writes a PNG
     alpromp session add my-task demo.csv    # the recorded demonstration (context from the file)
+    alpromp session add my-task demo.bag --topic /tool_pose --context 0.6,0.1,0.3   # a ROS bag
     alpromp session infeasible my-task --context 0.7,0.2,3.0
     alpromp session status my-task
     alpromp session plan my-task --context 0.5,0.0,1.2 --out traj.csv
+    alpromp session plan my-task --context 0.5,0.0,1.2 --out plan.bag   # a ROS 2 bag folder
     alpromp session export my-task --format hdf5 demos.h5
 """
 
@@ -25,6 +27,7 @@ import click
 import numpy as np
 
 from alpromp.formats import QUAT_ORDERS, DemoFormatError, Demonstration, parse_context, write_csv
+from alpromp.rosbag import PLAN_TOPIC
 from alpromp.store import Session, SessionError, jsonable, load_config
 
 __all__ = ["group", "draw_proposal"]
@@ -193,6 +196,33 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
 @_int_option("--min-length", default=2, minimum=2, help="Minimum number of samples.")
 @outside_option
 @click.option("--allow-duplicate", is_flag=True, help="Add a demonstration identical to a logged one.")
+@click.option(
+    "--topic",
+    default=None,
+    help="ROS bag: topic of geometry_msgs/msg/PoseStamped or tf2_msgs/msg/TFMessage messages "
+    "[default: /tf with --parent/--child].",
+)
+@click.option("--parent", default=None, help="ROS bag, tf topic: the base frame (e.g. base).")
+@click.option(
+    "--child",
+    default=None,
+    help="ROS bag, tf topic: the end-effector frame (e.g. tool0); a chain of transforms from "
+    "--parent (and /tf_static) is composed.",
+)
+@click.option(
+    "--start",
+    type=click.FloatRange(min=0),
+    default=None,
+    metavar="SECONDS",
+    help="ROS bag: ignore messages recorded before START seconds after the recording's first message.",
+)
+@click.option(
+    "--end",
+    type=click.FloatRange(min=0),
+    default=None,
+    metavar="SECONDS",
+    help="ROS bag: ignore messages recorded after END seconds after the recording's first message.",
+)
 @json_option
 @_fail_cleanly
 def add(
@@ -203,12 +233,23 @@ def add(
     min_length: int,
     allow_outside: bool,
     allow_duplicate: bool,
+    topic: str | None,
+    parent: str | None,
+    child: str | None,
+    start: float | None,
+    end: float | None,
     as_json: bool,
 ) -> None:
-    """Add the demonstration in DEMO_FILE (CSV, NPZ or HDF5) to the session.
+    """Add the demonstration in DEMO_FILE (CSV, NPZ, HDF5 or a ROS bag) to the session.
 
     The file is validated first; nothing is written to the session if it is malformed.
+
+    A ROS bag (read without ROS, via the rosbags package) is a ROS 1 .bag file, a .mcap or
+    .db3 file, or a ROS 2 bag folder (one holding metadata.yaml). Name the topic with --topic
+    (a PoseStamped topic), or the frames with --parent and --child (a pose on /tf). Times are
+    the header stamps, from 0 at the first sample. A bag has no context: give --context.
     """
+    bag = {"topic": topic, "parent": parent, "child": child, "start": start, "end": end}
     with Session.open(directory) as s:
         rec = s.add_file(
             demo_file,
@@ -217,6 +258,7 @@ def add(
             min_length=min_length,
             allow_outside=allow_outside,
             allow_duplicate=allow_duplicate,
+            bag_options={k: v for k, v in bag.items() if v is not None} or None,
         )
         n_demos = len(s.events(kind="demonstration"))
     if as_json:
@@ -299,11 +341,26 @@ def status(directory: Path, as_json: bool) -> None:
 @_context_option("The new object pose.")
 @click.option(
     "--out",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),
     default=None,
-    help="CSV file for the planned trajectory (format of alpromp.formats).",
+    help="Where to write the planned trajectory: a CSV file (format of alpromp.formats) or, "
+    "with --format bag, a ROS 2 bag folder.",
 )
-@_quat_order_option("Quaternion order in the written CSV.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["csv", "bag"]),
+    default=None,
+    help="Format of --out. bag: a ROS 2 bag folder (SQLite storage) of "
+    "geometry_msgs/msg/PoseStamped messages with frame_id 'base' and header stamps = the "
+    "plan's times (seconds from 0). [default: bag when --out ends in .bag, else csv]",
+)
+@click.option(
+    "--topic",
+    default=None,
+    help=f"Topic of the messages in a bag [default: {PLAN_TOPIC}].",
+)
+@_quat_order_option("Quaternion order in the written CSV (a bag is always ROS's xyzw).")
 @force_option
 @outside_option
 @json_option
@@ -312,12 +369,20 @@ def plan(
     directory: Path,
     context: Any,
     out: Path | None,
+    fmt: str | None,
+    topic: str | None,
     quat_order: str,
     force: bool,
     allow_outside: bool,
     as_json: bool,
 ) -> None:
     """Plan the trajectory to execute for a new object pose, with its confidence."""
+    if fmt is None:
+        fmt = "bag" if out is not None and out.suffix.lower() == ".bag" else "csv"
+    if out is None and (topic is not None or fmt == "bag"):
+        raise click.UsageError("--format bag and --topic need --out")
+    if topic is not None and fmt != "bag":
+        raise click.UsageError("--topic applies to --format bag only")
     if out is not None:
         _check_output(out, directory, force)
     with Session.open(directory, read_only=True) as s:
@@ -328,13 +393,20 @@ def plan(
         "component": int(p.component),
         "planned_by": "alpromp session plan",
     }
-    if out is not None:
+    if out is not None and fmt == "bag":
+        from alpromp.rosbag import write_rosbag
+
+        write_rosbag(
+            out, Demonstration(p.times, p.poses, context, meta), topic=topic or PLAN_TOPIC, overwrite=force
+        )
+    elif out is not None:
         write_csv(out, Demonstration(p.times, p.poses, context, meta), quat_order=quat_order)
     if as_json:
         _emit(
             {
                 "context": context.tolist(),
                 "out": None if out is None else str(out),
+                "format": None if out is None else fmt,
                 "n_samples": int(len(p.times)),
                 "duration": float(p.times[-1] - p.times[0]),
                 **{k: meta[k] for k in ("confidence", "promp_index", "component")},

@@ -1,0 +1,724 @@
+"""ROS bags: demonstrations from recordings, plans to a robot stack; no ROS installation needed.
+
+Reading and writing use the pure-Python `rosbags <https://ernw.gitlab.io/rosbags/>`_ library
+(``pip install 'alpromp[ros]'``), imported only when a bag is read or written, so importing
+:mod:`alpromp.formats` stays fast.
+
+Reading (:func:`read_rosbag`)
+    ROS 1 ``.bag`` files and ROS 2 bags (a folder with ``metadata.yaml``, SQLite ``.db3`` or
+    MCAP storage, or a bare ``.mcap``/``.db3`` file). Two kinds of topic give the end-effector
+    pose:
+
+    ``geometry_msgs/msg/PoseStamped``
+        One sample per message; all messages must share one ``header.frame_id`` (the base
+        frame, recorded in the metadata).
+    ``tf2_msgs/msg/TFMessage`` (``/tf``)
+        ``parent`` and ``child`` name the frames (e.g. ``base`` and ``tool0``); the pose of
+        ``child`` in ``parent`` is composed from the chain of transforms that links them (e.g.
+        ``base -> link1 -> tool0``, any edge may also be traversed from child to parent),
+        taking fixed parts from ``/tf_static``. Sample times are the stamps of the moving
+        (``/tf``) transform of the chain with the fewest samples; the other moving transforms
+        are interpolated at those stamps (linear in position, slerp in orientation), never
+        extrapolated: stamps outside their recorded span are dropped.
+
+    Times are the messages' **header stamps** in seconds, made relative to the first kept
+    sample (so the demonstration starts at ``t = 0``); that sample's absolute stamp is kept in
+    the metadata (``rosbag.stamp0_ns``, nanoseconds). ``start`` and ``end`` cut a
+    demonstration out of a longer recording: seconds on the bag's clock (the time each message
+    was recorded, as ``ros2 bag info`` and ``rqt_bag`` show) after the first message of the
+    recording on any topic; messages recorded outside ``[start, end]`` are ignored (static
+    transforms are always used). Quaternions are converted from ROS's scalar-last ``xyzw``
+    to the package's scalar-first ``wxyz`` here. The result goes through
+    :func:`alpromp.formats.validate_demonstration`, so all the usual checks apply; a bag
+    carries no object context (give one with ``context``). Bags are often large (camera
+    images, ...): only the chosen topic's messages (and ``/tf_static``) are read, so the size
+    limit of demonstration files does not apply, but :data:`~alpromp.formats.MAX_SAMPLES` does.
+
+Writing (:func:`write_rosbag`)
+    A ROS 2 bag folder (SQLite storage by default, or MCAP; rosbag2 format version 8) with one
+    ``geometry_msgs/msg/PoseStamped`` message per sample on :data:`PLAN_TOPIC` and
+    ``header.frame_id`` :data:`PLAN_FRAME`; header stamps and record times are the
+    trajectory's times (seconds from ``t = 0``, offset by ``start_ns``). The context and the
+    metadata are stored as JSON in the bag's ``custom_data`` under ``alpromp``.
+
+Every problem raises :class:`~alpromp.formats.DemoFormatError` naming the bag: unreadable or
+truncated bags, a topic that is missing (the message lists the topics and their types), of
+another message type or without messages in the cut, a frame that never appears (the message
+lists the frames seen), frames not linked by transforms.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import shutil
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from alpromp.formats import (
+    MAX_SAMPLES,
+    QUAT_TOL,
+    DemoFormatError,
+    Demonstration,
+    validate_demonstration,
+)
+from alpromp.poses import compose, invert, wxyz_to_xyzw, xyzw_to_wxyz
+
+__all__ = [
+    "POSE_STAMPED",
+    "TF_MESSAGE",
+    "TF_TOPIC",
+    "TF_STATIC_TOPIC",
+    "PLAN_TOPIC",
+    "PLAN_FRAME",
+    "BAG_SUFFIXES",
+    "is_rosbag",
+    "read_rosbag",
+    "write_rosbag",
+]
+
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+TF_TOPIC = "/tf"
+TF_STATIC_TOPIC = "/tf_static"
+#: Topic and frame of a plan written by :func:`write_rosbag` (and ``alpromp session plan``).
+PLAN_TOPIC = "/alpromp/plan"
+PLAN_FRAME = "base"
+#: File suffixes read as bags: ROS 1 bag, ROS 2 MCAP or SQLite storage file.
+BAG_SUFFIXES = (".bag", ".mcap", ".db3")
+
+_ROSBAG2_VERSION = 8
+_INSTALL_HINT = "reading and writing ROS bags needs the 'rosbags' package: pip install 'alpromp[ros]'"
+
+
+def is_rosbag(path: str | Path) -> bool:
+    """Whether ``path`` is read as a ROS bag: a ``.bag``, ``.mcap`` or ``.db3`` file, or a
+    folder holding ``metadata.yaml`` (a ROS 2 bag, whatever its name)."""
+    path = Path(path)
+    if path.is_dir():
+        return (path / "metadata.yaml").is_file()
+    return path.suffix.lower() in BAG_SUFFIXES
+
+
+# --------------------------------------------------------------------------------------------
+# opening a bag
+# --------------------------------------------------------------------------------------------
+
+
+def _rosbags() -> Any:
+    """The ``rosbags.highlevel`` module, imported on first use."""
+    try:
+        from rosbags import highlevel
+    except ImportError as exc:
+        raise ImportError(_INSTALL_HINT) from exc
+    return highlevel
+
+
+class _Folder:
+    """A ROS 2 bag folder for rosbags' path protocol, reporting no suffix.
+
+    ``AnyReader`` takes every path ending in ``.bag`` for a ROS 1 bag file, but a ROS 2 bag
+    folder may be named ``plan.bag`` as well; everything else is the wrapped path's.
+    """
+
+    suffix = ""
+
+    def __init__(self, path: Path) -> None:
+        self._path = path
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._path, name)
+
+    def __truediv__(self, key: Any) -> Path:
+        return self._path / key
+
+    def __fspath__(self) -> str:
+        return os.fspath(self._path)
+
+    def __str__(self) -> str:
+        return str(self._path)
+
+    def __repr__(self) -> str:
+        return repr(self._path)
+
+
+@contextlib.contextmanager
+def _bag_errors(source: str) -> Iterator[None]:
+    """Report any failure of the bag library as a :class:`DemoFormatError` naming the bag.
+
+    Wraps only calls into ``rosbags`` (open, iterate, deserialise): a damaged file can make a
+    parser fail in many ways, and none of them should surface as a traceback.
+    """
+    try:
+        yield
+    except DemoFormatError:
+        raise
+    except Exception as exc:
+        detail = str(exc) or type(exc).__name__
+        raise DemoFormatError(f"{source}: not a readable ROS bag ({detail})") from None
+
+
+@contextlib.contextmanager
+def _open_bag(path: Path, source: str) -> Iterator[Any]:
+    """An open ``rosbags.highlevel.AnyReader`` on one bag file or folder."""
+    highlevel = _rosbags()
+    if not path.exists():
+        raise DemoFormatError(f"{source}: no such file or folder")
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise DemoFormatError(f"{source}: a folder without metadata.yaml is not a ROS 2 bag")
+    target: Any = _Folder(path) if path.is_dir() else path
+    with _bag_errors(source):
+        from rosbags.typesys import Stores, get_typestore
+
+        # Only used for ROS 2 bags that embed no message definitions (as ROS 2 Humble writes
+        # them); PoseStamped and TFMessage are the same in every ROS 2 distribution.
+        reader = highlevel.AnyReader([target], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader.open()
+    try:
+        yield reader
+    finally:
+        with contextlib.suppress(Exception):
+            reader.close()
+
+
+def _messages(reader: Any, connections: list[Any], source: str, window: tuple[int, int] | None) -> Iterator:
+    """``(connection, record_time_ns, message)`` of ``connections``, recorded within ``window``."""
+    if not connections:  # rosbags reads every connection when given none
+        return
+    start, stop = window if window is not None else (None, None)
+    with _bag_errors(source):
+        it = reader.messages(connections=connections, start=start, stop=stop)
+    while True:
+        with _bag_errors(source):
+            try:
+                conn, t, raw = next(it)
+            except StopIteration:
+                return
+            msg = reader.deserialize(raw, conn.msgtype)
+        yield conn, t, msg
+
+
+def _topics_text(reader: Any) -> str:
+    items = sorted({(c.topic, c.msgtype) for c in reader.connections})
+    return ", ".join(f"{t} ({m})" for t, m in items) or "none"
+
+
+def _frame(name: str | None) -> str | None:
+    """A tf frame id without the leading '/' that ROS 1 allowed."""
+    return None if name is None else name.strip().lstrip("/")
+
+
+def _stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _window(reader: Any, start: float | None, end: float | None, source: str) -> tuple[int, int] | None:
+    """The record-time window ``[start, end]`` (seconds after the first message) in bag nanoseconds."""
+    if start is None and end is None:
+        return None
+    for name, v in (("start", start), ("end", end)):
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise DemoFormatError(f"{source}: {name} must be a time >= 0 s, got {v!r}")
+    if start is not None and end is not None and end <= start:
+        raise DemoFormatError(f"{source}: end ({end:g} s) must be later than start ({start:g} s)")
+    with _bag_errors(source):
+        t0, t1 = int(reader.start_time), int(reader.end_time)
+    lo = t0 + (0 if start is None else round(start * 1e9))
+    hi = t1 + 1 if end is None else t0 + round(end * 1e9) + 1  # messages.stop is exclusive
+    return lo, hi
+
+
+def _describe_cut(reader: Any, start: float | None, end: float | None) -> str:
+    if start is None and end is None:
+        return ""
+    length = (int(reader.end_time) - int(reader.start_time)) * 1e-9
+    if end is None:
+        when = f"after {start:g} s"
+    elif start is None:
+        when = f"in the first {end:g} s"
+    else:
+        when = f"between {start:g} and {end:g} s"
+    return f" {when} of the recording ({length:.3f} s long)"
+
+
+# --------------------------------------------------------------------------------------------
+# reading
+# --------------------------------------------------------------------------------------------
+
+
+def read_rosbag(
+    path: str | Path,
+    *,
+    topic: str | None = None,
+    parent: str | None = None,
+    child: str | None = None,
+    start: float | None = None,
+    end: float | None = None,
+    context: Any = None,
+    min_length: int = 2,
+    quat_tol: float = QUAT_TOL,
+) -> Demonstration:
+    """Read one demonstration from a ROS 1 or ROS 2 bag (conventions in the module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+        A ROS 1 ``.bag`` file, a ROS 2 bag folder (``metadata.yaml`` and its storage files) or
+        a bare ``.mcap``/``.db3`` storage file.
+    topic : str or None
+        Topic of ``geometry_msgs/msg/PoseStamped`` or ``tf2_msgs/msg/TFMessage`` messages;
+        ``None`` means ``/tf`` when ``parent`` and ``child`` are given (and is an error
+        otherwise: the message lists the topics in the bag).
+    parent, child : str or None
+        Frames of a tf topic: the pose of ``child`` in ``parent`` (both or neither).
+    start, end : float or None
+        Keep messages recorded in ``[start, end]``, seconds after the first message of the
+        recording (bag clock, not header stamps).
+    context : array-like, str or None
+        Object context ``(x, y, yaw)``; a bag carries none.
+    min_length : int
+        Minimum number of samples.
+    quat_tol : float
+        Renormalisation tolerance, see :func:`~alpromp.formats.validate_demonstration`.
+
+    Returns
+    -------
+    Demonstration
+        Times from 0 (header stamps minus the first one), poses ``(x, y, z, qw, qx, qy, qz)``,
+        and metadata ``{"rosbag": {...}}`` naming the topic, frames and first stamp.
+
+    Raises
+    ------
+    DemoFormatError
+        If the bag cannot be read, the topic or a frame is missing, the topic carries another
+        message type or no messages, or the result fails validation.
+    ImportError
+        If ``rosbags`` is not installed.
+    """
+    path = Path(path)
+    source = str(path)
+    parent, child = _frame(parent), _frame(child)
+    if (parent is None) != (child is None) or parent == "" or child == "":
+        raise DemoFormatError(
+            f"{source}: give both a parent and a child frame (e.g. base and tool0), or neither"
+        )
+    if topic is None and parent is not None:
+        topic = TF_TOPIC
+    with _open_bag(path, source) as reader:
+        topics = {c.topic for c in reader.connections}
+        if topic is None:
+            raise DemoFormatError(
+                f"{source}: name the topic to read (--topic); topics in the bag: {_topics_text(reader)}"
+            )
+        if topic not in topics and "/" + topic.lstrip("/") in topics:
+            topic = "/" + topic.lstrip("/")
+        conns = [c for c in reader.connections if c.topic == topic]
+        if not conns:
+            raise DemoFormatError(f"{source}: no topic {topic!r}; topics in the bag: {_topics_text(reader)}")
+        types = sorted({c.msgtype for c in conns})
+        if types == [POSE_STAMPED]:
+            if parent is not None:
+                raise DemoFormatError(
+                    f"{source}: topic {topic} carries {POSE_STAMPED}, whose poses are in their header's "
+                    f"frame; parent and child frames select a transform on a {TF_MESSAGE} topic (/tf)"
+                )
+            window = _window(reader, start, end, source)
+            stamps, poses, meta = _read_pose_stamped(reader, conns, window, source)
+        elif types == [TF_MESSAGE]:
+            if parent is None:
+                raise DemoFormatError(
+                    f"{source}: topic {topic} carries {TF_MESSAGE}; give the parent and child frames "
+                    f"(--parent, --child) of the transform to read; frames seen: "
+                    f"{', '.join(_tf_frames(reader, conns, source)) or 'none'}"
+                )
+            window = _window(reader, start, end, source)
+            stamps, poses, meta = _read_tf(
+                reader, conns, parent, child, window, source, _describe_cut(reader, start, end)
+            )
+        else:
+            raise DemoFormatError(
+                f"{source}: topic {topic} carries {' and '.join(types)}; expected {POSE_STAMPED} or "
+                f"{TF_MESSAGE}; topics in the bag: {_topics_text(reader)}"
+            )
+        if not len(stamps):
+            raise DemoFormatError(
+                f"{source}: no messages on {topic}{_describe_cut(reader, start, end)}; "
+                f"topics in the bag: {_topics_text(reader)}"
+            )
+    stamps = np.asarray(stamps, dtype=np.int64)
+    if len(stamps) > 1 and not np.any(stamps):
+        raise DemoFormatError(
+            f"{source}: all header stamps on {topic} are zero (the publisher did not set them)"
+        )
+    meta = {"topic": topic, **meta, "stamp0_ns": int(stamps[0])}
+    if start is not None or end is not None:
+        meta.update(start=start, end=end)
+    times = (stamps - stamps[0]) * 1e-9  # integer nanoseconds first: exact differences
+    row = "message" if meta["msgtype"] == POSE_STAMPED else "sample"
+    return validate_demonstration(
+        times,
+        poses,
+        context,
+        {"rosbag": meta},
+        quat_order="wxyz",
+        source=f"{source}, topic {topic}",
+        row_name=lambda i: f"{row} {i} (stamp {int(stamps[i])} ns)",
+        min_length=min_length,
+        quat_tol=quat_tol,
+    )
+
+
+def _too_many(source: str, topic: str) -> DemoFormatError:
+    return DemoFormatError(
+        f"{source}: more than {MAX_SAMPLES} samples on {topic}; cut the demonstration out with start and end"
+    )
+
+
+def _read_pose_stamped(
+    reader: Any, conns: list[Any], window: tuple[int, int] | None, source: str
+) -> tuple[list[int], np.ndarray, dict[str, Any]]:
+    stamps: list[int] = []
+    rows: list[tuple[float, ...]] = []
+    frame: str | None = None
+    for conn, _, msg in _messages(reader, conns, source, window):
+        fid = _frame(msg.header.frame_id)
+        if frame is None:
+            frame = fid
+        elif fid != frame:
+            raise DemoFormatError(
+                f"{source}: topic {conn.topic} mixes frames {frame!r} and {fid!r} (message {len(stamps)}); "
+                "a demonstration's poses must share one base frame"
+            )
+        p, q = msg.pose.position, msg.pose.orientation
+        stamps.append(_stamp_ns(msg.header.stamp))
+        rows.append((p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+        if len(stamps) > MAX_SAMPLES:
+            raise _too_many(source, conn.topic)
+    poses = np.array(rows, dtype=float).reshape(-1, 7)
+    poses = np.concatenate([poses[:, :3], xyzw_to_wxyz(poses[:, 3:])], axis=1)
+    return stamps, poses, {"msgtype": POSE_STAMPED, "frame_id": frame}
+
+
+@dataclass
+class _Edge:
+    """One transform ``parent -> child``: the pose of ``child`` in ``parent`` over time."""
+
+    parent: str
+    child: str
+    stamps: np.ndarray  # (n,) int64 ns, strictly increasing; one entry (0) for a static edge
+    poses: np.ndarray  # (n, 7) wxyz
+    static: bool
+
+    @property
+    def name(self) -> str:
+        return f"{self.parent} -> {self.child}"
+
+
+def _tf_frames(reader: Any, conns: list[Any], source: str) -> list[str]:
+    """All frames named by the transforms of ``conns`` and ``/tf_static``."""
+    frames: set[str] = set()
+    static = [c for c in reader.connections if c.topic == TF_STATIC_TOPIC and c.msgtype == TF_MESSAGE]
+    for _, _, msg in _messages(reader, list(conns) + [c for c in static if c not in conns], source, None):
+        for tr in msg.transforms:
+            frames.update((_frame(tr.header.frame_id), _frame(tr.child_frame_id)))
+    return sorted(frames)
+
+
+def _collect_edges(
+    reader: Any, conns: list[Any], window: tuple[int, int] | None, source: str
+) -> tuple[dict[tuple[str, str], _Edge], int]:
+    """The transforms on ``conns`` (moving, within ``window``) and on ``/tf_static`` (fixed),
+    and the number of messages read from ``conns``."""
+    moving: dict[tuple[str, str], dict[int, tuple[float, ...]]] = {}
+    fixed: dict[tuple[str, str], tuple[float, ...]] = {}
+    static_conns = [
+        c
+        for c in reader.connections
+        if c.topic == TF_STATIC_TOPIC and c.msgtype == TF_MESSAGE and c not in conns
+    ]
+    topic = conns[0].topic
+    n_messages = 0
+    for group, win, is_static in ((conns, window, topic == TF_STATIC_TOPIC), (static_conns, None, True)):
+        for conn, _, msg in _messages(reader, group, source, win):
+            n_messages += conn in conns
+            for tr in msg.transforms:
+                key = (_frame(tr.header.frame_id), _frame(tr.child_frame_id))
+                p, q = tr.transform.translation, tr.transform.rotation
+                row = (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+                if is_static:
+                    fixed[key] = row  # the latest static transform wins, as in tf2
+                    continue
+                series = moving.setdefault(key, {})
+                series[_stamp_ns(tr.header.stamp)] = row  # a repeated stamp replaces the earlier one
+                if len(series) > MAX_SAMPLES:
+                    raise _too_many(source, topic)
+    edges: dict[tuple[str, str], _Edge] = {}
+    for key, row in fixed.items():
+        edges[key] = _edge(key, [0], [row], True, source)
+    for key, series in moving.items():  # a moving transform overrides a static one of the same frames
+        stamps = sorted(series)
+        edges[key] = _edge(key, stamps, [series[s] for s in stamps], False, source)
+    return edges, n_messages
+
+
+def _edge(
+    key: tuple[str, str], stamps: list[int], rows: list[tuple[float, ...]], static: bool, source: str
+) -> _Edge:
+    arr = np.array(rows, dtype=float).reshape(-1, 7)
+    poses = np.concatenate([arr[:, :3], xyzw_to_wxyz(arr[:, 3:])], axis=1)
+    edge = _Edge(key[0], key[1], np.array(stamps, dtype=np.int64), poses, static)
+    if not np.all(np.isfinite(poses)):
+        raise DemoFormatError(f"{source}: transform {edge.name} has non-finite values")
+    norms = np.linalg.norm(poses[:, 3:], axis=1)
+    bad = np.flatnonzero(np.abs(norms - 1.0) > QUAT_TOL)
+    if bad.size:
+        i = int(bad[0])
+        raise DemoFormatError(
+            f"{source}: transform {edge.name} at stamp {int(edge.stamps[i])} ns has a quaternion of norm "
+            f"{norms[i]:.6g}, not a unit quaternion"
+        )
+    fix = np.abs(norms - 1.0) > 1e-12
+    poses[fix, 3:] /= norms[fix, None]
+    return edge
+
+
+def _chain(edges: dict[tuple[str, str], _Edge], parent: str, child: str) -> list[tuple[_Edge, bool]]:
+    """Edges linking ``parent`` to ``child`` (breadth-first, fewest links) and whether each is
+    traversed backwards (from its child to its parent); empty if they are not linked."""
+    links: dict[str, list[tuple[str, _Edge, bool]]] = {}
+    for e in edges.values():
+        links.setdefault(e.parent, []).append((e.child, e, False))
+        links.setdefault(e.child, []).append((e.parent, e, True))
+    came: dict[str, tuple[str, _Edge, bool] | None] = {parent: None}
+    queue = [parent]
+    for frame in queue:
+        if frame == child:
+            break
+        for nxt, e, back in links.get(frame, []):
+            if nxt not in came:
+                came[nxt] = (frame, e, back)
+                queue.append(nxt)
+    if child not in came:
+        return []
+    path: list[tuple[_Edge, bool]] = []
+    frame = child
+    while (step := came[frame]) is not None:
+        frame, e, back = step
+        path.append((e, back))
+    return path[::-1]
+
+
+def _slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Row-wise spherical interpolation between unit quaternions ``q0`` and ``q1`` at ``w``."""
+    dot = np.einsum("ij,ij->i", q0, q1)
+    q1 = np.where(dot[:, None] < 0, -q1, q1)
+    dot = np.clip(np.abs(dot), 0.0, 1.0)
+    theta = np.arccos(dot)
+    sin = np.sin(theta)
+    near = sin < 1e-6  # (nearly) equal rotations: linear interpolation is exact enough
+    safe = np.where(near, 1.0, sin)
+    a = np.where(near, 1.0 - w, np.sin((1.0 - w) * theta) / safe)
+    b = np.where(near, w, np.sin(w * theta) / safe)
+    q = a[:, None] * q0 + b[:, None] * q1
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _sample(edge: _Edge, stamps: np.ndarray) -> np.ndarray:
+    """Poses of ``edge`` at ``stamps`` (inside its span): exact at its own stamps, else interpolated."""
+    if edge.static:
+        return np.repeat(edge.poses, len(stamps), axis=0)
+    hi = np.clip(np.searchsorted(edge.stamps, stamps, side="left"), 0, len(edge.stamps) - 1)
+    out = edge.poses[hi].copy()
+    between = edge.stamps[hi] != stamps
+    if np.any(between):
+        i1 = hi[between]
+        i0 = i1 - 1
+        t0, t1 = edge.stamps[i0], edge.stamps[i1]
+        w = (stamps[between] - t0) / (t1 - t0).astype(float)
+        p0, p1 = edge.poses[i0], edge.poses[i1]
+        out[between, :3] = p0[:, :3] + w[:, None] * (p1[:, :3] - p0[:, :3])
+        out[between, 3:] = _slerp(p0[:, 3:], p1[:, 3:], w)
+    return out
+
+
+def _read_tf(
+    reader: Any,
+    conns: list[Any],
+    parent: str,
+    child: str,
+    window: tuple[int, int] | None,
+    source: str,
+    cut: str,
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """Stamps and poses of ``child`` in ``parent`` from the transforms on ``conns`` (see the
+    module docstring), and the metadata naming the chain."""
+    topic = conns[0].topic
+    edges, n_messages = _collect_edges(reader, conns, window, source)
+    if not n_messages:
+        raise DemoFormatError(
+            f"{source}: no messages on {topic}{cut}; topics in the bag: {_topics_text(reader)}"
+        )
+    frames = sorted({f for e in edges.values() for f in (e.parent, e.child)})
+    seen = f"frames seen: {', '.join(frames) or 'none'}"
+    missing = [f for f in (parent, child) if f not in frames]
+    if missing:
+        where = topic + ("" if topic == TF_STATIC_TOPIC else f" and {TF_STATIC_TOPIC}")
+        raise DemoFormatError(
+            f"{source}: frame {missing[0]!r} never appears in the transforms on {where}{cut}; {seen}"
+        )
+    if parent == child:
+        raise DemoFormatError(f"{source}: parent and child are the same frame {parent!r}")
+    chain = _chain(edges, parent, child)
+    if not chain:
+        names = ", ".join(sorted(e.name for e in edges.values()))
+        raise DemoFormatError(
+            f"{source}: no chain of transforms links {parent} to {child}; transforms seen: {names}"
+        )
+    names = [parent] + [e.parent if back else e.child for e, back in chain]
+    moving = [e for e, _ in chain if not e.static]
+    meta = {"msgtype": TF_MESSAGE, "parent": parent, "child": child, "chain": names}
+    if not moving:
+        raise DemoFormatError(
+            f"{source}: the transform {parent} -> {child} is fixed (only static transforms link them: "
+            f"{' -> '.join(names)}); it does not record a motion"
+        )
+    ref = min(moving, key=lambda e: len(e.stamps))
+    stamps = ref.stamps
+    keep = np.ones(len(stamps), dtype=bool)
+    for e in moving:
+        keep &= (stamps >= e.stamps[0]) & (stamps <= e.stamps[-1])
+    stamps = stamps[keep]
+    if not len(stamps):
+        spans = "; ".join(f"{e.name}: {e.stamps[0]}..{e.stamps[-1]} ns" for e in moving)
+        raise DemoFormatError(
+            f"{source}: the moving transforms of {' -> '.join(names)} never overlap in time ({spans})"
+        )
+    pose = None
+    for e, back in chain:
+        step = _sample(e, stamps)
+        if back:
+            step = invert(step)
+        pose = step if pose is None else compose(pose, step)
+    return stamps, pose, meta
+
+
+# --------------------------------------------------------------------------------------------
+# writing
+# --------------------------------------------------------------------------------------------
+
+
+def write_rosbag(
+    path: str | Path,
+    demo: Any,
+    *,
+    topic: str = PLAN_TOPIC,
+    frame_id: str = PLAN_FRAME,
+    storage: str = "sqlite3",
+    start_ns: int = 0,
+    overwrite: bool = False,
+) -> Path:
+    """Write a trajectory as a ROS 2 bag folder of ``geometry_msgs/msg/PoseStamped`` messages.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag folder to create (it holds ``metadata.yaml`` and one storage file).
+    demo : Demonstration or compatible (e.g. a plan with ``times`` and ``poses``)
+        The trajectory; poses in the package convention (``wxyz``).
+    topic : str
+        Topic of the messages.
+    frame_id : str
+        ``header.frame_id`` of every message (the robot's base frame).
+    storage : {"sqlite3", "mcap"}
+        rosbag2 storage plugin.
+    start_ns : int
+        Stamp (nanoseconds) of ``t = 0``; every header stamp and record time is
+        ``start_ns + round(t * 1e9)``.
+    overwrite : bool
+        Replace an existing ROS 2 bag folder, empty folder or file at ``path`` (never another
+        folder).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    DemoFormatError
+        If the trajectory fails validation or its stamps would be negative or not increasing.
+    FileExistsError
+        If ``path`` exists (and may not, or cannot safely, be replaced).
+    ImportError
+        If ``rosbags`` is not installed.
+    """
+    path = Path(path)
+    d = Demonstration.from_any(demo)
+    d = validate_demonstration(d.times, d.poses, d.context, d.metadata, source=str(path))
+    if storage not in ("sqlite3", "mcap"):
+        raise ValueError(f"storage must be 'sqlite3' or 'mcap', got {storage!r}")
+    stamps = int(start_ns) + np.round(d.times * 1e9).astype(np.int64)
+    if stamps[0] < 0:
+        raise DemoFormatError(f"{path}: time {d.times[0]!r} s gives a negative stamp; pass start_ns")
+    if np.any(np.diff(stamps) <= 0):
+        raise DemoFormatError(f"{path}: samples closer than 1 ns cannot have distinct stamps")
+    _check_replaceable(path, overwrite)
+    _rosbags()
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    T = store.types
+    xyzw = wxyz_to_xyzw(d.poses[:, 3:])
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp_parent = path.parent / f".{path.name}.tmp"
+    shutil.rmtree(tmp_parent, ignore_errors=True)
+    tmp_parent.mkdir()
+    tmp = tmp_parent / path.name  # the storage file is named after the folder
+    try:
+        with Writer(tmp, version=_ROSBAG2_VERSION, storage_plugin=plugin) as w:
+            w.set_custom_data(
+                "alpromp",
+                json.dumps(
+                    {"context": None if d.context is None else d.context.tolist(), "metadata": d.metadata},
+                    sort_keys=True,
+                ),
+            )
+            conn = w.add_connection(topic, POSE_STAMPED, typestore=store)
+            for ns, pose, q in zip(stamps.tolist(), d.poses, xyzw, strict=True):
+                msg = T[POSE_STAMPED](
+                    header=T["std_msgs/msg/Header"](
+                        stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+                        frame_id=frame_id,
+                    ),
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=T["geometry_msgs/msg/Point"](x=pose[0], y=pose[1], z=pose[2]),
+                        orientation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+                    ),
+                )
+                w.write(conn, ns, store.serialize_cdr(msg, POSE_STAMPED))
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.exists() or path.is_symlink():
+            path.unlink()  # a file, or a link (replaced, not followed)
+        tmp.rename(path)
+    finally:
+        shutil.rmtree(tmp_parent, ignore_errors=True)
+    return path
+
+
+def _check_replaceable(path: Path, overwrite: bool) -> None:
+    if not path.exists() and not path.is_symlink():
+        return
+    if not overwrite:
+        raise FileExistsError(f"{path} already exists")
+    real_dir = path.is_dir() and not path.is_symlink()
+    if real_dir and not (path / "metadata.yaml").is_file() and any(path.iterdir()):
+        raise FileExistsError(f"{path} is a folder that is not a ROS 2 bag; not replacing it")
