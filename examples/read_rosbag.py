@@ -2,8 +2,9 @@
 
 Records a simulated teacher's demonstration as a ROS 2 bag (SQLite storage) of
 ``geometry_msgs/msg/PoseStamped`` messages on ``/tool_pose`` in frame ``base``, as a robot's
-recorder would, then reads it back with :func:`alpromp.formats.read_rosbag` and prints a
-one-line summary. The same bag goes into a teaching session with::
+recorder would, then reads it back with :func:`alpromp.formats.read_rosbag`, prints a
+one-line summary and plots the recorded and the read-back positions (``OUT/rosbag.png``).
+The same bag goes into a teaching session with::
 
     alpromp session add SESSION OUT/demo_bag --topic /tool_pose --context X,Y,YAW
 
@@ -19,11 +20,15 @@ import argparse
 import tempfile
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 
-from alpromp import formats
-from alpromp.rosbag import write_rosbag
-from alpromp.sim import Teacher
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from alpromp import formats  # noqa: E402
+from alpromp.rosbag import write_rosbag  # noqa: E402
+from alpromp.sim import Teacher  # noqa: E402
 
 RECORDING_START_NS = 1_700_000_000_000_000_000  # header stamp of the first sample
 
@@ -45,6 +50,14 @@ def main(out: Path) -> None:
         f"{bag}: {back.n_samples} poses over {back.times[-1]:.2f} s in frame {frame!r}, "
         f"largest difference from the recorded demonstration {err:.1e}"
     )
+    fig, ax = plt.subplots(figsize=(6, 3.5), layout="constrained")
+    for k, name in enumerate("xyz"):
+        ax.plot(demo.times - demo.times[0], demo.poses[:, k], lw=4, alpha=0.35, color=f"C{k}")
+        ax.plot(back.times, back.poses[:, k], "--", color=f"C{k}", label=f"{name} read from the bag")
+    ax.set(xlabel="time (s)", ylabel="position (m)", title="recorded (thick) and read back (dashed)")
+    ax.legend(fontsize=8)
+    fig.savefig(out / "rosbag.png", dpi=100)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

@@ -81,12 +81,18 @@ def check_teaching(stdout: str, out: Path) -> None:
     assert plan.metadata["confidence"] == pytest.approx(confidence, rel=1e-2)
 
 
+def check_rosbag(stdout: str, out: Path) -> None:
+    assert numbers(r"largest difference from the recorded demonstration (\S+)", stdout)[0] < 1e-9
+    assert (out / "demo_bag" / "metadata.yaml").is_file()
+
+
 #: example file name -> (figures it writes, check of its printed result)
 CHECKS: dict[str, tuple[tuple[str, ...], Callable[[str, Path], None]]] = {
     "plot_promp_conditioning.py": (("promp_conditioning.png",), check_conditioning),
     "plot_library.py": (("library.png",), check_library),
     "active_learning_loop.py": (("active_loop.png",), check_loop),
     "teach_with_your_robot.py": (("teach_next.png",), check_teaching),
+    "read_rosbag.py": (("rosbag.png",), check_rosbag),
 }
 
 
