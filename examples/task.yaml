@@ -18,6 +18,12 @@ region:
   y: [-0.225, 0.225]           # left/right
   yaw: [-pi, pi]               # object orientation about z; a 2*pi range wraps around
 
+# The object's outline seen from above, as a box [x_min, x_max, y_min, y_max] in its own frame
+# (metres; +x is where its head points). Only drawn: `session next` and `session serve` show a
+# proposal as this footprint turned by its yaw (without it, as an arrow). The simulated drill's
+# is alpromp.sim.teacher.DRILL_FOOTPRINT: battery and handle behind, head and chuck in front.
+footprint: [-0.05, 0.215, -0.04, 0.04]
+
 # Acquisition strategy: greatest_mahalanobis (the paper's proposal), least_confident,
 # min_margin, max_entropy, random, or feasibility (two-class entropy, Sec. V-C).
 strategy: greatest_mahalanobis

@@ -7,8 +7,10 @@ upwards, y to the left, as seen by someone standing behind the robot.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any, BinaryIO
 
 import matplotlib
 
@@ -26,11 +28,18 @@ STRATEGY_LABELS = {
 }
 
 
-def _save(fig: plt.Figure, path: str | Path) -> Path:
+def _save(fig: plt.Figure, path: str | Path | BinaryIO, *, tight: bool = False) -> Path | BinaryIO:
+    """Write ``fig`` as PNG to a file name (its folder created) or a binary file object;
+    ``tight`` crops the empty margins."""
     fig.tight_layout()
+    crop = {"bbox_inches": "tight", "pad_inches": 0.08} if tight else {}
+    if hasattr(path, "write"):
+        fig.savefig(path, dpi=110, format="png", **crop)
+        plt.close(fig)
+        return path
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, **crop)
     plt.close(fig)
     return path
 
@@ -69,9 +78,14 @@ def draw_heatmap(
     vmin: float | None = None,
     vmax: float | None = None,
     how: str = "max",
+    footprint: Sequence[float] | None = None,
 ) -> matplotlib.image.AxesImage | None:
-    """Top-down heatmap (``how`` over yaw) with demonstrated / infeasible / proposed contexts marked
-    (proposals with an arrow along the object's yaw).
+    """Top-down heatmap (``how`` over yaw) with demonstrated / infeasible / proposed contexts marked.
+
+    A proposal is an orange star at the object frame's origin with, when the object's
+    ``footprint`` ``(x_min, x_max, y_min, y_max)`` (object frame, m) is given, that box turned by
+    the proposal's yaw and a black line from the origin towards the object's +x (its head);
+    without a footprint, an orange arrow along +x. Several proposals are numbered 1, 2, ...
 
     With ``values=None`` (no utilities yet, e.g. before the first demonstration) the region of
     ``contexts`` is drawn in plain grey with the marks, and None is returned (no colour scale).
@@ -87,13 +101,25 @@ def draw_heatmap(
     for pts, style in (
         (demos, dict(marker="o", facecolors="none", edgecolors="white", s=28, label="demonstrated")),
         (infeasible, dict(marker="x", color="red", s=28, label="infeasible")),
-        (proposals, dict(marker="*", color="orange", s=120, edgecolors="black", label="proposal")),
+        (proposals, dict(marker="*", color="orange", s=120, edgecolors="black", label="proposal", zorder=3)),
     ):
         if pts is not None and len(pts):
             pts = np.atleast_2d(pts)
             ax.scatter(pts[:, 1], pts[:, 0], **style)
-    if proposals is not None and len(proposals):  # the object's +x axis: where its head points
-        p = np.atleast_2d(proposals)
+    p = np.atleast_2d(proposals) if proposals is not None and len(proposals) else np.zeros((0, 3))
+    if len(p) and footprint is not None:
+        for c in p:
+            box = footprint_polygon(c, footprint)
+            face = (1.0, 0.647, 0.0, 0.4)  # orange, the heatmap showing through; an orange rim
+            ax.fill(box[:, 1], box[:, 0], facecolor=face, edgecolor="orange", lw=2.5, zorder=2)
+            head = footprint_polygon(c, (0.0, footprint[1], 0.0, 0.0))[:2]  # origin -> front edge
+            ax.plot(head[:, 1], head[:, 0], color="black", lw=1.5, zorder=2)
+        # the view stays the region's (plus a rim of table): a footprint reaching out is cut off
+        rim = 0.06 * max(extent[1] - extent[0], extent[3] - extent[2])
+        ax.set_facecolor("0.93")
+        ax.set_xlim(extent[1] + rim, extent[0] - rim)
+        ax.set_ylim(extent[2] - rim, extent[3] + rim)
+    elif len(p):  # the object's +x axis: where its head points
         length = 0.08 * max(extent[1] - extent[0], extent[3] - extent[2])
         ax.quiver(
             p[:, 1],
@@ -106,22 +132,58 @@ def draw_heatmap(
             scale=1,
             width=0.006,
         )
+    if len(p) > 1:
+        for i, c in enumerate(p):
+            ax.annotate(
+                str(i + 1),
+                (c[1], c[0]),
+                xytext=(6, 6),
+                textcoords="offset points",
+                fontsize=9,
+                fontweight="bold",
+                color="black",
+                bbox=dict(boxstyle="round,pad=0.15", fc="white", lw=0),
+            )
     ax.set_xlabel("y [m]")
     ax.set_ylabel("x [m]")
     ax.set_title(title, fontsize=9)
     return None if values is None else im
 
 
+def footprint_polygon(context: Sequence[float], footprint: Sequence[float]) -> np.ndarray:
+    """Corners of an object's footprint box placed at a context, in the base frame.
+
+    Parameters
+    ----------
+    context : sequence of 3 floats
+        ``(x, y, yaw)`` of the object frame.
+    footprint : sequence of 4 floats
+        ``(x_min, x_max, y_min, y_max)`` of the box in the object frame (m).
+
+    Returns
+    -------
+    ndarray of shape (4, 2)
+        ``(x, y)`` of the corners (x_min, y_min), (x_max, y_min), (x_max, y_max), (x_min, y_max).
+    """
+    x, y, yaw = (float(v) for v in context)
+    x0, x1, y0, y1 = (float(v) for v in footprint)
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    return corners @ rot.T + np.array([x, y])
+
+
 def heatmap_figure(
-    path: str | Path,
+    path: str | Path | BinaryIO,
     panels: Sequence[Mapping],
     ncols: int | None = None,
     suptitle: str = "",
     shared_scale: bool = False,
     panel_size: float = 3.0,
-) -> Path:
+    tight: bool = False,
+) -> Path | BinaryIO:
     """Write a figure of heatmap panels; each panel is a dict of :func:`draw_heatmap` arguments.
 
+    ``path`` is a file name or a binary file object (PNG); ``tight`` crops the empty margins.
     Panels with ``values=None`` show the region only, without a colour bar.
     """
     n = len(panels)
@@ -143,7 +205,80 @@ def heatmap_figure(
         ax.axis("off")
     if suptitle:
         fig.suptitle(suptitle)
-    return _save(fig, path)
+    return _save(fig, path, tight=tight)
+
+
+def session_map(
+    session: Any,
+    proposals: np.ndarray,
+    out: str | Path | BinaryIO,
+    *,
+    grid: int = 40,
+    n_yaw: int = 8,
+    panel_size: float = 6.0,
+) -> str | None:
+    """Write the top-down picture of a teaching session (PNG): heatmap, marks and proposals.
+
+    The heatmap (drawn by :func:`heatmap_figure`) shows, for each ``(x, y)`` cell of a ``grid`` x
+    ``grid`` raster of the task region, the maximum of ``session.learner.utilities`` over
+    ``n_yaw`` yaw values. Before the first demonstration a model-based strategy has no
+    utilities yet (the first proposals are random): the picture then shows the task region and
+    the proposals without a heatmap, and that is no warning. Demonstrated and infeasible
+    contexts are marked; the proposals are drawn with the session's ``footprint`` if it has
+    one (see :func:`draw_heatmap`).
+
+    Parameters
+    ----------
+    session : alpromp.store.Session
+        An open session (read-only is enough).
+    proposals : ndarray of shape (k, 3)
+        The contexts to draw as proposals (e.g. the latest proposal, or ``session.pending()``).
+    out : str, Path or binary file object
+        Where to write the PNG.
+    grid, n_yaw : int
+        Heatmap resolution in x and y, and yaw values per cell.
+    panel_size : float
+        Figure width in inches.
+
+    Returns
+    -------
+    str or None
+        A warning when the heatmap could not be computed (the picture is still written).
+    """
+    region = session.region
+    (x0, x1), (y0, y1) = region["x"], region["y"]
+    yaw0, yaw1 = region.get("yaw", (-math.pi, math.pi))
+    gx, gy, gyaw = np.meshgrid(
+        np.linspace(x0, x1, grid),
+        np.linspace(y0, y1, grid),
+        np.linspace(yaw0, yaw1, n_yaw, endpoint=False),
+        indexing="ij",
+    )
+    cand = np.stack([gx.ravel(), gy.ravel(), gyaw.ravel()], axis=1)
+    strategy = session.config["learner_params"].get("strategy")
+    demos = np.array([e.context for e in session.events(kind="demonstration")]).reshape(-1, 3)
+    values, warning = None, None
+    title = f"{session.config.get('name')}: next object pose(s)\n"
+    if len(demos) == 0 and strategy != "random":
+        title += "(no heatmap before the first demonstration)"
+    else:
+        try:
+            values = np.asarray(session.learner.utilities(cand), dtype=float)
+            title += f"heatmap: {strategy} utility"
+        except Exception as exc:  # the picture is a convenience; never fail the proposal on it
+            warning = f"no acquisition heatmap ({type(exc).__name__}: {exc})"
+            title += "(no heatmap)"
+    panel = {
+        "contexts": cand,
+        "values": values,
+        "demos": demos,
+        "infeasible": session.infeasible_contexts(),
+        "proposals": proposals,
+        "title": title,
+        "footprint": session.config.get("footprint"),
+    }
+    heatmap_figure(out, [panel], panel_size=panel_size, tight=True)
+    return warning
 
 
 def learning_curves(path: str | Path, curves: Mapping[str, Mapping], ylabel: str, title: str = "") -> Path:

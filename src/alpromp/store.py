@@ -108,7 +108,7 @@ DEFAULT_LEARNER = "alpromp.learner.ActiveLearner"
 DB_NAME = "session.sqlite"
 LOCK_NAME = "session.lock"
 EVENT_KINDS = ("proposal", "demonstration", "infeasible")
-SESSION_KEYS = ("name", "description", "snapshot_every")
+SESSION_KEYS = ("name", "description", "snapshot_every", "footprint")
 DEFAULT_SNAPSHOT_EVERY = 20
 #: How far (m in x, y; rad in yaw) a context may lie outside the task region before ``add``,
 #: ``infeasible`` and ``plan`` refuse it (a typo such as cm for m is far outside).
@@ -352,7 +352,9 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
         ``region`` (mapping with ``x``, ``y`` and optionally ``yaw``, each ``[lo, hi]``;
         numbers or expressions like ``-pi``), ``strategy``, ``seed``, ``object_height``,
         ``n_initial`` and any other learner parameter at the top level or under ``hyper``;
-        session options ``name``, ``description`` and ``snapshot_every``.
+        session options ``name``, ``description``, ``snapshot_every`` and ``footprint`` (the
+        object's outline seen from above, ``[x_min, x_max, y_min, y_max]`` in its own frame,
+        metres; drawn on the pictures).
 
     Returns
     -------
@@ -403,7 +405,23 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     if not isinstance(snapshot_every, int) or isinstance(snapshot_every, bool) or (snapshot_every < 0):
         raise SessionError("config: snapshot_every must be a non-negative integer (0: off)")
     options["snapshot_every"] = snapshot_every
+    if options.get("footprint") is not None:
+        options["footprint"] = _footprint(options["footprint"])
     return kwargs, options
+
+
+def _footprint(value: Any) -> list[float]:
+    """The ``footprint`` option checked: ``[x_min, x_max, y_min, y_max]`` (m, object frame)."""
+    msg = "config: footprint must be [x_min, x_max, y_min, y_max] (metres, in the object's frame)"
+    if isinstance(value, str | bytes) or not isinstance(value, list | tuple) or len(value) != 4:
+        raise SessionError(msg)
+    try:
+        box = [_number(v, "config: footprint") for v in value]
+    except ValueError as exc:
+        raise SessionError(str(exc)) from None
+    if not all(math.isfinite(v) for v in box) or not (box[0] < box[1] and box[2] < box[3]):
+        raise SessionError(f"{msg}, with x_min < x_max and y_min < y_max; got {value!r}")
+    return box
 
 
 #: Learner classes a session may name, by dotted path. Opening a session imports and calls
@@ -642,6 +660,7 @@ class Session:
             "name": options.get("name") or path.name,
             "description": options.get("description") or "",
             "snapshot_every": options["snapshot_every"],
+            "footprint": options.get("footprint"),
             "user_config": json.loads(_dumps(dict(config))),
         }
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -1182,6 +1201,7 @@ class Session:
         min_length: int = 2,
         allow_outside: bool = False,
         allow_duplicate: bool = False,
+        source: str | None = None,
     ) -> AddRecord:
         """Read one demonstration file (CSV, NPZ, HDF5) and :meth:`add` it.
 
@@ -1197,6 +1217,9 @@ class Session:
             Minimum number of samples.
         allow_outside, allow_duplicate : bool
             See :meth:`add`.
+        source : str or None
+            Where the file came from, stored with the event; default ``path`` (the web page
+            gives the uploaded file's name, not the temporary file it was saved to).
 
         Returns
         -------
@@ -1204,7 +1227,11 @@ class Session:
         """
         d = read_demo(path, quat_order=quat_order, min_length=min_length)
         return self.add(
-            d, context=context, source=str(path), allow_outside=allow_outside, allow_duplicate=allow_duplicate
+            d,
+            context=context,
+            source=str(path) if source is None else source,
+            allow_outside=allow_outside,
+            allow_duplicate=allow_duplicate,
         )
 
     def check_context(self, context: np.ndarray, allow_outside: bool = False) -> None:

@@ -382,11 +382,7 @@ def draw_proposal(
 ) -> str | None:
     """Write a top-down PNG: acquisition heatmap, demonstrations, infeasible labels, proposals.
 
-    The heatmap (drawn by :func:`alpromp.plotting.heatmap_figure`) shows, for each ``(x, y)``
-    cell of a ``grid`` x ``grid`` raster of the task region, the maximum of
-    ``learner.utilities`` over ``n_yaw`` yaw values. Before the first demonstration a
-    model-based strategy has no utilities yet (the first proposals are random): the picture then
-    shows the task region and the proposals without a heatmap, and that is no warning.
+    See :func:`alpromp.plotting.session_map` (which draws it).
 
     Returns
     -------
@@ -395,36 +391,4 @@ def draw_proposal(
     """
     from alpromp import plotting
 
-    region = session.region
-    (x0, x1), (y0, y1) = region["x"], region["y"]
-    yaw0, yaw1 = region.get("yaw", (-math.pi, math.pi))
-    gx, gy, gyaw = np.meshgrid(
-        np.linspace(x0, x1, grid),
-        np.linspace(y0, y1, grid),
-        np.linspace(yaw0, yaw1, n_yaw, endpoint=False),
-        indexing="ij",
-    )
-    cand = np.stack([gx.ravel(), gy.ravel(), gyaw.ravel()], axis=1)
-    strategy = session.config["learner_params"].get("strategy")
-    demos = np.array([e.context for e in session.events(kind="demonstration")]).reshape(-1, 3)
-    values, warning = None, None
-    title = f"{session.config.get('name')}: next object pose(s)\n"
-    if len(demos) == 0 and strategy != "random":
-        title += "(no heatmap before the first demonstration)"
-    else:
-        try:
-            values = np.asarray(session.learner.utilities(cand), dtype=float)
-            title += f"heatmap: {strategy} utility"
-        except Exception as exc:  # the picture is a convenience; never fail the proposal on it
-            warning = f"no acquisition heatmap ({type(exc).__name__}: {exc})"
-            title += "(no heatmap)"
-    panel = {
-        "contexts": cand,
-        "values": values,
-        "demos": demos,
-        "infeasible": session.infeasible_contexts(),
-        "proposals": contexts,
-        "title": title,
-    }
-    plotting.heatmap_figure(path, [panel], panel_size=6.0)
-    return warning
+    return plotting.session_map(session, contexts, path, grid=grid, n_yaw=n_yaw)
