@@ -372,6 +372,34 @@ def export(directory: Path, fmt: str, quat_order: str, out: Path, force: bool) -
     click.echo(f"exported {n} demonstrations to {out} ({len(files)} file(s))")
 
 
+@group.command()
+@session_dir
+@click.option(
+    "--host",
+    default="127.0.0.1",
+    show_default=True,
+    help="Interface to listen on; any but localhost needs the token the command prints.",
+)
+@click.option(
+    "--port", default=8000, show_default=True, type=click.IntRange(0, 65535), help="Port (0: any free one)."
+)
+@_fail_cleanly
+def serve(directory: Path, host: str, port: int) -> None:
+    """Serve a web page for the teacher at the robot: the table with the heatmap and the
+    proposal, the status, the history; propose, upload a demonstration, mark infeasible, plan.
+
+    Every action goes through the same session API as these commands, which may change the
+    session meanwhile (the page follows). Needs the web extra: pip install 'alpromp[web]'.
+    """
+    try:
+        from alpromp.serve import serve as run_server
+    except ImportError as exc:
+        raise click.ClickException(
+            f"the web page needs the 'web' extra ({exc}): pip install 'alpromp[web]'"
+        ) from None
+    run_server(directory, host=host, port=port, announce=click.echo)
+
+
 # --------------------------------------------------------------------------------------------
 # picture
 # --------------------------------------------------------------------------------------------

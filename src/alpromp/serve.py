@@ -1,0 +1,781 @@
+"""A web page for the teacher standing at the robot (``alpromp session serve``).
+
+The page shows one teaching session: a top-down picture of the table (task region, current
+acquisition heatmap, demonstrated and infeasible contexts, the pending proposals drawn as the
+object's footprint turned by its yaw), the status and the history of events. Its actions --
+propose next, upload a demonstration file, mark a proposal infeasible, plan for a typed pose and
+download the trajectory -- call the same :class:`alpromp.store.Session` methods as the
+``alpromp session`` commands, so the event log stays the one truth.
+
+Every request opens the session, acts and closes it again (a change takes the session's lock
+only for that moment; a view opens it read-only), so ``alpromp session ...`` commands can change
+the session while the page is open; the page asks for the event count every
+:data:`POLL_SECONDS` and redraws when it changed.
+
+Safety
+------
+* :func:`serve` binds to ``127.0.0.1`` by default. The app then answers only requests whose
+  ``Host`` is a loopback name (no DNS rebinding from a web site the teacher visits).
+* Binding to another interface makes :func:`serve` create a random token and print the link
+  that carries it; every request must then carry the token (the link sets a cookie).
+* Requests that change something must carry the header ``X-Alpromp-Request: 1``, which the
+  page's script sends and a form on another web site cannot (no cross-site request forgery).
+* An upload may be at most :data:`MAX_UPLOAD_BYTES`; it is saved under a name chosen here
+  (only its extension is kept, and only one that ``alpromp session add`` reads) in a fresh
+  temporary folder, read and validated by :meth:`Session.add_file` and deleted. Nothing from a
+  request becomes a path.
+* Errors are shown as the message the CLI prints, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hmac
+import html
+import io
+import ipaddress
+import json
+import logging
+import math
+import re
+import secrets
+import socket
+import tempfile
+import threading
+from collections.abc import Awaitable, Callable, Iterator
+from pathlib import Path, PurePosixPath
+from typing import Any
+from urllib.parse import urlencode
+
+import numpy as np
+from starlette.applications import Starlette
+from starlette.concurrency import run_in_threadpool
+from starlette.datastructures import FormData, MutableHeaders, UploadFile
+from starlette.exceptions import HTTPException
+from starlette.requests import Request
+from starlette.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
+from starlette.routing import Mount, Route
+from starlette.staticfiles import StaticFiles
+from starlette.templating import Jinja2Templates
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from alpromp import formats, plotting
+from alpromp.formats import QUAT_ORDERS, DemoFormatError, Demonstration, parse_context, write_csv
+from alpromp.store import Event, Session, SessionError, SessionLockedError
+
+__all__ = ["MAX_UPLOAD_BYTES", "POLL_SECONDS", "create_app", "serve", "is_loopback", "error_message"]
+
+#: Largest upload (the whole request) the page accepts, in bytes.
+MAX_UPLOAD_BYTES = 20 * 2**20
+#: Largest request of the other actions (a few form fields), in bytes.
+MAX_FORM_BYTES = 64 * 2**10
+#: How often the page asks whether the session changed (seconds).
+POLL_SECONDS = 2.0
+#: Heatmap resolution of the picture (cells per axis) and yaw values per cell.
+MAP_GRID, MAP_N_YAW = 40, 8
+#: Largest batch "propose next" asks for.
+MAX_BATCH = 20
+#: Header that every changing request must carry (a cross-site form cannot send it).
+ACTION_HEADER = "x-alpromp-request"
+
+_WEB = Path(__file__).with_name("web")
+_SAFE_SUFFIX = re.compile(r"\.[A-Za-z0-9]{1,10}")
+_log = logging.getLogger(__name__)
+
+
+# --------------------------------------------------------------------------------------------
+# errors
+# --------------------------------------------------------------------------------------------
+
+
+class RequestError(Exception):
+    """A request that is refused with a message for the page (and an HTTP status)."""
+
+    def __init__(self, message: str, status: int = 400):
+        super().__init__(message)
+        self.message, self.status = message, status
+
+
+def error_message(exc: BaseException) -> str:
+    """The message ``alpromp session`` prints for ``exc`` (without its ``Error:`` prefix).
+
+    Library errors (:class:`~alpromp.formats.DemoFormatError`,
+    :class:`~alpromp.store.SessionError`, ``ValueError``, ``OSError``) are shown as they are;
+    anything else with its type's name, as ``alpromp.cli.session`` does.
+    """
+    if isinstance(exc, RequestError):
+        return exc.message
+    if isinstance(exc, DemoFormatError | SessionError | ValueError | OSError):
+        return str(exc)
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _status_code(exc: BaseException) -> int:
+    if isinstance(exc, RequestError):
+        return exc.status
+    if isinstance(exc, SessionLockedError):
+        return 409
+    if isinstance(exc, DemoFormatError | SessionError | ValueError | OSError):
+        return 400
+    return 500
+
+
+def _json_errors(fn: Callable[[Request], Awaitable[Response]]) -> Callable[[Request], Awaitable[Response]]:
+    """Answer an endpoint's exceptions with ``{"error": message}`` (never a traceback)."""
+
+    @functools.wraps(fn)
+    async def wrapper(request: Request) -> Response:
+        try:
+            return await fn(request)
+        except Exception as exc:
+            status = _status_code(exc)
+            if status == 500:
+                _log.exception("unexpected error in %s %s", request.method, request.url.path)
+            return JSONResponse({"error": error_message(exc)}, status_code=status)
+
+    return wrapper
+
+
+def _replacing_paths(exc: BaseException, names: dict[str, str]) -> RequestError:
+    """``exc`` as a :class:`RequestError` whose message names the upload, not its temporary file."""
+    message = error_message(exc)
+    for path, name in names.items():
+        message = message.replace(path, name)
+    return RequestError(message, _status_code(exc))
+
+
+# --------------------------------------------------------------------------------------------
+# request parsing
+# --------------------------------------------------------------------------------------------
+
+
+async def _body(request: Request, limit: int) -> bytes:
+    """The request body, refused (413) as soon as it is known to exceed ``limit`` bytes."""
+    what = f"the request is larger than {limit / 2**20:.3g} MiB"
+    if limit >= MAX_UPLOAD_BYTES:
+        what = (
+            f"the file is larger than {limit / 2**20:.0f} MiB, the largest demonstration file "
+            "the page accepts (use `alpromp session add` for larger ones); nothing was changed"
+        )
+    length = request.headers.get("content-length", "")
+    if length.isdigit() and int(length) > limit:
+        raise RequestError(what, 413)
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > limit:
+            raise RequestError(what, 413)
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+async def _form(request: Request, limit: int = MAX_FORM_BYTES) -> FormData:
+    """The request's form (URL-encoded or multipart), read within ``limit`` bytes."""
+    body = await _body(request, limit)
+    sent = False
+
+    async def receive() -> Message:
+        nonlocal sent
+        if sent:
+            return {"type": "http.disconnect"}
+        sent = True
+        return {"type": "http.request", "body": body, "more_body": False}
+
+    try:
+        return await Request(request.scope, receive).form(max_files=1, max_fields=16)
+    except HTTPException as exc:
+        raise RequestError(f"malformed form: {exc.detail}") from None
+
+
+def _text(form: FormData, key: str) -> str:
+    value = form.get(key)
+    return value.strip() if isinstance(value, str) else ""
+
+
+def _flag(form: FormData, key: str) -> bool:
+    return _text(form, key).lower() in ("1", "true", "on", "yes")
+
+
+def _context_from(form: FormData) -> np.ndarray:
+    """The context typed in the fields ``x``, ``y``, ``yaw`` or given as ``context``."""
+    text = _text(form, "context")
+    if not text:
+        parts = [_text(form, k) for k in ("x", "y", "yaw")]
+        if not all(parts):
+            raise RequestError("give the object pose: x, y (metres) and yaw (radians)")
+        text = ",".join(parts)
+    return parse_context(text, source="context")
+
+
+def _quat_order(value: str, *, allow_none: bool) -> str | None:
+    if not value and allow_none:
+        return None
+    if value not in QUAT_ORDERS:
+        raise RequestError(f"quaternion order must be one of {', '.join(QUAT_ORDERS)}, got {value!r}")
+    return value
+
+
+def _display_name(filename: str | None) -> str:
+    """The uploaded file's own name (no folders, no control characters), for messages and the log."""
+    name = PurePosixPath((filename or "").replace("\\", "/")).name
+    name = "".join(ch for ch in name if ch.isprintable())[:120]
+    return name or "upload"
+
+
+def _exact(context: np.ndarray) -> str:
+    """A context as ``x,y,yaw`` that parses back to the same floats."""
+    return ",".join(repr(float(v)) for v in context)
+
+
+# --------------------------------------------------------------------------------------------
+# views
+# --------------------------------------------------------------------------------------------
+
+
+def _fmt_context(c: Any) -> str:
+    x, y, yaw = (float(v) for v in c)
+    return f"x {x:.3f} m, y {y:.3f} m, yaw {math.degrees(yaw):.1f}° ({yaw:.3f} rad)"
+
+
+def _fmt_context_short(c: Any) -> str:
+    x, y, yaw = (float(v) for v in c)
+    return f"{x:.3f}, {y:.3f} m; {math.degrees(yaw):.1f}°"
+
+
+def _fmt_ctx_cli(c: Any) -> str:
+    return f"x={c[0]:.4f} y={c[1]:.4f} yaw={c[2]:.4f}"
+
+
+def _status_view(st: dict[str, Any], config: dict[str, Any]) -> list[dict[str, str]]:
+    """Rows (label, value, note, css class) of the status panel, as ``session status`` words them."""
+    gmd, cov = st.get("max_greatest_mahalanobis"), st.get("coverage")
+    threshold = config.get("learner_params", {}).get("stop_threshold")
+    stop = bool(st.get("stop"))
+    rows = [
+        ("Demonstrations", str(st.get("n_demos")), ""),
+        ("ProMPs", str(st.get("n_promps")), ""),
+        ("Infeasible", str(st.get("n_infeasible")), ""),
+        ("Proposals", str(st.get("n_proposals")), f"{len(st.get('pending', []))} pending"),
+        (
+            "Max Greatest Mahalanobis Distance",
+            "n/a" if gmd is None or not math.isfinite(gmd) else f"{gmd:.4g}",
+            "",
+        ),
+        ("Estimated coverage", "n/a" if cov is None else f"{100 * cov:.1f}%", ""),
+        (
+            "Stopping criterion",
+            "met" if stop else "not met",
+            "" if threshold is None else f"stops when the max distance is below {threshold:g}",
+        ),
+    ]
+    view = [{"label": a, "value": b, "note": c, "cls": ""} for a, b, c in rows]
+    view[-1]["cls"] = "met" if stop else "not-met"
+    return view
+
+
+def _event_view(e: Event) -> dict[str, Any]:
+    """One history row."""
+    date, _, time = e.created_at[:19].partition("T")
+    when = {"date": date, "time": time}
+    if e.kind == "proposal":
+        contexts = np.asarray(e.data.get("contexts", []), dtype=float).reshape(-1, 3)
+        return {
+            "seq": e.seq,
+            **when,
+            "kind": "proposal",
+            "label": "proposed",
+            "poses": [_fmt_context_short(c) for c in contexts],
+            "detail": f"batch of {len(contexts)}",
+        }
+    if e.kind == "demonstration":
+        res = e.data.get("result") or {}
+        if res.get("is_new"):
+            what = f"new ProMP {res.get('promp_index')}"
+        else:
+            distance = float(res.get("distance", float("nan")))
+            what = f"ProMP {res.get('promp_index')} took it (distance {distance:.3g})"
+        source = e.data.get("source")
+        return {
+            "seq": e.seq,
+            **when,
+            "kind": "demonstration",
+            "label": "demonstrated",
+            "poses": [_fmt_context_short(e.context)],
+            "detail": what + (f"; file {source}" if source else ""),
+        }
+    return {
+        "seq": e.seq,
+        **when,
+        "kind": e.kind,
+        "label": "infeasible" if e.kind == "infeasible" else e.kind,
+        "poses": [] if e.context is None else [_fmt_context_short(e.context)],
+        "detail": "cannot be demonstrated" if e.kind == "infeasible" else "",
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# the site
+# --------------------------------------------------------------------------------------------
+
+
+class _Site:
+    """The session folder and what the requests share: the write lock and the picture's cache."""
+
+    def __init__(self, session_dir: Path):
+        self.dir = session_dir
+        self._writing = threading.Lock()  # the page's own changes wait for each other
+        self._drawing = threading.Lock()  # matplotlib's pyplot is not thread-safe
+        self._map: tuple[int, bytes, str | None] | None = None
+
+    def read(self) -> Session:
+        return Session.open(self.dir, read_only=True)
+
+    @contextlib.contextmanager
+    def write(self) -> Iterator[Session]:
+        """The session opened for one change (its lock taken only meanwhile)."""
+        with self._writing, Session.open(self.dir) as s:
+            yield s
+
+    # ------------------------------------------------------------------------- reading
+
+    def version(self) -> int:
+        with self.read() as s:
+            return s.n_events
+
+    def map_png(self) -> tuple[int, bytes, str | None]:
+        """(version, PNG, warning) of the picture, redrawn only when the log changed."""
+        with self._drawing, self.read() as s:
+            version = s.n_events
+            if self._map is None or self._map[0] != version:
+                buf = io.BytesIO()
+                warning = plotting.session_map(
+                    s, s.pending(), buf, grid=MAP_GRID, n_yaw=MAP_N_YAW, panel_size=6.5
+                )
+                self._map = (version, buf.getvalue(), warning)
+            return self._map
+
+    def context(self) -> dict[str, Any]:
+        """What the templates show."""
+        with self.read() as s:
+            st = s.status()
+            events = s.events()
+            config = s.config
+        pending = np.asarray(st["pending"], dtype=float).reshape(-1, 3)
+        return {
+            "version": st["n_events"],
+            "name": config.get("name") or self.dir.name,
+            "description": config.get("description") or "",
+            "path": str(self.dir),
+            "strategy": st.get("strategy"),
+            "status": _status_view(st, config),
+            "pending": [
+                {"number": i + 1, "text": _fmt_context(c), "exact": _exact(c), "cli": _fmt_ctx_cli(c)}
+                for i, c in enumerate(pending)
+            ],
+            "events": [_event_view(e) for e in reversed(events)],
+            "poll_ms": int(POLL_SECONDS * 1000),
+            "max_batch": MAX_BATCH,
+            "max_upload_mib": MAX_UPLOAD_BYTES // 2**20,
+        }
+
+    # ------------------------------------------------------------------------- changing
+
+    def next(self, batch: int) -> dict[str, Any]:
+        with self.write() as s:
+            contexts = s.next(batch)
+        shown = "; ".join(f"{i + 1}: {_fmt_context(c)}" for i, c in enumerate(contexts))
+        return {"message": f"demonstrate {shown}", "contexts": contexts.tolist()}
+
+    def add_upload(self, name: str, data: bytes, options: dict[str, Any]) -> dict[str, Any]:
+        """Save an upload under a name chosen here, add it like ``session add``, delete it."""
+        with tempfile.TemporaryDirectory(prefix="alpromp-upload-") as tmp:
+            suffix = PurePosixPath(name).suffix
+            path = Path(tmp) / ("upload" + (suffix if _SAFE_SUFFIX.fullmatch(suffix) else ""))
+            try:
+                formats.guess_format(path)  # refuses what `session add` cannot read, before writing
+                path.write_bytes(data)
+                with self.write() as s:
+                    rec = s.add_file(path, source=name, **options)
+                    n_demos = len(s.events(kind="demonstration"))
+            except Exception as exc:
+                raise _replacing_paths(exc, {str(path): name, tmp: "(upload folder)"}) from None
+        if rec.is_new:
+            what = f"created new ProMP {rec.promp_index}"
+        else:
+            what = f"ProMP {rec.promp_index} took it (distance {rec.distance:.3g})"
+        return {
+            "message": f"added demonstration {n_demos} ({_fmt_ctx_cli(rec.context)}): {what}",
+            "event": rec.event,
+            "promp_index": rec.promp_index,
+            "is_new": rec.is_new,
+            "context": rec.context.tolist(),
+            "n_demos": n_demos,
+        }
+
+    def infeasible(self, context: np.ndarray) -> dict[str, Any]:
+        with self.write() as s:
+            seq = s.infeasible(context)
+            n = s.learner.status().get("n_infeasible")
+        return {
+            "message": f"labelled {_fmt_ctx_cli(context)} infeasible ({n} infeasible so far)",
+            "event": seq,
+        }
+
+    # ------------------------------------------------------------------------- planning
+
+    def plan(self, context: np.ndarray, allow_outside: bool) -> Any:
+        with self.read() as s:
+            return s.plan(context, allow_outside=allow_outside)
+
+    def plan_csv(self, context: np.ndarray, allow_outside: bool, quat_order: str) -> bytes:
+        """The planned trajectory as ``session plan --out`` writes it (CSV)."""
+        p = self.plan(context, allow_outside)
+        meta = {
+            "confidence": float(p.confidence),
+            "promp_index": int(p.promp_index),
+            "component": int(p.component),
+            "planned_by": "alpromp session serve",
+        }
+        with tempfile.TemporaryDirectory(prefix="alpromp-plan-") as tmp:
+            demo = Demonstration(p.times, p.poses, context, meta)
+            return write_csv(Path(tmp) / "plan.csv", demo, quat_order=quat_order).read_bytes()
+
+
+# --------------------------------------------------------------------------------------------
+# the guard: host, token, cross-site requests, headers
+# --------------------------------------------------------------------------------------------
+
+_SECURITY_HEADERS = {
+    "content-security-policy": (
+        "default-src 'self'; img-src 'self'; script-src 'self'; style-src 'self'; "
+        "frame-ancestors 'none'; form-action 'self'; base-uri 'none'"
+    ),
+    "x-content-type-options": "nosniff",
+    "x-frame-options": "DENY",
+    "referrer-policy": "no-referrer",
+    "cache-control": "no-store",
+}
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (a name or address, IPv6 with or without brackets) is this machine only."""
+    host = host.strip().strip("[]").lower()
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class _Guard:
+    """ASGI middleware: refuse what the page must not answer, add the security headers.
+
+    Without a token only requests to a loopback host name are answered; with one, only requests
+    that carry it (cookie, ``?token=`` or ``Authorization: Bearer``). Changing requests (not GET
+    or HEAD) must carry :data:`ACTION_HEADER`.
+    """
+
+    def __init__(self, app: ASGIApp, token: str | None):
+        self.app, self.token = app, token
+
+    def _cookie(self, request: Request) -> str:
+        return f"alpromp_token_{request.url.port or 80}"
+
+    def _has_token(self, request: Request) -> bool:
+        assert self.token is not None
+        auth = request.headers.get("authorization", "")
+        offered = [
+            request.cookies.get(self._cookie(request), ""),
+            request.query_params.get("token", ""),
+            auth[7:] if auth.lower().startswith("bearer ") else "",
+        ]
+        return any(hmac.compare_digest(t.encode(), self.token.encode()) for t in offered if t)
+
+    def _refusal(self, request: Request) -> Response | None:
+        if self.token is None:
+            if not is_loopback(request.url.hostname or ""):
+                return _refused(
+                    400,
+                    "This page answers only at 127.0.0.1 or localhost "
+                    "(the server was started without a token).",
+                )
+        elif not self._has_token(request):
+            return _refused(
+                401,
+                "This page needs its token: open the link that `alpromp session serve` printed "
+                "(it ends in ?token=...).",
+            )
+        elif request.method == "GET" and "token" in request.query_params:
+            # the link's token goes into a cookie and out of the address bar (and the history)
+            response = RedirectResponse(request.url.path, status_code=303)
+            response.set_cookie(self._cookie(request), self.token, httponly=True, samesite="lax")
+            return response
+        if request.method not in ("GET", "HEAD") and request.headers.get(ACTION_HEADER) != "1":
+            return _refused(403, f"changes need the header {ACTION_HEADER}: 1 (sent by the page itself)")
+        return None
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+
+        async def send_with_headers(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                headers = MutableHeaders(scope=message)
+                for key, value in _SECURITY_HEADERS.items():
+                    if key not in headers:
+                        headers[key] = value
+            await send(message)
+
+        request = Request(scope)
+        refusal = self._refusal(request)
+        if isinstance(refusal, JSONResponse) and "text/html" in request.headers.get("accept", ""):
+            refusal = _refused_page(refusal)  # a person at a browser: a page, not JSON
+        if refusal is not None:
+            await refusal(scope, receive, send_with_headers)
+            return
+        await self.app(scope, receive, send_with_headers)
+
+
+def _refused(status: int, message: str) -> JSONResponse:
+    return JSONResponse({"error": message}, status_code=status)
+
+
+def _refused_page(refusal: JSONResponse) -> HTMLResponse:
+    """The refusal as a small HTML page (the message escaped)."""
+    message = html.escape(json.loads(refusal.body)["error"])
+    page = (
+        '<!doctype html><html lang="en"><head><meta charset="utf-8"><title>alpromp: refused</title>'
+        f"</head><body><h1>alpromp session serve</h1><p>{message}</p></body></html>"
+    )
+    return HTMLResponse(page, status_code=refusal.status_code)
+
+
+# --------------------------------------------------------------------------------------------
+# the app
+# --------------------------------------------------------------------------------------------
+
+
+def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
+    """The web app (ASGI) for one teaching session.
+
+    Parameters
+    ----------
+    session_dir : str or Path
+        The session folder (made by ``alpromp session new``).
+    token : str or None
+        Without a token the app answers only requests addressed to a loopback host
+        (``127.0.0.1``, ``localhost``, ``[::1]``); with one, only requests that carry it. Give
+        one when the app listens on another interface (:func:`serve` does).
+
+    Returns
+    -------
+    starlette.applications.Starlette
+
+    Raises
+    ------
+    SessionError
+        If ``session_dir`` is not a session.
+    """
+    site = _Site(Path(session_dir))
+    site.read().close()  # not a session: fail now, not at the first request
+    templates = Jinja2Templates(directory=str(_WEB / "templates"))
+    parts = {k: templates.get_template(f"_{k}.html") for k in ("status", "pending", "history")}
+
+    async def index(request: Request) -> Response:
+        try:
+            ctx = await run_in_threadpool(site.context)
+        except Exception as exc:
+            if _status_code(exc) == 500:
+                _log.exception("unexpected error on the page")
+            return HTMLResponse(
+                templates.get_template("error.html").render(message=error_message(exc)),
+                status_code=_status_code(exc),
+            )
+        return templates.TemplateResponse(request, "index.html", ctx)
+
+    @_json_errors
+    async def version(request: Request) -> Response:
+        return JSONResponse({"version": await run_in_threadpool(site.version)})
+
+    @_json_errors
+    async def api_parts(request: Request) -> Response:
+        ctx = await run_in_threadpool(site.context)
+        _, _, warning = await run_in_threadpool(site.map_png)
+        body = {k: t.render(ctx) for k, t in parts.items()}
+        return JSONResponse({"version": ctx["version"], "map_warning": warning, **body})
+
+    @_json_errors
+    async def map_png(request: Request) -> Response:
+        version_, png, _ = await run_in_threadpool(site.map_png)
+        return Response(png, media_type="image/png", headers={"x-alpromp-version": str(version_)})
+
+    @_json_errors
+    async def api_next(request: Request) -> Response:
+        form = await _form(request)
+        text = _text(form, "batch") or "1"
+        if not text.isdigit() or not 1 <= int(text) <= MAX_BATCH:
+            raise RequestError(f"batch size must be a whole number from 1 to {MAX_BATCH}, got {text!r}")
+        return JSONResponse(await run_in_threadpool(site.next, int(text)))
+
+    @_json_errors
+    async def api_add(request: Request) -> Response:
+        form = await _form(request, MAX_UPLOAD_BYTES)
+        upload = form.get("file")
+        if not isinstance(upload, UploadFile) or not upload.filename:
+            raise RequestError("choose a demonstration file to upload")
+        data = await upload.read()
+        context = _text(form, "context")
+        options = {
+            "context": parse_context(context, source="context") if context else None,
+            "quat_order": _quat_order(_text(form, "quat_order"), allow_none=True),
+            "allow_outside": _flag(form, "allow_outside"),
+            "allow_duplicate": _flag(form, "allow_duplicate"),
+        }
+        name = _display_name(upload.filename)
+        return JSONResponse(await run_in_threadpool(site.add_upload, name, data, options))
+
+    @_json_errors
+    async def api_infeasible(request: Request) -> Response:
+        context = _context_from(await _form(request))
+        return JSONResponse(await run_in_threadpool(site.infeasible, context))
+
+    @_json_errors
+    async def api_plan(request: Request) -> Response:
+        form = await _form(request)
+        context = _context_from(form)
+        allow_outside = _flag(form, "allow_outside")
+        quat_order = _quat_order(_text(form, "quat_order") or "wxyz", allow_none=False)
+        p = await run_in_threadpool(site.plan, context, allow_outside)
+        query = {"context": _exact(context), "quat_order": quat_order, "allow_outside": int(allow_outside)}
+        duration = float(p.times[-1] - p.times[0])
+        return JSONResponse(
+            {
+                "message": (
+                    f"plan for {_fmt_ctx_cli(context)}: ProMP {int(p.promp_index)} "
+                    f"(component {int(p.component)}), confidence {float(p.confidence):.3g}, "
+                    f"{len(p.times)} samples over {duration:.3g} s"
+                ),
+                "context": context.tolist(),
+                "confidence": float(p.confidence),
+                "promp_index": int(p.promp_index),
+                "n_samples": int(len(p.times)),
+                "duration": duration,
+                "download": "/api/plan.csv?" + urlencode(query),
+            }
+        )
+
+    @_json_errors
+    async def api_plan_csv(request: Request) -> Response:
+        q = request.query_params
+        context = parse_context(q.get("context", ""), source="context")
+        quat_order = _quat_order(q.get("quat_order", "wxyz"), allow_none=False)
+        allow_outside = q.get("allow_outside", "0") == "1"
+        data = await run_in_threadpool(site.plan_csv, context, allow_outside, quat_order)
+        filename = "plan_" + "_".join(f"{v:.3f}" for v in context) + ".csv"  # digits, '-', '.', '_'
+        return Response(
+            data, media_type="text/csv", headers={"content-disposition": f'attachment; filename="{filename}"'}
+        )
+
+    async def favicon(request: Request) -> Response:
+        return Response(status_code=204)
+
+    routes = [
+        Route("/", index),
+        Route("/favicon.ico", favicon),
+        Route("/api/version", version),
+        Route("/api/parts", api_parts),
+        Route("/map.png", map_png),
+        Route("/api/next", api_next, methods=["POST"]),
+        Route("/api/add", api_add, methods=["POST"]),
+        Route("/api/infeasible", api_infeasible, methods=["POST"]),
+        Route("/api/plan", api_plan, methods=["POST"]),
+        Route("/api/plan.csv", api_plan_csv),
+        Mount("/static", StaticFiles(directory=str(_WEB / "static")), name="static"),
+    ]
+    app = Starlette(routes=routes)
+    app.add_middleware(_Guard, token=token)
+    return app
+
+
+# --------------------------------------------------------------------------------------------
+# the runner
+# --------------------------------------------------------------------------------------------
+
+
+def _listen(host: str, port: int) -> socket.socket:
+    """A socket listening on ``host:port`` (``port`` 0: any free port), so the announced link
+    works at once (connections wait in its backlog until the server takes them)."""
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(
+            host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE
+        )[0]
+        sock = socket.socket(family, kind, proto)
+    except OSError as exc:
+        raise OSError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(address)
+        sock.listen(128)
+    except OSError as exc:
+        sock.close()
+        raise OSError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    return sock
+
+
+def serve(
+    session_dir: str | Path,
+    *,
+    host: str = "127.0.0.1",
+    port: int = 8000,
+    announce: Callable[[str], None] = print,
+) -> None:
+    """Serve the page for one session until interrupted (Ctrl-C).
+
+    Parameters
+    ----------
+    session_dir : str or Path
+        The session folder.
+    host : str
+        Interface to listen on. A loopback address (the default) needs no token; any other
+        gets a fresh random token, and ``announce`` is given the link that carries it.
+    port : int
+        Port; 0 picks a free one (the announced link names it).
+    announce : callable
+        Called with the lines to show the user (where the page is, how to stop it).
+
+    Raises
+    ------
+    SessionError
+        If ``session_dir`` is not a session.
+    OSError
+        If ``host:port`` cannot be listened on.
+    """
+    import uvicorn
+
+    session_dir = Path(session_dir)
+    local = is_loopback(host)
+    token = None if local else secrets.token_urlsafe(24)
+    app = create_app(session_dir, token=token)
+    sock = _listen(host, port)
+    port = sock.getsockname()[1]
+    if local:
+        url_host = "localhost" if host.lower() == "localhost" else host
+        url_host = f"[{url_host.strip('[]')}]" if ":" in url_host else url_host
+        announce(f"serving session {session_dir} at http://{url_host}:{port}/ (Ctrl-C to stop)")
+    else:
+        shown = socket.gethostname() if host in ("0.0.0.0", "::", "") else host.strip("[]")
+        shown = f"[{shown}]" if ":" in shown else shown
+        announce(f"serving session {session_dir} on {host}:{port}, reachable from other machines")
+        announce(f"open http://{shown}:{port}/?token={token}")
+        announce(
+            "anyone with this link can change the session; it travels unencrypted (plain HTTP): "
+            "share it only on a network you trust. Ctrl-C to stop."
+        )
+    config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="off")
+    try:
+        uvicorn.Server(config).run(sockets=[sock])
+    finally:
+        sock.close()
