@@ -84,8 +84,9 @@ def draw_heatmap(
 
     A proposal is an orange star at the object frame's origin with, when the object's
     ``footprint`` ``(x_min, x_max, y_min, y_max)`` (object frame, m) is given, that box turned by
-    the proposal's yaw and a black line from the origin towards the object's +x (its head);
-    without a footprint, an orange arrow along +x. Several proposals are numbered 1, 2, ...
+    the proposal's yaw and a black line from the origin towards the object's +x (its head), the
+    view grown to show each box whole; without a footprint, an orange arrow along +x. Several
+    proposals are numbered 1, 2, ...
 
     With ``values=None`` (no utilities yet, e.g. before the first demonstration) the region of
     ``contexts`` is drawn in plain grey with the marks, and None is returned (no colour scale).
@@ -108,17 +109,20 @@ def draw_heatmap(
             ax.scatter(pts[:, 1], pts[:, 0], **style)
     p = np.atleast_2d(proposals) if proposals is not None and len(proposals) else np.zeros((0, 3))
     if len(p) and footprint is not None:
-        for c in p:
-            box = footprint_polygon(c, footprint)
+        boxes = [footprint_polygon(c, footprint) for c in p]
+        for c, box in zip(p, boxes, strict=True):
             face = (1.0, 0.647, 0.0, 0.4)  # orange, the heatmap showing through; an orange rim
             ax.fill(box[:, 1], box[:, 0], facecolor=face, edgecolor="orange", lw=2.5, zorder=2)
             head = footprint_polygon(c, (0.0, footprint[1], 0.0, 0.0))[:2]  # origin -> front edge
             ax.plot(head[:, 1], head[:, 0], color="black", lw=1.5, zorder=2)
-        # the view stays the region's (plus a rim of table): a footprint reaching out is cut off
+        # the view: the region with a rim of table, grown to show every footprint whole
         rim = 0.06 * max(extent[1] - extent[0], extent[3] - extent[2])
+        corners = np.concatenate(boxes)
+        y_lo, y_hi = min(extent[0], corners[:, 1].min()) - rim, max(extent[1], corners[:, 1].max()) + rim
+        x_lo, x_hi = min(extent[2], corners[:, 0].min()) - rim, max(extent[3], corners[:, 0].max()) + rim
         ax.set_facecolor("0.93")
-        ax.set_xlim(extent[1] + rim, extent[0] - rim)
-        ax.set_ylim(extent[2] - rim, extent[3] + rim)
+        ax.set_xlim(y_hi, y_lo)
+        ax.set_ylim(x_lo, x_hi)
     elif len(p):  # the object's +x axis: where its head points
         length = 0.08 * max(extent[1] - extent[0], extent[3] - extent[2])
         ax.quiver(
