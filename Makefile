@@ -16,12 +16,20 @@ export MKL_NUM_THREADS ?= 1
 # Offscreen rendering (MUJOCO_GL=egl) needs Mesa's EGL; installed from Debian's packages
 # when missing and we may (root with apt-get), otherwise a hint is printed.
 EGL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1
+# The web page's browser test (tests/test_serve.py) drives Debian's headless Chromium; installed
+# the same way when missing (ALPROMP_CHROMIUM names another browser binary).
+CHROMIUM ?= /usr/bin/chromium
 
 $(STAMP): pyproject.toml
 	@if ! ldconfig -p | grep -q 'libEGL.so.1'; then \
 	  if command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ]; then \
 	    apt-get update -qq && apt-get install -y -qq $(EGL_PACKAGES) >/dev/null; \
 	  else echo "note: rendering needs EGL (Debian: apt-get install $(EGL_PACKAGES))"; fi; \
+	fi
+	@if [ ! -x "$${ALPROMP_CHROMIUM:-$(CHROMIUM)}" ]; then \
+	  if command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && apt-get install -y -qq chromium >/dev/null; \
+	  else echo "note: the browser test needs Chromium (Debian: apt-get install chromium)"; fi; \
 	fi
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip

@@ -1,0 +1,601 @@
+"""``alpromp session serve``: the teacher's web page.
+
+API-level tests drive the app with Starlette's TestClient; one test drives the real page in
+headless Chromium (Debian's package, via Playwright) through a small session with the simulated
+teacher's demonstration files and compares the session's log with the same steps done with the
+CLI.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from starlette.testclient import TestClient
+
+from alpromp import formats as F
+from alpromp import serve as S
+from alpromp.cli.session import group
+from alpromp.plotting import footprint_polygon
+from alpromp.sim import Teacher
+from alpromp.sim.teacher import DRILL_FOOTPRINT
+from alpromp.store import Session, SessionError, learner_kwargs_from_config, load_config
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "task.yaml"
+CHROMIUM = os.environ.get("ALPROMP_CHROMIUM", "/usr/bin/chromium")  # Debian's; `make test` installs it
+ORANGE = np.array([1.0, 0.647, 0.0])  # the proposal's star
+ACTION = {"X-Alpromp-Request": "1"}
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+
+
+def small_config() -> dict:
+    """examples/task.yaml on a coarse grid (fast), footprint and all."""
+    cfg = load_config(EXAMPLE)
+    cfg["hyper"] = {**cfg["hyper"], "grid_step": 0.1, "n_yaw": 4, "grasp_params": {"max_components": 2}}
+    return cfg
+
+
+def new_session(path: Path) -> Path:
+    Session.create(path, small_config()).close()
+    return path
+
+
+def client_for(session: Path, **kwargs) -> TestClient:
+    return TestClient(S.create_app(session, **kwargs), base_url="http://127.0.0.1:8000")
+
+
+def demo_file(path: Path, context) -> Path:
+    """The simulated teacher's demonstration of ``context``, as a CSV file (context inside)."""
+    return F.write_csv(path, Teacher(seed=0).demonstrate(np.asarray(context, dtype=float)))
+
+
+def bad_copy(good: Path, bad: Path) -> Path:
+    """``good`` with a non-finite value in its fourth data row."""
+    lines = good.read_text().splitlines()
+    header_at = next(k for k, ln in enumerate(lines) if ln.startswith("t,"))
+    lines[header_at + 4] = lines[header_at + 4].replace(",", ",nan,", 1).rsplit(",", 1)[0]
+    bad.write_text("\n".join(lines) + "\n")
+    return bad
+
+
+def cli(*args: str, ok: bool = True):
+    """``alpromp session ARGS`` in this process (the CLI's own code, via click's runner)."""
+    res = CliRunner().invoke(group, [str(a) for a in args])
+    if ok and res.exit_code != 0:
+        raise AssertionError(f"session {' '.join(map(str, args))}: {res.output}")
+    return res
+
+
+def cli_error(*args: str) -> str:
+    """The message ``alpromp session ARGS`` fails with (after its ``Error:``)."""
+    res = cli(*args, ok=False)
+    assert res.exit_code == 1, res.output
+    (line,) = [ln for ln in res.stderr.splitlines() if ln.startswith("Error: ")]
+    return line[len("Error: ") :]
+
+
+def n_events(session: Path) -> int:
+    with Session.open(session, read_only=True) as s:
+        return s.n_events
+
+
+def orange_pixels(png: bytes) -> int:
+    image = plt.imread(io.BytesIO(png), format="png")[..., :3]
+    return int(np.all(np.abs(image - ORANGE) < 0.1, axis=-1).sum())
+
+
+def log_of(session: Path) -> list[tuple]:
+    """The event log as (kind, context, proposed contexts, source, result)."""
+    with Session.open(session, read_only=True) as s:
+        return [
+            (
+                e.kind,
+                None if e.context is None else np.asarray(e.context),
+                np.asarray(e.data.get("contexts", []), dtype=float),
+                e.data.get("source"),
+                e.data.get("result"),
+            )
+            for e in s.events()
+        ]
+
+
+def assert_same_log(a: list[tuple], b: list[tuple]) -> None:
+    assert [e[0] for e in a] == [e[0] for e in b]
+    for ea, eb in zip(a, b, strict=True):
+        if ea[1] is None or eb[1] is None:
+            assert ea[1] is None and eb[1] is None
+        else:
+            np.testing.assert_allclose(ea[1], eb[1], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ea[2], eb[2], rtol=0, atol=1e-12)
+        assert ea[3] == eb[3]  # the uploaded file's name, as `session add NAME` records it
+        if ea[4] is not None or eb[4] is not None:
+            assert ea[4]["promp_index"] == eb[4]["promp_index"] and ea[4]["is_new"] == eb[4]["is_new"]
+            assert ea[4]["distance"] == pytest.approx(eb[4]["distance"], rel=1e-9)
+
+
+@pytest.fixture
+def session(tmp_path) -> Path:
+    return new_session(tmp_path / "sess")
+
+
+@pytest.fixture
+def client(session) -> TestClient:
+    with client_for(session) as c:
+        yield c
+
+
+# --------------------------------------------------------------------------------------------
+# the picture: the object's footprint with its yaw
+# --------------------------------------------------------------------------------------------
+
+
+def test_example_task_footprint_is_the_simulated_drill():
+    _, options = learner_kwargs_from_config(load_config(EXAMPLE))
+    assert options["footprint"] == list(DRILL_FOOTPRINT)
+
+
+@pytest.mark.parametrize("bad", ["big", [0, 1, 0], [1, 0, 0, 1], [0, 1, 0, "nan"], [0, 1, 0, "x"]])
+def test_a_malformed_footprint_is_a_config_error(bad):
+    cfg = {**small_config(), "footprint": bad}
+    with pytest.raises(SessionError, match="footprint"):
+        learner_kwargs_from_config(cfg)
+
+
+def test_footprint_polygon_turns_with_yaw():
+    # yaw pi/2: the object's +x (its head) points along the base's +y
+    box = footprint_polygon([0.6, 0.1, math.pi / 2], (-0.05, 0.2, -0.04, 0.04))
+    np.testing.assert_allclose(box[1], [0.6 + 0.04, 0.1 + 0.2], atol=1e-12)  # (x_max, y_min)
+    np.testing.assert_allclose(box.mean(axis=0), [0.6, 0.1 + 0.075], atol=1e-12)
+
+
+def test_map_shows_the_pending_proposal_only(client, session, tmp_path):
+    before = client.get("/map.png")
+    assert before.status_code == 200 and before.content[:8] == b"\x89PNG\r\n\x1a\n"
+    assert orange_pixels(before.content) == 0
+    (ctx,) = client.post("/api/next", data={"batch": "1"}, headers=ACTION).json()["contexts"]
+    proposed = client.get("/map.png")
+    assert proposed.headers["x-alpromp-version"] == "1"
+    assert orange_pixels(proposed.content) > 40
+    # answered by a demonstration: no proposal left to draw
+    demo = demo_file(tmp_path / "demo0.csv", ctx)
+    files = {"file": ("demo0.csv", demo.read_bytes(), "text/csv")}
+    assert client.post("/api/add", files=files, headers=ACTION).status_code == 200
+    assert orange_pixels(client.get("/map.png").content) == 0
+
+
+# --------------------------------------------------------------------------------------------
+# the page and each action
+# --------------------------------------------------------------------------------------------
+
+
+def test_page_parts_and_headers(client, session):
+    page = client.get("/")
+    assert page.status_code == 200 and "grasp-drill" in page.text
+    assert "No proposal waiting" in page.text and "No events yet" in page.text
+    csp = page.headers["content-security-policy"]
+    assert "script-src 'self'" in csp and "frame-ancestors 'none'" in csp
+    assert page.headers["x-content-type-options"] == "nosniff"
+    for asset in ("/static/app.js", "/static/app.css"):
+        assert client.get(asset).status_code == 200
+    assert client.get("/api/version").json() == {"version": 0}
+    parts = client.get("/api/parts").json()
+    assert parts["version"] == 0 and set(parts) >= {"status", "pending", "history", "map_warning"}
+    assert "Demonstrations" in parts["status"] and "not met" in parts["status"]
+
+
+def test_each_action_goes_through_the_session(client, session, tmp_path):
+    res = client.post("/api/next", data={"batch": "2"}, headers=ACTION)
+    assert res.status_code == 200, res.text
+    contexts = np.asarray(res.json()["contexts"])
+    assert contexts.shape == (2, 3) and res.json()["message"].startswith("demonstrate 1: ")
+    with Session.open(session, read_only=True) as s:
+        np.testing.assert_array_equal(s.pending(), contexts)
+    parts = client.get("/api/parts").json()
+    assert parts["pending"].count("mark infeasible") == 2 and parts["version"] == 1
+
+    demo = demo_file(tmp_path / "first.csv", contexts[0])
+    res = client.post("/api/add", files={"file": ("first.csv", demo.read_bytes())}, headers=ACTION)
+    assert res.status_code == 200, res.text
+    assert res.json()["n_demos"] == 1 and res.json()["message"].startswith("added demonstration 1 (")
+
+    exact = ",".join(repr(float(v)) for v in contexts[1])
+    res = client.post("/api/infeasible", data={"context": exact}, headers=ACTION)
+    assert res.status_code == 200 and "1 infeasible so far" in res.json()["message"]
+    with Session.open(session, read_only=True) as s:
+        assert len(s.pending()) == 0 and [e.kind for e in s.events()] == [
+            "proposal",
+            "demonstration",
+            "infeasible",
+        ]
+        assert s.events(kind="demonstration")[0].data["source"] == "first.csv"
+    history = client.get("/api/parts").json()["history"]
+    assert history.count("<tr class=") == 3 and "first.csv" in history
+
+    res = client.post("/api/plan", data={"x": "0.55", "y": "0", "yaw": "0.3"}, headers=ACTION)
+    assert res.status_code == 200, res.text
+    plan = res.json()
+    assert plan["n_samples"] > 10 and plan["download"].startswith("/api/plan.csv?")
+    csv = client.get(plan["download"])
+    assert csv.status_code == 200 and csv.headers["content-type"].startswith("text/csv")
+    assert 'filename="plan_0.550_0.000_0.300.csv"' in csv.headers["content-disposition"]
+    # the same file as `session plan --out`, but for who planned it
+    web = tmp_path / "web_plan.csv"
+    web.write_bytes(csv.content)
+    cli("plan", session, "--context", "0.55,0,0.3", "--out", tmp_path / "cli_plan.csv")
+    a, b = F.read_csv(web), F.read_csv(tmp_path / "cli_plan.csv")
+    np.testing.assert_array_equal(a.times, b.times)
+    np.testing.assert_array_equal(a.poses, b.poses)
+    np.testing.assert_array_equal(a.context, b.context)
+    assert a.metadata["confidence"] == b.metadata["confidence"] == pytest.approx(plan["confidence"])
+    assert a.metadata["planned_by"] == "alpromp session serve"
+    # xyzw on request, as `--quat-order xyzw`
+    xyzw = client.get(plan["download"].replace("quat_order=wxyz", "quat_order=xyzw"))
+    assert "qx,qy,qz,qw" in xyzw.text
+    assert n_events(session) == 3  # planning logs nothing
+
+
+# --------------------------------------------------------------------------------------------
+# errors: the CLI's message, nothing changed
+# --------------------------------------------------------------------------------------------
+
+
+def test_bad_files_show_the_cli_message_and_change_nothing(client, session, tmp_path, monkeypatch):
+    (ctx,) = client.post("/api/next", data={"batch": "1"}, headers=ACTION).json()["contexts"]
+    good = demo_file(tmp_path / "demo0.csv", ctx)
+    bad_copy(good, tmp_path / "bad.csv")
+    (tmp_path / "demo.json").write_text("{}")
+    (tmp_path / "noext").write_bytes(good.read_bytes())
+    (tmp_path / "broken.npz").write_bytes(b"not a zip file")
+    (tmp_path / "broken.h5").write_bytes(b"not an HDF5 file")
+    assert client.post(
+        "/api/add", files={"file": ("demo0.csv", good.read_bytes())}, headers=ACTION
+    ).is_success
+    monkeypatch.chdir(tmp_path)  # the CLI is given bare file names, as the page shows them
+    cases = [
+        ("bad.csv", {}, []),
+        ("demo.json", {}, []),
+        ("noext", {}, []),
+        ("broken.npz", {}, []),
+        ("broken.h5", {}, []),
+        ("demo0.csv", {}, []),  # a second time: a duplicate
+        ("demo0.csv", {"quat_order": "xyzw"}, ["--quat-order", "xyzw"]),  # contradicts the header
+        (
+            "demo0.csv",
+            {"context": "3,0,0", "allow_duplicate": "1"},
+            ["--context", "3,0,0", "--allow-duplicate"],
+        ),
+    ]
+    before = n_events(session)
+    messages = {}
+    for name, fields, flags in cases:
+        files = {"file": (name, (tmp_path / name).read_bytes())}
+        res = client.post("/api/add", files=files, data=fields, headers=ACTION)
+        assert res.status_code == 400, (name, res.text)
+        message = messages[name, *flags] = res.json()["error"]
+        assert "Traceback" not in message and "alpromp-upload-" not in message, message
+        assert message == cli_error("add", session, name, *flags), name
+    assert "bad.csv, line" in messages["bad.csv",] and "non-finite" in messages["bad.csv",]
+    assert "unknown demonstration file type '.json'" in messages["demo.json",]
+    assert "--allow-duplicate" in messages["demo0.csv",]
+    assert "outside the task region" in messages["demo0.csv", "--context", "3,0,0", "--allow-duplicate"]
+    # a context the CLI's option parser would refuse (click words that its own way)
+    files = {"file": ("demo0.csv", good.read_bytes())}
+    res = client.post("/api/add", files=files, data={"context": "0.6,oops"}, headers=ACTION)
+    assert res.json()["error"] == "context: cannot parse context '0.6,oops'; expected 'x,y,yaw'"
+    assert n_events(session) == before
+
+
+def test_other_refusals(client, session):
+    for batch in ("0", "x", "21", "-1"):
+        res = client.post("/api/next", data={"batch": batch}, headers=ACTION)
+        assert res.status_code == 400 and "batch size" in res.json()["error"]
+    res = client.post("/api/infeasible", data={"context": "0.5,nope,0"}, headers=ACTION)
+    assert res.status_code == 400 and "cannot parse context" in res.json()["error"]
+    res = client.post("/api/infeasible", data={"context": "3,0,0"}, headers=ACTION)
+    assert res.json()["error"] == cli_error("infeasible", session, "--context", "3,0,0")
+    res = client.post("/api/plan", data={"x": "0.6", "y": "0", "yaw": "0"}, headers=ACTION)
+    assert res.status_code == 400 and res.json()["error"] == cli_error(
+        "plan", session, "--context", "0.6,0,0"
+    )  # no demonstration yet
+    res = client.post("/api/plan", data={"x": "0.6", "y": ""}, headers=ACTION)
+    assert res.status_code == 400 and "give the object pose" in res.json()["error"]
+    res = client.get("/api/plan.csv", params={"context": "0.6,0,0", "quat_order": "zyxw"})
+    assert res.status_code == 400 and "quaternion order" in res.json()["error"]
+    res = client.post("/api/add", data={"context": "0.6,0,0"}, headers=ACTION)
+    assert res.status_code == 400 and "choose a demonstration file" in res.json()["error"]
+    assert n_events(session) == 0
+
+
+def test_a_session_open_elsewhere_is_refused_with_the_cli_message(client, session):
+    with Session.open(session):  # e.g. a long `alpromp session add` in progress
+        res = client.post("/api/next", data={"batch": "1"}, headers=ACTION)
+        message = cli_error("next", session, "--no-png")
+        assert client.get("/api/version").json() == {"version": 0}  # reading still works
+    assert res.status_code == 409 and res.json()["error"] == message and "already open" in message
+    assert client.post("/api/next", data={"batch": "1"}, headers=ACTION).status_code == 200
+
+
+def test_cli_changes_show_up(client, session):
+    assert client.get("/api/version").json()["version"] == 0
+    cli("next", session, "--no-png")
+    assert client.get("/api/version").json()["version"] == 1
+    assert "mark infeasible" in client.get("/api/parts").json()["pending"]
+
+
+def test_not_a_session(tmp_path):
+    with pytest.raises(SessionError, match="not a session directory"):
+        S.create_app(tmp_path)
+    assert "not a session directory" in cli_error("serve", tmp_path / "nothing", "--port", "0")
+
+
+# --------------------------------------------------------------------------------------------
+# safety
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("chunked", [False, True])
+def test_oversize_upload_is_refused(client, session, monkeypatch, chunked):
+    monkeypatch.setattr(S, "MAX_UPLOAD_BYTES", 4096)
+    boundary = "x" * 16
+    body = (
+        f'--{boundary}\r\nContent-Disposition: form-data; name="file"; filename="big.csv"\r\n\r\n'.encode()
+        + b"0" * 10_000
+        + f"\r\n--{boundary}--\r\n".encode()
+    )
+    content = iter([body[i : i + 1000] for i in range(0, len(body), 1000)]) if chunked else body
+    headers = {**ACTION, "content-type": f"multipart/form-data; boundary={boundary}"}
+    res = client.post("/api/add", content=content, headers=headers)
+    assert res.status_code == 413 and "larger than" in res.json()["error"]
+    assert n_events(session) == 0
+
+
+def test_the_upload_limit_is_20_mib(client, session):
+    assert S.MAX_UPLOAD_BYTES == 20 * 2**20
+    files = {"file": ("big.csv", b"0" * S.MAX_UPLOAD_BYTES)}  # plus the form around it: too big
+    res = client.post("/api/add", files=files, headers=ACTION)
+    assert res.status_code == 413 and "larger than 20 MiB" in res.json()["error"]
+    assert n_events(session) == 0
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["../../escape.csv", "/tmp/escape.csv", "..\\..\\escape.csv", "sub/dir/escape.csv", "escape.csv\x00.x"],
+)
+def test_a_path_like_file_name_writes_nowhere_else(session, tmp_path, monkeypatch, name):
+    """Only the extension of the client's name is kept: the file is saved as upload.csv in a
+    fresh temporary folder; the log records the name without folders."""
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setattr("tempfile.tempdir", str(scratch))
+    seen = []
+    add_file = Session.add_file
+
+    def spy(self, path, **kwargs):
+        seen.append(Path(path))
+        return add_file(self, path, **kwargs)
+
+    monkeypatch.setattr(Session, "add_file", spy)
+    with client_for(session) as c:
+        (ctx,) = c.post("/api/next", data={"batch": "1"}, headers=ACTION).json()["contexts"]
+        demo = demo_file(tmp_path / "demo.csv", ctx)
+        res = c.post("/api/add", files={"file": (name, demo.read_bytes())}, headers=ACTION)
+    if name.endswith(".csv"):
+        assert res.status_code == 200, res.text
+        (path,) = seen
+        assert path.name == "upload.csv" and path.parent.parent == scratch
+        with Session.open(session, read_only=True) as s:
+            assert s.events(kind="demonstration")[0].data["source"] == "escape.csv"
+    else:  # NUL and what follows: not a name `session add` reads; refused before writing
+        assert res.status_code == 400 and "unknown demonstration file type" in res.json()["error"]
+        assert seen == []
+    assert list(scratch.iterdir()) == []  # the temporary folder is gone
+    assert not (tmp_path / "escape.csv").exists() and not Path("/tmp/escape.csv").exists()
+
+
+def test_a_token_is_required_when_given(session):
+    with client_for(session, token="s3cret") as c:
+        assert c.get("/").status_code == 401
+        page = c.get("/", headers={"Accept": "text/html"})  # a browser: a page that says what to do
+        assert page.status_code == 401 and "<p>This page needs its token" in page.text
+        assert c.get("/api/version", headers={"Authorization": "Bearer wrong"}).status_code == 401
+        assert c.get("/api/version", headers={"Authorization": "Bearer s3cret"}).status_code == 200
+        assert c.post("/api/next", data={"batch": "1"}, headers=ACTION).status_code == 401
+        res = c.get("/?token=s3cret", follow_redirects=False)
+        assert res.status_code == 303 and res.headers["location"] == "/"  # out of the address bar
+        assert (
+            "httponly" in res.headers["set-cookie"].lower()
+            and "samesite=lax" in res.headers["set-cookie"].lower()
+        )
+        assert c.get("/").status_code == 200  # the cookie now
+        assert c.post("/api/next", data={"batch": "1"}).status_code == 403  # no cross-site forms
+        assert c.post("/api/next", data={"batch": "1"}, headers=ACTION).status_code == 200
+    with TestClient(S.create_app(session, token="s3cret"), base_url="http://192.168.1.20:8000") as c:
+        assert c.get("/api/version", headers={"Authorization": "Bearer s3cret"}).status_code == 200
+
+
+def test_without_a_token_only_loopback_hosts_are_answered(session):
+    """No DNS rebinding: a web site that points its own name at 127.0.0.1 gets nothing."""
+    for host in ("127.0.0.1:8000", "localhost:8000", "[::1]:8000"):
+        with TestClient(S.create_app(session), base_url=f"http://{host}") as c:
+            assert c.get("/api/version").status_code == 200, host
+    with TestClient(S.create_app(session), base_url="http://attacker.example:8000") as c:
+        assert c.get("/api/version").status_code == 400
+        assert c.get("/").status_code == 400
+    with client_for(session) as c:  # and changes need the page's own header
+        assert c.post("/api/next", data={"batch": "1"}).status_code == 403
+    assert n_events(session) == 0
+
+
+def test_is_loopback():
+    assert all(S.is_loopback(h) for h in ("127.0.0.1", "localhost", "::1", "[::1]", "127.1.2.3"))
+    assert not any(S.is_loopback(h) for h in ("0.0.0.0", "::", "192.168.1.2", "example.org", ""))
+
+
+def _start_serve(session: Path, *args: str) -> tuple[subprocess.Popen, list[str]]:
+    """``alpromp session serve SESSION ARGS`` in a subprocess; returns it and its first lines."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "from alpromp.cli import main; main()",
+            "session",
+            "serve",
+            str(session),
+            *args,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    lines = [proc.stdout.readline()]
+    if "reachable from other machines" in lines[0]:
+        lines += [proc.stdout.readline(), proc.stdout.readline()]
+    if proc.poll() is not None:
+        raise AssertionError(f"serve failed: {lines} {proc.stderr.read()}")
+    return proc, lines
+
+
+def _get(url: str, headers: dict | None = None) -> tuple[int, bytes]:
+    """(status, body) of a GET to a live server."""
+    try:
+        with urllib.request.urlopen(urllib.request.Request(url, headers=headers or {}), timeout=10) as res:
+            return res.status, res.read()
+    except urllib.error.HTTPError as exc:
+        return exc.code, exc.read()
+
+
+def test_serve_on_another_interface_prints_a_token(session):
+    proc, lines = _start_serve(session, "--host", "0.0.0.0", "--port", "0")
+    try:
+        link = re.search(r"open http://\S+:(\d+)/\?token=(\S+)", lines[1])
+        assert link, lines
+        port, token = link.groups()
+        assert len(token) >= 24 and "anyone with this link" in lines[2]
+        base = f"http://127.0.0.1:{port}"
+        assert _get(base + "/api/version")[0] == 401
+        status, body = _get(base + "/api/version", {"Authorization": f"Bearer {token}"})
+        assert status == 200 and json.loads(body) == {"version": 0}
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+# --------------------------------------------------------------------------------------------
+# the real page, in a real browser
+# --------------------------------------------------------------------------------------------
+
+
+def test_whole_session_in_a_browser_equals_the_cli(tmp_path, monkeypatch):
+    """Propose, upload the simulated teacher's file (and a bad one), a proposal made with the
+    CLI meanwhile shows up, mark it infeasible, plan and download; the log equals the same steps
+    done with the CLI on a second session."""
+    from playwright.sync_api import expect, sync_playwright
+
+    assert os.access(CHROMIUM, os.X_OK), f"{CHROMIUM}: no browser (apt-get install chromium)"
+    web, ref = new_session(tmp_path / "web"), new_session(tmp_path / "cli")
+    monkeypatch.chdir(tmp_path)
+    proc, (line,) = _start_serve(web, "--port", "0")
+    url = re.search(r"at (http://127\.0\.0\.1:\d+/)", line).group(1)
+    try:
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+            page = browser.new_page(viewport={"width": 1280, "height": 900}, accept_downloads=True)
+            page.on("dialog", lambda dialog: dialog.accept())  # "mark infeasible?" -> yes
+            page.goto(url)
+            expect(page.locator("#pending")).to_contain_text("No proposal waiting")
+
+            def map_shown() -> bytes:  # the picture of the page's current version, as displayed
+                page.wait_for_function(
+                    "document.getElementById('map').dataset.version === document.body.dataset.version"
+                    " && document.getElementById('map').complete"
+                )
+                return page.locator("#map").screenshot()
+
+            assert orange_pixels(map_shown()) == 0
+
+            # 1. propose: the proposal is listed and drawn
+            page.click("#propose")
+            expect(page.locator("#message")).to_contain_text("demonstrate 1: ")
+            expect(page.locator("ol.pending li")).to_have_count(1)
+            assert orange_pixels(map_shown()) > 40
+            first = F.parse_context(page.locator("ol.pending li").get_attribute("data-context"))
+
+            # 2. upload the teacher's demonstration of it
+            demo = demo_file(tmp_path / "demo0.csv", first)
+            page.set_input_files("#file", str(demo))
+            page.click("#upload")
+            expect(page.locator("#message")).to_contain_text("added demonstration 1 (")
+            expect(page.locator("#pending")).to_contain_text("No proposal waiting")
+            assert orange_pixels(map_shown()) == 0
+
+            # 3. a bad file: the CLI's message, nothing changed
+            bad = bad_copy(demo, tmp_path / "bad.csv")
+            expected = cli_error("add", web, "bad.csv")  # not while the page's upload holds the lock
+            page.set_input_files("#file", str(bad))
+            page.click("#upload")
+            expect(page.locator("#banner.error #message")).to_have_text(expected)
+            assert page.evaluate("document.body.dataset.version") == "2" and n_events(web) == 2
+
+            # 4. the CLI proposes meanwhile: the page follows without being touched
+            cli("next", web, "--no-png")
+            expect(page.locator("ol.pending li")).to_have_count(1, timeout=10_000)
+            second = F.parse_context(page.locator("ol.pending li").get_attribute("data-context"))
+            assert orange_pixels(map_shown()) > 40
+            page.screenshot(path=str(tmp_path / "page.png"), full_page=True)
+
+            # 5. mark it infeasible
+            page.click("ol.pending li button.mark-infeasible")
+            expect(page.locator("#message")).to_contain_text("infeasible (1 infeasible so far)")
+            expect(page.locator("#pending")).to_contain_text("No proposal waiting")
+
+            # 6. plan for a typed pose and download the trajectory
+            page.fill("#plan-x", "0.55")
+            page.fill("#plan-y", "0")
+            page.fill("#plan-yaw", "0.3")
+            page.click("#plan")
+            expect(page.locator("#plan-result")).to_be_visible()
+            with page.expect_download() as download:
+                page.click("#download")
+            download.value.save_as(tmp_path / "web_plan.csv")
+            expect(page.locator("#history tbody tr")).to_have_count(4)
+            expect(page.locator(".status div", has_text="Infeasible").locator("dd")).to_have_text("1")
+            expect(page.locator(".status div", has_text="Demonstrations").locator("dd")).to_have_text("1")
+            browser.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    assert "Traceback" not in proc.stderr.read()
+
+    # the same steps with the CLI
+    (proposed,) = json.loads(cli("next", ref, "--no-png", "--json").stdout)["contexts"]
+    np.testing.assert_array_equal(proposed, first)  # same seed, same proposal
+    cli("add", ref, "demo0.csv")
+    cli_error("add", ref, "bad.csv")
+    (again,) = json.loads(cli("next", ref, "--no-png", "--json").stdout)["contexts"]
+    np.testing.assert_array_equal(again, second)
+    cli("infeasible", ref, "--context", ",".join(repr(float(v)) for v in again))
+    cli("plan", ref, "--context", "0.55,0,0.3", "--out", tmp_path / "cli_plan.csv")
+
+    assert_same_log(log_of(web), log_of(ref))
+    a, b = F.read_csv(tmp_path / "web_plan.csv"), F.read_csv(tmp_path / "cli_plan.csv")
+    np.testing.assert_array_equal(a.poses, b.poses)
+    np.testing.assert_array_equal(a.times, b.times)
