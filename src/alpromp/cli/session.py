@@ -444,6 +444,34 @@ def export(directory: Path, fmt: str, quat_order: str, out: Path, force: bool) -
     click.echo(f"exported {n} demonstrations to {out} ({len(files)} file(s))")
 
 
+@group.command()
+@session_dir
+@click.option(
+    "--host",
+    default="127.0.0.1",
+    show_default=True,
+    help="Interface to listen on; any but localhost needs the token the command prints.",
+)
+@click.option(
+    "--port", default=8000, show_default=True, type=click.IntRange(0, 65535), help="Port (0: any free one)."
+)
+@_fail_cleanly
+def serve(directory: Path, host: str, port: int) -> None:
+    """Serve a web page for the teacher at the robot: the table with the heatmap and the
+    proposal, the status, the history; propose, upload a demonstration, mark infeasible, plan.
+
+    Every action goes through the same session API as these commands, which may change the
+    session meanwhile (the page follows). Needs the web extra: pip install 'alpromp[web]'.
+    """
+    try:
+        from alpromp.serve import serve as run_server
+    except ImportError as exc:
+        raise click.ClickException(
+            f"the web page needs the 'web' extra ({exc}): pip install 'alpromp[web]'"
+        ) from None
+    run_server(directory, host=host, port=port, announce=click.echo)
+
+
 # --------------------------------------------------------------------------------------------
 # picture
 # --------------------------------------------------------------------------------------------
@@ -454,11 +482,7 @@ def draw_proposal(
 ) -> str | None:
     """Write a top-down PNG: acquisition heatmap, demonstrations, infeasible labels, proposals.
 
-    The heatmap (drawn by :func:`alpromp.plotting.heatmap_figure`) shows, for each ``(x, y)``
-    cell of a ``grid`` x ``grid`` raster of the task region, the maximum of
-    ``learner.utilities`` over ``n_yaw`` yaw values. Before the first demonstration a
-    model-based strategy has no utilities yet (the first proposals are random): the picture then
-    shows the task region and the proposals without a heatmap, and that is no warning.
+    See :func:`alpromp.plotting.session_map` (which draws it).
 
     Returns
     -------
@@ -467,36 +491,4 @@ def draw_proposal(
     """
     from alpromp import plotting
 
-    region = session.region
-    (x0, x1), (y0, y1) = region["x"], region["y"]
-    yaw0, yaw1 = region.get("yaw", (-math.pi, math.pi))
-    gx, gy, gyaw = np.meshgrid(
-        np.linspace(x0, x1, grid),
-        np.linspace(y0, y1, grid),
-        np.linspace(yaw0, yaw1, n_yaw, endpoint=False),
-        indexing="ij",
-    )
-    cand = np.stack([gx.ravel(), gy.ravel(), gyaw.ravel()], axis=1)
-    strategy = session.config["learner_params"].get("strategy")
-    demos = np.array([e.context for e in session.events(kind="demonstration")]).reshape(-1, 3)
-    values, warning = None, None
-    title = f"{session.config.get('name')}: next object pose(s)\n"
-    if len(demos) == 0 and strategy != "random":
-        title += "(no heatmap before the first demonstration)"
-    else:
-        try:
-            values = np.asarray(session.learner.utilities(cand), dtype=float)
-            title += f"heatmap: {strategy} utility"
-        except Exception as exc:  # the picture is a convenience; never fail the proposal on it
-            warning = f"no acquisition heatmap ({type(exc).__name__}: {exc})"
-            title += "(no heatmap)"
-    panel = {
-        "contexts": cand,
-        "values": values,
-        "demos": demos,
-        "infeasible": session.infeasible_contexts(),
-        "proposals": contexts,
-        "title": title,
-    }
-    plotting.heatmap_figure(path, [panel], panel_size=6.0)
-    return warning
+    return plotting.session_map(session, contexts, path, grid=grid, n_yaw=n_yaw)
