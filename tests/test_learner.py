@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from alpromp.context import to_base_frame
 from alpromp.learner import ActiveLearner, TaskRegion
@@ -49,6 +50,54 @@ def test_proposing_twice_without_new_data_gives_the_same_context():
     assert np.array_equal(learner.propose(), learner.propose())
 
 
+def _pose_in_frame(frame_pose, pose):
+    """A pose given in the frame ``frame_pose`` (position, scalar-first quaternion), seen from the
+    parent frame: p = R_f p + p_f, q = q_f q."""
+    rot_f = Rotation.from_quat(np.r_[frame_pose[4:], frame_pose[3]])
+    rot = rot_f * Rotation.from_quat(np.r_[pose[4:], pose[3]])
+    q = rot.as_quat()
+    return np.r_[rot_f.apply(pose[:3]) + frame_pose[:3], q[3], q[:3]]
+
+
+def _object_pose(context, height=0.0):
+    q = Rotation.from_euler("z", context[2]).as_quat()
+    return np.r_[context[0], context[1], height, q[3], q[:3]]
+
+
+def brute_force_greatest_mahalanobis(learner, contexts, frame):
+    """Eq. greatest_mahalanobis from its definition: min over ProMPs j and via-point components r
+    of sqrt(delta^T C_j^{-1} delta), delta = y_r(eta) - m_j, where (m_j, C_j) is ProMP j's marginal
+    (observation noise included) at the via-point's phase and y_r(eta) the via-point's mean for
+    context eta, its quaternion put into the hemisphere of m_j. Base frame (the paper): the grasp
+    GMM's means moved with the object, at the grasp phase. Object frame: the (fixed) start pose
+    START seen from the object, at phase 0. Frame maps via scipy, not alpromp.context."""
+    if frame == "base":
+        phase, local = learner.grasp_phase, learner.grasp_model_.means_
+    else:
+        phase, local = 0.0, None
+    marginals = [p.marginal_at(phase) for p in learner.library_.promps_]
+    out = []
+    for ctx in np.atleast_2d(contexts):
+        obj = _object_pose(ctx, learner.object_height)
+        if frame == "base":
+            vias = [_pose_in_frame(obj, g) for g in local]
+        else:  # START in the object frame: inverse(obj) composed with START
+            rot = Rotation.from_quat(np.r_[obj[4:], obj[3]]).inv()
+            rel = rot * Rotation.from_quat(np.r_[START[4:], START[3]])
+            q = rel.as_quat()
+            vias = [np.r_[rot.apply(START[:3] - obj[:3]), q[3], q[:3]]]
+        dists = []
+        for mean, cov in marginals:
+            for y in vias:
+                y = y.copy()
+                if y[3:] @ mean[3:] < 0:
+                    y[3:] *= -1
+                delta = y - mean
+                dists.append(np.sqrt(delta @ np.linalg.solve(cov, delta)))
+        out.append(min(dists))
+    return np.array(out)
+
+
 PAPER_FRAME = {
     "frame": "base",
     "plan_selection": "mahalanobis",
@@ -82,11 +131,17 @@ def test_greatest_mahalanobis_proposes_far_from_the_data(frame):
             dyaw = 2 * np.arccos(np.clip(np.abs(seen[:, 3:] @ mine[3:]), 0, 1))
         return np.min(dpos / 0.1 + dyaw / (np.pi / 4))
 
-    grid_far = np.array([nearest(c) for c in learner.grid_[learner.available_]])
-    assert nearest(proposal) >= np.percentile(grid_far, 75)
-    # ... and it is the argmax of the utility over the remaining candidates
     pool = learner.grid_[learner.available_]
-    assert np.allclose(proposal, pool[np.argmax(learner.utilities(pool))])
+    grid_far = np.array([nearest(c) for c in pool])
+    assert nearest(proposal) >= np.percentile(grid_far, 75)
+    # ... and it maximises Eq. greatest_mahalanobis over the remaining candidates, computed here
+    # from its definition (own frame maps, no acquisition code)
+    gmd = brute_force_greatest_mahalanobis(learner, pool, frame)
+    assert np.any(np.all(np.isclose(pool, proposal), axis=1))
+    assert brute_force_greatest_mahalanobis(learner, proposal[None], frame)[0] >= gmd.max() * (1 - 1e-9)
+    assert np.sum(gmd >= gmd.max() * (1 - 1e-9)) < len(pool) / 10  # a real maximum, not a plateau
+    # the utility the learner ranks by is that distance at every candidate, not just the maximiser
+    np.testing.assert_allclose(learner.utilities(pool), gmd, rtol=1e-9)
 
 
 def test_chosen_candidates_are_removed_and_never_proposed_again():
@@ -155,13 +210,22 @@ def test_yaw_wraps_around():
     assert np.isclose(u[0], u[1], rtol=1e-2, atol=1e-2)
 
 
-def test_continuous_proposals_stay_in_the_region_and_refine():
-    region = TaskRegion(x=(0.4, 0.7), y=(-0.2, 0.2), yaw=(-1.0, 1.0))
-    learner = teach(ActiveLearner(region, seed=2, candidates="continuous", n_dense=300), 4)
+@pytest.mark.parametrize("yaw", [(-1.0, 1.0), (-np.pi, np.pi)])
+def test_continuous_proposals_stay_in_the_region_and_refine(yaw):
+    """The refined proposal beats an independent uniform sample of the region 30 times the size
+    of the learner's own dense sample. Were the proposal merely the best of its ``n_dense`` uniform
+    candidates, it would do so with probability 1 / 31 only (the maximum of 31 n_dense i.i.d.
+    draws falls in any of the 31 blocks alike); the local search must climb above them."""
+    region = TaskRegion(x=(0.4, 0.7), y=(-0.2, 0.2), yaw=yaw)
+    n_dense = 300
+    learner = teach(ActiveLearner(region, seed=2, candidates="continuous", n_dense=n_dense), 4)
     proposals = learner.propose(batch_size=3)
     assert proposals.shape == (3, 3) and region.contains(proposals).all()
-    dense = region.sample(300, learner._rng(0))
-    assert learner.utilities(proposals).max() >= learner.utilities(dense).max() - 1e-9
+    assert np.all((proposals[:, 2] >= yaw[0]) & (proposals[:, 2] < yaw[1] + 1e-12))  # wrapped or clipped
+    u = learner.utilities(proposals)
+    assert np.all(np.diff(u) <= 0)  # best first
+    reference = region.sample(30 * n_dense, np.random.default_rng(2024))
+    assert u[0] >= learner.utilities(reference).max()
 
 
 def test_infeasible_labels_move_the_negative_class():
