@@ -93,8 +93,20 @@ def test_fixed_threshold_option():
 
 
 @pytest.mark.parametrize("prior_update", ["previous", "fixed"])
-def test_map_covariance_update_matches_direct_computation(prior_update):
-    """Paper: Sigma_0 is the previous estimate (sigma I first); fixed: Sigma_0 = gamma I always."""
+def test_map_update_is_the_papers_estimate_for_one_two_and_three_demos(prior_update):
+    """The MLE mean and MAP covariance of Sec. III-B (Eqs. 8 and 9 of the paper), written out in
+    closed form for N = 1, 2, 3 members, with no recursion over the library's state.
+
+    mu_N = (1/N) sum_i w_i and Sigma_N = lambda Sigma_0 + (1 - lambda) S_N, with the MLE sample
+    covariance S_N = (1/N) sum_i (w_i - mu_N)(w_i - mu_N)^T, used here in its pairwise form
+    S_N = (1/N^2) sum_{i<k} (w_i - w_k)(w_i - w_k)^T (a 1/(N-1), or lambda on the wrong term,
+    would differ). The first demonstration founds the ProMP with Sigma_1 = gamma I. For the paper
+    ("previous"), Sigma_0 is the estimate of the previous iteration, sigma I before the first
+    update: Sigma_2 = lambda sigma I + (1 - lambda) S_2 and
+    Sigma_3 = lambda Sigma_2 + (1 - lambda) S_3
+            = lambda^2 sigma I + lambda (1 - lambda) S_2 + (1 - lambda) S_3.
+    For "fixed", Sigma_0 = gamma I at every update: Sigma_N = lambda gamma I + (1 - lambda) S_N.
+    """
     rng = np.random.default_rng(3)
     n_basis, ridge, lam, sigma, gamma = 5, 1e-4, 0.3, 2e-3, 5e-2
     lib = ProMPLibrary(
@@ -103,27 +115,34 @@ def test_map_covariance_update_matches_direct_computation(prior_update):
         map_weight=lam,
         sigma=sigma,
         gamma=gamma,
-        threshold=1e9,
+        threshold=1e6,  # every demonstration joins the first ProMP
         prior_update=prior_update,
     )
-    demos = [curve(rng, offset=rng.normal(0, 0.02)) for _ in range(5)]
-    ws = [ridge_weights(dm, n_basis, ridge) for dm in demos]
-    dn = len(ws[0])
-    lib.add_demo(demos[0])
-    np.testing.assert_allclose(lib.promps_[0].mean_, ws[0], rtol=1e-8, atol=1e-10)
-    np.testing.assert_allclose(lib.promps_[0].cov_, gamma * np.eye(dn))
-    prior = (sigma if prior_update == "previous" else gamma) * np.eye(dn)
-    for k in range(1, 5):
-        lib.add_demo(demos[k])
-        w = np.stack(ws[: k + 1])
-        mean = w.mean(axis=0)
-        scatter = sum(np.outer(wi - mean, wi - mean) for wi in w) / (k + 1)
-        expected = lam * prior + (1 - lam) * scatter
+    # members that differ in offset and in shape, so that S_2 and S_3 have different spans
+    demos = [curve(rng, 0.0), 1.3 * curve(rng, 0.1), curve(rng, -0.15) ** 2]
+    w1, w2, w3 = (ridge_weights(dm, n_basis, ridge) for dm in demos)
+    eye = np.eye(len(w1))
+
+    def outer(a):
+        return np.outer(a, a)
+
+    s2 = outer(w1 - w2) / 4
+    s3 = (outer(w1 - w2) + outer(w1 - w3) + outer(w2 - w3)) / 9
+    if prior_update == "previous":
+        expected_covs = [
+            gamma * eye,
+            lam * sigma * eye + (1 - lam) * s2,
+            lam**2 * sigma * eye + lam * (1 - lam) * s2 + (1 - lam) * s3,
+        ]
+    else:
+        expected_covs = [gamma * eye, lam * gamma * eye + (1 - lam) * s2, lam * gamma * eye + (1 - lam) * s3]
+    expected_means = [w1, (w1 + w2) / 2, (w1 + w2 + w3) / 3]
+    for demo, mean, cov in zip(demos, expected_means, expected_covs, strict=True):
+        lib.add_demo(demo)
+        assert lib.n_promps == 1
         np.testing.assert_allclose(lib.promps_[0].mean_, mean, rtol=1e-8, atol=1e-10)
-        np.testing.assert_allclose(lib.promps_[0].cov_, expected, rtol=1e-7, atol=1e-12)
-        if prior_update == "previous":
-            prior = expected
-    np.testing.assert_allclose(lib.weights_[0], np.stack(ws), rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(lib.promps_[0].cov_, cov, rtol=1e-7, atol=1e-12)
+    np.testing.assert_allclose(lib.weights_[0], np.stack([w1, w2, w3]), rtol=1e-8, atol=1e-10)
 
 
 def test_fixed_prior_does_not_fragment_one_family():
