@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -12,7 +13,7 @@ from distributed import LocalCluster
 
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import DemoPool, build_pool
-from alpromp.experiments.reproduce import PRESETS, reproduce, sim_region, wilson_interval
+from alpromp.experiments.reproduce import PAPER_TEST_POSES, PRESETS, reproduce, sim_region, wilson_interval
 from alpromp.experiments.trials import TrialConfig, run_trial
 
 TINY = dict(
@@ -52,16 +53,50 @@ def test_tiny_run_writes_every_artefact(tiny_run):
         assert f"({fig})" in report
     on_disk = json.loads((out / "summary.json").read_text())
     assert set(on_disk["strategies"]) == set(TINY["strategies"])
-    for s, v in on_disk["strategies"].items():
-        assert (
-            v["success"] + v["failure"] + v["infeasible"]
-            == v["n_episodes"]
-            == TINY["n_trials"] * TINY["n_test"]
-        ), s
-        assert v["n_demos"] == TINY["n_demos"]
-        assert v["success_rate"] == pytest.approx(v["success"] / v["n_episodes"])
-        assert sum(v["reasons"].values()) == v["failure"] + v["infeasible"]
     assert isinstance(on_disk["greatest_mahalanobis_beats_random"], bool)
+
+
+def _tally(statuses):
+    statuses = list(statuses)
+    return {s: statuses.count(s) for s in ("success", "failure", "infeasible")}
+
+
+def test_summary_counts_are_those_of_the_recorded_episodes(tiny_run):
+    """summary.json's outcome counts, recounted from the run's own episode records: the rows of
+    test_episodes.csv, which are the final outcomes of the trials in trials.json, one per test pose."""
+    out, _ = tiny_run
+    on_disk = json.loads((out / "summary.json").read_text())
+    trials = json.loads((out / "trials.json").read_text())["trials"]
+    with open(out / "test_episodes.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(TINY["strategies"]) * TINY["n_trials"] * TINY["n_test"]
+    assert {r["status"] for r in rows} <= {"success", "failure", "infeasible"}  # none escapes the counts
+    assert [(r["strategy"], int(r["seed"]), r["status"], r["reason"]) for r in rows] == [
+        (t["strategy"], t["seed"], o["status"], o["reason"]) for t in trials for o in t["final"]["outcomes"]
+    ]
+    for s, v in on_disk["strategies"].items():
+        mine = [r for r in rows if r["strategy"] == s]
+        assert v["n_episodes"] == len(mine) == TINY["n_trials"] * TINY["n_test"], s
+        assert v["n_demos"] == TINY["n_demos"]
+        assert {k: v[k] for k in ("success", "failure", "infeasible")} == _tally(r["status"] for r in mine), s
+        assert v["success_rate"] == pytest.approx(sum(r["status"] == "success" for r in mine) / len(mine))
+        assert sum(v["reasons"].values()) == sum(r["status"] != "success" for r in mine)
+        by_seed = {seed: [r["status"] for r in mine if int(r["seed"]) == seed] for seed in v["seeds"]}
+        assert sorted(v["seeds"]) == sorted({int(r["seed"]) for r in mine})
+        assert v["per_trial_success_rate"] == pytest.approx(
+            [by_seed[seed].count("success") / TINY["n_test"] for seed in v["seeds"]]
+        )
+        median = v["median_library"]
+        assert median["test_all"] == _tally(by_seed[median["seed"]])
+        assert median[f"test{PAPER_TEST_POSES}"] == _tally(by_seed[median["seed"]][:PAPER_TEST_POSES])
+    # the last checkpoint's counts are those of its trial's first n_curve test episodes
+    with open(out / "checkpoints.csv", newline="") as f:
+        last = [c for c in csv.DictReader(f) if int(c["n_demos"]) == TINY["n_demos"]]
+    assert len(last) == len(TINY["strategies"]) * TINY["n_trials"]
+    for c in last:
+        episodes = [r["status"] for r in rows if r["strategy"] == c["strategy"] and r["seed"] == c["seed"]]
+        expected = _tally(episodes[: TINY["n_curve"]])
+        assert {k: int(c[k]) for k in expected} == expected, (c["strategy"], c["seed"])
 
 
 def test_trials_record_checkpoints_and_the_paper_protocol(tiny_run):

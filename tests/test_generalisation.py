@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from alpromp.experiments.generalisation import Settings, grasp_modes, purity, run_generalisation
+from alpromp.experiments.trials import run_episode
 
 
 def test_purity_counts_the_majority_label_of_each_promp():
@@ -52,7 +53,20 @@ def test_grasp_modes_split_by_family_and_object_frame_orientation():
     assert labels[0] == labels[1] != labels[2] and labels[3] == ""
 
 
-def test_tiny_study_writes_tables_and_headline(tmp_path):
+def test_tiny_study_writes_tables_and_headline(tmp_path, monkeypatch):
+    """The study's outcome counts are recounted from the episodes themselves: every simulated
+    episode's outcome is recorded as it happens (in process, in job order: the curve rows, then
+    the active trials, each of n_test episodes with indices 0..n_test-1)."""
+    from alpromp.experiments import generalisation
+
+    episodes = []
+
+    def recorded_episode(*args, **kwargs):
+        outcome = run_episode(*args, **kwargs)
+        episodes.append((args[4], outcome.status))  # (episode index, status)
+        return outcome
+
+    monkeypatch.setattr(generalisation, "run_episode", recorded_episode)
     settings = Settings(
         pool_seed=0,
         test_seed=1,
@@ -64,7 +78,7 @@ def test_tiny_study_writes_tables_and_headline(tmp_path):
         ablation_at=(0,),
         gmd_demos=4,
     )
-    summary = run_generalisation(tmp_path, settings, n_jobs=2, progress=False)
+    summary = run_generalisation(tmp_path, settings, n_jobs=1, progress=False)
     h = summary["headline"]
     assert set(h) == {"all_demos_success", "gmd25_success", "paper_all_demos_success", "n_promps_all"}
     assert all(0.0 <= h[k] <= 1.0 for k in ("all_demos_success", "gmd25_success", "paper_all_demos_success"))
@@ -73,8 +87,17 @@ def test_tiny_study_writes_tables_and_headline(tmp_path):
         entry = summary["ablation"][name][str(n_all)]
         assert 1 <= entry["n_promps"]["median"] <= n_all
         assert 0.0 < entry["mode_purity"]["median"] <= 1.0
-    for row in summary["rows"]:
-        assert row["success"] + row["failure"] + row["infeasible"] == settings.n_test
+    runs = summary["rows"] + summary["active_trials"]
+    assert len(episodes) == len(runs) * settings.n_test
+    for k, run in enumerate(runs):
+        mine = episodes[k * settings.n_test : (k + 1) * settings.n_test]
+        assert [i for i, _ in mine] == list(range(settings.n_test)), run["name"]
+        statuses = [status for _, status in mine]
+        assert {s: run[s] for s in ("success", "failure", "infeasible")} == {
+            s: statuses.count(s) for s in ("success", "failure", "infeasible")
+        }, run["name"]
+        assert run["success_rate"] == statuses.count("success") / settings.n_test
+        assert sum(run["reasons"].values()) == settings.n_test - statuses.count("success")
     on_disk = json.loads((tmp_path / "generalisation.json").read_text())
     assert on_disk["headline"] == h
     report = (tmp_path / "generalisation.md").read_text()
