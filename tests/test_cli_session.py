@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -20,8 +19,6 @@ from test_store import synthetic_demo
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "task.yaml"
-HAVE_SIM_CLI = importlib.util.find_spec("alpromp.cli.sim") is not None
-HAVE_LEARNER = importlib.util.find_spec("alpromp.learner") is not None
 
 
 def alpromp(*args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -67,10 +64,9 @@ def _teach(out: Path, ctx: list[float], teacher: str) -> Path:
     return out
 
 
-@pytest.mark.skipif(not HAVE_LEARNER, reason="alpromp.learner not available")
 def test_whole_session(tmp_path):
-    """One small session; the simulated teacher (where available) and a ROS-style recorder
-    (xyzw, no context in the file, so ``--context`` is given) take turns."""
+    """One small session; the simulated teacher (``alpromp sim demonstrate``) and a ROS-style
+    recorder (xyzw, no context in the file, so ``--context`` is given) take turns."""
     sess = tmp_path / "sess"
     assert "created session" in alpromp("session", "new", sess, "--config", EXAMPLE).stdout
     # a second `new` on the same directory is a clean error
@@ -78,7 +74,7 @@ def test_whole_session(tmp_path):
     assert proc.returncode != 0 and "already exists" in proc.stderr
     assert "Traceback" not in proc.stderr
 
-    teachers = ["sim" if HAVE_SIM_CLI else "synthetic", "synthetic"]
+    teachers = ["sim", "synthetic"]
     n_demos = len(teachers)
     for i, teacher in enumerate(teachers):
         png = tmp_path / f"next{i}.png"

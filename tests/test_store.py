@@ -1,13 +1,12 @@
 """Tests of alpromp.store: durable sessions, replay, crash safety and concurrency.
 
-The store is tested with a small contract-following ``FakeLearner`` (fast, no numerics) and,
-when ``alpromp.learner`` exists, with the real ``ActiveLearner`` as well.
+The store is tested with a small contract-following ``FakeLearner`` (fast, no numerics) and
+with the real ``ActiveLearner``.
 """
 
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import json
 import math
 import os
@@ -42,9 +41,6 @@ from alpromp.store import (
 
 TESTS_DIR = Path(__file__).resolve().parent
 SRC_DIR = TESTS_DIR.parent / "src"
-
-# Checked without importing: the crash-test children import this module and must start fast.
-HAVE_LEARNER = importlib.util.find_spec("alpromp.learner") is not None
 
 
 # --------------------------------------------------------------------------------------------
@@ -213,10 +209,7 @@ CONFIG = {
 }
 
 
-needs_learner = pytest.mark.skipif(not HAVE_LEARNER, reason="alpromp.learner not available")
-
-
-@pytest.fixture(params=["fake", pytest.param("real", marks=needs_learner)])
+@pytest.fixture(params=["fake", "real"])
 def kind(request):
     return request.param
 
