@@ -384,3 +384,48 @@ def test_a_plan_check_falls_back_to_the_next_ranked_pair():
     np.testing.assert_array_equal(refused.poses, unchecked.poses)
     with pytest.raises(ValueError, match="max_tries"):
         learner.plan(ctx, check=lambda *a: None, max_tries=0)
+
+
+def test_coverage_radius_is_the_95_percent_chi_square_radius():
+    from scipy import stats
+
+    from alpromp.learner import COVERAGE_RADIUS
+
+    assert float(np.sqrt(stats.chi2.ppf(0.95, df=7))) == COVERAGE_RADIUS
+
+
+def test_the_grasp_and_negative_models_are_fitted_when_first_needed_and_equal_an_eager_fit():
+    """Issue 11: an object-frame learner with its own grasps does not refit the grasp GMM on every
+    demonstration (nor the negative GMM on every infeasible label); fitted on demand they are
+    the models a fit after every label gives."""
+    from alpromp.context import GraspPoseGMM, fit_gmm
+
+    learner = ActiveLearner(REGION, seed=4)
+    contexts = REGION.sample(5, np.random.default_rng(2))
+    for ctx in contexts:
+        learner.add_demonstration(ctx, *object_frame_demo(ctx)[::-1])
+    learner.add_infeasible([0.7, 0.2, 0.0])
+    learner.add_infeasible([0.75, -0.2, 1.0])
+    assert learner._grasp_fit is None and learner._negative_fit is None
+    eager = GraspPoseGMM(seed=4).fit(np.array(learner.grasp_poses_), contexts)
+    np.testing.assert_array_equal(learner.grasp_model_.means_, eager.means_)
+    np.testing.assert_array_equal(learner.grasp_model_.covariances_, eager.covariances_)
+    negative = fit_gmm(np.array(learner.infeasible_)[:, :2], 4, 1e-3, 4)
+    np.testing.assert_array_equal(learner.negative_model_.means_, negative.means_)
+    # the paper's base-frame learner conditions on the grasp GMM: refitted with every demonstration
+    base = ActiveLearner(REGION, seed=4, frame="base")
+    base.add_demonstration(contexts[0], *object_frame_demo(contexts[0])[::-1])
+    assert base._grasp_fit is not None
+
+
+def test_a_learner_restored_from_its_binary_state_is_the_same_learner():
+    from alpromp._state import pack, unpack
+
+    learner = ActiveLearner(REGION, seed=2, strategy="feasibility")
+    for ctx in REGION.sample(6, np.random.default_rng(3)):
+        learner.add_demonstration(ctx, *object_frame_demo(ctx)[::-1])
+    learner.add_infeasible([0.7, 0.2, 0.0])
+    clone = ActiveLearner.from_dict(unpack(pack(learner.to_state())))
+    assert json.dumps(clone.to_dict()) == json.dumps(learner.to_dict())
+    np.testing.assert_array_equal(clone.utilities(clone.grid_), learner.utilities(learner.grid_))
+    np.testing.assert_array_equal(clone.propose(2), learner.propose(2))

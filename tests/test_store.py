@@ -881,3 +881,35 @@ def test_read_only_access_while_another_command_holds_the_session(tmp_path):
         assert json.loads(proc.stdout)["n_demos"] == 2
     finally:
         writer.close()
+
+
+def test_snapshots_are_binary_and_written_only_when_the_learner_changed(tmp_path):
+    """Issue 11: the snapshot holds the learner's arrays in binary (not JSON text); a proposal or a
+    read-only command writes none; it restores the learner that a full replay builds."""
+    path = tmp_path / "sess"
+    with new_session(tmp_path, "real", snapshot_every=0) as s:
+        for i in range(4):
+            times, poses = synthetic_demo(context_of(i))
+            s.add(times=times, poses=poses, context=context_of(i))
+
+    def snapshot_row():
+        con = sqlite3.connect(path / "session.sqlite")
+        row = con.execute("SELECT n_events, learner, created_at FROM snapshot").fetchone()
+        con.close()
+        return row
+
+    n_events, blob, created = snapshot_row()
+    assert n_events == 4 and isinstance(blob, bytes) and blob[:2] == b"PK"  # an .npz archive
+    with Session.open(path) as s:
+        s.next()
+        s.next(batch=2)
+    with Session.open(path, read_only=True) as s:
+        s.status()
+        s.plan(context_of(7))
+    assert snapshot_row() == (n_events, blob, created)
+    with Session.open(path) as s, Session.open(path, read_only=True, use_snapshot=False) as full:
+        assert s.n_events == 6
+        assert state(s.learner) == state(full.learner)
+        times, poses = synthetic_demo(context_of(5))
+        s.add(times=times, poses=poses, context=context_of(5))
+    assert snapshot_row()[0] == 7

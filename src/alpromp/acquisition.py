@@ -55,7 +55,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from alpromp._linalg import (
     batched_cholesky,
@@ -760,13 +759,15 @@ def condition_match(
     grasp_phase: float = 1.0,
 ) -> Match:
     """ProMP ``j`` of a ranked ``(j, r, distance)`` pair conditioned on component ``r``."""
+    from scipy.special import chdtrc  # the chi-square tail (as scipy.stats computes it), imported late
+
     ctx = check_contexts(context, "context")
     j, r, dist = pair
     marg_mean = library.promps_[j].marginal_at(grasp_phase)[0]
     means, covs = grasp_model.condition_poses(ctx)
     y, cov = align_via_points(means[0, r], covs[0, r], marg_mean[3:])
     conditioned = library.promps_[j].condition(grasp_phase, y, cov)
-    return Match(int(j), int(r), dist, float(stats.chi2.sf(dist**2, df=7)), conditioned)
+    return Match(int(j), int(r), dist, float(chdtrc(7, dist**2)), conditioned)
 
 
 def best_match(

@@ -23,11 +23,11 @@ cross-covariance by both.
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING
 
 import numpy as np
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.mixture import GaussianMixture
 
+from alpromp._state import json_safe
 from alpromp._validation import check_contexts
 from alpromp.poses import (
     align_hemisphere,
@@ -38,6 +38,9 @@ from alpromp.poses import (
     quat_left_matrix,
     yaw_quaternion,
 )
+
+if TYPE_CHECKING:
+    from sklearn.mixture import GaussianMixture
 
 
 def wrap_yaw(yaw: object) -> np.ndarray:
@@ -85,6 +88,9 @@ def fit_gmm(
 
     A single sample gives one component with covariance ``reg_covar * I``.
     """
+    from sklearn.exceptions import ConvergenceWarning  # imported here: a second of start-up
+    from sklearn.mixture import GaussianMixture
+
     if criterion not in ("bic", "aic"):
         raise ValueError(f"criterion must be 'bic' or 'aic', got {criterion!r}")
     if len(x) == 1:
@@ -233,6 +239,10 @@ class GraspPoseGMM:
 
     def to_dict(self) -> dict:
         """JSON-safe dictionary of parameters and fitted state."""
+        return json_safe(self.to_state())
+
+    def to_state(self) -> dict:
+        """Parameters and fitted state, arrays as arrays (see :mod:`alpromp._state`)."""
         out = {
             "params": {
                 "max_components": self.max_components,
@@ -243,11 +253,7 @@ class GraspPoseGMM:
             }
         }
         if hasattr(self, "means_"):
-            out.update(
-                weights=self.weights_.tolist(),
-                means=self.means_.tolist(),
-                covariances=self.covariances_.tolist(),
-            )
+            out.update(weights=self.weights_, means=self.means_, covariances=self.covariances_)
         return out
 
     @classmethod

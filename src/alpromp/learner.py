@@ -35,13 +35,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import stats
-from scipy.special import logsumexp
-from sklearn.mixture import GaussianMixture
 
 from alpromp import acquisition
+from alpromp._state import json_safe
 from alpromp._validation import as_finite_array, check_contexts
 from alpromp.context import (
     GraspPoseGMM,
@@ -55,6 +54,9 @@ from alpromp.library import AddResult, ProMPLibrary
 from alpromp.poses import check_poses, make_continuous
 from alpromp.promp import ProMP
 
+if TYPE_CHECKING:
+    from sklearn.mixture import GaussianMixture
+
 LEARNER_STRATEGIES = (*acquisition.STRATEGIES, "feasibility")
 FRAMES = ("object", "base")
 PLAN_SELECTIONS = ("weighted_mahalanobis", "mahalanobis")
@@ -63,7 +65,9 @@ GRASP_SOURCES = ("promp", "gmm")
 #: ``check(times, poses, context) -> reason or None``, see :meth:`ActiveLearner.plan`.
 PlanCheck = Callable[[np.ndarray, np.ndarray, np.ndarray], "str | None"]
 # Mahalanobis radius of the 95% region of a 7-D Gaussian: "covered" contexts lie inside it.
-COVERAGE_RADIUS = float(np.sqrt(stats.chi2.ppf(0.95, df=7)))
+# sqrt(scipy.stats.chi2.ppf(0.95, df=7)), written out: scipy.stats costs a second of start-up
+# (tests/test_learner.py checks the value)
+COVERAGE_RADIUS = 3.7506186755440987
 
 
 @dataclass(frozen=True)
@@ -372,14 +376,14 @@ class ActiveLearner:
             return
         self._validate()
         self.library_ = self._new_library()
-        self.grasp_model_: GraspPoseGMM | None = None  # fitted from the first demonstration on
+        self._grasp_fit: GraspPoseGMM | None = None  # see grasp_model_
         self.start_model_: StartPoseModel | None = None  # frame="object" only
         self.start_poses_: list[np.ndarray] = []
         self.contexts_: list[np.ndarray] = []
         self.grasp_poses_: list[np.ndarray] = []
         self.durations_: list[float] = []
         self.infeasible_: list[np.ndarray] = []
-        self.negative_model_: GaussianMixture | None = None
+        self._negative_fit: GaussianMixture | None = None  # see negative_model_
         self.grid_ = self.task_region.grid(self.grid_step, self.n_yaw)
         self.available_ = np.ones(len(self.grid_), dtype=bool)
 
@@ -420,24 +424,28 @@ class ActiveLearner:
 
     # ------------------------------------------------------------------ labels
     def add_demonstration(self, context: object, poses: object, times: object | None = None) -> AddResult:
-        """Incorporate a demonstration of ``context``: library update and grasp-GMM refit."""
+        """Incorporate a demonstration of ``context``: library update (and grasp-GMM refit where
+        it is used, see :attr:`grasp_model_`)."""
         self._ensure_state()
         ctx = check_contexts(context, "context")
         if len(ctx) != 1:
             raise ValueError("add_demonstration takes exactly one context")
         poses = check_poses(as_finite_array(poses, "poses", ndim=2))
         t = np.linspace(0.0, 1.0, len(poses)) if times is None else as_finite_array(times, "times", ndim=1)
-        # fit everything that can fail before changing any state
-        grasp_model = self._grasp_model().fit(
-            np.array([*self.grasp_poses_, poses[-1]]), np.array([*self.contexts_, ctx[0]])
-        )
+        # fit everything that can fail before changing any state; the grasp GMM only where a
+        # plan or a strategy needs it, else when first asked for (see grasp_model_)
+        grasp_model = None
+        if self._uses_grasp_model:
+            grasp_model = self._grasp_model().fit(
+                np.array([*self.grasp_poses_, poses[-1]]), np.array([*self.contexts_, ctx[0]])
+            )
         start_model = self._start_model([*self.start_poses_, poses[0]])
         result = self.library_.add_demo(self._library_trajectory(poses, ctx[0]), t)
         self.contexts_.append(ctx[0].copy())
         self.grasp_poses_.append(poses[-1].copy())
         self.start_poses_.append(poses[0].copy())
         self.durations_.append(float(t[-1] - t[0]))
-        self.grasp_model_ = grasp_model
+        self._grasp_fit = grasp_model
         self.start_model_ = start_model
         self._remove_candidate(ctx[0])
         return result
@@ -449,8 +457,39 @@ class ActiveLearner:
         if len(ctx) != 1:
             raise ValueError("add_infeasible takes exactly one context")
         self.infeasible_.append(ctx[0].copy())
-        self.negative_model_ = fit_gmm(_features(np.array(self.infeasible_)), 4, 1e-3, self.seed)
+        self._negative_fit = None  # refitted when first needed (see negative_model_)
         self._remove_candidate(ctx[0])
+
+    @property
+    def _uses_grasp_model(self) -> bool:
+        """Whether plans or acquisition condition on the grasp GMM (else it is only on demand)."""
+        return self.frame == "base" or self.grasp_source == "gmm"
+
+    @property
+    def grasp_model_(self) -> GraspPoseGMM | None:
+        """The grasp-pose GMM (Eq. ``ee_gmm``) of the demonstrations, None before the first.
+
+        Refitted after every demonstration where plans or acquisition use it (``frame="base"``
+        or ``grasp_source="gmm"``); otherwise fitted when first asked for. The fit is seeded,
+        so both give the same model for the same demonstrations.
+        """
+        if not self.n_demos:
+            return None
+        if self._grasp_fit is None:
+            self._grasp_fit = self._grasp_model().fit(np.array(self.grasp_poses_), np.array(self.contexts_))
+        return self._grasp_fit
+
+    @property
+    def negative_model_(self) -> GaussianMixture | None:
+        """The negative class: a GMM over the positions of the infeasible contexts (Sec. V-C).
+
+        None before the first infeasible label; fitted (seeded) when first needed after a label.
+        """
+        if not getattr(self, "infeasible_", None):
+            return None
+        if self._negative_fit is None:
+            self._negative_fit = fit_gmm(_features(np.array(self.infeasible_)), 4, 1e-3, self.seed)
+        return self._negative_fit
 
     def _remove_candidate(self, context: np.ndarray) -> None:
         """Remove the grid candidate(s) within a quarter grid cell of ``context`` (so a context
@@ -490,6 +529,8 @@ class ActiveLearner:
         """``log p(eta | feasible)``: the ProMP mixture (weights N_j / N) at the grasp pose."""
         model, phase = self._condition_model()
         log_lik = acquisition.log_likelihoods(self.library_, model, ctx, phase, self.likelihood)
+        from scipy.special import logsumexp  # imported here: a quarter second of start-up
+
         return logsumexp(log_lik + self._log_mixing_weights(), axis=1)
 
     def _log_mixing_weights(self) -> np.ndarray:
@@ -689,20 +730,24 @@ class ActiveLearner:
         return promp.condition(self.grasp_phase, means[r], covs[r])
 
     # ------------------------------------------------------------------ serialisation
-    def to_dict(self) -> dict:
-        """JSON-safe dictionary; :meth:`from_dict` restores the learner exactly."""
+    def to_state(self) -> dict:
+        """Parameters and state, arrays as arrays (see :mod:`alpromp._state`)."""
         self._ensure_state()
         return {
             "params": self.get_params(),
-            "library": self.library_.to_dict(),
-            "contexts": [c.tolist() for c in self.contexts_],
-            "grasp_poses": [g.tolist() for g in self.grasp_poses_],
-            "start_poses": [g.tolist() for g in self.start_poses_],
-            "durations": list(self.durations_),
-            "infeasible": [c.tolist() for c in self.infeasible_],
-            "grasp_model": None if self.grasp_model_ is None else self.grasp_model_.to_dict(),
-            "available": self.available_.tolist(),
+            "library": self.library_.to_state(),
+            "contexts": np.array(self.contexts_, dtype=float).reshape(-1, 3),
+            "grasp_poses": np.array(self.grasp_poses_, dtype=float).reshape(-1, 7),
+            "start_poses": np.array(self.start_poses_, dtype=float).reshape(-1, 7),
+            "durations": [float(d) for d in self.durations_],
+            "infeasible": np.array(self.infeasible_, dtype=float).reshape(-1, 3),
+            "grasp_model": None if self._grasp_fit is None else self._grasp_fit.to_state(),
+            "available": self.available_,
         }
+
+    def to_dict(self) -> dict:
+        """JSON-safe dictionary; :meth:`from_dict` restores the learner exactly."""
+        return json_safe(self.to_state())
 
     @classmethod
     def from_dict(cls, data: dict) -> ActiveLearner:
@@ -724,11 +769,8 @@ class ActiveLearner:
             learner.start_model_ = learner._start_model(learner.start_poses_)
         learner.durations_ = [float(d) for d in data["durations"]]
         gm = data.get("grasp_model")
-        learner.grasp_model_ = None if gm is None else GraspPoseGMM.from_dict(gm)
+        learner._grasp_fit = None if gm is None else GraspPoseGMM.from_dict(gm)
         learner.available_ = np.asarray(data["available"], dtype=bool)
-        infeasible = [np.asarray(c, dtype=float) for c in data["infeasible"]]
-        if infeasible:  # the negative model is refitted deterministically from its labels
-            learner.infeasible_ = infeasible[:-1]
-            learner.add_infeasible(infeasible[-1])
-            learner.available_ = np.asarray(data["available"], dtype=bool)
+        # the negative model is refitted (seeded) from its labels when first needed
+        learner.infeasible_ = [np.asarray(c, dtype=float) for c in data["infeasible"]]
         return learner

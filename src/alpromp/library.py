@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from alpromp._state import json_safe
 from alpromp.basis import DEFAULT_N_BASIS
 from alpromp.poses import POSE_DIM, check_unit_quaternions, make_continuous
 from alpromp.promp import DEFAULT_NOISE, DEFAULT_RIDGE, ProMP, check_trajectory, fit_weights
@@ -345,20 +346,24 @@ class ProMPLibrary:
         self.thresholds_[j] = self._threshold(j)
 
     # ------------------------------------------------------------------ serialisation
-    def to_dict(self) -> dict:
-        """JSON-safe dictionary; :meth:`from_dict` restores the library exactly."""
+    def to_state(self) -> dict:
+        """Parameters and state, arrays as arrays (see :mod:`alpromp._state`)."""
         out: dict = {"params": self.get_params()}
         if self.n_demos:
             out["state"] = {
                 "n_dims": self.n_dims_,
-                "promps": [p.to_dict() for p in self.promps_],
-                "weights": [w.tolist() for w in self.weights_],
-                "thresholds": list(self.thresholds_),
-                "prior_covs": [c.tolist() for c in self.prior_covs_],
-                "assignments": list(self.assignments_),
-                "reference_quat": None if self.reference_quat_ is None else self.reference_quat_.tolist(),
+                "promps": [p.to_state() for p in self.promps_],
+                "weights": list(self.weights_),
+                "thresholds": [float(t) for t in self.thresholds_],
+                "prior_covs": list(self.prior_covs_),
+                "assignments": [int(a) for a in self.assignments_],
+                "reference_quat": self.reference_quat_,
             }
         return out
+
+    def to_dict(self) -> dict:
+        """JSON-safe dictionary; :meth:`from_dict` restores the library exactly."""
+        return json_safe(self.to_state())
 
     @classmethod
     def from_dict(cls, data: dict) -> ProMPLibrary:

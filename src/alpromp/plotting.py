@@ -1,7 +1,8 @@
 """Figures: top-down heatmaps of acquisition utilities over the table, learning curves, outcomes.
 
-All functions draw with matplotlib's non-interactive Agg backend and write PNG files; none
-opens a window. Heatmaps are drawn top-down in the robot base frame: x (away from the robot)
+All functions draw on :class:`matplotlib.figure.Figure` objects, without pyplot (no window, no
+global figure state, and a third less import time for the interactive commands that draw), and
+write PNG files. Heatmaps are drawn top-down in the robot base frame: x (away from the robot)
 upwards, y to the left, as seen by someone standing behind the robot.
 """
 
@@ -9,12 +10,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib
+import matplotlib.colors
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.image import AxesImage
 
 STRATEGY_LABELS = {
     "random": "Random",
@@ -26,12 +30,18 @@ STRATEGY_LABELS = {
 }
 
 
-def _save(fig: plt.Figure, path: str | Path) -> Path:
+def _subplots(nrows: int = 1, ncols: int = 1, **kwargs) -> tuple[Figure, object]:
+    """A figure and its axes, like ``pyplot.subplots`` but not registered with pyplot."""
+    squeeze = kwargs.pop("squeeze", True)
+    fig = Figure(**kwargs)
+    return fig, fig.subplots(nrows, ncols, squeeze=squeeze)
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -59,7 +69,7 @@ def xy_aggregate(contexts: np.ndarray, values: np.ndarray, how: str = "max") -> 
 
 
 def draw_heatmap(
-    ax: plt.Axes,
+    ax: Axes,
     contexts: np.ndarray,
     values: np.ndarray | None,
     demos: np.ndarray | None = None,
@@ -69,7 +79,7 @@ def draw_heatmap(
     vmin: float | None = None,
     vmax: float | None = None,
     how: str = "max",
-) -> matplotlib.image.AxesImage | None:
+) -> AxesImage | None:
     """Top-down heatmap (``how`` over yaw) with demonstrated / infeasible / proposed contexts marked
     (proposals with an arrow along the object's yaw).
 
@@ -127,9 +137,7 @@ def heatmap_figure(
     n = len(panels)
     ncols = ncols or n
     nrows = int(np.ceil(n / ncols))
-    fig, axes = plt.subplots(
-        nrows, ncols, figsize=(panel_size * ncols, 1.1 * panel_size * nrows), squeeze=False
-    )
+    fig, axes = _subplots(nrows, ncols, figsize=(panel_size * ncols, 1.1 * panel_size * nrows), squeeze=False)
     vmin = vmax = None
     if shared_scale:
         drawn = [np.asarray(p["values"], dtype=float) for p in panels if p["values"] is not None]
@@ -148,7 +156,7 @@ def heatmap_figure(
 
 def learning_curves(path: str | Path, curves: Mapping[str, Mapping], ylabel: str, title: str = "") -> Path:
     """Line plot per strategy; ``curves[name]`` has lists ``x``, ``median``, optional ``low``/``high``."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = _subplots(figsize=(6, 4))
     for name, c in curves.items():
         ax.plot(c["x"], c["median"], marker="o", label=STRATEGY_LABELS.get(name, name))
         if "low" in c:
@@ -164,7 +172,7 @@ def learning_curves(path: str | Path, curves: Mapping[str, Mapping], ylabel: str
 def outcome_bars(path: str | Path, counts: Mapping[str, Mapping[str, int]], title: str = "") -> Path:
     """Stacked bars of success / failure / infeasible counts per strategy."""
     names = list(counts)
-    fig, ax = plt.subplots(figsize=(1.4 * len(names) + 2, 4))
+    fig, ax = _subplots(figsize=(1.4 * len(names) + 2, 4))
     bottom = np.zeros(len(names))
     for status, color in (("success", "tab:green"), ("failure", "tab:orange"), ("infeasible", "tab:red")):
         vals = np.array([counts[n].get(status, 0) for n in names], dtype=float)
@@ -182,7 +190,7 @@ def spread_plot(
 ) -> Path:
     """Box plot with the individual trials overlaid (trial-to-trial spread per strategy)."""
     names = list(values)
-    fig, ax = plt.subplots(figsize=(1.4 * len(names) + 2, 4))
+    fig, ax = _subplots(figsize=(1.4 * len(names) + 2, 4))
     data = [np.asarray(values[n], dtype=float) for n in names]
     ax.boxplot(data, positions=range(len(names)), widths=0.5)
     rng = np.random.default_rng(0)

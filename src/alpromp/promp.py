@@ -27,6 +27,7 @@ import numpy as np
 from scipy import linalg
 
 from alpromp._linalg import mahalanobis_chol, robust_cholesky, symmetrize
+from alpromp._state import json_safe
 from alpromp._validation import as_finite_array
 from alpromp.basis import DEFAULT_N_BASIS, GaussianBasis, check_phase, phase_from_times
 
@@ -354,17 +355,16 @@ class ProMP:
         return self._like()._set_distribution(mean, new_cov, d)
 
     # ------------------------------------------------------------------ serialisation
-    def to_dict(self) -> dict:
-        """JSON-safe dictionary; :meth:`from_dict` restores it exactly."""
+    def to_state(self) -> dict:
+        """Parameters and fitted distribution, arrays as arrays (see :mod:`alpromp._state`)."""
         self._check_fitted()
         params = self.get_params()
         params["noise"] = np.asarray(self.noise, dtype=float).tolist()
-        return {
-            "params": params,
-            "n_dims": self.n_dims_,
-            "mean": self.mean_.tolist(),
-            "cov": self.cov_.tolist(),
-        }
+        return {"params": params, "n_dims": self.n_dims_, "mean": self.mean_, "cov": self.cov_}
+
+    def to_dict(self) -> dict:
+        """JSON-safe dictionary; :meth:`from_dict` restores it exactly."""
+        return json_safe(self.to_state())
 
     @classmethod
     def from_dict(cls, data: dict) -> ProMP:

@@ -26,13 +26,17 @@ the learner refuses is never logged; if the learner or the commit fails, the in-
 is discarded and rebuilt from the log on next use.
 
 Replay. The learner is a pure function of its parameters and the event log: a new learner is
-fed the events in order. Proposals may consume the learner's random number generator, so a
-``proposal`` event is replayed by calling ``propose(batch_size)`` again (not by restoring the
-generator); the recomputed contexts are compared with the logged ones and a
-:class:`ReplayWarning` is issued on mismatch (e.g. after the library code changed). A snapshot
-speeds this up: the learner is restored with ``from_dict`` and only the later events are
-replayed. Snapshots are written every ``snapshot_every`` events and on :meth:`Session.close`;
-they are ignored when they were written by a different alpromp version or learner class.
+fed the events in order. A ``proposal`` event is replayed by calling ``propose(batch_size)``
+again (``ActiveLearner`` keeps no random state: its proposals depend only on the labels so
+far); the recomputed contexts are compared with the logged ones and a :class:`ReplayWarning`
+is issued on mismatch (e.g. after the library code changed). A snapshot speeds this up: the
+learner is restored with ``from_dict`` and only the later events are replayed. A snapshot is
+binary (:func:`alpromp._state.pack`: the learner's ``to_state()`` arrays in NumPy's ``.npz``
+format and a JSON skeleton, in a BLOB; older sessions' JSON-text snapshots are still read). It
+is written every ``snapshot_every`` events and on :meth:`Session.close`, only when the learner
+changed since the last one (a demonstration or an infeasible label; a proposal changes
+nothing), never by a read-only session; it is ignored when it was written by a different
+alpromp version or learner class.
 
 Concurrency. Opening a session takes an exclusive, non-blocking ``fcntl.flock`` on
 ``session.lock`` for as long as the session is open; a second opener (another process or the
@@ -75,6 +79,7 @@ from typing import Any
 import numpy as np
 
 from alpromp import __version__
+from alpromp._state import pack, unpack
 from alpromp.formats import (
     Demonstration,
     parse_context,
@@ -570,6 +575,7 @@ class Session:
         self._learner_cls: type | None = None
         self._learner: Any = None
         self._learner_events = 0  # number of events the in-memory learner reflects
+        self._state_events = 0  # the last of them that changed it (not a proposal)
         self._snapshot_events = self._snapshot_n_events()
 
     # ---------------------------------------------------------------- creation and opening
@@ -761,11 +767,7 @@ class Session:
         if self._conn is None:
             return
         try:
-            if (
-                not self.read_only
-                and self._learner is not None
-                and self._learner_events > self._snapshot_events
-            ):
+            if not self.read_only and self._state_changed:
                 self._write_snapshot()
         except (OSError, sqlite3.Error) as exc:  # every event is committed: the cache can wait
             warnings.warn(f"could not write a snapshot (every event is saved): {exc}", stacklevel=2)
@@ -855,6 +857,17 @@ class Session:
             )
         return out
 
+    def count(self, kind: str | None = None) -> int:
+        """Number of logged events (of one ``kind``), without reading them."""
+        if kind is None:
+            return self.n_events
+        return int(self.conn.execute("SELECT COUNT(*) FROM events WHERE kind = ?", (kind,)).fetchone()[0])
+
+    def contexts(self, kind: str) -> np.ndarray:
+        """Contexts ``(n, 3)`` of the events of ``kind``, in order, without reading their arrays."""
+        rows = self.conn.execute("SELECT context FROM events WHERE kind = ? ORDER BY seq", (kind,))
+        return np.array([json.loads(c) for (c,) in rows if c is not None], dtype=float).reshape(-1, 3)
+
     def verify(self) -> list[tuple[int, str]]:
         """Check every event's checksum; returns ``(seq, problem)`` for each damaged event."""
         rows = self.conn.execute("SELECT seq, kind, context, data, times, poses FROM events ORDER BY seq")
@@ -921,6 +934,7 @@ class Session:
         replay_events(learner, events)
         self._learner = learner
         self._learner_events = events[-1].seq if events else start
+        self._state_events = max([start, *(ev.seq for ev in events if ev.kind != "proposal")])
 
     def _snapshot_n_events(self) -> int:
         row = self.conn.execute("SELECT n_events FROM snapshot WHERE id = 1").fetchone()
@@ -932,7 +946,8 @@ class Session:
             if row is None:
                 return None, 0
             n_events, version, blob = row
-            payload = json.loads(blob)
+            # binary since the snapshot became arrays; JSON text before
+            payload = unpack(blob) if isinstance(blob, bytes) else json.loads(blob)
             if not isinstance(payload, dict) or not isinstance(n_events, int):
                 raise ValueError("not a snapshot record")
         except (sqlite3.Error, ValueError, TypeError) as exc:  # e.g. bytes that are not UTF-8
@@ -979,15 +994,16 @@ class Session:
             raise
 
     def _write_snapshot(self) -> None:
-        payload = {"learner_class": self.config["learner_class"], "state": self._learner.to_dict()}
-        text = _dumps(payload)
+        learner = self._learner
+        state = learner.to_state() if hasattr(learner, "to_state") else learner.to_dict()
+        blob = pack({"learner_class": self.config["learner_class"], "state": state})
         with self._transaction() as conn:
             conn.execute(
                 "INSERT OR REPLACE INTO snapshot (id, n_events, version, learner, created_at) "
                 "VALUES (1, ?, ?, ?, ?)",
-                (self._learner_events, __version__, text, _now()),
+                (self._learner_events, __version__, blob, _now()),
             )
-        self._snapshot_events = self._learner_events
+        self._snapshot_events = self._state_events = self._learner_events
 
     def snapshot(self) -> None:
         """Write the learner snapshot now (normally done every ``snapshot_every`` events)."""
@@ -996,8 +1012,13 @@ class Session:
 
     def _maybe_snapshot(self) -> None:
         every = int(self.config.get("snapshot_every", DEFAULT_SNAPSHOT_EVERY))
-        if every > 0 and self._learner_events - self._snapshot_events >= every:
+        if every > 0 and self._state_changed and self._learner_events - self._snapshot_events >= every:
             self._write_snapshot()
+
+    @property
+    def _state_changed(self) -> bool:
+        """Whether the learner changed since the snapshot (a proposal changes nothing)."""
+        return self._learner is not None and self._state_events > self._snapshot_events
 
     # ---------------------------------------------------------------------------- writing
 
@@ -1054,6 +1075,8 @@ class Session:
             )
         seq = int(cur.lastrowid)
         self._learner_events = seq
+        if kind != "proposal":
+            self._state_events = seq
         return seq
 
     def next(self, batch: int = 1) -> np.ndarray:

@@ -260,7 +260,7 @@ def add(
             allow_duplicate=allow_duplicate,
             bag_options={k: v for k, v in bag.items() if v is not None} or None,
         )
-        n_demos = len(s.events(kind="demonstration"))
+        n_demos = s.count("demonstration")
     if as_json:
         _emit(
             {
@@ -289,7 +289,7 @@ def infeasible(directory: Path, context: Any, allow_outside: bool) -> None:
     """Label a context infeasible (it cannot be demonstrated)."""
     with Session.open(directory) as s:
         s.infeasible(context, allow_outside=allow_outside)
-        n = s.learner.status().get("n_infeasible")
+        n = s.count("infeasible")
     click.echo(f"labelled {_fmt_ctx(context)} infeasible ({n} infeasible so far)")
 
 
@@ -440,7 +440,7 @@ def export(directory: Path, fmt: str, quat_order: str, out: Path, force: bool) -
     _check_output(out, directory, force)
     with Session.open(directory, read_only=True) as s:
         files = s.export(fmt, out, quat_order=quat_order)
-        n = len(s.events(kind="demonstration"))
+        n = s.count("demonstration")
     click.echo(f"exported {n} demonstrations to {out} ({len(files)} file(s))")
 
 
@@ -478,7 +478,7 @@ def draw_proposal(
     )
     cand = np.stack([gx.ravel(), gy.ravel(), gyaw.ravel()], axis=1)
     strategy = session.config["learner_params"].get("strategy")
-    demos = np.array([e.context for e in session.events(kind="demonstration")]).reshape(-1, 3)
+    demos = session.contexts("demonstration")
     values, warning = None, None
     title = f"{session.config.get('name')}: next object pose(s)\n"
     if len(demos) == 0 and strategy != "random":
@@ -494,7 +494,7 @@ def draw_proposal(
         "contexts": cand,
         "values": values,
         "demos": demos,
-        "infeasible": session.infeasible_contexts(),
+        "infeasible": session.contexts("infeasible"),
         "proposals": contexts,
         "title": title,
     }
