@@ -886,7 +886,6 @@ def write_hdf5(
     *,
     quat_order: str = "wxyz",
     infeasible_contexts: Any = None,
-    attrs: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write demonstrations to an HDF5 file, one group ``demo_XXXX`` per demonstration.
 
@@ -900,8 +899,6 @@ def write_hdf5(
         Quaternion order of the ``poses`` datasets (recorded as their attribute).
     infeasible_contexts : array-like of shape (n, 3) or None
         Contexts labelled infeasible, stored as a file attribute.
-    attrs : mapping or None
-        Extra file attributes (strings or numbers).
 
     Returns
     -------
@@ -916,8 +913,6 @@ def write_hdf5(
     with _atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = HDF5_FORMAT
         f.attrs["format_version"] = FORMAT_VERSION
-        for k, v in (attrs or {}).items():
-            f.attrs[k] = v
         if infeasible is not None:
             f.attrs["infeasible_contexts"] = infeasible
         for i, d in enumerate(demos):
