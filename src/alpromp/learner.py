@@ -34,7 +34,7 @@ frame, and maps the mean back to the base frame.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -45,6 +45,7 @@ from alpromp._validation import as_finite_array, check_contexts
 from alpromp.context import (
     GraspPoseGMM,
     StartPoseModel,
+    TaskRegion,
     fit_gmm,
     to_base_frame,
     to_object_frame,
@@ -68,95 +69,6 @@ PlanCheck = Callable[[np.ndarray, np.ndarray, np.ndarray], "str | None"]
 # sqrt(scipy.stats.chi2.ppf(0.95, df=7)), written out: scipy.stats costs a second of start-up
 # (tests/test_learner.py checks the value)
 COVERAGE_RADIUS = 3.7506186755440987
-
-
-@dataclass(frozen=True)
-class TaskRegion:
-    """Box of planar contexts :math:`C_d`: bounds on x, y (metres) and yaw (radians).
-
-    A yaw range of width :math:`2\\pi` (the default) covers all orientations and wraps around.
-    """
-
-    x: tuple[float, float]
-    y: tuple[float, float]
-    yaw: tuple[float, float] = (-np.pi, np.pi)
-
-    def __post_init__(self) -> None:
-        for name in ("x", "y", "yaw"):
-            try:
-                lo, hi = (float(v) for v in getattr(self, name))
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"task region bound {name} must be two numbers, got {getattr(self, name)!r}"
-                ) from None
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-                raise ValueError(f"task region bound {name} must be finite with low < high, got {(lo, hi)}")
-            object.__setattr__(self, name, (float(lo), float(hi)))
-        if self.yaw[1] - self.yaw[0] > 2 * np.pi + 1e-9:
-            raise ValueError("the yaw range cannot be wider than 2 pi")
-
-    @property
-    def full_yaw(self) -> bool:
-        """Whether all orientations are included."""
-        return self.yaw[1] - self.yaw[0] >= 2 * np.pi - 1e-9
-
-    def contains(self, contexts: object) -> np.ndarray:
-        """Boolean mask ``(C,)``: which contexts lie in the region (yaw taken modulo 2 pi)."""
-        c = check_contexts(contexts)
-        inside = (
-            (c[:, 0] >= self.x[0]) & (c[:, 0] <= self.x[1]) & (c[:, 1] >= self.y[0]) & (c[:, 1] <= self.y[1])
-        )
-        if not self.full_yaw:
-            offset = (c[:, 2] - self.yaw[0]) % (2 * np.pi)
-            inside &= offset <= self.yaw[1] - self.yaw[0] + 1e-12
-        return inside
-
-    def project(self, contexts: object) -> np.ndarray:
-        """Clip positions into the box and wrap (or clip) yaw; returns a new ``(C, 3)`` array."""
-        c = check_contexts(contexts).copy()
-        c[:, 0] = np.clip(c[:, 0], *self.x)
-        c[:, 1] = np.clip(c[:, 1], *self.y)
-        if self.full_yaw:
-            c[:, 2] = wrap_yaw(c[:, 2])
-        else:
-            mid = 0.5 * (self.yaw[0] + self.yaw[1])
-            c[:, 2] = np.clip(mid + wrap_yaw(c[:, 2] - mid), *self.yaw)
-        return c
-
-    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``n`` contexts drawn uniformly from the region."""
-        u = rng.random((int(n), 3))
-        lo = np.array([self.x[0], self.y[0], self.yaw[0]])
-        hi = np.array([self.x[1], self.y[1], self.yaw[1]])
-        return self.project(lo + u * (hi - lo))
-
-    def grid(self, step: float = 0.05, n_yaw: int = 8) -> np.ndarray:
-        """The paper's candidate grid: x, y every ``step`` metres, ``n_yaw`` evenly spaced yaws."""
-        xs = np.arange(self.x[0], self.x[1] + 1e-9, step)
-        ys = np.arange(self.y[0], self.y[1] + 1e-9, step)
-        if self.full_yaw:
-            yaws = wrap_yaw(self.yaw[0] + np.arange(n_yaw) * 2 * np.pi / n_yaw)
-        else:
-            yaws = np.linspace(self.yaw[0], self.yaw[1], n_yaw)
-        gx, gy, gyaw = np.meshgrid(xs, ys, yaws, indexing="ij")
-        return np.column_stack([gx.ravel(), gy.ravel(), gyaw.ravel()])
-
-    @property
-    def area(self) -> float:
-        """Area of the x-y box in square metres."""
-        return (self.x[1] - self.x[0]) * (self.y[1] - self.y[0])
-
-    def to_dict(self) -> dict:
-        """JSON-safe dictionary."""
-        return {k: list(v) for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> TaskRegion:
-        """Inverse of :meth:`to_dict`."""
-        try:
-            return cls(x=tuple(data["x"]), y=tuple(data["y"]), yaw=tuple(data.get("yaw", (-np.pi, np.pi))))
-        except (KeyError, TypeError) as exc:
-            raise ValueError(f"a task region needs x and y bounds: {exc}") from None
 
 
 @dataclass(frozen=True)

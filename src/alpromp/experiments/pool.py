@@ -18,9 +18,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from alpromp.context import TaskRegion
 from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
-from alpromp.learner import TaskRegion
 
 POOL_FORMAT = 1
 

@@ -31,12 +31,12 @@ from scipy import stats
 from alpromp import __version__, plotting
 from alpromp.acquisition import STRATEGIES
 from alpromp.configurations import get_configuration
+from alpromp.context import TaskRegion
 from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import build_pool, pool_key
 from alpromp.experiments.report import write_report
 from alpromp.experiments.trials import TrialConfig, run_feasibility, run_trial_cached
-from alpromp.learner import TaskRegion
 
 
 @dataclass(frozen=True)
