@@ -8,7 +8,7 @@ base frame as :math:`\\tilde y_r = \\tilde\\mu_r`, :math:`\\tilde\\Sigma_r`, see
 :mod:`alpromp.context`) and ProMP :math:`j` with marginal :math:`N(m_j, S_j + \\Sigma_y)` at the
 grasp phase :math:`z_g`:
 
-* **Likelihood** (Eq. ``p_feasible``). Condition ProMP :math:`j` on :math:`(\\tilde y_r,
+* **Likelihood** (Eq. (17)). Condition ProMP :math:`j` on :math:`(\\tilde y_r,
   \\tilde\\Sigma_r)` at :math:`z_g`; its marginal there becomes
   :math:`m' = m_j + S_j M^{-1} (\\tilde y_r - m_j)`, :math:`S' = S_j - S_j M^{-1} S_j` with
   :math:`M = \\tilde\\Sigma_r + S_j`. Then
@@ -16,10 +16,10 @@ grasp phase :math:`z_g`:
   (Conditioning in weight space and projecting with :math:`\\Psi_{z_g}` gives exactly these
   :math:`d \\times d` expressions, which is why no :math:`dn \\times dn` algebra is needed here.)
 * **Posterior** with a uniform prior: :math:`p(z=j \\mid \\eta) \\propto p(\\eta \\mid z=j)`.
-* **Least Confident** (Eq. ``least_confident``): :math:`1 - p(z_1 \\mid \\eta)`.
-* **Minimum Margin** (Eq. ``min_margin``): :math:`p(z_2 \\mid \\eta) - p(z_1 \\mid \\eta)`.
-* **Max Entropy** (Eq. ``max_entropy``): :math:`-\\sum_z p(z \\mid \\eta) \\log p(z \\mid \\eta)`.
-* **Greatest Mahalanobis Distance** (Eq. ``greatest_mahalanobis``):
+* **Least Confident** (Eq. (11)): :math:`1 - p(z_1 \\mid \\eta)`.
+* **Minimum Margin** (Eq. (12)): :math:`p(z_2 \\mid \\eta) - p(z_1 \\mid \\eta)`.
+* **Max Entropy** (Eq. (13)): :math:`-\\sum_z p(z \\mid \\eta) \\log p(z \\mid \\eta)`.
+* **Greatest Mahalanobis Distance** (Eq. (14)):
   :math:`\\min_{j, r} \\sqrt{(\\tilde y_r - m_j)^T (S_j + \\Sigma_y)^{-1} (\\tilde y_r - m_j)}`.
 
 Quaternions are a double cover: for each (candidate, ProMP, component) the transformed grasp
@@ -502,14 +502,14 @@ def log_likelihoods(
     grasp_phase: float = 1.0,
     likelihood: str = "conditioned",
 ) -> np.ndarray:
-    """``log p(eta | z = j)``, shape ``(C, J)``: Eq. ``p_feasible`` or the ProMP's marginal.
+    """``log p(eta | z = j)``, shape ``(C, J)``: Eq. (17) or the ProMP's marginal.
 
-    ``likelihood="conditioned"`` is the paper's Eq. ``p_feasible``: the density of the via-point
+    ``likelihood="conditioned"`` is the paper's Eq. (17): the density of the via-point
     under ProMP ``j`` *after* conditioning on it. For a via-point much tighter than the ProMP's
     marginal (the start pose of object-frame ProMPs) that density hardly depends on ``j``: the
     conditioned marginal collapses onto the via-point whatever the ProMP, and the class
     posteriors become uniform. ``likelihood="marginal"`` is the ProMP's marginal at the
-    via-point's phase (Eq. ``promp_mixture``, the density the paper's feasibility extension
+    via-point's phase (Eq. (5), the density the paper's feasibility extension
     uses), :math:`\\sum_r \\beta_r N(\\tilde y_r \\mid m_j, S_j + \\tilde\\Sigma_r + \\Sigma_y)`,
     informative for any via-point (always evaluated by :func:`_batched_log_likelihoods`).
 
@@ -562,7 +562,7 @@ def log_likelihoods(
 def _batched_log_likelihoods(
     marg: GraspMarginals, model: ConditionModel, ctx: np.ndarray, conditioned: bool = True
 ) -> np.ndarray:
-    """Eq. ``p_feasible`` evaluated directly, batched over (candidate, component, ProMP).
+    """Eq. (17) evaluated directly, batched over (candidate, component, ProMP).
 
     With :math:`\\delta = \\tilde y - m`, :math:`M = \\tilde\\Sigma + S`, :math:`G = S M^{-1}`:
     :math:`m' = m + G \\delta`, :math:`S' = S - G S`, and
@@ -599,12 +599,12 @@ def class_posteriors(log_lik: np.ndarray) -> np.ndarray:
 
 
 def least_confident(posteriors: np.ndarray) -> np.ndarray:
-    """``1 - max_z p(z | eta)`` (Eq. ``least_confident``)."""
+    """``1 - max_z p(z | eta)`` (Eq. (11))."""
     return 1.0 - np.max(posteriors, axis=1)
 
 
 def min_margin(posteriors: np.ndarray) -> np.ndarray:
-    """``p(z_2 | eta) - p(z_1 | eta)`` (Eq. ``min_margin``): higher = smaller margin."""
+    """``p(z_2 | eta) - p(z_1 | eta)`` (Eq. (12)): higher = smaller margin."""
     if posteriors.shape[1] < 2:
         return -np.max(posteriors, axis=1)
     top2 = -np.partition(-posteriors, 1, axis=1)[:, :2]
@@ -612,7 +612,7 @@ def min_margin(posteriors: np.ndarray) -> np.ndarray:
 
 
 def max_entropy(posteriors: np.ndarray) -> np.ndarray:
-    """``-sum_z p log p`` (Eq. ``max_entropy``), in nats."""
+    """``-sum_z p log p`` (Eq. (13)), in nats."""
     p = np.asarray(posteriors, dtype=float)
     return -np.sum(np.where(p > 0, p * np.log(np.where(p > 0, p, 1.0)), 0.0), axis=1)
 
@@ -620,7 +620,7 @@ def max_entropy(posteriors: np.ndarray) -> np.ndarray:
 def greatest_mahalanobis(
     library: ProMPLibrary, grasp_model: ConditionModel, contexts: object, grasp_phase: float = 1.0
 ) -> np.ndarray:
-    """Utility of Eq. ``greatest_mahalanobis``: min over ProMPs and components, ``(C,)``.
+    """Utility of Eq. (14): min over ProMPs and components, ``(C,)``.
 
     For many candidates the squared distances are evaluated as exact polynomials in
     :math:`(\\cos\\frac\\psi2, \\sin\\frac\\psi2, x, y)` (see :func:`log_likelihoods`);
@@ -731,7 +731,7 @@ def ranked_matches(
 ) -> list[tuple[int, int, float]]:
     """Every (ProMP, component) pair for one context, best first, with its Mahalanobis distance.
 
-    The order is by :math:`d_{jr}^2` (Eq. ``mahalanobis``, as in Eq. ``greatest_mahalanobis``),
+    The order is by :math:`d_{jr}^2` (Eq. (6), as in Eq. (14)),
     or with ``log_prior`` (``(J,)`` log mixing weights :math:`\\log \\pi_j`) by
     :math:`d_{jr}^2 - 2 \\log \\pi_j`: the most probable ProMP under the mixture prior when
     the classes' Gaussian normalisers are taken as equal, so that a ProMP with one

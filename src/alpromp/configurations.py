@@ -24,7 +24,7 @@ adds them one at a time, in this order (:data:`ABLATION`):
     + ProMPs over trajectories in the object frame, conditioned on the start pose seen from the
     object (phase 0) and the grasp (see :mod:`alpromp.learner`). Least Confident, Minimum Margin,
     Max Entropy and the feasibility class then use the ProMPs' marginal density at the start
-    (``likelihood="marginal"``): the paper's conditioned density (Eq. ``p_feasible``) is the same
+    (``likelihood="marginal"``): the paper's conditioned density (Eq. (17)) is the same
     for every ProMP when the via-point is exact (see :func:`alpromp.acquisition.log_likelihoods`).
     A plan is conditioned on the start and, as in the paper, on the nearest grasp-GMM component.
 ``own-grasp``

@@ -207,7 +207,7 @@ def fit_gmm(
 
 
 class GraspPoseGMM:
-    """Gaussian mixture over grasp poses in the object frame (Eq. ``ee_gmm``).
+    """Gaussian mixture over grasp poses in the object frame (Eq. (16)).
 
     Fitted with :class:`sklearn.mixture.GaussianMixture` on the final end-effector poses of the
     demonstrations, expressed in each demonstration's object frame, with quaternion signs

@@ -11,7 +11,7 @@ purpose)``, so the learner carries no RNG state: proposing twice without new dat
 same proposal, and replaying the same labels reproduces the same learner exactly.
 
 Feasible / infeasible regions (Sec. V-C): with ``strategy="feasibility"`` the ProMP mixture is the
-positive class (Eq. ``promp_mixture`` at the grasp, mixing weights :math:`\\pi_j = N_j / N`) and
+positive class (Eq. (5) at the grasp, mixing weights :math:`\\pi_j = N_j / N`) and
 a GMM over the *positions* ``(x, y)`` of contexts labelled infeasible is the negative class (a
 uniform density over the region until the first label); the utility is the two-class entropy.
 The two densities are calibrated against each other, see :meth:`ActiveLearner.feasible_probability`.
@@ -151,7 +151,7 @@ class ActiveLearner:
         demonstration from taking over contexts that a well-supported ProMP covers.
     likelihood : {"marginal", "conditioned"}
         :math:`p(\\eta \\mid z = j)` of Least Confident, Minimum Margin, Max Entropy and the
-        feasibility class: ``"conditioned"`` is the paper's Eq. ``p_feasible``, ``"marginal"``
+        feasibility class: ``"conditioned"`` is the paper's Eq. (17), ``"marginal"``
         (default) the ProMP's marginal at the via-point's phase, see
         :func:`~alpromp.acquisition.log_likelihoods` (the paper's density is uninformative for
         the start pose of object-frame ProMPs).
@@ -379,7 +379,7 @@ class ActiveLearner:
 
     @property
     def grasp_model_(self) -> GraspPoseGMM | None:
-        """The grasp-pose GMM (Eq. ``ee_gmm``) of the demonstrations, None before the first.
+        """The grasp-pose GMM (Eq. (16)) of the demonstrations, None before the first.
 
         Refitted after every demonstration where plans or acquisition use it (``frame="base"``
         or ``grasp_source="gmm"``); otherwise fitted when first asked for. The fit is seeded,
@@ -453,7 +453,7 @@ class ActiveLearner:
     def feasible_probability(self, contexts: object) -> np.ndarray:
         """Two-class posterior ``p(feasible | eta)`` (uniform class prior), ``(C,)``.
 
-        The positive-class density lives in the 7-D pose space (Eq. ``promp_mixture``), the
+        The positive-class density lives in the 7-D pose space (Eq. (5)), the
         negative-class GMM in the 2-D space of positions, so their raw values are not
         comparable (the 7-D density of a tight ProMP is many orders of magnitude larger). The
         negative log-density is therefore shifted by a constant that makes both classes equally

@@ -1,12 +1,12 @@
 """Incremental library (mixture) of ProMPs learned from demonstrations (Sec. III-B).
 
 Each new demonstration is turned into a weight vector :math:`w` by ridge regression. Its
-Mahalanobis distance (Eq. ``mahalanobis``) to every ProMP :math:`j` is compared with that
+Mahalanobis distance (Eq. (6)) to every ProMP :math:`j` is compared with that
 ProMP's threshold :math:`\\delta_j`; the demonstration joins the closest ProMP with
 :math:`d(w, \\theta_j) \\le \\delta_j`, otherwise it founds a new ProMP with mean :math:`w` and
 covariance :math:`\\gamma I`.
 
-Thresholds (Eq. ``mad_filter``): draw ``n_threshold_samples`` weights from ProMP :math:`j`,
+Thresholds (Eq. (7)): draw ``n_threshold_samples`` weights from ProMP :math:`j`,
 compute their distances :math:`d_i`, median :math:`M_j` and median absolute deviation
 :math:`MAD_j`, and take :math:`\\delta_j = \\max\\{d_i : (d_i - M_j) / MAD_j < \\beta\\}`.
 (For a Gaussian's own samples, :math:`d_i` follows the chi distribution with :math:`dn`
@@ -74,7 +74,7 @@ class AddResult:
 
 
 def mad_threshold(distances: np.ndarray, beta: float = DEFAULT_BETA) -> float:
-    """Largest distance not flagged as an outlier by the MAD rule (Eq. ``mad_filter``)."""
+    """Largest distance not flagged as an outlier by the MAD rule (Eq. (7))."""
     d = np.asarray(distances, dtype=float)
     median = np.median(d)
     mad = np.median(np.abs(d - median))

@@ -6,12 +6,12 @@ A ProMP models a trajectory :math:`\\tau = (y_0, \\dots, y_T)`, :math:`y_t \\in 
     y_t = \\Psi_t w + \\epsilon_t, \\quad w \\sim N(\\mu_w, \\Sigma_w), \\quad
     \\epsilon_t \\sim N(0, \\Sigma_y)
 
-(Eq. ``prob_trajectory``) with the block-diagonal basis :math:`\\Psi_t` of :mod:`alpromp.basis`
+(Eq. (1)) with the block-diagonal basis :math:`\\Psi_t` of :mod:`alpromp.basis`
 (shape :math:`d \\times dn`). The marginal of the state at phase :math:`z` is
 :math:`N(\\Psi_z \\mu_w, \\Psi_z \\Sigma_w \\Psi_z^T + \\Sigma_y)`.
 
-Conditioning on via-points :math:`y^*` with covariance :math:`\\Sigma^*` (Eqs. ``condition_mu``
-and ``condition_sigma``, written here with :math:`\\Psi_t` of shape :math:`d \\times dn`):
+Conditioning on via-points :math:`y^*` with covariance :math:`\\Sigma^*` (Eqs. (3)
+and (4), written here with :math:`\\Psi_t` of shape :math:`d \\times dn`):
 
 .. math::
     K = \\Sigma_w \\Psi_t^T (\\Sigma^* + \\Psi_t \\Sigma_w \\Psi_t^T)^{-1}, \\quad
@@ -281,7 +281,7 @@ class ProMP:
         return y
 
     def mahalanobis(self, weights: object) -> np.ndarray:
-        """Mahalanobis distance(s) of weight vector(s) to this ProMP (Eq. ``mahalanobis``)."""
+        """Mahalanobis distance(s) of weight vector(s) to this ProMP (Eq. (6))."""
         self._check_fitted()
         w = as_finite_array(weights, "weights")
         if w.shape[-1] != self.mean_.shape[0]:
@@ -318,7 +318,7 @@ class ProMP:
 
     # ------------------------------------------------------------------ conditioning
     def condition(self, phase: object, y: object, cov: object | None = None) -> ProMP:
-        """Condition on via-point(s) and return a new ProMP (Eqs. ``condition_mu``/``_sigma``).
+        """Condition on via-point(s) and return a new ProMP (Eqs. (3) and (4)).
 
         Parameters
         ----------
