@@ -1,12 +1,12 @@
 """Incremental library (mixture) of ProMPs learned from demonstrations (Sec. III-B).
 
 Each new demonstration is turned into a weight vector :math:`w` by ridge regression. Its
-Mahalanobis distance (Eq. ``mahalanobis``) to every ProMP :math:`j` is compared with that
+Mahalanobis distance (Eq. (6)) to every ProMP :math:`j` is compared with that
 ProMP's threshold :math:`\\delta_j`; the demonstration joins the closest ProMP with
 :math:`d(w, \\theta_j) \\le \\delta_j`, otherwise it founds a new ProMP with mean :math:`w` and
 covariance :math:`\\gamma I`.
 
-Thresholds (Eq. ``mad_filter``): draw ``n_threshold_samples`` weights from ProMP :math:`j`,
+Thresholds (Eq. (7)): draw ``n_threshold_samples`` weights from ProMP :math:`j`,
 compute their distances :math:`d_i`, median :math:`M_j` and median absolute deviation
 :math:`MAD_j`, and take :math:`\\delta_j = \\max\\{d_i : (d_i - M_j) / MAD_j < \\beta\\}`.
 (For a Gaussian's own samples, :math:`d_i` follows the chi distribution with :math:`dn`
@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from alpromp._state import json_safe
 from alpromp.basis import DEFAULT_N_BASIS
 from alpromp.poses import POSE_DIM, check_unit_quaternions, make_continuous
 from alpromp.promp import DEFAULT_NOISE, DEFAULT_RIDGE, ProMP, check_trajectory, fit_weights
@@ -73,7 +74,7 @@ class AddResult:
 
 
 def mad_threshold(distances: np.ndarray, beta: float = DEFAULT_BETA) -> float:
-    """Largest distance not flagged as an outlier by the MAD rule (Eq. ``mad_filter``)."""
+    """Largest distance not flagged as an outlier by the MAD rule (Eq. (7))."""
     d = np.asarray(distances, dtype=float)
     median = np.median(d)
     mad = np.median(np.abs(d - median))
@@ -345,20 +346,24 @@ class ProMPLibrary:
         self.thresholds_[j] = self._threshold(j)
 
     # ------------------------------------------------------------------ serialisation
-    def to_dict(self) -> dict:
-        """JSON-safe dictionary; :meth:`from_dict` restores the library exactly."""
+    def to_state(self) -> dict:
+        """Parameters and state, arrays as arrays (see :mod:`alpromp._state`)."""
         out: dict = {"params": self.get_params()}
         if self.n_demos:
             out["state"] = {
                 "n_dims": self.n_dims_,
-                "promps": [p.to_dict() for p in self.promps_],
-                "weights": [w.tolist() for w in self.weights_],
-                "thresholds": list(self.thresholds_),
-                "prior_covs": [c.tolist() for c in self.prior_covs_],
-                "assignments": list(self.assignments_),
-                "reference_quat": None if self.reference_quat_ is None else self.reference_quat_.tolist(),
+                "promps": [p.to_state() for p in self.promps_],
+                "weights": list(self.weights_),
+                "thresholds": [float(t) for t in self.thresholds_],
+                "prior_covs": list(self.prior_covs_),
+                "assignments": [int(a) for a in self.assignments_],
+                "reference_quat": self.reference_quat_,
             }
         return out
+
+    def to_dict(self) -> dict:
+        """JSON-safe dictionary; :meth:`from_dict` restores the library exactly."""
+        return json_safe(self.to_state())
 
     @classmethod
     def from_dict(cls, data: dict) -> ProMPLibrary:

@@ -6,12 +6,12 @@ A ProMP models a trajectory :math:`\\tau = (y_0, \\dots, y_T)`, :math:`y_t \\in 
     y_t = \\Psi_t w + \\epsilon_t, \\quad w \\sim N(\\mu_w, \\Sigma_w), \\quad
     \\epsilon_t \\sim N(0, \\Sigma_y)
 
-(Eq. ``prob_trajectory``) with the block-diagonal basis :math:`\\Psi_t` of :mod:`alpromp.basis`
+(Eq. (1)) with the block-diagonal basis :math:`\\Psi_t` of :mod:`alpromp.basis`
 (shape :math:`d \\times dn`). The marginal of the state at phase :math:`z` is
 :math:`N(\\Psi_z \\mu_w, \\Psi_z \\Sigma_w \\Psi_z^T + \\Sigma_y)`.
 
-Conditioning on via-points :math:`y^*` with covariance :math:`\\Sigma^*` (Eqs. ``condition_mu``
-and ``condition_sigma``, written here with :math:`\\Psi_t` of shape :math:`d \\times dn`):
+Conditioning on via-points :math:`y^*` with covariance :math:`\\Sigma^*` (Eqs. (3)
+and (4), written here with :math:`\\Psi_t` of shape :math:`d \\times dn`):
 
 .. math::
     K = \\Sigma_w \\Psi_t^T (\\Sigma^* + \\Psi_t \\Sigma_w \\Psi_t^T)^{-1}, \\quad
@@ -27,6 +27,7 @@ import numpy as np
 from scipy import linalg
 
 from alpromp._linalg import mahalanobis_chol, robust_cholesky, symmetrize
+from alpromp._state import json_safe
 from alpromp._validation import as_finite_array
 from alpromp.basis import DEFAULT_N_BASIS, GaussianBasis, check_phase, phase_from_times
 
@@ -280,7 +281,7 @@ class ProMP:
         return y
 
     def mahalanobis(self, weights: object) -> np.ndarray:
-        """Mahalanobis distance(s) of weight vector(s) to this ProMP (Eq. ``mahalanobis``)."""
+        """Mahalanobis distance(s) of weight vector(s) to this ProMP (Eq. (6))."""
         self._check_fitted()
         w = as_finite_array(weights, "weights")
         if w.shape[-1] != self.mean_.shape[0]:
@@ -317,7 +318,7 @@ class ProMP:
 
     # ------------------------------------------------------------------ conditioning
     def condition(self, phase: object, y: object, cov: object | None = None) -> ProMP:
-        """Condition on via-point(s) and return a new ProMP (Eqs. ``condition_mu``/``_sigma``).
+        """Condition on via-point(s) and return a new ProMP (Eqs. (3) and (4)).
 
         Parameters
         ----------
@@ -354,17 +355,16 @@ class ProMP:
         return self._like()._set_distribution(mean, new_cov, d)
 
     # ------------------------------------------------------------------ serialisation
-    def to_dict(self) -> dict:
-        """JSON-safe dictionary; :meth:`from_dict` restores it exactly."""
+    def to_state(self) -> dict:
+        """Parameters and fitted distribution, arrays as arrays (see :mod:`alpromp._state`)."""
         self._check_fitted()
         params = self.get_params()
         params["noise"] = np.asarray(self.noise, dtype=float).tolist()
-        return {
-            "params": params,
-            "n_dims": self.n_dims_,
-            "mean": self.mean_.tolist(),
-            "cov": self.cov_.tolist(),
-        }
+        return {"params": params, "n_dims": self.n_dims_, "mean": self.mean_, "cov": self.cov_}
+
+    def to_dict(self) -> dict:
+        """JSON-safe dictionary; :meth:`from_dict` restores it exactly."""
+        return json_safe(self.to_state())
 
     @classmethod
     def from_dict(cls, data: dict) -> ProMP:

@@ -325,7 +325,7 @@ class _Site:
     def __init__(self, session_dir: Path):
         self.dir = session_dir
         self._writing = threading.Lock()  # the page's own changes wait for each other
-        self._drawing = threading.Lock()  # matplotlib's pyplot is not thread-safe
+        self._drawing = threading.Lock()  # one picture at a time: matplotlib is not thread-safe
         self._map: tuple[int, bytes, str | None] | None = None
 
     def read(self) -> Session:
