@@ -977,24 +977,15 @@ def _output_format(path: Path, fmt: str | None) -> str:
     return fmt
 
 
-def read_rosbag(
-    path: str | Path,
-    *,
-    topic: str | None = None,
-    parent: str | None = None,
-    child: str | None = None,
-    start: float | None = None,
-    end: float | None = None,
-    context: Any = None,
-    min_length: int = 2,
-    quat_tol: float = QUAT_TOL,
-) -> Demonstration:
-    """Read one demonstration from a ROS 1 or ROS 2 bag; see :func:`alpromp.rosbag.read_rosbag`.
+def read_rosbag(path: str | Path, **options: Any) -> Demonstration:
+    """Read one demonstration from a ROS 1 or ROS 2 bag: :func:`alpromp.rosbag.read_rosbag`.
 
-    ``topic`` names a ``geometry_msgs/msg/PoseStamped`` or ``tf2_msgs/msg/TFMessage`` topic
-    (default ``/tf`` when ``parent`` and ``child`` frames are given); ``start``/``end`` keep
-    the messages recorded that many seconds after the first message of the recording. Times
-    start at 0 (header stamps minus the first); needs the ``rosbags`` package.
+    The keyword ``options`` are that function's (``topic``, ``parent``, ``child``, ``start``,
+    ``end``, ``context``, ``min_length``, ``quat_tol``): ``topic`` names a
+    ``geometry_msgs/msg/PoseStamped`` or ``tf2_msgs/msg/TFMessage`` topic (default ``/tf`` when
+    ``parent`` and ``child`` frames are given); ``start``/``end`` keep the messages recorded
+    that many seconds after the first message of the recording. Times start at 0 (header stamps
+    minus the first). Imported here, with the ``rosbags`` package, only when a bag is read.
 
     Raises
     ------
@@ -1003,17 +994,7 @@ def read_rosbag(
     """
     from alpromp import rosbag
 
-    return rosbag.read_rosbag(
-        path,
-        topic=topic,
-        parent=parent,
-        child=child,
-        start=start,
-        end=end,
-        context=context,
-        min_length=min_length,
-        quat_tol=quat_tol,
-    )
+    return rosbag.read_rosbag(path, **options)
 
 
 def read_demos(
