@@ -40,8 +40,9 @@ def _subplots(nrows: int = 1, ncols: int = 1, **kwargs) -> tuple[Figure, object]
 
 def _save(fig: Figure, path: str | Path | BinaryIO, *, tight: bool = False) -> Path | BinaryIO:
     """Write ``fig`` as PNG to a file name (its folder created) or a binary file object;
-    ``tight`` crops the empty margins."""
-    fig.tight_layout()
+    ``tight`` crops the empty margins (instead of a tight layout: one drawing pass fewer)."""
+    if not tight:
+        fig.tight_layout()
     crop = {"bbox_inches": "tight", "pad_inches": 0.08} if tight else {}
     if hasattr(path, "write"):
         fig.savefig(path, dpi=110, format="png", **crop)
