@@ -11,7 +11,7 @@ export OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS ?= 1
 export MKL_NUM_THREADS ?= 1
 
-.PHONY: demo test lint venv clean
+.PHONY: demo test lint venv clean browser
 
 # Offscreen rendering (MUJOCO_GL=egl) needs Mesa's EGL; installed from Debian's packages
 # when missing and we may (root with apt-get), otherwise a hint is printed.
@@ -26,11 +26,6 @@ $(STAMP): pyproject.toml
 	    apt-get update -qq && apt-get install -y -qq $(EGL_PACKAGES) >/dev/null; \
 	  else echo "note: rendering needs EGL (Debian: apt-get install $(EGL_PACKAGES))"; fi; \
 	fi
-	@if [ ! -x "$${ALPROMP_CHROMIUM:-$(CHROMIUM)}" ]; then \
-	  if command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ]; then \
-	    apt-get update -qq && apt-get install -y -qq chromium >/dev/null; \
-	  else echo "note: the browser test needs Chromium (Debian: apt-get install chromium)"; fi; \
-	fi
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
@@ -38,10 +33,18 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# only the tests need the browser: `make demo` does not install it
+browser:
+	@if [ ! -x "$${ALPROMP_CHROMIUM:-$(CHROMIUM)}" ]; then \
+	  if command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && apt-get install -y -qq chromium >/dev/null; \
+	  else echo "note: the browser test needs Chromium (Debian: apt-get install chromium)"; fi; \
+	fi
+
 demo: $(STAMP)
 	$(BIN)/alpromp experiment reproduce --quick --seed 0 --out results/demo
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/python -m pytest -q
 
