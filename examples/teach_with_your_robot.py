@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from alpromp.cli.session import draw_proposal
 from alpromp.formats import Demonstration, write_csv
+from alpromp.plotting import session_map
 from alpromp.sim import InfeasibleContextError, Teacher
 from alpromp.store import Session, load_config
 
@@ -58,7 +58,7 @@ with Session.open(folder) if folder.exists() else Session.create(folder, config)
     plan = session.plan(new_pose)  # send plan.times, plan.poses to your robot
     meta = {"confidence": float(plan.confidence), "promp_index": int(plan.promp_index)}
     write_csv(out / "teach_plan.csv", Demonstration(plan.times, plan.poses, new_pose, meta))
-    draw_proposal(session, session.next(), out / "teach_next.png", grid=20)
+    session_map(session, session.next(), out / "teach_next.png", grid=20)
 print(f"demonstrations: {st['n_demos']}, infeasible: {st['n_infeasible']}, ProMPs: {st['n_promps']}")
 print(f"max Greatest Mahalanobis Distance: {st['max_greatest_mahalanobis']:.3g}")
 print(f"plan for {new_pose}: ProMP {plan.promp_index}, confidence {plan.confidence:.3g}")

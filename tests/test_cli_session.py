@@ -199,3 +199,31 @@ def test_first_next_draws_region_and_proposal_without_warning(tmp_path):
     # the proposal is drawn: an orange star (and arrow)
     orange = np.all(np.abs(image - np.array([1.0, 0.647, 0.0])) < 0.08, axis=-1)
     assert orange.sum() > 50
+
+
+def test_the_forked_painter_draws_what_the_parent_would_and_reports_its_errors(tmp_path):
+    """`session next` draws its picture in a forked child that imports matplotlib meanwhile: the
+    PNG equals the one drawn in-process, an unwritable path comes back as an OSError with the
+    child's reason, and a painter that is not needed ends its child."""
+    import os
+
+    import matplotlib.image
+
+    from alpromp import plotting
+    from alpromp.cli.session import ForkedPainter
+
+    grid = np.stack(np.meshgrid(np.linspace(0.4, 0.8, 5), np.linspace(-0.2, 0.2, 5), [0.0]), -1)
+    grid = grid.reshape(-1, 3)
+    panel = {"contexts": grid, "values": grid[:, 0] * grid[:, 1], "proposals": grid[3:4], "title": "t"}
+    ForkedPainter().draw(tmp_path / "child.png", panel)
+    plotting.heatmap_figure(tmp_path / "parent.png", [panel], panel_size=6.0, tight=True)
+    np.testing.assert_array_equal(
+        matplotlib.image.imread(tmp_path / "child.png"), matplotlib.image.imread(tmp_path / "parent.png")
+    )
+    with pytest.raises(OSError, match="No such file or directory"):
+        ForkedPainter().draw(Path("/proc/x/y.png"), panel)  # /proc takes no new folders
+    idle = ForkedPainter()
+    pid = idle._pid
+    idle.close()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, 0)  # already reaped: no zombie left behind

@@ -13,12 +13,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
 
-import matplotlib.colors
 import numpy as np
-from matplotlib.figure import Figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
     from matplotlib.image import AxesImage
 
 STRATEGY_LABELS = {
@@ -33,6 +32,8 @@ STRATEGY_LABELS = {
 
 def _subplots(nrows: int = 1, ncols: int = 1, **kwargs) -> tuple[Figure, object]:
     """A figure and its axes, like ``pyplot.subplots`` but not registered with pyplot."""
+    from matplotlib.figure import Figure  # imported when a figure is drawn: 0.3 s of start-up
+
     squeeze = kwargs.pop("squeeze", True)
     fig = Figure(**kwargs)
     return fig, fig.subplots(nrows, ncols, squeeze=squeeze)
@@ -105,7 +106,9 @@ def draw_heatmap(
     step_y = ys[1] - ys[0] if len(ys) > 1 else 0.05
     # top-down: x upwards, y to the left (the horizontal axis is inverted after drawing)
     extent = (ys[0] - step_y / 2, ys[-1] + step_y / 2, xs[0] - step_x / 2, xs[-1] + step_x / 2)
-    cmap = "viridis" if values is not None else matplotlib.colors.ListedColormap(["0.85"])
+    from matplotlib.colors import ListedColormap
+
+    cmap = "viridis" if values is not None else ListedColormap(["0.85"])
     im = ax.imshow(image.T, origin="lower", extent=extent, cmap=cmap, vmin=vmin, vmax=vmax, aspect="equal")
     ax.set_xlim(extent[1], extent[0])
     for pts, style in (
@@ -219,24 +222,17 @@ def heatmap_figure(
     return _save(fig, path, tight=tight)
 
 
-def session_map(
-    session: Any,
-    proposals: np.ndarray,
-    out: str | Path | BinaryIO,
-    *,
-    grid: int = 40,
-    n_yaw: int = 8,
-    panel_size: float = 6.0,
-) -> str | None:
-    """Write the top-down picture of a teaching session (PNG): heatmap, marks and proposals.
+def session_panel(
+    session: Any, proposals: np.ndarray, *, grid: int = 40, n_yaw: int = 8
+) -> tuple[dict, str | None]:
+    """The picture of a teaching session as one :func:`heatmap_figure` panel, and a warning.
 
-    The heatmap (drawn by :func:`heatmap_figure`) shows, for each ``(x, y)`` cell of a ``grid`` x
-    ``grid`` raster of the task region, the maximum of ``session.learner.utilities`` over
-    ``n_yaw`` yaw values. Before the first demonstration a model-based strategy has no
-    utilities yet (the first proposals are random): the picture then shows the task region and
-    the proposals without a heatmap, and that is no warning. Demonstrated and infeasible
-    contexts are marked; the proposals are drawn with the session's ``footprint`` if it has
-    one (see :func:`draw_heatmap`).
+    The heatmap shows, for each ``(x, y)`` cell of a ``grid`` x ``grid`` raster of the task
+    region, the maximum of ``session.learner.utilities`` over ``n_yaw`` yaw values. Before the
+    first demonstration a model-based strategy has no utilities yet (the first proposals are
+    random): the panel then shows the task region and the proposals without a heatmap, and that
+    is no warning. Demonstrated and infeasible contexts are marked; the proposals are drawn with
+    the session's ``footprint`` if it has one (see :func:`draw_heatmap`). Needs no matplotlib.
 
     Parameters
     ----------
@@ -244,17 +240,15 @@ def session_map(
         An open session (read-only is enough).
     proposals : ndarray of shape (k, 3)
         The contexts to draw as proposals (e.g. the latest proposal, or ``session.pending()``).
-    out : str, Path or binary file object
-        Where to write the PNG.
     grid, n_yaw : int
         Heatmap resolution in x and y, and yaw values per cell.
-    panel_size : float
-        Figure width in inches.
 
     Returns
     -------
-    str or None
-        A warning when the heatmap could not be computed (the picture is still written).
+    panel : dict
+        Keyword arguments of :func:`draw_heatmap`.
+    warning : str or None
+        Set when the heatmap could not be computed (the panel then has no values).
     """
     region = session.region
     (x0, x1), (y0, y1) = region["x"], region["y"]
@@ -288,6 +282,24 @@ def session_map(
         "title": title,
         "footprint": session.config.get("footprint"),
     }
+    return panel, warning
+
+
+def session_map(
+    session: Any,
+    proposals: np.ndarray,
+    out: str | Path | BinaryIO,
+    *,
+    grid: int = 40,
+    n_yaw: int = 8,
+    panel_size: float = 6.0,
+) -> str | None:
+    """Write the top-down picture of a teaching session (PNG): heatmap, marks and proposals.
+
+    :func:`session_panel` drawn by :func:`heatmap_figure` (``panel_size`` inches wide, margins
+    cropped) to ``out`` (a file name or a binary file object). Returns the panel's warning.
+    """
+    panel, warning = session_panel(session, proposals, grid=grid, n_yaw=n_yaw)
     heatmap_figure(out, [panel], panel_size=panel_size, tight=True)
     return warning
 

@@ -19,18 +19,18 @@ import functools
 import json
 import math
 import os
+import pickle
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import click
-import numpy as np
 
 from alpromp.formats import QUAT_ORDERS, DemoFormatError, Demonstration, parse_context, write_csv
 from alpromp.rosbag import PLAN_TOPIC
 from alpromp.store import Session, SessionError, jsonable, load_config
 
-__all__ = ["group", "draw_proposal"]
+__all__ = ["ForkedPainter", "group"]
 
 
 def _fail_cleanly(fn: Callable) -> Callable:
@@ -162,16 +162,24 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
     Prints the contexts (x, y in metres, yaw in radians, base frame) and writes a top-down
     PNG of the table with the proposals over the current acquisition heatmap.
     """
+    from alpromp import plotting
+
     png_path = None if no_png else (png or directory / "next.png")
-    with Session.open(directory) as s:
-        contexts = s.next(batch)  # logged: from here on, a failing picture is only a warning
-        if png_path is not None:
-            try:
-                warning = draw_proposal(s, contexts, png_path, grid=grid)
-            except OSError as exc:  # an unwritable --png must not hide the logged proposal
-                warning, png_path = f"the picture could not be written ({exc})", None
-            if warning:
-                click.echo(f"warning: {warning}", err=True)
+    painter = ForkedPainter() if png_path is not None else None
+    try:
+        with Session.open(directory) as s:
+            contexts = s.next(batch)  # logged: from here on, a failing picture is only a warning
+            if painter is not None:
+                panel, warning = plotting.session_panel(s, contexts, grid=grid)
+                try:
+                    painter.draw(png_path, panel)
+                except OSError as exc:  # an unwritable --png must not hide the logged proposal
+                    warning, png_path = f"the picture could not be written ({exc})", None
+                if warning:
+                    click.echo(f"warning: {warning}", err=True)
+    finally:
+        if painter is not None:
+            painter.close()
     if as_json:
         _emit({"contexts": contexts.tolist(), "png": None if png_path is None else str(png_path)})
         return
@@ -477,18 +485,72 @@ def serve(directory: Path, host: str, port: int) -> None:
 # --------------------------------------------------------------------------------------------
 
 
-def draw_proposal(
-    session: Session, contexts: np.ndarray, path: Path, *, grid: int = 40, n_yaw: int = 8
-) -> str | None:
-    """Write a top-down PNG: acquisition heatmap, demonstrations, infeasible labels, proposals.
+class ForkedPainter:
+    """Draws the session picture in a forked child process, which imports matplotlib (about
+    0.3 s) while this process opens the session and computes the proposal, on the second core.
 
-    See :func:`alpromp.plotting.session_map` (which draws it).
-
-    Returns
-    -------
-    str or None
-        A warning when the heatmap could not be computed (the picture is still written).
+    :meth:`draw` hands the child the picture's panel (:func:`alpromp.plotting.session_panel`)
+    and waits until the PNG is written, so the picture exists when the command returns;
+    :meth:`close` ends a child that was not needed. Where ``os.fork`` does not exist the
+    picture is drawn in this process.
     """
-    from alpromp import plotting
 
-    return plotting.session_map(session, contexts, path, grid=grid, n_yaw=n_yaw)
+    def __init__(self) -> None:
+        self._pid: int | None = None
+        self._message = ""
+        if not hasattr(os, "fork"):
+            return
+        job_r, job_w = os.pipe()
+        err_r, err_w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child: never returns
+            os.close(job_w)
+            os.close(err_r)
+            self._paint(job_r, err_w)
+        os.close(job_r)
+        os.close(err_w)
+        self._pid, self._job_w, self._err_r = pid, job_w, err_r
+
+    @staticmethod
+    def _paint(job_r: int, err_w: int) -> None:
+        code = 1
+        try:
+            import matplotlib.figure  # noqa: F401  (the slow import, while the parent works)
+
+            from alpromp import plotting
+
+            with os.fdopen(job_r, "rb") as f:
+                job = pickle.load(f)
+            plotting.heatmap_figure(job["path"], [job["panel"]], panel_size=6.0, tight=True)
+            code = 0
+        except EOFError:  # the parent needed no picture
+            code = 0
+        except BaseException as exc:  # reported by the parent as a warning
+            os.write(err_w, f"{type(exc).__name__}: {exc}".encode()[:4000])
+        finally:
+            os._exit(code)
+
+    def draw(self, path: Path, panel: dict) -> None:
+        """Write ``panel`` as the PNG ``path``; raises ``OSError`` if the child could not."""
+        if self._pid is None:
+            from alpromp import plotting
+
+            plotting.heatmap_figure(path, [panel], panel_size=6.0, tight=True)
+            return
+        with os.fdopen(self._job_w, "wb") as f:
+            pickle.dump({"path": str(path), "panel": panel}, f)
+        if self._wait() != 0:
+            raise OSError(self._message or "the drawing process failed")
+
+    def _wait(self) -> int:
+        _, status = os.waitpid(self._pid, 0)
+        self._message = os.read(self._err_r, 4000).decode(errors="replace")
+        os.close(self._err_r)
+        self._pid = None
+        return status
+
+    def close(self) -> None:
+        """End the child if :meth:`draw` was not called."""
+        if self._pid is not None:
+            os.close(self._job_w)
+            self._wait()
