@@ -599,3 +599,26 @@ def test_whole_session_in_a_browser_equals_the_cli(tmp_path, monkeypatch):
     a, b = F.read_csv(tmp_path / "web_plan.csv"), F.read_csv(tmp_path / "cli_plan.csv")
     np.testing.assert_array_equal(a.poses, b.poses)
     np.testing.assert_array_equal(a.times, b.times)
+
+
+def test_a_ros_bag_file_is_uploaded_with_its_topic(client, session, tmp_path):
+    """A bare MCAP file (a ROS 2 recording) goes in like `session add FILE --topic ...`; a wrong
+    topic gets the reader's message (the bag's topics) and logs nothing."""
+    from alpromp.rosbag import write_rosbag
+
+    context = np.array([0.6, 0.05, 0.4])
+    folder = write_rosbag(
+        tmp_path / "rec", Teacher(seed=0).demonstrate(context), topic="/tool_pose", storage="mcap"
+    )
+    (mcap,) = folder.glob("*.mcap")
+    upload = {"file": ("recording.mcap", mcap.read_bytes())}
+    fields = {"context": "0.6,0.05,0.4", "topic": "/wrong"}
+    res = client.post("/api/add", files=upload, data=fields, headers=ACTION)
+    assert res.status_code == 400 and "/tool_pose" in res.json()["error"], res.text
+    assert n_events(session) == 0
+    res = client.post("/api/add", files=upload, data={**fields, "topic": "/tool_pose"}, headers=ACTION)
+    assert res.status_code == 200, res.text
+    with Session.open(session, read_only=True) as s:
+        (ev,) = s.events(kind="demonstration")
+        assert ev.data["source"] == "recording.mcap"
+        np.testing.assert_allclose(ev.context, context)

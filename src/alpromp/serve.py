@@ -397,7 +397,7 @@ class _Site:
                 path.write_bytes(data)
                 with self.write() as s:
                     rec = s.add_file(path, source=name, **options)
-                    n_demos = len(s.events(kind="demonstration"))
+                    n_demos = s.count("demonstration")
             except Exception as exc:
                 raise _replacing_paths(exc, {str(path): name, tmp: "(upload folder)"}) from None
         if rec.is_new:
@@ -633,6 +633,8 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
             "quat_order": _quat_order(_text(form, "quat_order"), allow_none=True),
             "allow_outside": _flag(form, "allow_outside"),
             "allow_duplicate": _flag(form, "allow_duplicate"),
+            # a ROS bag (.bag, .mcap, .db3): which poses to read, as `session add --topic ...`
+            "bag_options": {k: _text(form, k) for k in ("topic", "parent", "child") if _text(form, k)},
         }
         name = _display_name(upload.filename)
         return JSONResponse(await run_in_threadpool(site.add_upload, name, data, options))
