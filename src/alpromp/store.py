@@ -66,7 +66,6 @@ import io
 import json
 import math
 import os
-import re
 import shutil
 import sqlite3
 import tempfile
@@ -80,10 +79,11 @@ import numpy as np
 
 from alpromp import __version__
 from alpromp._state import pack, unpack
+from alpromp.config import DEFAULT_SNAPSHOT_EVERY, SESSION_KEYS, learner_kwargs_from_config, load_config
+from alpromp.errors import ReplayWarning, SchemaVersionError, SessionError, SessionLockedError
 from alpromp.formats import (
     Demonstration,
     parse_context,
-    parse_number,
     read_demo,
     validate_demonstration,
     write_demos,
@@ -113,8 +113,6 @@ DEFAULT_LEARNER = "alpromp.learner.ActiveLearner"
 DB_NAME = "session.sqlite"
 LOCK_NAME = "session.lock"
 EVENT_KINDS = ("proposal", "demonstration", "infeasible")
-SESSION_KEYS = ("name", "description", "snapshot_every", "footprint")
-DEFAULT_SNAPSHOT_EVERY = 20
 #: How far (m in x, y; rad in yaw) a context may lie outside the task region before ``add``,
 #: ``infeasible`` and ``plan`` refuse it (a typo such as cm for m is far outside).
 REGION_TOLERANCE = (0.02, 0.05)
@@ -145,22 +143,6 @@ CREATE TABLE snapshot (
     created_at TEXT NOT NULL
 );
 """
-
-
-class SessionError(RuntimeError):
-    """A session cannot be created, opened or used."""
-
-
-class SessionLockedError(SessionError):
-    """The session is already open (for writing) elsewhere."""
-
-
-class SchemaVersionError(SessionError):
-    """The session database has a newer or unknown schema version."""
-
-
-class ReplayWarning(UserWarning):
-    """Replaying the event log did not reproduce a logged proposal."""
 
 
 @dataclass(frozen=True)
@@ -296,137 +278,6 @@ def _blob_to_array(blob: bytes | None) -> np.ndarray | None:
     if blob is None:
         return None
     return np.load(io.BytesIO(blob), allow_pickle=False)
-
-
-_PI_RE = re.compile(r"^\s*([+-]?)\s*(\d*\.?\d*)\s*\*?\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
-
-
-def _number(value: Any, what: str) -> float:
-    """A float from a number or an expression like ``pi``, ``-pi``, ``pi/2``, ``2*pi``."""
-    if isinstance(value, bool):
-        raise ValueError(f"{what}: expected a number, got {value!r}")
-    if isinstance(value, int | float):
-        return float(value)
-    if isinstance(value, str):
-        with contextlib.suppress(ValueError):
-            return parse_number(value)
-        m = _PI_RE.match(value.lower())
-        if m:
-            sign, factor, divisor = m.groups()
-            out = (float(factor) if factor else 1.0) * math.pi / (float(divisor or 1.0))
-            return -out if sign == "-" else out
-    raise ValueError(f"{what}: expected a number (or e.g. 'pi/2'), got {value!r}")
-
-
-def load_config(path: str | Path) -> dict[str, Any]:
-    """Read a YAML (or JSON) session configuration file.
-
-    Parameters
-    ----------
-    path : str or Path
-        The file; see ``examples/task.yaml`` for the documented keys.
-
-    Returns
-    -------
-    dict
-    """
-    import yaml
-
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SessionError(f"{path}: cannot read configuration ({exc.strerror})") from None
-    try:
-        cfg = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise SessionError(f"{path}: invalid YAML ({exc})") from None
-    if cfg is None:
-        cfg = {}
-    if not isinstance(cfg, dict):
-        raise SessionError(f"{path}: the configuration must be a mapping")
-    return cfg
-
-
-def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any], dict]:
-    """Split a user configuration into learner keyword arguments and session options.
-
-    Parameters
-    ----------
-    config : mapping
-        ``region`` (mapping with ``x``, ``y`` and optionally ``yaw``, each ``[lo, hi]``;
-        numbers or expressions like ``-pi``), ``strategy``, ``seed``, ``object_height``,
-        ``n_initial`` and any other learner parameter at the top level or under ``hyper``;
-        session options ``name``, ``description``, ``snapshot_every`` and ``footprint`` (the
-        object's outline seen from above, ``[x_min, x_max, y_min, y_max]`` in its own frame,
-        metres; drawn on the pictures).
-
-    Returns
-    -------
-    learner_kwargs : dict
-        Keyword arguments for the learner; ``region`` (also accepted as ``task_region``) is a
-        plain dict of ``(lo, hi)`` tuples.
-    options : dict
-        Session options.
-    """
-    config = dict(config)
-    options = {k: config.pop(k) for k in SESSION_KEYS if k in config}
-    hyper = config.pop("hyper", None) or {}
-    if not isinstance(hyper, Mapping):
-        raise SessionError("config: 'hyper' must be a mapping of learner parameters")
-    dup = set(hyper) & set(config)
-    if dup:
-        raise SessionError(f"config: parameter(s) {sorted(dup)} given twice (top level and hyper)")
-    kwargs = {**config, **hyper}
-    if "task_region" in kwargs:
-        if "region" in kwargs:
-            raise SessionError("config: give either 'region' or 'task_region', not both")
-        kwargs["region"] = kwargs.pop("task_region")
-    if "region" not in kwargs:
-        raise SessionError("config: 'region' (the task region x, y, yaw) is required")
-    region = kwargs["region"]
-    if not isinstance(region, Mapping):
-        raise SessionError("config: 'region' must be a mapping with keys x, y and yaw")
-    clean = {}
-    for key in region:
-        if key not in ("x", "y", "yaw"):
-            close = difflib.get_close_matches(str(key), ["x", "y", "yaw"], n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise SessionError(f"config: unknown region key {key!r} (the keys are x, y and yaw){hint}")
-    for key, bounds in region.items():
-        try:
-            lo, hi = (_number(b, f"config: region.{key}") for b in bounds)
-        except (TypeError, ValueError) as exc:
-            msg = str(exc) if "region" in str(exc) else f"config: region.{key} must be [lo, hi]"
-            raise SessionError(msg) from None
-        if not lo < hi:
-            raise SessionError(f"config: region.{key} must have lo < hi, got [{lo}, {hi}]")
-        clean[str(key)] = (lo, hi)
-    for key in ("x", "y"):
-        if key not in clean:
-            raise SessionError(f"config: region.{key} is required")
-    kwargs["region"] = clean
-    snapshot_every = options.get("snapshot_every", DEFAULT_SNAPSHOT_EVERY)
-    if not isinstance(snapshot_every, int) or isinstance(snapshot_every, bool) or (snapshot_every < 0):
-        raise SessionError("config: snapshot_every must be a non-negative integer (0: off)")
-    options["snapshot_every"] = snapshot_every
-    if options.get("footprint") is not None:
-        options["footprint"] = _footprint(options["footprint"])
-    return kwargs, options
-
-
-def _footprint(value: Any) -> list[float]:
-    """The ``footprint`` option checked: ``[x_min, x_max, y_min, y_max]`` (m, object frame)."""
-    msg = "config: footprint must be [x_min, x_max, y_min, y_max] (metres, in the object's frame)"
-    if isinstance(value, str | bytes) or not isinstance(value, list | tuple) or len(value) != 4:
-        raise SessionError(msg)
-    try:
-        box = [_number(v, "config: footprint") for v in value]
-    except ValueError as exc:
-        raise SessionError(str(exc)) from None
-    if not all(math.isfinite(v) for v in box) or not (box[0] < box[1] and box[2] < box[3]):
-        raise SessionError(f"{msg}, with x_min < x_max and y_min < y_max; got {value!r}")
-    return box
 
 
 #: Learner classes a session may name, by dotted path. Opening a session imports and calls

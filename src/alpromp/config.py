@@ -1,0 +1,159 @@
+"""Session configuration: the YAML file a teaching session is created from, checked.
+
+:func:`load_config` reads the file (``yaml.safe_load``); :func:`learner_kwargs_from_config`
+splits it into the learner's keyword arguments and the session's own options (``name``,
+``description``, ``snapshot_every``, ``footprint``), checking the task region (numbers or
+expressions like ``-pi`` and ``pi/2``, ``lo < hi``, no unknown keys, with a "did you mean")
+and the options. ``examples/task.yaml`` documents every key. :class:`alpromp.store.Session`
+validates the learner parameters themselves when it creates a session.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import difflib
+import math
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from alpromp.errors import SessionError
+from alpromp.formats import parse_number
+
+__all__ = ["DEFAULT_SNAPSHOT_EVERY", "SESSION_KEYS", "learner_kwargs_from_config", "load_config"]
+
+#: The session's own options in a configuration (everything else is the learner's).
+SESSION_KEYS = ("name", "description", "snapshot_every", "footprint")
+#: Events between two snapshots, unless the configuration says otherwise.
+DEFAULT_SNAPSHOT_EVERY = 20
+
+_PI_RE = re.compile(r"^\s*([+-]?)\s*(\d*\.?\d*)\s*\*?\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
+
+
+def _number(value: Any, what: str) -> float:
+    """A float from a number or an expression like ``pi``, ``-pi``, ``pi/2``, ``2*pi``."""
+    if isinstance(value, bool):
+        raise ValueError(f"{what}: expected a number, got {value!r}")
+    if isinstance(value, int | float):
+        return float(value)
+    if isinstance(value, str):
+        with contextlib.suppress(ValueError):
+            return parse_number(value)
+        m = _PI_RE.match(value.lower())
+        if m:
+            sign, factor, divisor = m.groups()
+            out = (float(factor) if factor else 1.0) * math.pi / (float(divisor or 1.0))
+            return -out if sign == "-" else out
+    raise ValueError(f"{what}: expected a number (or e.g. 'pi/2'), got {value!r}")
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Read a YAML (or JSON) session configuration file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file; see ``examples/task.yaml`` for the documented keys.
+
+    Returns
+    -------
+    dict
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SessionError(f"{path}: cannot read configuration ({exc.strerror})") from None
+    try:
+        cfg = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise SessionError(f"{path}: invalid YAML ({exc})") from None
+    if cfg is None:
+        cfg = {}
+    if not isinstance(cfg, dict):
+        raise SessionError(f"{path}: the configuration must be a mapping")
+    return cfg
+
+
+def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any], dict]:
+    """Split a user configuration into learner keyword arguments and session options.
+
+    Parameters
+    ----------
+    config : mapping
+        ``region`` (mapping with ``x``, ``y`` and optionally ``yaw``, each ``[lo, hi]``;
+        numbers or expressions like ``-pi``), ``strategy``, ``seed``, ``object_height``,
+        ``n_initial`` and any other learner parameter at the top level or under ``hyper``;
+        session options ``name``, ``description``, ``snapshot_every`` and ``footprint`` (the
+        object's outline seen from above, ``[x_min, x_max, y_min, y_max]`` in its own frame,
+        metres; drawn on the pictures).
+
+    Returns
+    -------
+    learner_kwargs : dict
+        Keyword arguments for the learner; ``region`` (also accepted as ``task_region``) is a
+        plain dict of ``(lo, hi)`` tuples.
+    options : dict
+        Session options.
+    """
+    config = dict(config)
+    options = {k: config.pop(k) for k in SESSION_KEYS if k in config}
+    hyper = config.pop("hyper", None) or {}
+    if not isinstance(hyper, Mapping):
+        raise SessionError("config: 'hyper' must be a mapping of learner parameters")
+    dup = set(hyper) & set(config)
+    if dup:
+        raise SessionError(f"config: parameter(s) {sorted(dup)} given twice (top level and hyper)")
+    kwargs = {**config, **hyper}
+    if "task_region" in kwargs:
+        if "region" in kwargs:
+            raise SessionError("config: give either 'region' or 'task_region', not both")
+        kwargs["region"] = kwargs.pop("task_region")
+    if "region" not in kwargs:
+        raise SessionError("config: 'region' (the task region x, y, yaw) is required")
+    region = kwargs["region"]
+    if not isinstance(region, Mapping):
+        raise SessionError("config: 'region' must be a mapping with keys x, y and yaw")
+    clean = {}
+    for key in region:
+        if key not in ("x", "y", "yaw"):
+            close = difflib.get_close_matches(str(key), ["x", "y", "yaw"], n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise SessionError(f"config: unknown region key {key!r} (the keys are x, y and yaw){hint}")
+    for key, bounds in region.items():
+        try:
+            lo, hi = (_number(b, f"config: region.{key}") for b in bounds)
+        except (TypeError, ValueError) as exc:
+            msg = str(exc) if "region" in str(exc) else f"config: region.{key} must be [lo, hi]"
+            raise SessionError(msg) from None
+        if not lo < hi:
+            raise SessionError(f"config: region.{key} must have lo < hi, got [{lo}, {hi}]")
+        clean[str(key)] = (lo, hi)
+    for key in ("x", "y"):
+        if key not in clean:
+            raise SessionError(f"config: region.{key} is required")
+    kwargs["region"] = clean
+    snapshot_every = options.get("snapshot_every", DEFAULT_SNAPSHOT_EVERY)
+    if not isinstance(snapshot_every, int) or isinstance(snapshot_every, bool) or (snapshot_every < 0):
+        raise SessionError("config: snapshot_every must be a non-negative integer (0: off)")
+    options["snapshot_every"] = snapshot_every
+    if options.get("footprint") is not None:
+        options["footprint"] = _footprint(options["footprint"])
+    return kwargs, options
+
+
+def _footprint(value: Any) -> list[float]:
+    """The ``footprint`` option checked: ``[x_min, x_max, y_min, y_max]`` (m, object frame)."""
+    msg = "config: footprint must be [x_min, x_max, y_min, y_max] (metres, in the object's frame)"
+    if isinstance(value, str | bytes) or not isinstance(value, list | tuple) or len(value) != 4:
+        raise SessionError(msg)
+    try:
+        box = [_number(v, "config: footprint") for v in value]
+    except ValueError as exc:
+        raise SessionError(str(exc)) from None
+    if not all(math.isfinite(v) for v in box) or not (box[0] < box[1] and box[2] < box[3]):
+        raise SessionError(f"{msg}, with x_min < x_max and y_min < y_max; got {value!r}")
+    return box
