@@ -339,3 +339,20 @@ def test_oversized_recordings_are_refused_early(tmp_path, monkeypatch):
     monkeypatch.setattr(F, "MAX_FILE_BYTES", 1000)
     with pytest.raises(DemoFormatError, match="larger than a demonstration file may be"):
         F.read_demos(path)
+
+
+@pytest.mark.parametrize("fmt", ["npz", "hdf5", "csv"])
+def test_infeasible_labels_round_trip_through_every_export(tmp_path, fmt):
+    """Issue 10: all three writers stored the infeasible contexts and nothing read them back."""
+    demos = [make_demo(0), make_demo(1)]
+    infeasible = np.array([[0.6, 0.1, 0.5], [0.45, -0.2, -3.0]])
+    out = tmp_path / {"npz": "all.npz", "hdf5": "all.h5", "csv": "all"}[fmt]
+    F.write_demos(out, demos, fmt=fmt, infeasible_contexts=infeasible)
+    np.testing.assert_array_equal(F.read_infeasible_contexts(out), infeasible)
+    assert len(F.read_demos(out)) == 2
+    F.write_demos(tmp_path / "none" / out.name, demos, fmt=fmt)
+    assert F.read_infeasible_contexts(tmp_path / "none" / out.name).shape == (0, 3)
+    if fmt == "csv":
+        (out / "infeasible.csv").write_text("x,y,yaw\n0.6,0.1\n")
+        with pytest.raises(DemoFormatError, match="infeasible.csv, row 1"):
+            F.read_infeasible_contexts(out)

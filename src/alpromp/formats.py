@@ -42,7 +42,8 @@ HDF5 (via h5py), the layout common in robot-learning datasets
     ``poses`` dataset carries the attribute ``quat_order``. Group attributes: ``context``
     ``(3,)`` (absent when unknown), ``metadata`` (a JSON string) and ``num_samples``. The file
     attributes ``format = "alpromp-demos"`` and ``format_version`` identify the layout, and
-    ``infeasible_contexts`` ``(n, 3)`` may list contexts labelled infeasible.
+    ``infeasible_contexts`` ``(n, 3)`` may list contexts labelled infeasible (in every
+    layout, :func:`read_infeasible_contexts` reads them back).
 
 ROS bags (via the pure-Python ``rosbags`` package: ``pip install 'alpromp[ros]'``)
     A ROS 1 ``.bag`` file or a ROS 2 bag (a folder with ``metadata.yaml``, SQLite or MCAP
@@ -97,6 +98,7 @@ __all__ = [
     "write_hdf5",
     "read_rosbag",
     "read_demos",
+    "read_infeasible_contexts",
     "read_demo",
     "write_demos",
     "write_demo",
@@ -1111,6 +1113,56 @@ def write_demos(
         _atomic_write_text(path / "infeasible.csv", text)
         out.append(path / "infeasible.csv")
     return out
+
+
+def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.ndarray:
+    """The contexts labelled infeasible in a file written by :func:`write_demos`, ``(n, 3)``.
+
+    ``.npz``: the array ``infeasible_contexts``; HDF5: the file attribute of that name; a CSV
+    directory: its ``infeasible.csv`` (columns ``x,y,yaw``). A file without any gives ``(0, 3)``,
+    so ``write_demos`` then ``read_demos`` and this function round-trip a session's export.
+
+    Raises
+    ------
+    DemoFormatError
+        If the stored contexts are malformed (each is checked like a demonstration's context).
+    """
+    path = Path(path)
+    fmt = fmt or guess_format(path)
+    source = str(path)
+    raw: Any = None
+    if fmt == "npz":
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                raw = archive["infeasible_contexts"] if "infeasible_contexts" in archive.files else None
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise DemoFormatError(f"{source}: not a readable .npz archive ({exc})") from None
+    elif fmt == "hdf5":
+        import h5py
+
+        try:
+            with h5py.File(path, "r") as f:
+                raw = f.attrs.get("infeasible_contexts")
+        except OSError as exc:
+            raise DemoFormatError(f"{source}: not a readable HDF5 file ({exc})") from None
+    elif fmt == "csv":
+        table = path / "infeasible.csv" if path.is_dir() else None
+        if table is not None and table.is_file():
+            lines = [ln.strip() for ln in table.read_text(encoding="utf-8").splitlines() if ln.strip()]
+            if lines and lines[0].replace(" ", "") == "x,y,yaw":
+                lines = lines[1:]
+            raw = [parse_context(ln, source=f"{table}, row {i + 1}") for i, ln in enumerate(lines)]
+    else:
+        raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
+    if raw is None or not len(raw):
+        return np.zeros((0, 3))
+    try:
+        rows = np.asarray(raw, dtype=float).reshape(-1, 3)
+    except ValueError:
+        raise DemoFormatError(f"{source}: infeasible_contexts must be an (n, 3) array") from None
+    return np.array(
+        [parse_context(c, source=f"{source}: infeasible context {i}") for i, c in enumerate(rows)]
+    )
 
 
 def write_demo(path: str | Path, demo: Any, *, fmt: str | None = None, quat_order: str = "wxyz") -> Path:
