@@ -412,3 +412,12 @@ def test_ranked_matches_sort_every_pair_by_its_score_best_match_is_the_first():
             assert (second.promp_index, second.component) == ranked[1][:2]
     with pytest.raises(ValueError, match="exactly one context"):
         acq.ranked_matches(lib, gmm, random_contexts(rng, 2))
+
+
+def test_select_takes_the_highest_utilities_and_breaks_ties_by_order_or_at_random():
+    u = np.array([0.2, 0.9, 0.5, 0.9, 0.9, 0.1])
+    np.testing.assert_array_equal(acq.select(u, 4), [1, 3, 4, 2])
+    firsts = {int(acq.select(u, 1, tie_breaking=np.random.default_rng(s))[0]) for s in range(40)}
+    assert firsts == {1, 3, 4}  # each tied maximum is chosen by some generator, nothing else is
+    picks = acq.select(u, 3, tie_breaking=np.random.default_rng(0))
+    assert sorted(picks.tolist()) == [1, 3, 4]

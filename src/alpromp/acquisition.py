@@ -695,8 +695,23 @@ def query(
     if not 1 <= int(batch_size) <= len(ctx):
         raise ValueError(f"batch_size must be between 1 and {len(ctx)}, got {batch_size}")
     u = utilities(strategy, library, grasp_model, ctx, grasp_phase, rng)
-    idx = np.argsort(-u, kind="stable")[: int(batch_size)]
+    idx = select(u, int(batch_size))
     return (idx, u) if return_utilities else idx
+
+
+def select(utilities: np.ndarray, k: int = 1, tie_breaking: np.random.Generator | None = None) -> np.ndarray:
+    """Indices of the ``k`` highest ``utilities`` (higher = more informative), best first.
+
+    The one selection rule of :func:`query` and :meth:`alpromp.learner.ActiveLearner.propose`.
+    Ties go to the earlier candidate, or, with a ``tie_breaking`` generator, to a random one
+    (the learner's choice: LC, MM and ME saturate, and taking tied grid candidates in grid order
+    would push every such proposal into one corner of the region).
+    """
+    u = np.asarray(utilities, dtype=float)
+    if tie_breaking is None:
+        return np.argsort(-u, kind="stable")[:k]
+    order = tie_breaking.permutation(len(u))
+    return order[np.argsort(-u[order], kind="stable")[:k]]
 
 
 @dataclass(frozen=True)

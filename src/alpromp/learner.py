@@ -508,11 +508,8 @@ class ActiveLearner:
             k = min(k, len(pool))
             if self.n_labels < self.n_initial or self.n_demos == 0 or self.strategy == "random":
                 return pool[rng.choice(len(pool), size=k, replace=False)]
-            # ties (e.g. LC / MM / ME with one ProMP, or saturated posteriors) are broken at
-            # random, not by grid order, which would push every such choice into one corner
-            order = rng.permutation(len(pool))
-            u = self.utilities(pool[order])
-            return pool[order[np.argsort(-u, kind="stable")[:k]]]
+            # ties (e.g. LC / MM / ME with one ProMP, or saturated posteriors) broken at random
+            return pool[acquisition.select(self.utilities(pool), k, tie_breaking=rng)]
         if self.n_labels < self.n_initial or self.n_demos == 0 or self.strategy == "random":
             return self.task_region.sample(k, rng)
         return self._refine(self.task_region.sample(self.n_dense, rng), k, rng)
