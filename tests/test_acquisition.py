@@ -142,12 +142,14 @@ def test_mahalanobis_distances_match_reference(case):
     np.testing.assert_allclose(acq.utilities("greatest_mahalanobis", lib, gmm, ctx), gm, rtol=1e-12)
 
 
-def test_polynomial_greatest_mahalanobis_matches_reference(case, monkeypatch):
-    """The large-batch (polynomial in yaw) path of greatest_mahalanobis, forced on a small batch."""
+def test_polynomial_greatest_mahalanobis_matches_reference(case):
+    """The large-batch (polynomial in yaw) form of greatest_mahalanobis, asked for on a small batch."""
     lib, gmm, ctx, _, dist = case
-    monkeypatch.setattr(acq, "_POLY_MIN_CANDIDATES", 1)
     expected = dist.reshape(len(ctx), -1).min(axis=1)
-    np.testing.assert_allclose(acq.greatest_mahalanobis(lib, gmm, ctx), expected, rtol=1e-8)
+    for method in ("polynomial", "exact", "auto"):
+        np.testing.assert_allclose(
+            acq.greatest_mahalanobis(lib, gmm, ctx, method=method), expected, rtol=1e-8
+        )
 
 
 def test_large_batch_paths_agree():
@@ -163,12 +165,39 @@ def test_large_batch_paths_agree():
     )
 
 
-def test_exact_per_yaw_path_matches_reference(case, monkeypatch):
-    """The exact fallback (used when interpolation would be inaccurate), in small blocks."""
+def test_every_method_matches_reference(case, monkeypatch):
+    """Each form of Eq. (17), the direct batched reference included, in small blocks too."""
+    lib, gmm, ctx, loglik, _ = case
+    for chunk in (acq._CHUNK_MATRICES, 50):
+        monkeypatch.setattr(acq, "_CHUNK_MATRICES", chunk)
+        for method in acq.METHODS:
+            np.testing.assert_allclose(
+                acq.log_likelihoods(lib, gmm, ctx, method=method),
+                loglik,
+                rtol=1e-7,
+                atol=1e-6,
+                err_msg=method,
+            )
+
+
+def test_the_polynomial_form_falls_back_where_its_determinants_are_unreliable(case, monkeypatch):
     lib, gmm, ctx, loglik, _ = case
     monkeypatch.setattr(acq, "_DET_RANGE", 2.0)  # never trust the interpolants
-    monkeypatch.setattr(acq, "_CHUNK_MATRICES", 50)
-    np.testing.assert_allclose(acq.log_likelihoods(lib, gmm, ctx), loglik, rtol=1e-7, atol=1e-6)
+    calls = []
+    per_yaw = acq._log_lik_per_yaw
+    monkeypatch.setattr(acq, "_log_lik_per_yaw", lambda *a: calls.append(1) or per_yaw(*a))
+    np.testing.assert_allclose(acq.log_likelihoods(lib, gmm, ctx, method="polynomial"), loglik, rtol=1e-7)
+    assert calls == [1]
+
+
+def test_methods_that_do_not_apply_are_refused(case):
+    lib, gmm, ctx, _, _ = case
+    with pytest.raises(ValueError, match="method must be one of"):
+        acq.log_likelihoods(lib, gmm, ctx, method="fast")
+    with pytest.raises(ValueError, match="needs a GraspPoseGMM and likelihood='conditioned'"):
+        acq.log_likelihoods(lib, gmm, ctx, likelihood="marginal", method="per_yaw")
+    with pytest.raises(ValueError, match="method must be"):
+        acq.greatest_mahalanobis(lib, gmm, ctx, method="per_yaw")
 
 
 def test_degenerate_models_give_finite_scores():

@@ -493,6 +493,10 @@ def _centre(ctx: np.ndarray) -> np.ndarray:
 
 
 LIKELIHOODS = ("conditioned", "marginal")
+#: How :func:`log_likelihoods` evaluates Eq. (17): ``exact`` (the in-source reference), the two
+#: fast forms for a grasp GMM, or ``auto`` (chosen by the candidates; every form agrees with
+#: ``exact`` to about 1e-9, see tests/test_acquisition.py).
+METHODS = ("auto", "exact", "per_yaw", "polynomial")
 
 
 def log_likelihoods(
@@ -501,6 +505,7 @@ def log_likelihoods(
     contexts: object,
     grasp_phase: float = 1.0,
     likelihood: str = "conditioned",
+    method: str = "auto",
 ) -> np.ndarray:
     """``log p(eta | z = j)``, shape ``(C, J)``: Eq. (17) or the ProMP's marginal.
 
@@ -524,19 +529,33 @@ def log_likelihoods(
     :math:`T = S K^{-1} \\Sigma_y`. The yaw dependence of every term is an exact trigonometric
     polynomial (see :class:`_YawPolynomial`), so after a fixed set-up cost each candidate costs a
     few small matrix products.
+
+    ``method`` (one of :data:`METHODS`): ``"exact"`` evaluates Eq. (17) directly, batched over
+    candidates (:func:`_batched_log_likelihoods`: the reference the others are tested against).
+    For the paper's grasp GMM and ``likelihood="conditioned"``: ``"per_yaw"`` shares one
+    factorisation per distinct yaw; ``"polynomial"`` the trigonometric polynomials, falling back
+    to ``per_yaw`` where the interpolated determinants would lose accuracy. ``"auto"`` (default)
+    takes ``per_yaw`` when yaws repeat (a grid), else ``polynomial``, and ``exact`` wherever the
+    fast forms do not apply.
     """
     if likelihood not in LIKELIHOODS:
         raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {likelihood!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     ctx = check_contexts(contexts)
     marg = GraspMarginals.of(library, grasp_phase)
     grasp_model._check_fitted()
-    if likelihood == "marginal" or not isinstance(grasp_model, GraspPoseGMM):
+    fast = likelihood == "conditioned" and isinstance(grasp_model, GraspPoseGMM)
+    if method in ("per_yaw", "polynomial") and not fast:
+        raise ValueError(f"method {method!r} needs a GraspPoseGMM and likelihood='conditioned'")
+    if method == "exact" or not fast:
         return _batched_log_likelihoods(marg, grasp_model, ctx, conditioned=likelihood == "conditioned")
     terms = _SignedTerms.of(marg)
     log_beta = np.log(grasp_model.weights_)
     n_j, n_r = len(marg.means), grasp_model.n_components_
     centre = _centre(ctx)
-    if _REPEAT_FACTOR * len(np.unique(ctx[:, 2])) <= len(ctx):
+    repeated = _REPEAT_FACTOR * len(np.unique(ctx[:, 2])) <= len(ctx)
+    if method == "per_yaw" or (method == "auto" and repeated):
         return _log_lik_per_yaw(marg, terms, grasp_model, ctx, centre, log_beta)
     cond, dets, reliable = _cond_polynomials(marg, terms, grasp_model, centre)
     if not reliable:  # nearly singular M somewhere: the interpolated determinants lose accuracy
@@ -618,16 +637,26 @@ def max_entropy(posteriors: np.ndarray) -> np.ndarray:
 
 
 def greatest_mahalanobis(
-    library: ProMPLibrary, grasp_model: ConditionModel, contexts: object, grasp_phase: float = 1.0
+    library: ProMPLibrary,
+    grasp_model: ConditionModel,
+    contexts: object,
+    grasp_phase: float = 1.0,
+    method: str = "auto",
 ) -> np.ndarray:
     """Utility of Eq. (14): min over ProMPs and components, ``(C,)``.
 
-    For many candidates the squared distances are evaluated as exact polynomials in
+    ``method="exact"`` takes the minimum of :func:`mahalanobis_distances` (the reference);
+    ``"polynomial"`` (a grasp GMM only) evaluates the squared distances as exact polynomials in
     :math:`(\\cos\\frac\\psi2, \\sin\\frac\\psi2, x, y)` (see :func:`log_likelihoods`);
-    otherwise by :func:`mahalanobis_distances`.
+    ``"auto"`` (default) the polynomials from :data:`_POLY_MIN_CANDIDATES` candidates on.
     """
+    if method not in ("auto", "exact", "polynomial"):
+        raise ValueError(f"method must be 'auto', 'exact' or 'polynomial', got {method!r}")
     ctx = check_contexts(contexts)
-    if len(ctx) < _POLY_MIN_CANDIDATES or not isinstance(grasp_model, GraspPoseGMM):
+    gmm = isinstance(grasp_model, GraspPoseGMM)
+    if method == "polynomial" and not gmm:
+        raise ValueError("method 'polynomial' needs a GraspPoseGMM")
+    if method == "exact" or not gmm or (method == "auto" and len(ctx) < _POLY_MIN_CANDIDATES):
         d = mahalanobis_distances(library, grasp_model, ctx, grasp_phase)
         return d.reshape(d.shape[0], -1).min(axis=1)
     marg = GraspMarginals.of(library, grasp_phase)
