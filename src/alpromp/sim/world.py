@@ -15,6 +15,8 @@ from importlib import resources
 import mujoco
 import numpy as np
 
+from alpromp.context import object_poses
+
 __all__ = [
     "ARM_JOINTS",
     "GRIPPER_OPEN",
@@ -76,9 +78,9 @@ def load_model() -> mujoco.MjModel:
 
 
 def object_pose_from_context(context: np.ndarray) -> np.ndarray:
-    """Object-frame pose ``(7,)`` (scalar-first quaternion) of a context ``(x, y, yaw)``."""
-    x, y, yaw = (float(v) for v in context)
-    return np.array([x, y, OBJECT_HEIGHT, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    """Object-frame pose ``(7,)`` (scalar-first quaternion) of a context ``(x, y, yaw)``: the
+    context map of :func:`alpromp.context.object_poses` at the simulator's ``OBJECT_HEIGHT``."""
+    return object_poses(np.asarray(context, dtype=float).reshape(1, 3), OBJECT_HEIGHT)[0]
 
 
 class World:
