@@ -20,7 +20,7 @@ import textwrap
 import threading
 import time
 import warnings
-from dataclasses import asdict, dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -28,6 +28,7 @@ import numpy as np
 import pytest
 
 from alpromp import formats as F
+from alpromp.context import TaskRegion
 from alpromp.formats import DemoFormatError
 from alpromp.poses import quat_multiply, yaw_quaternion
 from alpromp.store import (
@@ -79,25 +80,13 @@ def context_of(i: int) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
-@dataclass
-class TaskRegion:
-    x: tuple
-    y: tuple
-    yaw: tuple = (-math.pi, math.pi)
-
-    def to_dict(self) -> dict:
-        return {k: list(v) for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> TaskRegion:
-        return cls(**{k: tuple(v) for k, v in d.items()})
-
-
 class FakeLearner:
     """Deterministic stand-in: one 'ProMP' per cluster of grasp end points."""
 
-    def __init__(self, region, strategy="random", seed=0, object_height=0.0, n_initial=3, threshold=0.15):
-        self.region = region
+    def __init__(
+        self, task_region, strategy="random", seed=0, object_height=0.0, n_initial=3, threshold=0.15
+    ):
+        self.task_region = task_region
         self.strategy = strategy
         self.seed = seed
         self.object_height = object_height
@@ -106,7 +95,7 @@ class FakeLearner:
 
     def get_params(self) -> dict:
         return {
-            "region": self.region.to_dict(),
+            "task_region": self.task_region.to_dict(),
             "strategy": self.strategy,
             "seed": self.seed,
             "object_height": self.object_height,
@@ -123,8 +112,9 @@ class FakeLearner:
 
     def propose(self, batch_size=1):
         self._state()
-        lo = [self.region.x[0], self.region.y[0], self.region.yaw[0]]
-        hi = [self.region.x[1], self.region.y[1], self.region.yaw[1]]
+        region = self.task_region
+        lo = [region.x[0], region.y[0], region.yaw[0]]
+        hi = [region.x[1], region.y[1], region.yaw[1]]
         return self.rng_.uniform(lo, hi, size=(batch_size, 3))
 
     def add_demonstration(self, context, poses, times):
@@ -187,10 +177,16 @@ class FakeLearner:
         }
 
     @classmethod
+    def from_params(cls, params: dict) -> FakeLearner:
+        """The store's contract: build from get_params() output (the region as a dict)."""
+        p = dict(params)
+        if isinstance(p["task_region"], dict):
+            p["task_region"] = TaskRegion.from_dict(p["task_region"])
+        return cls(**p)
+
+    @classmethod
     def from_dict(cls, d: dict) -> FakeLearner:
-        params = dict(d["params"])
-        params["region"] = TaskRegion.from_dict(params["region"])
-        obj = cls(**params)._state()
+        obj = cls.from_params(d["params"])._state()
         obj.rng_.bit_generator.state = d["rng"]
         obj.means_ = [np.asarray(m) for m in d["means"]]
         obj.counts_ = list(d["counts"])

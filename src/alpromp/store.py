@@ -15,8 +15,13 @@ The database holds
   ``proposal`` (batch size and the proposed contexts), ``demonstration`` (context, the full
   ``times``/``poses`` arrays as ``np.save`` BLOBs, metadata and the learner's answer) and
   ``infeasible`` (context) events, each with a UTC timestamp;
-* ``snapshot``: an optional cache, ``learner.to_dict()`` as JSON keyed by the number of events
-  it reflects.
+* ``snapshot``: an optional cache, the learner's state (binary, see *Replay*) keyed by the
+  number of events it reflects.
+
+A learner class (registered, see :func:`register_learner`) follows ``ActiveLearner``'s
+contract: ``from_params(get_params())`` builds it (the task region as a dict under
+``task_region``), ``propose``, ``add_demonstration``, ``add_infeasible``, ``status``, ``plan``,
+``utilities``, ``to_dict``/``from_dict`` (and optionally ``to_state``).
 
 Durability. Every event is written in its own ``BEGIN IMMEDIATE ... COMMIT`` transaction with
 ``journal_mode=WAL`` and ``synchronous=FULL``: once :meth:`Session.add` returns, the
@@ -60,7 +65,6 @@ import difflib
 import errno
 import fcntl
 import hashlib
-import importlib
 import inspect
 import io
 import json
@@ -316,41 +320,15 @@ def _class_path(cls: type) -> str:
     return f"{cls.__module__}.{cls.__qualname__}"
 
 
-def _region_key(cls: type) -> str:
-    """Name of the learner's task-region parameter (``task_region`` or ``region``)."""
-    try:
-        names = inspect.signature(cls).parameters
-    except (TypeError, ValueError):  # pragma: no cover - builtins
-        return "task_region"
-    return "region" if "region" in names and "task_region" not in names else "task_region"
-
-
-def _region_object(cls: type, region: Any) -> Any:
-    """Turn a region dict into the ``TaskRegion`` of the learner's module, if it has one."""
-    if not isinstance(region, Mapping):
-        return region
-    module = importlib.import_module(cls.__module__)
-    region_cls = getattr(module, "TaskRegion", None)
-    if region_cls is None:
-        return dict(region)
-    if hasattr(region_cls, "from_dict"):
-        return region_cls.from_dict(dict(region))
-    return region_cls(**{k: tuple(v) for k, v in region.items()})
-
-
 def _make_learner(cls: type, params: Mapping[str, Any]) -> Any:
-    """Construct a learner from ``get_params()``-style parameters (region as a dict)."""
-    params = dict(params)
-    if hasattr(cls, "from_params"):
-        return cls.from_params(params)
-    key = _region_key(cls)
-    if key in params:
-        params[key] = _region_object(cls, params[key])
-    return cls(**params)
+    """A learner from ``get_params()``-style parameters: the contract is ``cls.from_params``."""
+    if not hasattr(cls, "from_params"):
+        raise SessionError(f"learner class {_class_path(cls)} has no from_params(params) to build it")
+    return cls.from_params(dict(params))
 
 
 def _region_of(params: Mapping[str, Any]) -> dict[str, Any]:
-    region = params.get("task_region", params.get("region"))
+    region = params.get("task_region")
     if not isinstance(region, Mapping):
         raise SessionError("the stored learner parameters have no task region")
     return dict(region)
@@ -491,7 +469,7 @@ class Session:
         else:  # a class handed over by the calling program: trusted, registered for this process
             class_path, lcls = register_learner(learner_cls), learner_cls
         kwargs, options = learner_kwargs_from_config(config)
-        kwargs[_region_key(lcls)] = {k: list(v) for k, v in kwargs.pop("region").items()}
+        kwargs["task_region"] = {k: list(v) for k, v in kwargs.pop("region").items()}
         try:
             known = set(inspect.signature(lcls).parameters)
         except (TypeError, ValueError):  # pragma: no cover - builtins
