@@ -7,6 +7,8 @@ from pathlib import Path
 from alpromp.plotting import STRATEGY_LABELS
 
 PAPER = {"random": (2, 3, 5), "greatest_mahalanobis": (6, 3, 1)}
+#: Test poses of the paper's protocol (its median library on the real robot).
+PAPER_TEST_POSES = 10
 
 
 def _row(cells: list) -> str:
@@ -78,14 +80,15 @@ def write_report(out: str | Path, summary: dict) -> Path:
         "",
         "## Task success at the paper's budget",
         "",
-        f"The paper's protocol: the median library by the validation metric, on {10} test poses "
-        "(real robot in the paper: random 2/3/5, Greatest Mahalanobis 6/3/1 success/failure/infeasible).",
+        "The paper's protocol: the median library by the validation metric, on "
+        f"{PAPER_TEST_POSES} test poses (real robot in the paper: random 2/3/5, "
+        "Greatest Mahalanobis 6/3/1 success/failure/infeasible).",
         "",
         _row(["strategy", "median library: success / failure / infeasible", "paper (real robot)"]),
         _row(["---"] * 3),
     ]
     for name, v in s.items():
-        m = v["median_library"]["test10"]
+        m = v["median_library"][f"test{PAPER_TEST_POSES}"]
         paper = "/".join(map(str, PAPER[name])) if name in PAPER else ""
         lines.append(
             _row([STRATEGY_LABELS[name], f"{m['success']} / {m['failure']} / {m['infeasible']}", paper])

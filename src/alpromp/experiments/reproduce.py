@@ -35,7 +35,7 @@ from alpromp.context import TaskRegion
 from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import build_pool, pool_key
-from alpromp.experiments.report import write_report
+from alpromp.experiments.report import PAPER_TEST_POSES, write_report
 from alpromp.experiments.trials import TrialConfig, run_feasibility, run_trial_cached
 
 
@@ -83,7 +83,6 @@ PRESETS = {
         feasibility_labels=40,
     ),
 }
-PAPER_TEST_POSES = 10
 PAPER_CONFIGURATION = "paper"
 
 
