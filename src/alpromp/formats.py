@@ -89,6 +89,7 @@ __all__ = [
     "Demonstration",
     "validate_demonstration",
     "parse_context",
+    "format_context",
     "parse_number",
     "read_csv",
     "write_csv",
@@ -289,6 +290,12 @@ def parse_number(text: str) -> float:
     if "_" in text:
         raise ValueError(f"{text!r} is not a number (it contains '_')")
     return float(text)
+
+
+def format_context(context: Any) -> str:
+    """``x=... y=... yaw=...`` (4 decimals): how the CLI and the web page name a context."""
+    x, y, yaw = (float(v) for v in np.asarray(context, dtype=float).reshape(3))
+    return f"x={x:.4f} y={y:.4f} yaw={yaw:.4f}"
 
 
 def parse_context(value: Any, *, source: str = "context") -> np.ndarray:

@@ -61,7 +61,14 @@ from starlette.templating import Jinja2Templates
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from alpromp import formats, plotting
-from alpromp.formats import QUAT_ORDERS, DemoFormatError, Demonstration, parse_context, write_csv
+from alpromp.formats import (
+    QUAT_ORDERS,
+    DemoFormatError,
+    Demonstration,
+    format_context,
+    parse_context,
+    write_csv,
+)
 from alpromp.store import Event, Session, SessionError, SessionLockedError
 
 __all__ = ["MAX_UPLOAD_BYTES", "POLL_SECONDS", "create_app", "serve", "is_loopback", "error_message"]
@@ -243,10 +250,6 @@ def _fmt_context_short(c: Any) -> str:
     return f"{x:.3f}, {y:.3f} m; {math.degrees(yaw):.1f}°"
 
 
-def _fmt_ctx_cli(c: Any) -> str:
-    return f"x={c[0]:.4f} y={c[1]:.4f} yaw={c[2]:.4f}"
-
-
 def _status_view(st: dict[str, Any], config: dict[str, Any]) -> list[dict[str, str]]:
     """Rows (label, value, note, css class) of the status panel, as ``session status`` words them."""
     gmd, cov = st.get("max_greatest_mahalanobis"), st.get("coverage")
@@ -370,7 +373,12 @@ class _Site:
             "strategy": st.get("strategy"),
             "status": _status_view(st, config),
             "pending": [
-                {"number": i + 1, "text": _fmt_context(c), "exact": _exact(c), "cli": _fmt_ctx_cli(c)}
+                {
+                    "number": i + 1,
+                    "text": _fmt_context(c),
+                    "exact": _exact(c),
+                    "cli": format_context(c),
+                }
                 for i, c in enumerate(pending)
             ],
             "events": [_event_view(e) for e in reversed(events)],
@@ -400,12 +408,8 @@ class _Site:
                     n_demos = s.count("demonstration")
             except Exception as exc:
                 raise _replacing_paths(exc, {str(path): name, tmp: "(upload folder)"}) from None
-        if rec.is_new:
-            what = f"created new ProMP {rec.promp_index}"
-        else:
-            what = f"ProMP {rec.promp_index} took it (distance {rec.distance:.3g})"
         return {
-            "message": f"added demonstration {n_demos} ({_fmt_ctx_cli(rec.context)}): {what}",
+            "message": f"added demonstration {n_demos} ({format_context(rec.context)}): {rec.outcome}",
             "event": rec.event,
             "promp_index": rec.promp_index,
             "is_new": rec.is_new,
@@ -418,7 +422,7 @@ class _Site:
             seq = s.infeasible(context)
             n = s.learner.status().get("n_infeasible")
         return {
-            "message": f"labelled {_fmt_ctx_cli(context)} infeasible ({n} infeasible so far)",
+            "message": f"labelled {format_context(context)} infeasible ({n} infeasible so far)",
             "event": seq,
         }
 
@@ -431,12 +435,7 @@ class _Site:
     def plan_csv(self, context: np.ndarray, allow_outside: bool, quat_order: str) -> bytes:
         """The planned trajectory as ``session plan --out`` writes it (CSV)."""
         p = self.plan(context, allow_outside)
-        meta = {
-            "confidence": float(p.confidence),
-            "promp_index": int(p.promp_index),
-            "component": int(p.component),
-            "planned_by": "alpromp session serve",
-        }
+        meta = p.metadata("alpromp session serve")
         with tempfile.TemporaryDirectory(prefix="alpromp-plan-") as tmp:
             demo = Demonstration(p.times, p.poses, context, meta)
             return write_csv(Path(tmp) / "plan.csv", demo, quat_order=quat_order).read_bytes()
@@ -656,7 +655,7 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
         return JSONResponse(
             {
                 "message": (
-                    f"plan for {_fmt_ctx_cli(context)}: ProMP {int(p.promp_index)} "
+                    f"plan for {format_context(context)}: ProMP {int(p.promp_index)} "
                     f"(component {int(p.component)}), confidence {float(p.confidence):.3g}, "
                     f"{len(p.times)} samples over {duration:.3g} s"
                 ),

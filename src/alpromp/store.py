@@ -203,6 +203,13 @@ class AddRecord:
     distance: float
     context: np.ndarray = field(repr=False)
 
+    @property
+    def outcome(self) -> str:
+        """What the library did with it, in words (as ``session add`` prints it)."""
+        if self.is_new:
+            return f"created new ProMP {self.promp_index}"
+        return f"ProMP {self.promp_index} took it (distance {self.distance:.3g})"
+
 
 # --------------------------------------------------------------------------------------------
 # helpers

@@ -26,7 +26,14 @@ from typing import Any
 
 import click
 
-from alpromp.formats import QUAT_ORDERS, DemoFormatError, Demonstration, parse_context, write_csv
+from alpromp.formats import (
+    QUAT_ORDERS,
+    DemoFormatError,
+    Demonstration,
+    format_context,
+    parse_context,
+    write_csv,
+)
 from alpromp.rosbag import PLAN_TOPIC
 from alpromp.store import Session, SessionError, jsonable, load_config
 
@@ -66,10 +73,6 @@ def _context_arg(ctx: click.Context, param: click.Parameter, value: str | None) 
 
 def _emit(obj: dict[str, Any]) -> None:
     click.echo(json.dumps(jsonable(obj), allow_nan=False))
-
-
-def _fmt_ctx(c: Any) -> str:
-    return f"x={c[0]:.4f} y={c[1]:.4f} yaw={c[2]:.4f}"
 
 
 session_dir = click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
@@ -185,7 +188,7 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
         return
     for i, c in enumerate(contexts):
         click.echo(
-            f"demonstrate {i + 1}/{len(contexts)}: {_fmt_ctx(c)}   "
+            f"demonstrate {i + 1}/{len(contexts)}: {format_context(c)}   "
             f"(--context {c[0]:.12g},{c[1]:.12g},{c[2]:.12g})"
         )
     if png_path is not None:
@@ -281,11 +284,7 @@ def add(
             }
         )
         return
-    if rec.is_new:
-        what = f"created new ProMP {rec.promp_index}"
-    else:
-        what = f"ProMP {rec.promp_index} took it (distance {rec.distance:.3g})"
-    click.echo(f"added demonstration {n_demos} ({_fmt_ctx(rec.context)}): {what}")
+    click.echo(f"added demonstration {n_demos} ({format_context(rec.context)}): {rec.outcome}")
 
 
 @group.command()
@@ -298,7 +297,7 @@ def infeasible(directory: Path, context: Any, allow_outside: bool) -> None:
     with Session.open(directory) as s:
         s.infeasible(context, allow_outside=allow_outside)
         n = s.count("infeasible")
-    click.echo(f"labelled {_fmt_ctx(context)} infeasible ({n} infeasible so far)")
+    click.echo(f"labelled {format_context(context)} infeasible ({n} infeasible so far)")
 
 
 @group.command()
@@ -395,12 +394,7 @@ def plan(
         _check_output(out, directory, force)
     with Session.open(directory, read_only=True) as s:
         p = s.plan(context, allow_outside=allow_outside)
-    meta = {
-        "confidence": float(p.confidence),
-        "promp_index": int(p.promp_index),
-        "component": int(p.component),
-        "planned_by": "alpromp session plan",
-    }
+    meta = p.metadata("alpromp session plan")
     if out is not None and fmt == "bag":
         from alpromp.rosbag import write_rosbag
 
@@ -422,7 +416,7 @@ def plan(
         )
         return
     click.echo(
-        f"plan for {_fmt_ctx(context)}: ProMP {meta['promp_index']} "
+        f"plan for {format_context(context)}: ProMP {meta['promp_index']} "
         f"(component {meta['component']}), confidence {meta['confidence']:.3g}, "
         f"{len(p.times)} samples over {p.times[-1] - p.times[0]:.3g} s"
     )
