@@ -243,7 +243,7 @@ def test_nearest_with_a_check_tries_the_next_nearest_demonstration(nearest_fitte
     planner, contexts, times, poses = nearest_fitted
     c = contexts[2] + np.array([0.01, 0.0, 0.0])
     order = np.argsort(planner.distances(c))
-    plans = [planner._moved_copy(int(i), c) for i in order]
+    plans = [planner._moved_copy(int(i), c, planner.blend) for i in order]
     np.testing.assert_array_equal(planner.plan(c)[1], plans[0][1])
     refused = []
 

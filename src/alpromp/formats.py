@@ -1158,7 +1158,8 @@ def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.
             lines = [ln.strip() for ln in table.read_text(encoding="utf-8").splitlines() if ln.strip()]
             if lines and lines[0].replace(" ", "") == "x,y,yaw":
                 lines = lines[1:]
-            raw = [parse_context(ln, source=f"{table}, row {i + 1}") for i, ln in enumerate(lines)]
+            rows = [parse_context(ln, source=f"{table}, row {i + 1}") for i, ln in enumerate(lines)]
+            return np.array(rows, dtype=float).reshape(-1, 3)
     else:
         raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
     if raw is None or not len(raw):

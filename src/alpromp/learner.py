@@ -448,10 +448,10 @@ class ActiveLearner:
 
     def _log_feasible_density(self, ctx: np.ndarray) -> np.ndarray:
         """``log p(eta | feasible)``: the ProMP mixture (weights N_j / N) at the grasp pose."""
-        model, phase = self._condition_model()
-        log_lik = acquisition.log_likelihoods(self.library_, model, ctx, phase, self.likelihood)
         from scipy.special import logsumexp  # imported here: a quarter second of start-up
 
+        model, phase = self._condition_model()
+        log_lik = acquisition.log_likelihoods(self.library_, model, ctx, phase, self.likelihood)
         return logsumexp(log_lik + self._log_mixing_weights(), axis=1)
 
     def _log_mixing_weights(self) -> np.ndarray:

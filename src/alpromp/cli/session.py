@@ -511,11 +511,9 @@ class ForkedPainter:
         try:
             import matplotlib.figure  # noqa: F401  (the slow import, while the parent works)
 
-            from alpromp import plotting
-
             with os.fdopen(job_r, "rb") as f:
                 job = pickle.load(f)
-            plotting.heatmap_figure(job["path"], [job["panel"]], panel_size=6.0, tight=True)
+            ForkedPainter._write(job["path"], job["panel"])
             code = 0
         except EOFError:  # the parent needed no picture
             code = 0
@@ -524,12 +522,16 @@ class ForkedPainter:
         finally:
             os._exit(code)
 
+    @staticmethod
+    def _write(path: Path | str, panel: dict) -> None:
+        from alpromp import plotting
+
+        plotting.heatmap_figure(path, [panel], panel_size=6.0, tight=True)
+
     def draw(self, path: Path, panel: dict) -> None:
         """Write ``panel`` as the PNG ``path``; raises ``OSError`` if the child could not."""
         if self._pid is None:
-            from alpromp import plotting
-
-            plotting.heatmap_figure(path, [panel], panel_size=6.0, tight=True)
+            self._write(path, panel)
             return
         with os.fdopen(self._job_w, "wb") as f:
             pickle.dump({"path": str(path), "panel": panel}, f)

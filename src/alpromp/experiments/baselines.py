@@ -235,20 +235,20 @@ class NearestDemonstration:
         ValueError
             If the planner is not fitted or ``context`` does not have shape ``(3,)``.
         """
-        self._check_params()
+        blend = self._check_params()
         self._check_fitted()
         c = _check_context(context)
         if not isinstance(max_tries, (int, np.integer)) or max_tries < 1:
             raise ValueError(f"max_tries must be an integer >= 1, got {max_tries!r}")
         order = np.argsort(self.distances(c), kind="stable")[: 1 if check is None else max_tries]
         for i in order:
-            times, poses = self._moved_copy(int(i), c)
+            times, poses = self._moved_copy(int(i), c, blend)
             if check is None or check(times, poses, c) is None:
                 return times, poses
-        return self._moved_copy(int(order[0]), c)
+        return self._moved_copy(int(order[0]), c, blend)
 
-    def _moved_copy(self, i: int, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        b0, b1 = self._check_params()
+    def _moved_copy(self, i: int, c: np.ndarray, blend: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+        b0, b1 = blend
         times, original = self.times_[i], self.poses_[i]
         moved = to_base_frame(self.object_frame_poses_[i], c, self.object_height)
         flip = np.einsum("ti,ti->t", moved[:, 3:], original[:, 3:]) < 0
