@@ -695,10 +695,7 @@ class Session:
         for seq, k, created, ctx, data, times, poses in self.conn.execute(sql + " ORDER BY seq", args):
             parsed, problem = _verify_row(k, ctx, data, times, poses)
             if problem is not None:
-                raise SessionError(
-                    f"{self.path}: event {seq} ({k}) is damaged: {problem}; "
-                    "`alpromp session verify` lists every damaged event"
-                )
+                raise self._damaged(f"{seq} ({k})", problem)
             out.append(
                 Event(
                     seq=seq,
@@ -722,6 +719,12 @@ class Session:
         """Contexts ``(n, 3)`` of the events of ``kind``, in order, without reading their arrays."""
         rows = self.conn.execute("SELECT context FROM events WHERE kind = ? ORDER BY seq", (kind,))
         return np.array([json.loads(c) for (c,) in rows if c is not None], dtype=float).reshape(-1, 3)
+
+    def _damaged(self, event: str, problem: str) -> SessionError:
+        return SessionError(
+            f"{self.path}: event {event} is damaged: {problem}; "
+            "`alpromp session verify` lists every damaged event"
+        )
 
     def verify(self) -> list[tuple[int, str]]:
         """Check every event's checksum; returns ``(seq, problem)`` for each damaged event."""
@@ -1176,10 +1179,7 @@ class Session:
         damaged = self.verify()  # hashes every event's bytes; parses none of the arrays
         if damaged:
             seq, problem = damaged[0]
-            raise SessionError(
-                f"{self.path}: event {seq} is damaged: {problem}; "
-                "`alpromp session verify` lists every damaged event"
-            )
+            raise self._damaged(str(seq), problem)
         st = dict(self.learner.status())
         counts = dict(self.conn.execute("SELECT kind, COUNT(*) FROM events GROUP BY kind"))
         last = self.conn.execute("SELECT MAX(created_at) FROM events").fetchone()[0]
