@@ -8,7 +8,7 @@ Greatest Mahalanobis; the teacher's own success as the ceiling. Writes
 with one machine-readable line.
 
 The defaults are the reporting seeds (pool seed 1, test seed 2); hyper-parameters were chosen on
-pool seed 0 and test seed 1 (``--pool-seed 0 --test-seed 1``). About 5 minutes on 2 cores.
+pool seed 0 and test seed 1 (``--pool-seed 0 --test-seed 1``). About 7 minutes on 2 cores.
 """
 
 from __future__ import annotations
