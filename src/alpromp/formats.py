@@ -90,6 +90,7 @@ __all__ = [
     "validate_demonstration",
     "parse_context",
     "format_context",
+    "plan_metadata",
     "parse_number",
     "read_csv",
     "write_csv",
@@ -296,6 +297,17 @@ def format_context(context: Any) -> str:
     """``x=... y=... yaw=...`` (4 decimals): how the CLI and the web page name a context."""
     x, y, yaw = (float(v) for v in np.asarray(context, dtype=float).reshape(3))
     return f"x={x:.4f} y={y:.4f} yaw={yaw:.4f}"
+
+
+def plan_metadata(plan: Any, planned_by: str) -> dict[str, Any]:
+    """What a written plan records about itself (JSON-safe): its ``confidence``,
+    ``promp_index`` and ``component`` (any plan with those attributes) and who planned it."""
+    return {
+        "confidence": float(plan.confidence),
+        "promp_index": int(plan.promp_index),
+        "component": int(plan.component),
+        "planned_by": planned_by,
+    }
 
 
 def parse_context(value: Any, *, source: str = "context") -> np.ndarray:

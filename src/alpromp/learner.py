@@ -105,15 +105,6 @@ class Plan:
     refusals: tuple[str, ...] = ()
     passed: bool = True
 
-    def metadata(self, planned_by: str) -> dict:
-        """What a written plan records about itself (JSON-safe)."""
-        return {
-            "confidence": float(self.confidence),
-            "promp_index": int(self.promp_index),
-            "component": int(self.component),
-            "planned_by": planned_by,
-        }
-
 
 def _features(contexts: np.ndarray) -> np.ndarray:
     return contexts[:, :2]

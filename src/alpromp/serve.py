@@ -67,6 +67,7 @@ from alpromp.formats import (
     Demonstration,
     format_context,
     parse_context,
+    plan_metadata,
     write_csv,
 )
 from alpromp.store import Event, Session, SessionError, SessionLockedError
@@ -435,7 +436,7 @@ class _Site:
     def plan_csv(self, context: np.ndarray, allow_outside: bool, quat_order: str) -> bytes:
         """The planned trajectory as ``session plan --out`` writes it (CSV)."""
         p = self.plan(context, allow_outside)
-        meta = p.metadata("alpromp session serve")
+        meta = plan_metadata(p, "alpromp session serve")
         with tempfile.TemporaryDirectory(prefix="alpromp-plan-") as tmp:
             demo = Demonstration(p.times, p.poses, context, meta)
             return write_csv(Path(tmp) / "plan.csv", demo, quat_order=quat_order).read_bytes()

@@ -32,6 +32,7 @@ from alpromp.formats import (
     Demonstration,
     format_context,
     parse_context,
+    plan_metadata,
     write_csv,
 )
 from alpromp.rosbag import PLAN_TOPIC
@@ -394,7 +395,7 @@ def plan(
         _check_output(out, directory, force)
     with Session.open(directory, read_only=True) as s:
         p = s.plan(context, allow_outside=allow_outside)
-    meta = p.metadata("alpromp session plan")
+    meta = plan_metadata(p, "alpromp session plan")
     if out is not None and fmt == "bag":
         from alpromp.rosbag import write_rosbag
 
