@@ -216,7 +216,7 @@ def test_the_forked_painter_draws_what_the_parent_would_and_reports_its_errors(t
     grid = grid.reshape(-1, 3)
     panel = {"contexts": grid, "values": grid[:, 0] * grid[:, 1], "proposals": grid[3:4], "title": "t"}
     ForkedPainter().draw(tmp_path / "child.png", panel)
-    plotting.heatmap_figure(tmp_path / "parent.png", [panel], panel_size=6.0, tight=True)
+    plotting.session_figure(tmp_path / "parent.png", panel)
     np.testing.assert_array_equal(
         matplotlib.image.imread(tmp_path / "child.png"), matplotlib.image.imread(tmp_path / "parent.png")
     )

@@ -39,18 +39,22 @@ def _subplots(nrows: int = 1, ncols: int = 1, **kwargs) -> tuple[Figure, object]
     return fig, fig.subplots(nrows, ncols, squeeze=squeeze)
 
 
-def _save(fig: Figure, path: str | Path | BinaryIO, *, tight: bool = False) -> Path | BinaryIO:
-    """Write ``fig`` as PNG to a file name (its folder created) or a binary file object;
-    ``tight`` crops the empty margins (instead of a tight layout: one drawing pass fewer)."""
-    if not tight:
+def _save(
+    fig: Figure, path: str | Path | BinaryIO, *, layout: bool = True, **savefig: Any
+) -> Path | BinaryIO:
+    """Write ``fig`` as PNG to a file name (its folder created) or a binary file object.
+
+    ``layout`` runs matplotlib's tight layout first (an extra drawing pass); without it the
+    figure's own margins are kept. ``savefig`` keywords go to :meth:`Figure.savefig`.
+    """
+    if layout:
         fig.tight_layout()
-    crop = {"bbox_inches": "tight", "pad_inches": 0.08} if tight else {}
     if hasattr(path, "write"):
-        fig.savefig(path, dpi=110, format="png", **crop)
+        fig.savefig(path, dpi=110, format="png", **savefig)
         return path
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, **crop)
+    fig.savefig(path, dpi=110, **savefig)
     return path
 
 
@@ -195,12 +199,11 @@ def heatmap_figure(
     suptitle: str = "",
     shared_scale: bool = False,
     panel_size: float = 3.0,
-    tight: bool = False,
 ) -> Path | BinaryIO:
     """Write a figure of heatmap panels; each panel is a dict of :func:`draw_heatmap` arguments.
 
-    ``path`` is a file name or a binary file object (PNG); ``tight`` crops the empty margins.
-    Panels with ``values=None`` show the region only, without a colour bar.
+    ``path`` is a file name or a binary file object (PNG). Panels with ``values=None`` show the
+    region only, without a colour bar.
     """
     n = len(panels)
     ncols = ncols or n
@@ -219,7 +222,7 @@ def heatmap_figure(
         ax.axis("off")
     if suptitle:
         fig.suptitle(suptitle)
-    return _save(fig, path, tight=tight)
+    return _save(fig, path)
 
 
 def session_panel(
@@ -285,6 +288,29 @@ def session_panel(
     return panel, warning
 
 
+def session_figure(out: str | Path | BinaryIO, panel: Mapping, panel_size: float = 6.0) -> Path | BinaryIO:
+    """Write one :func:`session_panel` as the teacher's picture (PNG), ``panel_size`` inches wide.
+
+    A teacher waits for this picture after every ``session next``, so it is drawn in a single
+    pass: the figure's height follows the panel's aspect ratio and the margins are fixed (in
+    inches) instead of a tight layout or a cropped bounding box (each of which draws the figure
+    once more), and the PNG is lightly compressed.
+    """
+    left, right, bottom, top, bar = 0.75, 0.25, 0.55, 0.65, 0.8  # margins, colour bar (inches)
+    fig, ax = _subplots(figsize=(panel_size, panel_size))
+    im = draw_heatmap(ax, **panel)
+    width = panel_size - left - right - (bar if im is not None else 0.0)
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    height = width * abs(y1 - y0) / abs(x1 - x0)
+    total = height + bottom + top
+    fig.set_size_inches(panel_size, total)
+    ax.set_position((left / panel_size, bottom / total, width / panel_size, height / total))
+    if im is not None:
+        bar_x = (left + width + 0.15) / panel_size
+        fig.colorbar(im, cax=fig.add_axes((bar_x, bottom / total, 0.15 / panel_size, height / total)))
+    return _save(fig, out, layout=False, pil_kwargs={"compress_level": 1})
+
+
 def session_map(
     session: Any,
     proposals: np.ndarray,
@@ -296,11 +322,11 @@ def session_map(
 ) -> str | None:
     """Write the top-down picture of a teaching session (PNG): heatmap, marks and proposals.
 
-    :func:`session_panel` drawn by :func:`heatmap_figure` (``panel_size`` inches wide, margins
-    cropped) to ``out`` (a file name or a binary file object). Returns the panel's warning.
+    :func:`session_panel` drawn by :func:`session_figure` to ``out`` (a file name or a binary
+    file object). Returns the panel's warning.
     """
     panel, warning = session_panel(session, proposals, grid=grid, n_yaw=n_yaw)
-    heatmap_figure(out, [panel], panel_size=panel_size, tight=True)
+    session_figure(out, panel, panel_size)
     return warning
 
 

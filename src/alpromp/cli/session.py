@@ -527,7 +527,7 @@ class ForkedPainter:
     def _write(path: Path | str, panel: dict) -> None:
         from alpromp import plotting
 
-        plotting.heatmap_figure(path, [panel], panel_size=6.0, tight=True)
+        plotting.session_figure(path, panel)
 
     def draw(self, path: Path, panel: dict) -> None:
         """Write ``panel`` as the PNG ``path``; raises ``OSError`` if the child could not."""
