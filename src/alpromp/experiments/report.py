@@ -59,18 +59,29 @@ def _success_table(s: dict) -> list[str]:
 def write_report(out: str | Path, summary: dict) -> Path:
     """Write ``report.md`` into ``out`` from a summary produced by
     :func:`alpromp.experiments.reproduce.reproduce`."""
-    out = Path(out)
-    s = summary["strategies"]
-    settings = summary["settings"]
-    figs = summary["figures"]
     lines = [
+        *_introduction(summary),
+        *_paper_budget_section(summary),
+        *_all_libraries_section(summary),
+        *_failure_section(summary),
+        *_figure_sections(summary),
+    ]
+    path = Path(out) / "report.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def _introduction(summary: dict) -> list[str]:
+    """Title, the run's settings and the configuration."""
+    settings, pool, region = summary["settings"], summary["pool"], summary["task_region"]
+    return [
         "# Active learning of ProMPs: simulated reproduction",
         "",
         f"Preset `{summary['preset']}`, seed {summary['seed']}. Task region (base frame): "
-        f"x {summary['task_region']['x']}, y {summary['task_region']['y']} m, all yaws. "
+        f"x {region['x']}, y {region['y']} m, all yaws. "
         f"Grid: {settings['grid_step']} m steps, {settings['n_yaw']} yaws; demonstration pool: "
-        f"{summary['pool']['feasible']} of {summary['pool']['contexts']} grid contexts demonstrated "
-        f"(grasp families {summary['pool']['families']}). "
+        f"{pool['feasible']} of {pool['contexts']} grid contexts demonstrated "
+        f"(grasp families {pool['families']}). "
         f"{settings['n_trials']} trials per strategy, {settings['n_demos']} demonstrations each, "
         f"{summary['n_test_poses']} random continuous test poses.",
         "",
@@ -78,6 +89,12 @@ def write_report(out: str | Path, summary: dict) -> Path:
         "(see `alpromp.configurations` and the README's ablation); the paper's method, configuration "
         "`paper`, is reported beside it for the paper's comparison.",
         "",
+    ]
+
+
+def _paper_budget_section(summary: dict) -> list[str]:
+    """The paper's protocol: the median library on :data:`PAPER_TEST_POSES` test poses."""
+    lines = [
         "## Task success at the paper's budget",
         "",
         "The paper's protocol: the median library by the validation metric, on "
@@ -87,20 +104,25 @@ def write_report(out: str | Path, summary: dict) -> Path:
         _row(["strategy", "median library: success / failure / infeasible", "paper (real robot)"]),
         _row(["---"] * 3),
     ]
-    for name, v in s.items():
+    for name, v in summary["strategies"].items():
         m = v["median_library"][f"test{PAPER_TEST_POSES}"]
         paper = "/".join(map(str, PAPER[name])) if name in PAPER else ""
         lines.append(
             _row([STRATEGY_LABELS[name], f"{m['success']} / {m['failure']} / {m['infeasible']}", paper])
         )
-    lines += [
+    return lines
+
+
+def _all_libraries_section(summary: dict) -> list[str]:
+    """Every library on every test pose, the paper's configuration beside it, and the verdict."""
+    lines = [
         "",
         "Beyond the paper: every library of every trial on every test pose. Episodes of one library are "
         "correlated, so the Wilson interval over pooled episodes is optimistic; the bootstrap interval "
         "over trials and the paired per-trial difference to random selection (same seeds, same test "
         "poses) are the ones to judge by.",
         "",
-        *_success_table(s),
+        *_success_table(summary["strategies"]),
     ]
     if summary.get("paper_configuration"):
         lines += [
@@ -114,34 +136,53 @@ def write_report(out: str | Path, summary: dict) -> Path:
         f"(Of the grid itself, {summary['grid_boundary_share']:.0%} of the contexts lie on the edge.)",
     ]
     if "greatest_mahalanobis_beats_random" in summary:
-        gm, rnd = s["greatest_mahalanobis"], s["random"]
-        diff = gm["paired_difference_vs_random"]
-        if diff["ci95"][0] > 0:
-            verdict = "beats random selection, beyond the trial-to-trial spread"
-        elif summary["greatest_mahalanobis_beats_random"]:
-            verdict = "beats random selection on average, but within the trial-to-trial spread"
-        else:
-            verdict = "does NOT beat random selection"
-        lines += [
-            "",
-            f"**Greatest Mahalanobis {verdict}** at {settings['n_demos']} demonstrations: "
-            f"{gm['success_rate']:.2f} vs {rnd['success_rate']:.2f} success rate over all test episodes, "
-            f"paired difference {diff['mean']:+.2f} (CI [{diff['ci95'][0]:+.2f}, {diff['ci95'][1]:+.2f}]). "
-            f"Greatest Mahalanobis put {gm['demo_boundary_share']:.0%} of its demonstrations on the region's "
-            f"edge (random: {rnd['demo_boundary_share']:.0%}); the failure reasons below say how the "
-            "remaining plans went wrong.",
-        ]
-    lines += ["", "Why episodes did not succeed (all libraries, all test poses):", ""]
+        lines += ["", _verdict(summary)]
+    return lines
+
+
+def _verdict(summary: dict) -> str:
+    """Whether Greatest Mahalanobis beats random selection, judged by the paired interval."""
+    s, n_demos = summary["strategies"], summary["settings"]["n_demos"]
+    gm, rnd = s["greatest_mahalanobis"], s["random"]
+    diff = gm["paired_difference_vs_random"]
+    if diff["ci95"][0] > 0:
+        verdict = "beats random selection, beyond the trial-to-trial spread"
+    elif summary["greatest_mahalanobis_beats_random"]:
+        verdict = "beats random selection on average, but within the trial-to-trial spread"
+    else:
+        verdict = "does NOT beat random selection"
+    return (
+        f"**Greatest Mahalanobis {verdict}** at {n_demos} demonstrations: "
+        f"{gm['success_rate']:.2f} vs {rnd['success_rate']:.2f} success rate over all test episodes, "
+        f"paired difference {diff['mean']:+.2f} (CI [{diff['ci95'][0]:+.2f}, {diff['ci95'][1]:+.2f}]). "
+        f"Greatest Mahalanobis put {gm['demo_boundary_share']:.0%} of its demonstrations on the region's "
+        f"edge (random: {rnd['demo_boundary_share']:.0%}); the failure reasons below say how the "
+        "remaining plans went wrong."
+    )
+
+
+def _failure_section(summary: dict) -> list[str]:
+    """The four most frequent reasons per strategy, and the outcome figures."""
+    figs = summary["figures"]
+    lines = ["", "Why episodes did not succeed (all libraries, all test poses):", ""]
     lines += [_row(["strategy", "reason", "episodes"]), _row(["---"] * 3)]
-    for name, v in s.items():
+    for name, v in summary["strategies"].items():
         for reason, n in list(v["reasons"].items())[:4]:
             lines.append(_row([STRATEGY_LABELS[name], reason, n]))
-    lines += [
+    return [
+        *lines,
         "",
         f"![outcomes of the median library]({figs['outcomes_median']})",
         f"![outcomes of all libraries]({figs['outcomes_all']})",
         f"![trial-to-trial spread]({figs['spread']})",
         "",
+    ]
+
+
+def _figure_sections(summary: dict) -> list[str]:
+    """Episodes, learning curves, the paper's qualitative figures and the run time."""
+    figs = summary["figures"]
+    lines = [
         "## What an episode looks like",
         "",
         "End state of the first test pose, executed by the first trial's library of each strategy "
@@ -166,7 +207,8 @@ def write_report(out: str | Path, summary: dict) -> Path:
         lines.append(f"![utilities of the four strategies]({figs['qualitative']})")
     if "mahal_sequence" in figs:
         lines.append(f"![Greatest Mahalanobis heatmaps, random vs active]({figs['mahal_sequence']})")
-    lines += [
+    return [
+        *lines,
         "",
         "## Feasible and infeasible regions (Fig. sampling(b))",
         "",
@@ -183,6 +225,3 @@ def write_report(out: str | Path, summary: dict) -> Path:
         "All numbers are in `summary.json`, `checkpoints.csv`, `test_episodes.csv` and `trials.json`.",
         "",
     ]
-    path = out / "report.md"
-    path.write_text("\n".join(lines))
-    return path

@@ -377,39 +377,16 @@ def execute(
     ik_info = kin.ik_info()
     if kin.refusal is not None:
         return done("infeasible", kin.refusal, wall_ik=kin.wall_ik, **ik_info)
-    ik, plan, wall_ik, dt = kin.ik, kin.plan, kin.wall_ik, world.dt
+    ik, plan, wall_ik = kin.ik, kin.plan, kin.wall_ik
 
-    # --- lift plan (pre-defined sequence: tcp straight up) -----------------------------
     t0 = time.perf_counter()
-    n_lift = 16
-    s = min_jerk(np.linspace(0.0, 1.0, n_lift))
-    lift_poses = np.repeat(poses[-1:], n_lift, axis=0)
-    lift_poses[:, 2] += lift * s
-    lift_times = np.linspace(0.0, lift_duration, n_lift)
-    lift_ik = solve_ik(world.model, lift_poses, ik.q[-1], times=lift_times)
-    lift_traj = JointTrajectory.from_waypoints(lift_times, lift_ik.q, dt)
+    lift_traj = _lift_trajectory(world, poses[-1], ik.q[-1], lift, lift_duration)
     wall_ik += time.perf_counter() - t0
 
-    # --- physics ----------------------------------------------------------------------
     t0 = time.perf_counter()
-    track(world, plan, hold_steps=int(0.25 / dt))
-    z0 = float(world.object_pose()[2])
-    both, width = close_gripper(world)
-    if drop_at is None:
-        track(world, lift_traj)
-    else:
-        k = int(np.clip(drop_at, 0.0, 1.0) * len(lift_traj))
-        first = JointTrajectory(lift_traj.q[:k], lift_traj.qd[:k], dt)
-        rest = JointTrajectory(lift_traj.q[k:], lift_traj.qd[k:], dt)
-        track(world, first)
-        world.command_gripper(GRIPPER_OPEN)
-        track(world, rest)
-    world.command_arm(lift_traj.q[-1])
-    world.step(int(0.5 / dt))
+    both, width, rise = _grasp_and_lift(world, plan, lift_traj, drop_at)
     wall_physics = time.perf_counter() - t0
 
-    rise = float(world.object_pose()[2]) - z0
-    c = world.contact_summary()
     info = {
         "lift_height": rise,
         "grip_width": width,
@@ -419,15 +396,56 @@ def execute(
         "final_qpos": world.data.qpos.copy(),
         **ik_info,
     }
+    return done(*_judge_grasp(both, rise, lift, world.contact_summary()), **info)
+
+
+def _lift_trajectory(
+    world: World, grasp_pose: np.ndarray, q_grasp: np.ndarray, lift: float, duration: float
+) -> JointTrajectory:
+    """The pre-defined lift after the grasp: the tcp straight up by ``lift`` (m), minimum jerk."""
+    n_lift = 16
+    s = min_jerk(np.linspace(0.0, 1.0, n_lift))
+    lift_poses = np.repeat(grasp_pose[None], n_lift, axis=0)
+    lift_poses[:, 2] += lift * s
+    lift_times = np.linspace(0.0, duration, n_lift)
+    lift_ik = solve_ik(world.model, lift_poses, q_grasp, times=lift_times)
+    return JointTrajectory.from_waypoints(lift_times, lift_ik.q, world.dt)
+
+
+def _grasp_and_lift(
+    world: World, plan: JointTrajectory, lift_traj: JointTrajectory, drop_at: float | None
+) -> tuple[bool, float, float]:
+    """The physics: track ``plan``, close the hand, lift (opening the hand at the ``drop_at``
+    fraction of the lift, for tests), and settle. Returns (both fingers touched the object on
+    closing, the grip width, how far the object rose (m))."""
+    dt = world.dt
+    track(world, plan, hold_steps=int(0.25 / dt))
+    z0 = float(world.object_pose()[2])
+    both, width = close_gripper(world)
+    if drop_at is None:
+        track(world, lift_traj)
+    else:
+        k = int(np.clip(drop_at, 0.0, 1.0) * len(lift_traj))
+        track(world, JointTrajectory(lift_traj.q[:k], lift_traj.qd[:k], dt))
+        world.command_gripper(GRIPPER_OPEN)
+        track(world, JointTrajectory(lift_traj.q[k:], lift_traj.qd[k:], dt))
+    world.command_arm(lift_traj.q[-1])
+    world.step(int(0.5 / dt))
+    return both, width, float(world.object_pose()[2]) - z0
+
+
+def _judge_grasp(both: bool, rise: float, lift: float, contacts: dict) -> tuple[str, str]:
+    """Status and reason of a grasp: held means risen by 3/4 of ``lift``, both fingers still
+    touching the object, and the object off the table."""
     if not both:
-        return done("failure", "fingers closed without touching the object on both sides", **info)
+        return "failure", "fingers closed without touching the object on both sides"
     problems = []
     if rise < 0.75 * lift:
         problems.append(f"object rose only {rise * 100:.1f} cm of {lift * 100:.0f} cm")
-    if not (c["left"] and c["right"]):
+    if not (contacts["left"] and contacts["right"]):
         problems.append("object no longer touches both fingers")
-    if c["object_table"]:
+    if contacts["object_table"]:
         problems.append("object touches the table")
     if problems:
-        return done("failure", "; ".join(problems), **info)
-    return done("success", f"held: object rose {rise * 100:.1f} cm with the hand", **info)
+        return "failure", "; ".join(problems)
+    return "success", f"held: object rose {rise * 100:.1f} cm with the hand"
