@@ -24,8 +24,9 @@ region:
 # is alpromp.sim.teacher.DRILL_FOOTPRINT: battery and handle behind, head and chuck in front.
 footprint: [-0.05, 0.215, -0.04, 0.04]
 
-# Acquisition strategy: greatest_mahalanobis (the paper's proposal), least_confident,
-# min_margin, max_entropy, random, or feasibility (two-class entropy, Sec. V-C).
+# Acquisition strategy, a name of alpromp.strategies: greatest_mahalanobis (the paper's
+# proposal), least_confident, min_margin, max_entropy, random, or feasibility (two-class
+# entropy, Sec. V-C).
 strategy: greatest_mahalanobis
 seed: 0                        # every random choice derives from it: sessions replay exactly
 object_height: -0.10           # z of the object frame origin in the base frame (sim: drill handle centre)

@@ -1,7 +1,9 @@
 """Acquisition functions for active learning of a ProMP library (Secs. III-C and III-D).
 
 Every utility scores candidate contexts :math:`\\eta` (shape ``(C, 3)``): **higher = more
-informative**. All are vectorised over candidates, ProMPs and grasp-GMM components.
+informative**. All are vectorised over candidates, ProMPs and grasp-GMM components. The
+strategies that :func:`utilities` and :func:`query` take by name are the registered objects of
+:mod:`alpromp.strategies`, built on these functions.
 
 For candidate :math:`\\eta`, grasp component :math:`r` (weight :math:`\\beta_r`, mapped to the
 base frame as :math:`\\tilde y_r = \\tilde\\mu_r`, :math:`\\tilde\\Sigma_r`, see
@@ -51,7 +53,6 @@ of the same formulas (:func:`_batched_log_likelihoods`).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,7 +70,6 @@ from alpromp.promp import ProMP
 
 ConditionModel = GraspPoseGMM | StartPoseModel
 
-STRATEGIES = ("random", "least_confident", "min_margin", "max_entropy", "greatest_mahalanobis")
 _CHUNK_MATRICES = 4_096  # (candidate, ProMP, component) triples per vectorised block
 # entries (i, k) of a pose covariance that change sign when the quaternion is negated
 _CROSS = np.zeros((7, 7))
@@ -676,13 +676,6 @@ def greatest_mahalanobis(
     return out
 
 
-_POSTERIOR_UTILITIES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
-    "least_confident": least_confident,
-    "min_margin": min_margin,
-    "max_entropy": max_entropy,
-}
-
-
 def utilities(
     strategy: str,
     library: ProMPLibrary,
@@ -692,17 +685,14 @@ def utilities(
     rng: np.random.Generator | int | None = None,
     likelihood: str = "conditioned",
 ) -> np.ndarray:
-    """Utilities ``(C,)`` of ``strategy`` (one of :data:`STRATEGIES`) for candidate contexts
-    (``likelihood``: see :func:`log_likelihoods`)."""
-    if strategy not in STRATEGIES:
-        raise ValueError(f"unknown strategy {strategy!r}; choose one of {', '.join(STRATEGIES)}")
+    """Utilities ``(C,)`` of the registered ``strategy`` (see :mod:`alpromp.strategies`) for
+    candidate contexts (``likelihood``: see :func:`log_likelihoods`; ``rng``: the random
+    strategy's seed or generator)."""
+    from alpromp.strategies import AcquisitionModel, get_strategy  # that module builds on this one
+
+    chosen = get_strategy(strategy)
     ctx = check_contexts(contexts)
-    if strategy == "random":
-        return np.random.default_rng(rng).random(len(ctx))
-    if strategy == "greatest_mahalanobis":
-        return greatest_mahalanobis(library, grasp_model, ctx, grasp_phase)
-    log_lik = log_likelihoods(library, grasp_model, ctx, grasp_phase, likelihood)
-    return _POSTERIOR_UTILITIES[strategy](class_posteriors(log_lik))
+    return chosen.utilities(AcquisitionModel(library, grasp_model, grasp_phase, likelihood, rng), ctx)
 
 
 def query(

@@ -85,8 +85,9 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     ----------
     config : mapping
         ``region`` (mapping with ``x``, ``y`` and optionally ``yaw``, each ``[lo, hi]``;
-        numbers or expressions like ``-pi``), ``strategy``, ``seed``, ``object_height``,
-        ``n_initial`` and any other learner parameter at the top level or under ``hyper``;
+        numbers or expressions like ``-pi``), ``strategy`` (a name of :mod:`alpromp.strategies`),
+        ``seed``, ``object_height``, ``n_initial`` and any other learner parameter at the top
+        level or under ``hyper``;
         session options ``name``, ``description``, ``snapshot_every`` and ``footprint`` (the
         object's outline seen from above, ``[x_min, x_max, y_min, y_max]`` in its own frame,
         metres; drawn on the pictures).

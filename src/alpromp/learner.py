@@ -10,11 +10,14 @@ Determinism: every random draw uses a generator seeded by ``(seed, number of lab
 purpose)``, so the learner carries no RNG state: proposing twice without new data gives the
 same proposal, and replaying the same labels reproduces the same learner exactly.
 
-Feasible / infeasible regions (Sec. V-C): with ``strategy="feasibility"`` the ProMP mixture is the
-positive class (Eq. (5) at the grasp, mixing weights :math:`\\pi_j = N_j / N`) and
-a GMM over the *positions* ``(x, y)`` of contexts labelled infeasible is the negative class (a
-uniform density over the region until the first label); the utility is the two-class entropy.
-The two densities are calibrated against each other, see :meth:`ActiveLearner.feasible_probability`.
+Strategies are the registered objects of :mod:`alpromp.strategies`, named by ``strategy``.
+
+Feasible / infeasible regions (Sec. V-C): the ProMP mixture is the positive class (Eq. (5) at
+the grasp, mixing weights :math:`\\pi_j = N_j / N`) and a GMM over the *positions* ``(x, y)`` of
+contexts labelled infeasible (:data:`NEGATIVE_GMM`) is the negative class (a uniform density
+over the region until the first label). The two densities are calibrated against each other,
+see :meth:`ActiveLearner.feasible_probability`; ``strategy="feasibility"`` proposes where the
+two-class entropy of that probability is highest.
 
 Frames (``frame``): the paper's ProMPs hold trajectories in the robot base frame
 (``frame="base"``); the via-point that depends on the context is the grasp, the grasp GMM's
@@ -54,11 +57,11 @@ from alpromp.context import (
 from alpromp.library import AddResult, ProMPLibrary
 from alpromp.poses import check_poses, make_continuous
 from alpromp.promp import ProMP
+from alpromp.strategies import AcquisitionModel, get_strategy
 
 if TYPE_CHECKING:
     from sklearn.mixture import GaussianMixture
 
-LEARNER_STRATEGIES = (*acquisition.STRATEGIES, "feasibility")
 FRAMES = ("object", "base")
 PLAN_SELECTIONS = ("weighted_mahalanobis", "mahalanobis")
 LIKELIHOODS = acquisition.LIKELIHOODS
@@ -69,6 +72,9 @@ PlanCheck = Callable[[np.ndarray, np.ndarray, np.ndarray], "str | None"]
 # sqrt(scipy.stats.chi2.ppf(0.95, df=7)), written out: scipy.stats costs a second of start-up
 # (tests/test_learner.py checks the value)
 COVERAGE_RADIUS = 3.7506186755440987
+#: The negative class of Sec. V-C: a GMM over infeasible positions with at most this many
+#: components (chosen by BIC) and this covariance regularisation (m^2), see :func:`fit_gmm`.
+NEGATIVE_GMM = {"max_components": 4, "reg_covar": 1e-3}
 
 
 @dataclass(frozen=True)
@@ -117,8 +123,10 @@ class ActiveLearner:
     ----------
     task_region : TaskRegion
     strategy : str
-        One of ``random``, ``least_confident``, ``min_margin``, ``max_entropy``,
-        ``greatest_mahalanobis`` (default) or ``feasibility`` (two-class entropy, Sec. V-C).
+        Name of a registered strategy (:func:`~alpromp.strategies.strategy_names`): ``random``,
+        ``least_confident``, ``min_margin``, ``max_entropy``, ``greatest_mahalanobis``
+        (default), ``feasibility`` (two-class entropy, Sec. V-C) or one of your own
+        (:func:`~alpromp.strategies.register_strategy`).
     seed : int
     object_height : float
         Height of the object frame origin in the base frame.
@@ -248,10 +256,7 @@ class ActiveLearner:
     def _validate(self) -> None:
         if not isinstance(self.task_region, TaskRegion):
             raise ValueError("task_region must be a TaskRegion")
-        if self.strategy not in LEARNER_STRATEGIES:
-            raise ValueError(
-                f"unknown strategy {self.strategy!r}; choose one of {', '.join(LEARNER_STRATEGIES)}"
-            )
+        get_strategy(self.strategy)  # a clear error for an unknown name
         if self.frame not in FRAMES:
             raise ValueError(f"frame must be one of {FRAMES}, got {self.frame!r}")
         if self.plan_selection not in PLAN_SELECTIONS:
@@ -400,7 +405,8 @@ class ActiveLearner:
         if not getattr(self, "infeasible_", None):
             return None
         if self._negative_fit is None:
-            self._negative_fit = fit_gmm(_features(np.array(self.infeasible_)), 4, 1e-3, self.seed)
+            positions = _features(np.array(self.infeasible_))
+            self._negative_fit = fit_gmm(positions, **NEGATIVE_GMM, seed=self.seed)
         return self._negative_fit
 
     def _remove_candidate(self, context: np.ndarray) -> None:
@@ -418,23 +424,26 @@ class ActiveLearner:
 
     # ------------------------------------------------------------------ utilities
     def utilities(self, contexts: object, strategy: str | None = None) -> np.ndarray:
-        """Utilities ``(C,)`` of ``strategy`` (default: this learner's) at ``contexts``.
+        """Utilities ``(C,)`` of the registered ``strategy`` (default: this learner's) at ``contexts``.
 
         Raises
         ------
         ValueError
-            For model-based strategies before the first demonstration.
+            For an unknown strategy, and for model-based strategies before the first demonstration.
         """
         self._ensure_state()
-        strategy = strategy or self.strategy
+        chosen = get_strategy(strategy or self.strategy)
         ctx = check_contexts(contexts)
-        if strategy == "feasibility":
-            return self._feasibility_entropy(ctx)
-        if strategy != "random" and self.n_demos == 0:
-            raise ValueError(f"strategy {strategy!r} needs at least one demonstration")
+        if chosen.needs_model and self.n_demos == 0:
+            raise ValueError(f"strategy {chosen.name!r} needs at least one demonstration")
+        return chosen.utilities(self._acquisition_model(), ctx)
+
+    def _acquisition_model(self) -> AcquisitionModel:
+        """What the strategies score with: the library, its via-point model, the random draws'
+        generator (seeded by the labels so far) and the two-class model of Sec. V-C."""
         model, phase = self._condition_model()
-        return acquisition.utilities(
-            strategy, self.library_, model, ctx, phase, rng=self._rng(1), likelihood=self.likelihood
+        return AcquisitionModel(
+            self.library_, model, phase, self.likelihood, self._rng(1), self.feasible_probability
         )
 
     def _log_feasible_density(self, ctx: np.ndarray) -> np.ndarray:
@@ -476,11 +485,6 @@ class ActiveLearner:
             log_neg = self.negative_model_.score_samples(_features(ctx)) + offset
         return np.exp(log_pos - np.logaddexp(log_pos, log_neg))
 
-    def _feasibility_entropy(self, ctx: np.ndarray) -> np.ndarray:
-        p = np.clip(self.feasible_probability(ctx), 1e-300, 1.0)
-        q = np.clip(1.0 - p, 1e-300, 1.0)
-        return -(p * np.log(p) + q * np.log(q))
-
     def region_greatest_mahalanobis(self) -> np.ndarray:
         """Greatest Mahalanobis Distance at every region grid context (``inf`` before any demo)."""
         self._ensure_state()
@@ -501,16 +505,19 @@ class ActiveLearner:
         if k < 1:
             raise ValueError("batch_size must be at least 1")
         rng = self._rng(0)
+        # random sampling until the strategy can score candidates, and for one that needs no model
+        needs_model = get_strategy(self.strategy).needs_model
+        at_random = self.n_labels < self.n_initial or self.n_demos == 0 or not needs_model
         if self.candidates == "grid":
             pool = self.grid_[self.available_]
             if len(pool) == 0:
                 raise ValueError("every grid candidate has been labelled")
             k = min(k, len(pool))
-            if self.n_labels < self.n_initial or self.n_demos == 0 or self.strategy == "random":
+            if at_random:
                 return pool[rng.choice(len(pool), size=k, replace=False)]
             # ties (e.g. LC / MM / ME with one ProMP, or saturated posteriors) broken at random
             return pool[acquisition.select(self.utilities(pool), k, tie_breaking=rng)]
-        if self.n_labels < self.n_initial or self.n_demos == 0 or self.strategy == "random":
+        if at_random:
             return self.task_region.sample(k, rng)
         return self._refine(self.task_region.sample(self.n_dense, rng), k, rng)
 

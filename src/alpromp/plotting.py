@@ -20,14 +20,20 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
     from matplotlib.image import AxesImage
 
-STRATEGY_LABELS = {
-    "random": "Random",
-    "least_confident": "Least Confident",
-    "min_margin": "Minimum Margin",
-    "max_entropy": "Max Entropy",
-    "greatest_mahalanobis": "Greatest Mahalanobis",
-    "feasibility": "Feasible/infeasible entropy",
-}
+    from alpromp.strategies import Strategy
+
+
+def _registered(name: str | None) -> Strategy | None:
+    """The strategy registered as ``name``, None for another name (e.g. a configuration's)."""
+    from alpromp import strategies  # imported here: the drawing child needs no scipy
+
+    return strategies.get_strategy(name) if name in strategies.strategy_names() else None
+
+
+def _label(name: str) -> str:
+    """A series' name in a figure: the strategy's label, or ``name`` itself."""
+    strategy = _registered(name)
+    return name if strategy is None else strategy.label
 
 
 def _subplots(nrows: int = 1, ncols: int = 1, **kwargs) -> tuple[Figure, object]:
@@ -264,7 +270,8 @@ def session_panel(
     demos = session.contexts("demonstration")  # contexts only: no demonstration's arrays are read
     values, warning = None, None
     title = f"{session.config.get('name')}: next object pose(s)\n"
-    if len(demos) == 0 and strategy != "random":
+    chosen = _registered(strategy)
+    if len(demos) == 0 and (chosen is None or chosen.needs_model):
         title += "(no heatmap before the first demonstration)"
     else:
         try:
@@ -308,7 +315,7 @@ def learning_curves(path: str | Path, curves: Mapping[str, Mapping], ylabel: str
     """Line plot per strategy; ``curves[name]`` has lists ``x``, ``median``, optional ``low``/``high``."""
     fig, ax = _subplots(figsize=(6, 4))
     for name, c in curves.items():
-        ax.plot(c["x"], c["median"], marker="o", label=STRATEGY_LABELS.get(name, name))
+        ax.plot(c["x"], c["median"], marker="o", label=_label(name))
         if "low" in c:
             ax.fill_between(c["x"], c["low"], c["high"], alpha=0.15)
     ax.set_xlabel("number of demonstrations")
@@ -328,7 +335,7 @@ def outcome_bars(path: str | Path, counts: Mapping[str, Mapping[str, int]], titl
         vals = np.array([counts[n].get(status, 0) for n in names], dtype=float)
         ax.bar(range(len(names)), vals, bottom=bottom, color=color, label=status)
         bottom += vals
-    ax.set_xticks(range(len(names)), [STRATEGY_LABELS.get(n, n) for n in names], rotation=20, fontsize=8)
+    ax.set_xticks(range(len(names)), [_label(n) for n in names], rotation=20, fontsize=8)
     ax.set_ylabel("test episodes")
     ax.set_title(title)
     ax.legend(fontsize=8)
@@ -346,7 +353,7 @@ def spread_plot(
     rng = np.random.default_rng(0)
     for i, d in enumerate(data):
         ax.scatter(i + rng.uniform(-0.12, 0.12, len(d)), d, s=14, alpha=0.7)
-    ax.set_xticks(range(len(names)), [STRATEGY_LABELS.get(n, n) for n in names], rotation=20, fontsize=8)
+    ax.set_xticks(range(len(names)), [_label(n) for n in names], rotation=20, fontsize=8)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3, axis="y")

@@ -47,7 +47,9 @@ def group() -> None:
 @click.option(
     "--test-poses", "n_test", type=click.IntRange(min=1), default=None, help="Override: number of test poses."
 )
-@click.option("--strategies", default=None, help="Override: comma-separated strategies.")
+@click.option(
+    "--strategies", default=None, help="Override: comma-separated strategy names (of alpromp.strategies)."
+)
 @click.option(
     "--configuration",
     default=None,

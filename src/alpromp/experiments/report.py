@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from alpromp.plotting import STRATEGY_LABELS
+from alpromp.strategies import get_strategy
 
 PAPER = {"random": (2, 3, 5), "greatest_mahalanobis": (6, 3, 1)}
 #: Test poses of the paper's protocol (its median library on the real robot).
@@ -42,7 +42,7 @@ def _success_table(s: dict) -> list[str]:
         lines.append(
             _row(
                 [
-                    STRATEGY_LABELS[name],
+                    get_strategy(name).label,
                     f"{v['success_rate']:.2f}",
                     f"[{lo:.2f}, {hi:.2f}]",
                     f"[{tlo:.2f}, {thi:.2f}]",
@@ -91,7 +91,7 @@ def write_report(out: str | Path, summary: dict) -> Path:
         m = v["median_library"][f"test{PAPER_TEST_POSES}"]
         paper = "/".join(map(str, PAPER[name])) if name in PAPER else ""
         lines.append(
-            _row([STRATEGY_LABELS[name], f"{m['success']} / {m['failure']} / {m['infeasible']}", paper])
+            _row([get_strategy(name).label, f"{m['success']} / {m['failure']} / {m['infeasible']}", paper])
         )
     lines += [
         "",
@@ -135,7 +135,7 @@ def write_report(out: str | Path, summary: dict) -> Path:
     lines += [_row(["strategy", "reason", "episodes"]), _row(["---"] * 3)]
     for name, v in s.items():
         for reason, n in list(v["reasons"].items())[:4]:
-            lines.append(_row([STRATEGY_LABELS[name], reason, n]))
+            lines.append(_row([get_strategy(name).label, reason, n]))
     lines += [
         "",
         f"![outcomes of the median library]({figs['outcomes_median']})",
@@ -147,7 +147,7 @@ def write_report(out: str | Path, summary: dict) -> Path:
         "End state of the first test pose, executed by the first trial's library of each strategy "
         "(status and reason in `test_episodes.csv`):",
         "",
-        *(f"![{STRATEGY_LABELS[n]}]({f})" for n, f in figs.get("episodes", {}).items()),
+        *(f"![{get_strategy(n).label}]({f})" for n, f in figs.get("episodes", {}).items()),
         "",
         "## Learning curves",
         "",

@@ -29,7 +29,6 @@ import numpy as np
 from scipy import stats
 
 from alpromp import __version__, plotting
-from alpromp.acquisition import STRATEGIES
 from alpromp.configurations import get_configuration
 from alpromp.context import TaskRegion
 from alpromp.experiments.cache import source_digest
@@ -37,6 +36,11 @@ from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import build_pool, pool_key
 from alpromp.experiments.report import PAPER_TEST_POSES, write_report
 from alpromp.experiments.trials import TrialConfig, run_feasibility, run_trial_cached
+from alpromp.strategies import get_strategy
+
+#: The selection strategies the paper compares (Sec. V-B), names of :mod:`alpromp.strategies`;
+#: the feasible/infeasible entropy has a scenario of its own (Sec. V-C).
+COMPARED_STRATEGIES = ("random", "least_confident", "min_margin", "max_entropy", "greatest_mahalanobis")
 
 
 @dataclass(frozen=True)
@@ -52,7 +56,7 @@ class Preset:
     n_test: int
     n_curve: int
     feasibility_labels: int
-    strategies: tuple[str, ...] = STRATEGIES
+    strategies: tuple[str, ...] = COMPARED_STRATEGIES
     #: Named configuration of :mod:`alpromp.configurations` for every strategy.
     configuration: str = "default"
     #: Strategies also run with the paper's configuration, reported beside (the paper's comparison).
@@ -250,7 +254,7 @@ def _figures(
     first = {t["strategy"]: t for t in trials if t["seed"] == min(tt["seed"] for tt in trials)}
     k = preset.heatmap_at[len(preset.heatmap_at) // 2]
     panels = []
-    for s in ("least_confident", "min_margin", "max_entropy", "greatest_mahalanobis"):
+    for s in preset.strategies:  # those with a model record their own utilities (run_trial)
         t = first.get(s)
         if t is None or str(k) not in t["heatmaps"] or s not in t["heatmaps"][str(k)]:
             continue
@@ -259,7 +263,7 @@ def _figures(
                 "contexts": grid,
                 "values": np.array(t["heatmaps"][str(k)][s]),
                 "demos": np.array(t["demo_contexts"][:k]),
-                "title": f"{plotting.STRATEGY_LABELS[s]} after {k} demos",
+                "title": f"{get_strategy(s).label} after {k} demos",
             }
         )
     if panels:
@@ -276,7 +280,7 @@ def _figures(
                         "contexts": grid,
                         "values": np.array(t["heatmaps"][str(n)]["greatest_mahalanobis"]),
                         "demos": np.array(t["demo_contexts"][:n]),
-                        "title": f"{plotting.STRATEGY_LABELS[s]}: GM after {n}",
+                        "title": f"{get_strategy(s).label}: GM after {n}",
                     }
                 )
     if rows:
@@ -400,9 +404,8 @@ def reproduce(
         raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
     base = PRESETS[preset] if isinstance(preset, str) else preset
     p = replace(base, **overrides)
-    unknown = [s for s in p.strategies if s not in STRATEGIES]
-    if unknown:
-        raise ValueError(f"unknown strategies {unknown}; choose from {', '.join(STRATEGIES)}")
+    for s in (*p.strategies, *p.paper_strategies):
+        get_strategy(s)  # a clear error for an unknown name
     get_configuration(p.configuration)  # a clear error for an unknown name
     if min(p.n_trials, p.n_demos, p.n_test) < 1:
         raise ValueError("n_trials, n_demos and n_test must be at least 1")

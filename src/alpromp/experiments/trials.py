@@ -21,8 +21,7 @@ import numpy as np
 from alpromp.configurations import get_configuration
 from alpromp.experiments.pool import DemoPool
 from alpromp.learner import ActiveLearner, PlanCheck, TaskRegion
-
-QUALITATIVE = ("least_confident", "min_margin", "max_entropy", "greatest_mahalanobis")
+from alpromp.strategies import get_strategy
 
 
 @dataclass
@@ -182,9 +181,9 @@ def run_trial(job: dict) -> dict:
         n = learner.n_demos
         if not demonstrated:
             continue
-        if n in config.heatmap_at:
+        if n in config.heatmap_at:  # the validation metric, and the strategy's own utilities if it has any
             maps = {"greatest_mahalanobis": learner.region_greatest_mahalanobis().tolist()}
-            if job["strategy"] in QUALITATIVE and job["strategy"] != "greatest_mahalanobis":
+            if get_strategy(job["strategy"]).needs_model and job["strategy"] not in maps:
                 maps[job["strategy"]] = learner.utilities(grid).tolist()
             heatmaps[str(n)] = maps  # string keys: the record round-trips through JSON
         if n == config.n_demos:

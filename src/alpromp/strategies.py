@@ -1,0 +1,208 @@
+"""Acquisition strategies as registered objects (Secs. III-C and V-C).
+
+A :class:`Strategy` scores candidate contexts: ``utilities(model, contexts) -> (C,)``, **higher
+= more informative** (the convention of modAL and scikit-activeml), where ``model`` is an
+:class:`AcquisitionModel`: the ProMP library, its via-point model and what else a strategy may
+need. Every strategy has a ``name`` (what configurations, session files and ``--strategies``
+say), a ``label`` (figures and reports) and ``needs_model`` (whether it needs at least one
+demonstration). Both :func:`alpromp.acquisition.utilities` (the function-level API, no learner)
+and :meth:`alpromp.learner.ActiveLearner.utilities` look strategies up here by name, and both
+select with :func:`alpromp.acquisition.select`.
+
+Registered (in this order, :func:`strategy_names`):
+
+``random``
+    Uniform random utilities (no model).
+``least_confident``, ``min_margin``, ``max_entropy``
+    Uncertainty sampling, Eqs. (11), (12) and (13), of the class posteriors
+    :math:`p(z \\mid \\eta)` (Eq. (18) with the likelihood of Eq. (17)).
+``greatest_mahalanobis``
+    The Greatest Mahalanobis Distance, Eq. (14) (the paper's proposal).
+``feasibility``
+    The two-class entropy of the feasible / infeasible scenario (Sec. V-C): the ProMP mixture
+    is the feasible class, a GMM over the infeasible contexts the infeasible one, and the
+    utility is the entropy (Eq. (13) with two classes) of the learner's
+    :meth:`~alpromp.learner.ActiveLearner.feasible_probability`. It therefore needs a learner;
+    the name is the one stored in existing session configurations.
+
+A user's own strategy subclasses :class:`Strategy` and is registered with
+:func:`register_strategy`; ``ActiveLearner(strategy=its_name)`` then uses it, and so does
+``acquisition.utilities(its_name, ...)``. Registration lasts for the process: a session that
+names the strategy opens where the strategy has been registered again (as with
+:func:`alpromp.store.register_learner`), and worker processes of the experiments know only the
+strategies registered on import.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from alpromp import acquisition
+from alpromp.library import ProMPLibrary
+
+__all__ = [
+    "AcquisitionModel",
+    "Strategy",
+    "get_strategy",
+    "register_strategy",
+    "strategy_names",
+]
+
+
+@dataclass(frozen=True)
+class AcquisitionModel:
+    """What a strategy scores candidate contexts with.
+
+    Attributes
+    ----------
+    library : ProMPLibrary or None
+        The ProMP library (None, or empty, before the first demonstration).
+    condition_model : GraspPoseGMM or StartPoseModel or None
+        The via-point model of the library's ProMPs (see :mod:`alpromp.acquisition`).
+    phase : float
+        Phase of the via-point (the ``grasp_phase`` of :mod:`alpromp.acquisition`).
+    likelihood : {"conditioned", "marginal"}
+        :math:`p(\\eta \\mid z)` of the posterior-based strategies, see
+        :func:`~alpromp.acquisition.log_likelihoods`.
+    rng : Generator or int or None
+        Seed or generator of the random strategy's draws.
+    feasible_probability : callable or None
+        ``contexts (C, 3) -> p(feasible | eta) (C,)``, the learner's two-class model
+        (:meth:`~alpromp.learner.ActiveLearner.feasible_probability`); None without a learner.
+    """
+
+    library: ProMPLibrary | None = None
+    condition_model: acquisition.ConditionModel | None = None
+    phase: float = 1.0
+    likelihood: str = "conditioned"
+    rng: np.random.Generator | int | None = None
+    feasible_probability: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def class_posteriors(self, contexts: np.ndarray) -> np.ndarray:
+        """:math:`p(z \\mid \\eta)` ``(C, J)``, Eq. (18) with the likelihood of Eq. (17)."""
+        log_lik = acquisition.log_likelihoods(
+            self.library, self.condition_model, contexts, self.phase, self.likelihood
+        )
+        return acquisition.class_posteriors(log_lik)
+
+    def greatest_mahalanobis(self, contexts: np.ndarray) -> np.ndarray:
+        """The Greatest Mahalanobis Distance ``(C,)``, Eq. (14)."""
+        return acquisition.greatest_mahalanobis(self.library, self.condition_model, contexts, self.phase)
+
+
+class Strategy(ABC):
+    """An acquisition strategy: utilities of candidate contexts given the model.
+
+    Subclasses set the attributes and implement :meth:`utilities`.
+
+    Attributes
+    ----------
+    name : str
+        The strategy's name in configurations, session files and the CLI.
+    label : str
+        Its name in figures and reports.
+    needs_model : bool
+        Whether :meth:`utilities` needs the fitted model (at least one demonstration).
+        :class:`~alpromp.learner.ActiveLearner` proposes for a strategy that needs none by
+        seeded random sampling of the candidates, as it does before its first demonstration.
+    """
+
+    name: str
+    label: str
+    needs_model: bool = True
+
+    @abstractmethod
+    def utilities(self, model: AcquisitionModel, contexts: np.ndarray) -> np.ndarray:
+        """Utilities ``(C,)`` of checked contexts ``(C, 3)``: higher = more informative."""
+
+
+class _Random(Strategy):
+    name, label, needs_model = "random", "Random", False
+
+    def utilities(self, model: AcquisitionModel, contexts: np.ndarray) -> np.ndarray:
+        return np.random.default_rng(model.rng).random(len(contexts))
+
+
+class _Posterior(Strategy):
+    """An uncertainty-sampling measure of the class posteriors (Eqs. (11)-(13))."""
+
+    def __init__(self, name: str, label: str, measure: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.name = name
+        self.label = label
+        self.measure = measure
+
+    def utilities(self, model: AcquisitionModel, contexts: np.ndarray) -> np.ndarray:
+        return self.measure(model.class_posteriors(contexts))
+
+
+class _GreatestMahalanobis(Strategy):
+    name, label = "greatest_mahalanobis", "Greatest Mahalanobis"
+
+    def utilities(self, model: AcquisitionModel, contexts: np.ndarray) -> np.ndarray:
+        return model.greatest_mahalanobis(contexts)
+
+
+class _FeasibleInfeasibleEntropy(Strategy):
+    """Entropy of the two classes feasible / infeasible (Sec. V-C), in nats."""
+
+    name, label = "feasibility", "Feasible/infeasible entropy"
+
+    def utilities(self, model: AcquisitionModel, contexts: np.ndarray) -> np.ndarray:
+        if model.feasible_probability is None:
+            raise ValueError(
+                f"strategy {self.name!r} needs a learner's feasible probability (its infeasible "
+                "labels): use ActiveLearner.utilities"
+            )
+        p = np.clip(model.feasible_probability(contexts), 1e-300, 1.0)
+        q = np.clip(1.0 - p, 1e-300, 1.0)
+        return -(p * np.log(p) + q * np.log(q))
+
+
+_REGISTRY: dict[str, Strategy] = {}
+
+
+def register_strategy(strategy: Strategy) -> Strategy:
+    """Register ``strategy`` under its ``name`` (for this process) and return it.
+
+    Raises
+    ------
+    ValueError
+        If ``strategy`` is not a :class:`Strategy` with a non-empty ``name`` and a ``label``,
+        or its name is taken.
+    """
+    if not isinstance(strategy, Strategy):
+        raise ValueError(f"a strategy must be a Strategy instance, got {strategy!r}")
+    name, label = getattr(strategy, "name", None), getattr(strategy, "label", None)
+    if not (isinstance(name, str) and name) or not isinstance(label, str):
+        raise ValueError(f"a strategy needs a non-empty str name and a str label, got {name!r}, {label!r}")
+    if name in _REGISTRY:
+        raise ValueError(f"strategy {name!r} is already registered")
+    _REGISTRY[name] = strategy
+    return strategy
+
+
+def get_strategy(name: str) -> Strategy:
+    """The strategy registered as ``name``; a ``ValueError`` listing the names if there is none."""
+    if not isinstance(name, str) or name not in _REGISTRY:
+        raise ValueError(f"unknown strategy {name!r}; choose one of {', '.join(_REGISTRY)}")
+    return _REGISTRY[name]
+
+
+def strategy_names() -> tuple[str, ...]:
+    """Names of the registered strategies, in registration order."""
+    return tuple(_REGISTRY)
+
+
+for _builtin in (
+    _Random(),
+    _Posterior("least_confident", "Least Confident", acquisition.least_confident),
+    _Posterior("min_margin", "Minimum Margin", acquisition.min_margin),
+    _Posterior("max_entropy", "Max Entropy", acquisition.max_entropy),
+    _GreatestMahalanobis(),
+    _FeasibleInfeasibleEntropy(),
+):
+    register_strategy(_builtin)

@@ -1,0 +1,142 @@
+"""The strategy registry: names, lookup, every built-in strategy, and a user's own strategy."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from alpromp import acquisition, strategies
+from alpromp.learner import ActiveLearner
+from alpromp.strategies import AcquisitionModel, Strategy, get_strategy, register_strategy, strategy_names
+from conftest import build_gmm, build_library, random_contexts
+from test_learner import REGION, fake_demo, teach
+
+BUILT_IN = ("random", "least_confident", "min_margin", "max_entropy", "greatest_mahalanobis", "feasibility")
+
+
+class NearestX(Strategy):
+    """Prefers contexts whose x is nearest ``target`` (needs the model only to count its ProMPs)."""
+
+    label = "Nearest x"
+
+    def __init__(self, name: str = "nearest_x", target: float = 0.6, needs_model: bool = True) -> None:
+        self.name = name
+        self.target = target
+        self.needs_model = needs_model
+
+    def utilities(self, model: AcquisitionModel, contexts: np.ndarray) -> np.ndarray:
+        assert not self.needs_model or model.library.n_promps >= 1
+        return -np.abs(contexts[:, 0] - self.target)
+
+
+@pytest.fixture
+def registry(monkeypatch):
+    """A copy of the registry for the test to add to (the built-ins stay as they are)."""
+    monkeypatch.setattr(strategies, "_REGISTRY", dict(strategies._REGISTRY))
+
+
+@pytest.fixture(scope="module")
+def learner():
+    """A small fitted learner with demonstrations and infeasible labels."""
+    out = teach(ActiveLearner(REGION, seed=1, grid_step=0.1, n_yaw=4), 5)
+    out.add_infeasible([0.58, 0.0, 0.0])
+    out.add_infeasible([0.6, 0.05, 1.0])
+    return out
+
+
+def test_the_built_in_strategies_are_registered_in_order():
+    assert strategy_names() == BUILT_IN
+    labels = [get_strategy(n).label for n in BUILT_IN]
+    assert labels[1:4] == ["Least Confident", "Minimum Margin", "Max Entropy"]
+    assert len(set(labels)) == len(labels) and all(labels)
+    assert [get_strategy(n).needs_model for n in BUILT_IN] == [False, True, True, True, True, True]
+    assert all(get_strategy(n).name == n for n in BUILT_IN)
+
+
+@pytest.mark.parametrize("name", ["nope", "Random", "", None, 3])
+def test_an_unknown_name_is_refused_with_every_name_listed(name):
+    with pytest.raises(ValueError, match="unknown strategy") as info:
+        get_strategy(name)
+    assert all(n in str(info.value) for n in BUILT_IN)
+
+
+@pytest.mark.parametrize("name", BUILT_IN)
+def test_every_strategy_gives_finite_utilities_on_a_fitted_learner(learner, name):
+    grid = learner.grid_
+    u = learner.utilities(grid, name)
+    assert u.shape == (len(grid),) and u.dtype == float
+    assert np.all(np.isfinite(u))
+    assert np.ptp(u) > 0  # informative: not one value everywhere
+
+
+def test_the_feasibility_entropy_peaks_where_the_classes_are_even(learner):
+    grid = learner.grid_
+    p = learner.feasible_probability(grid)
+    u = learner.utilities(grid, "feasibility")
+    assert np.all((u >= 0.0) & (u <= np.log(2.0) + 1e-12))
+    assert np.argmax(u) == np.argmin(np.abs(p - 0.5))
+    # entropy falls as p moves away from 1/2, whichever the side
+    order = np.argsort(np.abs(p - 0.5))
+    assert np.all(np.diff(u[order]) <= 1e-12)
+
+
+def test_the_function_level_api_runs_the_same_registered_objects():
+    rng = np.random.default_rng(0)
+    lib, gmm = build_library(rng, 3, per_cluster=2), build_gmm(rng, 2)
+    ctx = random_contexts(rng, 20)
+    post = acquisition.class_posteriors(acquisition.log_likelihoods(lib, gmm, ctx))
+    u = acquisition.utilities("min_margin", lib, gmm, ctx)
+    np.testing.assert_array_equal(u, acquisition.min_margin(post))
+    model = AcquisitionModel(lib, gmm, rng=5)
+    np.testing.assert_array_equal(
+        get_strategy("random").utilities(model, ctx), acquisition.utilities("random", lib, gmm, ctx, rng=5)
+    )
+    with pytest.raises(ValueError, match="needs a learner's feasible probability"):
+        acquisition.utilities("feasibility", lib, gmm, ctx)
+
+
+def test_registration_refuses_bad_strategies(registry):
+    with pytest.raises(ValueError, match="Strategy instance"):
+        register_strategy("least_confident")
+    with pytest.raises(ValueError, match="already registered"):
+        register_strategy(NearestX(name="random"))
+    with pytest.raises(ValueError, match="non-empty str name"):
+        register_strategy(NearestX(name=""))
+    assert strategy_names() == BUILT_IN
+
+
+def test_a_registered_strategy_of_ones_own_runs_through_the_learner(registry):
+    mine = register_strategy(NearestX())
+    assert get_strategy("nearest_x") is mine and strategy_names() == (*BUILT_IN, "nearest_x")
+    learner = teach(ActiveLearner(REGION, strategy="nearest_x", seed=0, n_initial=2), 2)
+    grid_x = np.unique(learner.grid_[:, 0])
+    nearest = grid_x[np.argmin(np.abs(grid_x - 0.6))]
+    proposals = learner.propose(batch_size=3)
+    np.testing.assert_allclose(proposals[:, 0], nearest)
+    clone = ActiveLearner.from_dict(json.loads(json.dumps(learner.to_dict())))
+    assert clone.get_params()["strategy"] == "nearest_x"
+    np.testing.assert_array_equal(clone.propose(batch_size=3), proposals)
+    # and through the function-level API, without a learner
+    ctx = np.array([[0.4, 0.0, 0.0], [0.59, 0.1, 1.0], [0.7, 0.0, 0.0]])
+    idx = acquisition.query(ctx, "nearest_x", learner.library_, learner.start_model_, grasp_phase=0.0)
+    np.testing.assert_array_equal(idx, [1])
+
+
+def test_a_strategy_without_a_model_proposes_like_random(registry):
+    register_strategy(NearestX(name="model_free", needs_model=False))
+    mine = teach(ActiveLearner(REGION, strategy="model_free", seed=3, n_initial=1), 3)
+    rnd = teach(ActiveLearner(REGION, strategy="random", seed=3, n_initial=1), 3)
+    np.testing.assert_array_equal(np.array(mine.contexts_), np.array(rnd.contexts_))
+    np.testing.assert_array_equal(mine.propose(batch_size=4), rnd.propose(batch_size=4))
+
+
+def test_a_model_based_strategy_needs_a_demonstration():
+    learner = ActiveLearner(REGION, strategy="feasibility")
+    with pytest.raises(ValueError, match="'feasibility' needs at least one demonstration"):
+        learner.utilities([[0.5, 0.0, 0.0]])
+    assert learner.utilities([[0.5, 0.0, 0.0]], "random").shape == (1,)
+    t, p = fake_demo([0.5, 0.0, 0.0])
+    learner.add_demonstration([0.5, 0.0, 0.0], p, t)
+    assert np.isfinite(learner.utilities([[0.5, 0.0, 0.0]])).all()
