@@ -14,7 +14,7 @@ from distributed import LocalCluster
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import DemoPool, build_pool
 from alpromp.experiments.reproduce import PAPER_TEST_POSES, PRESETS, reproduce, sim_region, wilson_interval
-from alpromp.experiments.trials import TrialConfig, run_trial
+from alpromp.experiments.trials import TrialConfig, TrialJob, run_trial
 
 TINY = dict(
     grid_step=0.15,
@@ -219,18 +219,7 @@ def test_trials_run_on_a_local_dask_cluster(tiny_run):
     config = TrialConfig(**{**recorded["config"], "checkpoints": (2,), "heatmap_at": ()})
     pool = str(next((out / "cache").glob("pool-*.h5")))
     test = np.array(recorded["test_contexts"])[:1]
-    jobs = [
-        {
-            "strategy": s,
-            "seed": 0,
-            "pool": pool,
-            "config": config,
-            "test_contexts": test,
-            "curve_contexts": test,
-            "exec_seed": 0,
-        }
-        for s in ("random", "greatest_mahalanobis")
-    ]
+    jobs = [TrialJob(s, 0, pool, config, test, test, exec_seed=0) for s in ("random", "greatest_mahalanobis")]
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         assert parallel_map(_square, range(6), scheduler=cluster.scheduler_address, progress=False) == [
             x * x for x in range(6)

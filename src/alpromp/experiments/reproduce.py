@@ -35,7 +35,13 @@ from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import build_pool, pool_key
 from alpromp.experiments.report import PAPER_TEST_POSES, write_report
-from alpromp.experiments.trials import TrialConfig, run_feasibility, run_trial_cached
+from alpromp.experiments.trials import (
+    FeasibilityJob,
+    TrialConfig,
+    TrialJob,
+    run_feasibility,
+    run_trial_cached,
+)
 from alpromp.strategies import get_strategy
 
 #: The selection strategies the paper compares (Sec. V-B), names of :mod:`alpromp.strategies`;
@@ -353,16 +359,16 @@ def _figures(
     return figs
 
 
-def _trial_key(job: dict, pool_key: str) -> str:
+def _trial_key(job: TrialJob, pool_key: str) -> str:
     """Everything that determines a trial's record, hashed, the package's source code included."""
     spec = {
-        "strategy": job["strategy"],
-        "seed": job["seed"],
+        "strategy": job.strategy,
+        "seed": job.seed,
         "pool": pool_key,
-        "config": job["config"].to_dict(),
-        "test": np.round(job["test_contexts"], 12).tolist(),
-        "curve": np.round(job["curve_contexts"], 12).tolist(),
-        "exec_seed": job["exec_seed"],
+        "config": job.config.to_dict(),
+        "test": np.round(job.test_contexts, 12).tolist(),
+        "curve": np.round(job.curve_contexts, 12).tolist(),
+        "exec_seed": job.exec_seed,
         "version": __version__,
         "code": source_digest(),
     }
@@ -438,15 +444,7 @@ def reproduce(
     test_contexts = region.sample(p.n_test, rng)
     curve_contexts = test_contexts[: p.n_curve]
     jobs = [
-        {
-            "strategy": s,
-            "seed": seed * 1000 + k,
-            "pool": pool_path,
-            "config": conf,
-            "test_contexts": test_contexts,
-            "curve_contexts": curve_contexts,
-            "exec_seed": seed,
-        }
+        TrialJob(s, seed * 1000 + k, pool_path, conf, test_contexts, curve_contexts, exec_seed=seed)
         for conf, names in ((config, p.strategies), (paper_config, paper_strategies))
         for s in names
         for k in range(p.n_trials)
@@ -456,18 +454,16 @@ def reproduce(
         shutil.rmtree(records)
     records.mkdir(parents=True, exist_ok=True)
     for job in jobs:
-        job["record"] = str(records / f"trial-{_trial_key(job, key)}.json")
-        if job["seed"] == seed * 1000 and job["config"] is config:  # first trial: its first test episode
-            job["render_first"] = str(out / f"episode-{job['strategy']}.png")
+        job.record = str(records / f"trial-{_trial_key(job, key)}.json")
+        if job.seed == seed * 1000 and job.config is config:  # first trial: its first test episode
+            job.render_first = str(out / f"episode-{job.strategy}.png")
     t0 = time.perf_counter()
     records = parallel_map(run_trial_cached, jobs, n_jobs, scheduler, "active-learning trials", progress)
-    trials = [r for r, job in zip(records, jobs, strict=True) if job["config"] is config]
-    paper_trials = [r for r, job in zip(records, jobs, strict=True) if job["config"] is not config]
+    trials = [r for r, job in zip(records, jobs, strict=True) if job.config is config]
+    paper_trials = [r for r, job in zip(records, jobs, strict=True) if job.config is not config]
     timing["trials_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    feas = run_feasibility(
-        {"seed": seed, "pool": pool_path, "config": config, "n_labels": p.feasibility_labels}
-    )
+    feas = run_feasibility(FeasibilityJob(seed, pool_path, config, p.feasibility_labels))
     timing["feasibility_s"] = time.perf_counter() - t0
 
     grid = region.grid(p.grid_step, p.n_yaw)

@@ -15,6 +15,7 @@ import json
 import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -68,6 +69,73 @@ class TrialConfig:
     def to_dict(self) -> dict:
         """JSON-safe dictionary."""
         return asdict(self)
+
+
+@dataclass
+class TrialJob:
+    """One active-learning trial for :func:`run_trial` (picklable: the pool travels as its path).
+
+    Attributes
+    ----------
+    strategy : str
+        A registered strategy (:mod:`alpromp.strategies`).
+    seed : int
+        The learner's seed.
+    pool : DemoPool or str
+        The demonstration pool, or the path of its HDF5 file (read once per worker process).
+    config : TrialConfig
+    test_contexts : ndarray of shape (n, 3)
+        Evaluated once the learner holds ``config.n_demos`` demonstrations.
+    curve_contexts : ndarray of shape (m, 3)
+        Evaluated at every checkpoint (the learning curves).
+    exec_seed : int
+        Seed of the test episodes' placement noise (:func:`run_episode`).
+    render_first : str or None
+        Where to write a PNG of the first test episode's end state.
+    record : str or None
+        The JSON file that caches the trial's record (:func:`run_trial_cached`).
+    """
+
+    strategy: str
+    seed: int
+    pool: DemoPool | str
+    config: TrialConfig
+    test_contexts: np.ndarray
+    curve_contexts: np.ndarray
+    exec_seed: int
+    render_first: str | None = None
+    record: str | None = None
+
+
+@dataclass
+class FeasibilityJob:
+    """The feasible / infeasible scenario for :func:`run_feasibility`: ``n_labels`` proposals of a
+    learner seeded ``seed``, answered from ``pool`` or labelled infeasible at the obstacle."""
+
+    seed: int
+    pool: DemoPool | str
+    config: TrialConfig
+    n_labels: int
+
+
+class TrialRecord(TypedDict):
+    """What :func:`run_trial` returns (JSON-safe: it is cached as a JSON file).
+
+    ``selected`` lists every proposal (``context``, ``demonstrated``); ``checkpoints`` the
+    learner's status and outcome counts at each checkpoint; ``heatmaps`` maps a number of
+    demonstrations (as a string) to grid utilities by strategy name; ``final`` holds the
+    validation metric, the number of ProMPs and the test episodes' ``outcomes`` (see
+    :func:`evaluate`) at ``config.n_demos`` (None if never reached).
+    """
+
+    strategy: str
+    seed: int
+    selected: list[dict[str, Any]]
+    checkpoints: list[dict[str, Any]]
+    heatmaps: dict[str, dict[str, list[float]]]
+    final: dict[str, Any] | None
+    demo_contexts: list[list[float]]
+    infeasible_contexts: list[list[float]]
 
 
 @functools.lru_cache(maxsize=2)
@@ -160,16 +228,14 @@ def count_outcomes(outcomes: list[dict]) -> dict[str, int]:
     return {s: statuses.count(s) for s in ("success", "failure", "infeasible")}
 
 
-def run_trial(job: dict) -> dict:
-    """Run one trial; ``job`` holds ``strategy``, ``seed``, ``pool``, ``config``,
-    ``test_contexts`` (evaluated at ``config.n_demos``), ``curve_contexts`` (evaluated at every
-    checkpoint) and ``exec_seed``."""
+def run_trial(job: TrialJob) -> TrialRecord:
+    """Run one trial (Sec. V-B) and return its record."""
     from alpromp.sim import World
 
-    config: TrialConfig = job["config"]
-    pool = resolve_pool(job["pool"])
-    learner = config.learner(job["strategy"], job["seed"])
-    world = World(job["exec_seed"])
+    config = job.config
+    pool = resolve_pool(job.pool)
+    learner = config.learner(job.strategy, job.seed)
+    world = World(job.exec_seed)
     grid = learner.task_region.grid(config.grid_step, config.n_yaw)
     n_max = max(max(config.checkpoints), config.n_demos)
     checkpoints, heatmaps, final = [], {}, None
@@ -183,8 +249,8 @@ def run_trial(job: dict) -> dict:
             continue
         if n in config.heatmap_at:  # the validation metric, and the strategy's own utilities if it has any
             maps = {"greatest_mahalanobis": learner.region_greatest_mahalanobis().tolist()}
-            if get_strategy(job["strategy"]).needs_model and job["strategy"] not in maps:
-                maps[job["strategy"]] = learner.utilities(grid).tolist()
+            if get_strategy(job.strategy).needs_model and job.strategy not in maps:
+                maps[job.strategy] = learner.utilities(grid).tolist()
             heatmaps[str(n)] = maps  # string keys: the record round-trips through JSON
         if n == config.n_demos:
             final = {
@@ -192,35 +258,35 @@ def run_trial(job: dict) -> dict:
                 "n_promps": learner.library_.n_promps,
                 "outcomes": evaluate(
                     learner,
-                    job["test_contexts"],
-                    job["exec_seed"],
+                    job.test_contexts,
+                    job.exec_seed,
                     world,
-                    job.get("render_first"),
+                    job.render_first,
                     config.executor,
                     config.plan_check(world),
                 ),
             }
         if n in config.checkpoints:
-            curve = np.atleast_2d(job["curve_contexts"])
+            curve = np.atleast_2d(job.curve_contexts)
             if (
                 final is not None
                 and n == config.n_demos
-                and np.array_equal(curve, job["test_contexts"][: len(curve)])
+                and np.array_equal(curve, job.test_contexts[: len(curve)])
             ):
                 outcomes = final["outcomes"][: len(curve)]  # the same episodes: same contexts, same seeds
             else:
                 outcomes = evaluate(
                     learner,
                     curve,
-                    job["exec_seed"],
+                    job.exec_seed,
                     world,
                     executor=config.executor,
                     check=config.plan_check(world),
                 )
             checkpoints.append({"n_demos": n, **learner.status(), **count_outcomes(outcomes)})
     return {
-        "strategy": job["strategy"],
-        "seed": job["seed"],
+        "strategy": job.strategy,
+        "seed": job.seed,
         "selected": selected,
         "checkpoints": checkpoints,
         "heatmaps": heatmaps,
@@ -230,13 +296,13 @@ def run_trial(job: dict) -> dict:
     }
 
 
-def run_trial_cached(job: dict) -> dict:
-    """:func:`run_trial`, with its record kept in ``job["record"]`` (a JSON path) when given.
+def run_trial_cached(job: TrialJob) -> TrialRecord:
+    """:func:`run_trial`, with its record kept in ``job.record`` (a JSON path) when given.
 
     An existing record is returned without running; a new one is written atomically, so a long
     run that is interrupted resumes where it stopped and loses at most the trials in flight.
     """
-    path = job.get("record")
+    path = job.record
     if path is not None and Path(path).exists():
         try:
             return json.loads(Path(path).read_text())
@@ -250,7 +316,7 @@ def run_trial_cached(job: dict) -> dict:
     return result
 
 
-def run_feasibility(job: dict) -> dict:
+def run_feasibility(job: FeasibilityJob) -> dict:
     """Feasible/infeasible scenario (Sec. V-C): an obstacle in the centre of the table.
 
     Proposals whose object would overlap the obstacle are labelled infeasible (the teacher's
@@ -258,10 +324,9 @@ def run_feasibility(job: dict) -> dict:
     """
     from alpromp.sim.teacher import object_overlaps_obstacle
 
-    config: TrialConfig = job["config"]
-    pool = resolve_pool(job["pool"])
-    learner = config.learner("feasibility", job["seed"])
-    for _ in range(job["n_labels"]):
+    pool = resolve_pool(job.pool)
+    learner = job.config.learner("feasibility", job.seed)
+    for _ in range(job.n_labels):
         ctx = learner.propose()[0]
         if object_overlaps_obstacle(ctx):
             learner.add_infeasible(ctx)
