@@ -165,6 +165,27 @@ def test_large_batch_paths_agree():
     )
 
 
+def test_the_fast_paths_expansions_of_g_are_the_context_maps():
+    """The yaw-polynomial path writes g out itself: the hemisphere dots as a trigonometric
+    polynomial in yaw / 2 (from ``PlanarContextMap.YAW_GENERATOR``) and its features as powers
+    of exp(i yaw / 2) (from the map's yaw quaternion). Both against the map's composition."""
+    rng = np.random.default_rng(15)
+    lib, gmm = build_library(rng, 4, per_cluster=2), build_gmm(rng, 3)
+    ctx = random_contexts(rng, 40)
+    marg = acq.GraspMarginals.of(lib)
+    mapped = np.stack([gmm.context_map.to_base_frame(gmm.means_, c) for c in ctx])  # (C, R, 7)
+    exact = mapped[..., 3:] @ marg.means[:, 3:].T  # (C, R, J) quaternion dots
+    feats = acq._Features(ctx, acq._centre(ctx))
+    coef = acq._sign_coefficients(marg, gmm)
+    np.testing.assert_allclose((feats.cos_sin @ coef).reshape(exact.shape), exact, atol=1e-14)
+    np.testing.assert_array_equal(feats.signs(coef, exact.shape[1:]), np.where(exact < 0, -1.0, 1.0))
+    half = ctx[:, 2] / 2
+    even, odd = feats.get((acq._MAX_DEGREE,))  # 1, cos 2t, sin 2t, ... and cos t, sin t, cos 3t, ...
+    trig = [np.column_stack([np.cos(m * half), np.sin(m * half)]) for m in range(1, acq._MAX_DEGREE + 1)]
+    np.testing.assert_allclose(even, np.column_stack([np.ones(len(ctx)), *trig[1::2]]), atol=1e-13)
+    np.testing.assert_allclose(odd, np.column_stack(trig[0::2]), atol=1e-13)
+
+
 def test_every_method_matches_reference(case, monkeypatch):
     """Each form of Eq. (17), the direct batched reference included, in small blocks too."""
     lib, gmm, ctx, loglik, _ = case

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from alpromp.context import to_base_frame, to_object_frame
+from alpromp.context import PlanarContextMap
 from alpromp.experiments.baselines import ContextualProMP, NearestDemonstration, context_features
 from alpromp.poses import quat_multiply, yaw_quaternion
 from conftest import smooth_pose_trajectory
@@ -89,8 +89,9 @@ def test_nearest_yaw_rotates_the_end_about_the_object(nearest_fitted):
     dyaw = 0.1
     new = contexts[1] + [0.0, 0.0, dyaw]
     t, p = model.plan(new)
-    end_obj = to_object_frame(poses[1][-1], contexts[1], 0.02)
-    assert_poses_equal(p[-1], to_base_frame(end_obj, new, 0.02)[0])
+    g = PlanarContextMap(0.02)
+    end_obj = g.to_object_frame(poses[1][-1], contexts[1])
+    assert_poses_equal(p[-1], g.to_base_frame(end_obj, new)[0])
     # the same, by hand: rotate the grasp offset and the orientation about the object's z axis
     offset = poses[1][-1, :2] - contexts[1, :2]
     rot = np.array([[np.cos(dyaw), -np.sin(dyaw)], [np.sin(dyaw), np.cos(dyaw)]])

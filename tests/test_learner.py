@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from alpromp.context import to_base_frame
+from alpromp.context import PlanarContextMap
 from alpromp.learner import ActiveLearner, TaskRegion
 
 REGION = TaskRegion(x=(0.35, 0.80), y=(-0.25, 0.25))
+G = PlanarContextMap()  # the map g of the learners here (object_height 0)
 START = np.array([0.45, 0.0, 0.45, 0.0, 1.0, 0.0, 0.0])
 TOP_GRASP = np.array([0.0, 0.0, 0.10, 0.0, 1.0, 0.0, 0.0])  # object frame: 10 cm above, pointing down
 
@@ -21,7 +22,7 @@ def fake_demo(context, n=120, duration=2.0):
     t = np.linspace(0.0, duration, n)
     s = t / duration
     s = (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None]
-    goal = to_base_frame(TOP_GRASP, np.asarray(context)[None], 0.0)[0]
+    goal = G.to_base_frame(TOP_GRASP, np.asarray(context)[None])[0]
     if goal[3:] @ START[3:] < 0:
         goal[3:] *= -1
     poses = (1 - s) * START + s * goal
@@ -106,9 +107,7 @@ PAPER_FRAME = {
 
 
 def _start_seen_from(contexts):
-    from alpromp.context import to_object_frame
-
-    return to_object_frame(np.tile(START, (len(contexts), 1)), contexts, 0.0)
+    return G.to_object_frame(np.tile(START, (len(contexts), 1)), contexts)
 
 
 @pytest.mark.parametrize("frame", ["base", "object"])
@@ -244,7 +243,7 @@ def test_plan_ends_at_the_transformed_grasp_pose():
     learner = teach(ActiveLearner(REGION, seed=0), 6)
     ctx = np.array(learner.contexts_[2])
     plan = learner.plan(ctx)
-    goal = to_base_frame(TOP_GRASP, ctx[None], 0.0)[0]
+    goal = G.to_base_frame(TOP_GRASP, ctx[None])[0]
     assert np.linalg.norm(plan.poses[-1, :3] - goal[:3]) < 0.01
     assert np.allclose(np.linalg.norm(plan.poses[:, 3:], axis=1), 1.0)
     assert abs(abs(plan.poses[-1, 3:] @ goal[3:]) - 1.0) < 1e-3
@@ -315,11 +314,9 @@ def object_frame_demo(context, n=150, duration=3.0):
     """A demonstration that is the same approach in every object frame: from the fixed base-frame
     START (seen from the object) down to a pre-grasp 10 cm above the top grasp, then straight
     down into it; returns base-frame ``(times, poses)``."""
-    from alpromp.context import to_object_frame
-
     t = np.linspace(0.0, duration, n)
     s = t / duration
-    start = to_object_frame(START, np.asarray(context)[None], 0.0)[0]
+    start = G.to_object_frame(START, np.asarray(context)[None])[0]
     pre = TOP_GRASP + np.array([0.0, 0.0, 0.10, 0, 0, 0, 0])
     if start[3:] @ TOP_GRASP[3:] < 0:
         start[3:] *= -1
@@ -329,7 +326,7 @@ def object_frame_demo(context, n=150, duration=3.0):
     b = b**3 * (10 - 15 * b + 6 * b**2)
     obj = (1 - a) * start + a * pre + b * (TOP_GRASP - pre)
     obj[:, 3:] /= np.linalg.norm(obj[:, 3:], axis=1, keepdims=True)
-    return t, to_base_frame(obj, np.asarray(context)[None], 0.0)
+    return t, G.to_base_frame(obj, np.asarray(context)[None])
 
 
 def test_object_frame_library_learns_one_promp_and_generalises_the_approach():
@@ -392,8 +389,6 @@ def test_object_frame_serialisation_round_trip_is_exact():
 
 
 def test_grasp_source_promp_keeps_the_promps_grasp_gmm_conditions_on_a_component():
-    from alpromp.context import to_object_frame
-
     rng = np.random.default_rng(8)
     learners = {g: ActiveLearner(REGION, seed=0, grasp_source=g) for g in ("promp", "gmm")}
     for ctx in REGION.sample(6, rng):
@@ -406,16 +401,16 @@ def test_grasp_source_promp_keeps_the_promps_grasp_gmm_conditions_on_a_component
     own = learners["promp"]
     plan = own.plan(ctx)
     j = plan.promp_index
-    start = to_object_frame(START, ctx[None], 0.0)[0]
+    start = G.to_object_frame(START, ctx[None])[0]
     promp = own.library_.promps_[j]
     if start[3:] @ promp.marginal_at(0.0)[0][3:] < 0:
         start[3:] *= -1
     expected = promp.condition(0.0, start, own.start_model_.covariance_).marginal_at(1.0)[0]
-    got = to_object_frame(plan.poses[-1], ctx[None], 0.0)[0]
+    got = G.to_object_frame(plan.poses[-1], ctx[None])[0]
     np.testing.assert_allclose(got[:3], expected[:3], atol=1e-6)
     gmm_plan = learners["gmm"].plan(ctx)
     gmm = learners["gmm"].grasp_model_
-    end = to_object_frame(gmm_plan.poses[-1], ctx[None], 0.0)[0]
+    end = G.to_object_frame(gmm_plan.poses[-1], ctx[None])[0]
     nearest = np.min(np.linalg.norm(gmm.means_[:, :3] - end[:3], axis=1))
     assert nearest < np.linalg.norm(gmm.means_[:, :3] - got[:3], axis=1).min() + 1e-9
 

@@ -43,3 +43,16 @@ def check_contexts(contexts: object, name: str = "contexts") -> np.ndarray:
     if c.ndim != 2 or c.shape[1] != 3:
         raise ValueError(f"{name} must have shape (C, 3) for (x, y, yaw), got {np.shape(contexts)}")
     return c
+
+
+def parse_number(text: str) -> float:
+    """A float from text, as :func:`float` but refusing digit separators (``0_0.25`` is a typo).
+
+    Raises
+    ------
+    ValueError
+        If ``text`` is not a number or contains ``_``.
+    """
+    if "_" in text:
+        raise ValueError(f"{text!r} is not a number (it contains '_')")
+    return float(text)

@@ -34,9 +34,10 @@ on the candidate through its yaw alone, so
 * when yaws repeat (grids), they are factorised once per distinct yaw and the log-likelihood
   is an exact quadratic in the candidate's ``(x, y)`` (:func:`_yaw_quadratics`);
 * otherwise every quantity is an exact trigonometric polynomial in :math:`\\psi / 2` (degree
-  <= 12) times a quadratic in ``(x, y)``, interpolated from 25 yaws
-  (:func:`_cond_polynomials`), and a candidate costs a few rows of small matrix products. If
-  the determinants vary too much over yaw for accurate interpolation, the per-yaw path is used.
+  <= 12, from the trigonometric structure of :class:`~alpromp.context.PlanarContextMap`) times a
+  quadratic in ``(x, y)``, interpolated from 25 yaws (:func:`_cond_polynomials`), and a
+  candidate costs a few rows of small matrix products. If the determinants vary too much over
+  yaw for accurate interpolation, the per-yaw path is used.
 
 :func:`greatest_mahalanobis` whitens with the Cholesky factors of :math:`S_j + \\Sigma_y` for
 small batches and uses the (degree 4) polynomial form for large ones.
@@ -45,8 +46,9 @@ The via-points need not come from a grasp GMM: any *condition model* with ``weig
 ``n_components_``, ``condition_poses(contexts) -> (means (C, R, 7), covs (C, R, 7, 7))`` and
 ``condition_means(contexts)`` (the first of those, possibly cheaper) works, e.g.
 :class:`~alpromp.context.StartPoseModel` for ProMPs of object-frame trajectories (phase 0).
-The fast paths above rely on the grasp GMM's map; other models take a plain batched evaluation
-of the same formulas (:func:`_batched_log_likelihoods`).
+The fast paths above rely on the grasp GMM's map (:class:`~alpromp.context.PlanarContextMap`,
+whose exact output ``tests/test_acquisition.py`` checks them against); other models take a
+plain batched evaluation of the same formulas (:func:`_batched_log_likelihoods`).
 """
 
 from __future__ import annotations
@@ -63,7 +65,7 @@ from alpromp._linalg import (
     symmetrize,
 )
 from alpromp._validation import check_contexts
-from alpromp.context import GraspPoseGMM, StartPoseModel
+from alpromp.context import GraspPoseGMM, PlanarContextMap, StartPoseModel
 from alpromp.library import ProMPLibrary
 from alpromp.promp import ProMP
 
@@ -216,11 +218,11 @@ def _sign_coefficients(marg: GraspMarginals, grasp_model: GraspPoseGMM) -> np.nd
     """``(2, R J)`` with ``q_r(psi) . m_j = cos(psi/2) a + sin(psi/2) b`` (columns (R, J)).
 
     The base-frame grasp quaternion is :math:`L(q_\\psi) \\mu_q` with
-    :math:`q_\\psi = (\\cos\\frac\\psi2, 0, 0, \\sin\\frac\\psi2)`, linear in the half-angle
-    cosine and sine.
+    :math:`L(q_\\psi) = \\cos\\frac\\psi2 I + \\sin\\frac\\psi2 L(k)`
+    (:attr:`PlanarContextMap.YAW_GENERATOR`), linear in the half-angle cosine and sine.
     """
     mq = grasp_model.means_[:, 3:]
-    rot = np.stack([-mq[:, 3], -mq[:, 2], mq[:, 1], mq[:, 0]], axis=1)  # (0, 0, 0, 1) ⊗ mu_q
+    rot = mq @ PlanarContextMap.YAW_GENERATOR.T  # k ⊗ mu_q
     return np.stack([mq @ marg.means[:, 3:].T, rot @ marg.means[:, 3:].T]).reshape(2, -1)
 
 
@@ -258,11 +260,17 @@ def mahalanobis_distances(
     return out
 
 
-# Degrees in theta = yaw / 2 of the coefficient functions of the monomials 1, x, y, x^2, xy, y^2
-# of delta^T G delta (see _YawPolynomial): G = adj(M) has degree 8, G = K^{-1} degree 0.
-_COND_DEGREES = (12, 10, 10, 8, 8, 8)
-_K_DEGREES = (4, 2, 2, 0, 0, 0)
-_N_NODES = 25  # 2 * 12 + 1 equispaced nodes interpolate trigonometric polynomials of degree 12
+# Degrees in theta = yaw / 2, from the trigonometric structure of the context map (see
+# PlanarContextMap): the entries of A_eta have degree _A_DEGREE (2), det(M) and adj(M) of
+# M = A Sigma A^T + S degree _DET_DEGREE (8). The coefficient functions of the monomials 1, x, y,
+# x^2, xy, y^2 of delta^T G delta (see _YawPolynomial), with delta = A mu + b - m affine in
+# (x, y), then have the degrees below: G = adj(M) degree _DET_DEGREE, G = K^{-1} degree 0.
+_A_DEGREE = max(PlanarContextMap.PLANE_FREQUENCIES)
+_DET_DEGREE = 2 * sum(PlanarContextMap.PLANE_FREQUENCIES)
+_COND_DEGREES = tuple(_DET_DEGREE + k * _A_DEGREE for k in (2, 1, 1, 0, 0, 0))  # (12, 10, 10, 8, 8, 8)
+_K_DEGREES = tuple(k * _A_DEGREE for k in (2, 1, 1, 0, 0, 0))  # (4, 2, 2, 0, 0, 0)
+_MAX_DEGREE = max(_COND_DEGREES)
+_N_NODES = 2 * _MAX_DEGREE + 1  # equispaced nodes interpolate trigonometric polynomials of that degree
 _REPEAT_FACTOR = 4  # log_likelihoods shares factorisations when yaws repeat this often on average
 _POLY_MIN_CANDIDATES = 2_048  # greatest_mahalanobis uses the polynomial form from this size on
 _DET_RANGE = 1e-6  # smallest det(M) over yaws relative to the largest for the polynomial path
@@ -272,7 +280,7 @@ def _trig_coefficients(values: np.ndarray, degree: int) -> tuple[np.ndarray, np.
     """Even and odd coefficients of the trigonometric interpolant of samples ``(_N_NODES, n)``.
 
     The samples are taken at ``theta_k = 2 pi k / _N_NODES`` of a trigonometric polynomial of
-    degree <= ``degree`` <= 12, so the interpolant is exact. Even coefficients multiply
+    degree <= ``degree`` <= ``_MAX_DEGREE``, so the interpolant is exact. Even coefficients multiply
     ``1, cos 2t, sin 2t, cos 4t, sin 4t, ...``, odd ones ``cos t, sin t, cos 3t, sin 3t, ...``.
     """
     c = np.fft.rfft(values, axis=0)[: degree + 1] / _N_NODES
@@ -289,11 +297,12 @@ class _Features:
 
     def __init__(self, ctx: np.ndarray, centre: np.ndarray, degrees: tuple[int, ...] = _COND_DEGREES) -> None:
         n = len(ctx)
-        half = 0.5 * ctx[:, 2]
-        # powers of exp(i psi / 2): cos(m t), sin(m t) for m = 1..12 without 24 trig calls each
-        z = np.cos(half) + 1j * np.sin(half)
-        powers = np.cumprod(np.broadcast_to(z[:, None], (n, 12)), axis=1)
-        trig = np.stack([powers.real, powers.imag], axis=-1)  # (C, 12, 2)
+        # powers of exp(i psi / 2), the map's yaw quaternion (qw, qz) as a complex number:
+        # cos(m t), sin(m t) for m = 1.._MAX_DEGREE without 2 _MAX_DEGREE trig calls each
+        q = PlanarContextMap.quaternion(ctx[:, 2])
+        z = q[:, 0] + 1j * q[:, 3]
+        powers = np.cumprod(np.broadcast_to(z[:, None], (n, _MAX_DEGREE)), axis=1)
+        trig = np.stack([powers.real, powers.imag], axis=-1)  # (C, _MAX_DEGREE, 2)
         self.cos_sin = trig[:, 0, :]
         x, y = ctx[:, 0] - centre[0], ctx[:, 1] - centre[1]
         mono = (None, x, y, x * x, x * y, y * y)
@@ -396,9 +405,9 @@ def _cond_polynomials(marg, terms, grasp_model, centre) -> tuple[_YawPolynomial,
     """Numerators ``delta^T adj(M1) delta``, ``delta^T H^T adj(M2) H delta`` and ``det M1, det M2``.
 
     Columns are ordered (which of the two, R, J). The adjugates and determinants of
-    :math:`M = \\tilde\\Sigma_r(\\psi) + S` are trigonometric polynomials of degree <= 8 in
-    :math:`\\theta` because the entries of the maps of :mod:`alpromp.context` are of degree
-    <= 2 in :math:`(\\cos\\theta, \\sin\\theta)` (a rotation by :math:`\\psi` of the position and
+    :math:`M = \\tilde\\Sigma_r(\\psi) + S` are trigonometric polynomials of degree
+    ``_DET_DEGREE`` (8) in :math:`\\theta`: the trigonometric structure of
+    :class:`~alpromp.context.PlanarContextMap` (a rotation by :math:`\\psi` of the position and
     by :math:`\\theta` of two quaternion planes).
     """
     nodes, u = _node_offsets(marg, grasp_model, centre)
@@ -417,7 +426,7 @@ def _cond_polynomials(marg, terms, grasp_model, centre) -> tuple[_YawPolynomial,
     dets = np.moveaxis(det.reshape(2, _N_NODES, -1), 0, 1).reshape(_N_NODES, -1)
     # the interpolants are accurate to ~eps * max|det| / min|det| relative: refuse wild ranges
     reliable = bool(np.all(dets.min(axis=0) > _DET_RANGE * dets.max(axis=0)))
-    return _YawPolynomial.fit(funcs, _COND_DEGREES), _YawPolynomial.fit((dets,), (8,)), reliable
+    return _YawPolynomial.fit(funcs, _COND_DEGREES), _YawPolynomial.fit((dets,), (_DET_DEGREE,)), reliable
 
 
 def _signed_value(poly: _YawPolynomial, feats: _Features, sgn: np.ndarray, n: int) -> np.ndarray:

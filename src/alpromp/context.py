@@ -1,38 +1,27 @@
-"""Planar object contexts, the task region, and the context-to-state mapping ``g`` (Sec. III-D).
+"""Planar object contexts: the context map ``g`` (Eq. (15)), the task region, and the models of
+the via-points that depend on the context (Sec. III-D).
 
-:class:`TaskRegion` is the box :math:`C_d` of contexts (grid, sampling, membership, yaw
-wrapping); ``alpromp.learner.TaskRegion`` is the same class.
-
-A context :math:`\\eta = (x, y, \\psi)` places the object frame at ``(x, y, object_height)`` in
-the robot base frame, rotated by the yaw :math:`\\psi` about the base z axis. Given an
-end-effector pose in the object frame, :math:`g` composes it with the object pose:
-:math:`{}^0T_{ee} = {}^0T_{obj} \\cdot {}^{obj}T_{ee}`.
-
-For the pose convention of :mod:`alpromp.poses` this composition is *affine* in the object-frame
-pose :math:`y = (p, q)`:
-
-.. math::
-    g_\\eta(y) = A_\\eta y + b_\\eta, \\quad
-    A_\\eta = \\begin{pmatrix} R_z(\\psi) & 0 \\\\ 0 & L(q_\\psi) \\end{pmatrix}, \\quad
-    b_\\eta = (x, y, h, 0, 0, 0, 0)
-
-with :math:`L(q_\\psi)` the quaternion left-multiplication matrix. A Gaussian
-:math:`N(\\mu, \\Sigma)` over grasp poses in the object frame is therefore mapped *exactly* to
-:math:`N(A_\\eta \\mu + b_\\eta, A_\\eta \\Sigma A_\\eta^T)` in the base frame: the position block
-is rotated, the orientation block transformed by the quaternion product's linear map, and the
-cross-covariance by both.
+:class:`PlanarContextMap` is the one owner of ``g``: a context :math:`\\eta = (x, y, \\psi)`
+places the object frame at ``(x, y, object_height)`` in the robot base frame, rotated by the yaw
+:math:`\\psi` about the base z axis. It maps poses between the object and the base frame, gives
+the map's affine form (below), wraps yaws and parses contexts typed by a person.
+:class:`TaskRegion` is the box :math:`C_d` of contexts (grid, sampling, membership);
+``alpromp.learner.TaskRegion`` is the same class. :class:`GraspPoseGMM` (Eq. (16)) and
+:class:`StartPoseModel` are the via-point models the acquisition functions condition on; both map
+through a :class:`PlanarContextMap`.
 """
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from alpromp._state import json_safe
-from alpromp._validation import check_contexts
+from alpromp._validation import check_contexts, parse_number
 from alpromp.poses import (
     align_hemisphere,
     align_to_clusters,
@@ -47,48 +36,191 @@ if TYPE_CHECKING:
     from sklearn.mixture import GaussianMixture
 
 
-def wrap_yaw(yaw: object) -> np.ndarray:
-    """Wrap angles to ``[-pi, pi)``."""
-    return (np.asarray(yaw, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+_YAW_GENERATOR = quat_left_matrix(np.array([0.0, 0.0, 0.0, 1.0]))
+_YAW_GENERATOR.flags.writeable = False
 
 
-def object_poses(contexts: object, object_height: float = 0.0) -> np.ndarray:
-    """Object poses ``(C, 7)`` in the base frame for contexts ``(C, 3)``."""
-    c = check_contexts(contexts)
-    pos = np.column_stack([c[:, 0], c[:, 1], np.full(len(c), float(object_height))])
-    return np.concatenate([pos, yaw_quaternion(c[:, 2])], axis=1)
+@dataclass(frozen=True)
+class PlanarContextMap:
+    """The map ``g`` of Eq. (15) from a planar context to the object frame in the base frame.
 
+    The object frame of :math:`\\eta = (x, y, \\psi)` has origin :math:`(x, y, h)` (``h`` =
+    ``object_height``) and rotation :math:`R_z(\\psi)`, i.e. the pose
+    :math:`{}^0T_{obj}(\\eta) = (x, y, h, q_\\psi)` with
+    :math:`q_\\psi = (\\cos\\frac\\psi2, 0, 0, \\sin\\frac\\psi2)`. An end-effector pose in the
+    object frame maps to the base frame by composition,
+    :math:`{}^0T_{ee} = {}^0T_{obj}(\\eta) \\cdot {}^{obj}T_{ee}` (:meth:`to_base_frame`; the
+    inverse is :meth:`to_object_frame`).
 
-def context_affine(contexts: object, object_height: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """The affine map ``(A, b)`` of ``g`` for each context: ``A`` ``(C, 7, 7)``, ``b`` ``(C, 7)``."""
-    c = check_contexts(contexts)
-    n = len(c)
-    cos, sin = np.cos(c[:, 2]), np.sin(c[:, 2])
-    a = np.zeros((n, 7, 7))
-    a[:, 0, 0], a[:, 0, 1], a[:, 1, 0], a[:, 1, 1] = cos, -sin, sin, cos
-    a[:, 2, 2] = 1.0
-    a[:, 3:, 3:] = quat_left_matrix(yaw_quaternion(c[:, 2]))
-    b = np.zeros((n, 7))
-    b[:, 0], b[:, 1], b[:, 2] = c[:, 0], c[:, 1], float(object_height)
-    return a, b
+    For the pose convention of :mod:`alpromp.poses` this composition is *affine* in the
+    object-frame pose :math:`y = (p, q)` (:meth:`affine`, :meth:`apply_affine`):
 
+    .. math::
+        g_\\eta(y) = A_\\eta y + b_\\eta, \\quad
+        A_\\eta = \\begin{pmatrix} R_z(\\psi) & 0 \\\\ 0 & L(q_\\psi) \\end{pmatrix}, \\quad
+        b_\\eta = (x, y, h, 0, 0, 0, 0)
 
-def to_object_frame(poses: object, contexts: object, object_height: float = 0.0) -> np.ndarray:
-    """Express base-frame poses ``(C, 7)`` in the object frames of contexts ``(C, 3)``."""
-    poses = check_poses(np.atleast_2d(poses), "poses")
-    return compose(invert(object_poses(contexts, object_height)), poses)
+    with :math:`L(q_\\psi) = \\cos\\frac\\psi2 I + \\sin\\frac\\psi2 L(k)` the quaternion
+    left-multiplication matrix (:attr:`YAW_GENERATOR` is :math:`L(k)`, :math:`k = (0, 0, 0, 1)`).
+    A Gaussian :math:`N(\\mu, \\Sigma)` over poses in the object frame is therefore mapped
+    *exactly* to :math:`N(A_\\eta \\mu + b_\\eta, A_\\eta \\Sigma A_\\eta^T)` in the base frame.
 
+    Trigonometric structure (what the fast paths of :mod:`alpromp.acquisition` rely on): in
+    :math:`\\theta = \\psi / 2`, :math:`A_\\eta` rotates three orthogonal planes of
+    :math:`\\mathbb{R}^7` by multiples :math:`k\\theta` (:attr:`PLANE_FREQUENCIES`: the position's
+    x-y plane by :math:`2\\theta = \\psi`, the quaternion planes :math:`(q_w, q_z)` and
+    :math:`(q_x, q_y)` by :math:`\\theta`) and leaves ``z`` fixed. Its entries are therefore
+    trigonometric polynomials of degree ``max(PLANE_FREQUENCIES)`` in :math:`\\theta`, and the
+    determinant and adjugate of :math:`A_\\eta \\Sigma A_\\eta^T + S` (any :math:`\\Sigma, S`)
+    of degree ``2 * sum(PLANE_FREQUENCIES)`` (the largest frequency a product of its entries can
+    reach, with :math:`A_\\eta` diagonalised by :math:`e^{\\pm i k \\theta}`).
 
-def to_base_frame(poses: object, contexts: object, object_height: float = 0.0) -> np.ndarray:
-    """Express object-frame poses in the base frame (the mapping ``g``), broadcasting."""
-    return compose(object_poses(contexts, object_height), np.asarray(poses, dtype=float))
+    Parameters
+    ----------
+    object_height : float
+        Height ``h`` of the object frame origin in the base frame (metres).
+
+    Examples
+    --------
+    >>> g = PlanarContextMap(object_height=-0.1)
+    >>> g.object_poses([0.5, 0.0, np.pi / 2]).round(4)
+    array([[ 0.5   ,  0.    , -0.1   ,  0.7071,  0.    ,  0.    ,  0.7071]])
+    """
+
+    object_height: float = 0.0
+
+    #: Multiples of :math:`\\theta = \\psi / 2` by which :math:`A_\\eta` rotates its planes.
+    PLANE_FREQUENCIES: ClassVar[tuple[int, ...]] = (2, 1, 1)
+    #: :math:`L(k)`, :math:`k = (0, 0, 0, 1)`, with
+    #: :math:`L(q_\\psi) = \\cos\\frac\\psi2 I + \\sin\\frac\\psi2 L(k)`.
+    YAW_GENERATOR: ClassVar[np.ndarray] = _YAW_GENERATOR
+
+    def __post_init__(self) -> None:
+        h = self.object_height
+        real = isinstance(h, (int, float, np.integer, np.floating)) and not isinstance(h, bool)
+        if not (real and np.isfinite(h)):
+            raise ValueError(f"object_height must be a finite number (metres), got {h!r}")
+        object.__setattr__(self, "object_height", float(h))
+
+    # ------------------------------------------------------------------ contexts
+    @staticmethod
+    def wrap_yaw(yaw: object) -> np.ndarray:
+        """Angles wrapped to ``[-pi, pi)``."""
+        return (np.asarray(yaw, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+    @classmethod
+    def parse(cls, value: Any, *, source: str = "context") -> np.ndarray:
+        """Parse and validate one context ``(x, y, yaw)`` typed by a person or read from a file.
+
+        Parameters
+        ----------
+        value : str or array-like
+            ``"x,y,yaw"`` (commas and/or whitespace) or three numbers.
+        source : str
+            Where the value came from, for error messages.
+
+        Returns
+        -------
+        ndarray of shape (3,)
+            The context with yaw wrapped to ``[-pi, pi)`` (a yaw already there is kept exactly).
+
+        Raises
+        ------
+        ValueError
+            If the value is not three finite numbers, naming ``source``.
+        """
+        if isinstance(value, str):
+            parts = [p for p in value.replace(",", " ").split() if p]
+            try:
+                arr = np.array([parse_number(p) for p in parts], dtype=float)
+            except ValueError:
+                raise ValueError(f"{source}: cannot parse context {value!r}; expected 'x,y,yaw'") from None
+        else:
+            try:
+                arr = np.asarray(value, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                raise ValueError(f"{source}: context must be three numbers x,y,yaw") from None
+        if arr.shape != (3,):
+            raise ValueError(f"{source}: context must have 3 values (x, y, yaw), got {arr.size}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{source}: context has non-finite values {arr.tolist()}")
+        yaw = float(arr[2])
+        return np.array([arr[0], arr[1], yaw if -math.pi <= yaw < math.pi else float(cls.wrap_yaw(yaw))])
+
+    # ------------------------------------------------------------------ the map g
+    @staticmethod
+    def rotation(yaw: object) -> np.ndarray:
+        """Rotation matrices :math:`R_z(\\psi)` of yaws ``(...)``, shape ``(..., 3, 3)``."""
+        yaw = np.asarray(yaw, dtype=float)
+        cos, sin = np.cos(yaw), np.sin(yaw)
+        zero, one = np.zeros_like(yaw), np.ones_like(yaw)
+        rows = [[cos, -sin, zero], [sin, cos, zero], [zero, zero, one]]
+        return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+    @staticmethod
+    def quaternion(yaw: object) -> np.ndarray:
+        """Scalar-first quaternions :math:`q_\\psi` of the rotations :math:`R_z(\\psi)`: ``(..., 4)``."""
+        return yaw_quaternion(yaw)
+
+    def origins(self, contexts: object) -> np.ndarray:
+        """Object frame origins ``(x, y, object_height)`` of contexts ``(C, 3)``; shape ``(C, 3)``."""
+        c = check_contexts(contexts)
+        return np.column_stack([c[:, 0], c[:, 1], np.full(len(c), self.object_height)])
+
+    def object_poses(self, contexts: object) -> np.ndarray:
+        """Object poses :math:`{}^0T_{obj}(\\eta)` ``(C, 7)`` in the base frame for contexts ``(C, 3)``."""
+        c = check_contexts(contexts)
+        return np.concatenate([self.origins(c), self.quaternion(c[:, 2])], axis=1)
+
+    def affine(self, contexts: object) -> tuple[np.ndarray, np.ndarray]:
+        """The affine form ``(A, b)`` of ``g`` for each context: ``A`` ``(C, 7, 7)``, ``b`` ``(C, 7)``."""
+        c = check_contexts(contexts)
+        a = np.zeros((len(c), 7, 7))
+        a[:, :3, :3] = self.rotation(c[:, 2])
+        a[:, 3:, 3:] = quat_left_matrix(self.quaternion(c[:, 2]))
+        b = np.zeros((len(c), 7))
+        b[:, :3] = self.origins(c)
+        return a, b
+
+    def apply_affine(self, vectors: object, contexts: object) -> np.ndarray:
+        """:math:`A_\\eta v + b_\\eta` for every context ``(C, 3)`` and vector ``(R, 7)``: ``(C, R, 7)``.
+
+        Equal to ``einsum("cij,rj->cri", A, v) + b[:, None]`` of :meth:`affine` at a fraction of
+        its cost (the products of the block structure written out), for any 7-vectors (e.g.
+        Gaussian means; their quaternion parts need not be unit).
+        """
+        c = check_contexts(contexts)
+        v = np.asarray(vectors, dtype=float)
+        cos, sin = np.cos(c[:, 2])[:, None], np.sin(c[:, 2])[:, None]
+        ch, sh = np.cos(0.5 * c[:, 2])[:, None], np.sin(0.5 * c[:, 2])[:, None]
+        out = np.empty((len(c), len(v), 7))
+        out[..., 0] = cos * v[:, 0] - sin * v[:, 1] + c[:, :1]
+        out[..., 1] = sin * v[:, 0] + cos * v[:, 1] + c[:, 1:2]
+        out[..., 2] = v[:, 2] + self.object_height
+        # rows of L(q_psi) = ch I + sh YAW_GENERATOR
+        out[..., 3] = ch * v[:, 3] - sh * v[:, 6]
+        out[..., 4] = ch * v[:, 4] - sh * v[:, 5]
+        out[..., 5] = ch * v[:, 5] + sh * v[:, 4]
+        out[..., 6] = ch * v[:, 6] + sh * v[:, 3]
+        return out
+
+    def to_base_frame(self, poses: object, contexts: object) -> np.ndarray:
+        """Object-frame poses expressed in the base frame (the map ``g``), broadcasting against
+        the contexts' object poses ``(C, 7)``."""
+        return compose(self.object_poses(contexts), np.asarray(poses, dtype=float))
+
+    def to_object_frame(self, poses: object, contexts: object) -> np.ndarray:
+        """Base-frame poses ``(C, 7)`` (or ``(7,)``) expressed in the object frames of contexts ``(C, 3)``."""
+        poses = check_poses(np.atleast_2d(poses), "poses")
+        return compose(invert(self.object_poses(contexts)), poses)
 
 
 @dataclass(frozen=True)
 class TaskRegion:
     """Box of planar contexts :math:`C_d`: bounds on x, y (metres) and yaw (radians).
 
-    A yaw range of width :math:`2\\pi` (the default) covers all orientations and wraps around.
+    A yaw range of width :math:`2\\pi` (the default) covers all orientations and wraps around
+    (yaws wrapped by :meth:`PlanarContextMap.wrap_yaw`).
     """
 
     x: tuple[float, float]
@@ -114,15 +246,23 @@ class TaskRegion:
         """Whether all orientations are included."""
         return self.yaw[1] - self.yaw[0] >= 2 * np.pi - 1e-9
 
-    def contains(self, contexts: object) -> np.ndarray:
-        """Boolean mask ``(C,)``: which contexts lie in the region (yaw taken modulo 2 pi)."""
+    def contains(self, contexts: object, tolerance: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+        """Boolean mask ``(C,)``: which contexts lie in the region (yaw taken modulo 2 pi).
+
+        ``tolerance`` ``(metres, radians)`` widens the box by that much on every side (a
+        restricted yaw range at both ends).
+        """
+        tol_xy, tol_yaw = (float(t) for t in tolerance)
         c = check_contexts(contexts)
         inside = (
-            (c[:, 0] >= self.x[0]) & (c[:, 0] <= self.x[1]) & (c[:, 1] >= self.y[0]) & (c[:, 1] <= self.y[1])
+            (c[:, 0] >= self.x[0] - tol_xy)
+            & (c[:, 0] <= self.x[1] + tol_xy)
+            & (c[:, 1] >= self.y[0] - tol_xy)
+            & (c[:, 1] <= self.y[1] + tol_xy)
         )
         if not self.full_yaw:
-            offset = (c[:, 2] - self.yaw[0]) % (2 * np.pi)
-            inside &= offset <= self.yaw[1] - self.yaw[0] + 1e-12
+            offset = (c[:, 2] - self.yaw[0] + tol_yaw) % (2 * np.pi)
+            inside &= offset <= self.yaw[1] - self.yaw[0] + 2 * tol_yaw + 1e-12
         return inside
 
     def project(self, contexts: object) -> np.ndarray:
@@ -131,10 +271,10 @@ class TaskRegion:
         c[:, 0] = np.clip(c[:, 0], *self.x)
         c[:, 1] = np.clip(c[:, 1], *self.y)
         if self.full_yaw:
-            c[:, 2] = wrap_yaw(c[:, 2])
+            c[:, 2] = PlanarContextMap.wrap_yaw(c[:, 2])
         else:
             mid = 0.5 * (self.yaw[0] + self.yaw[1])
-            c[:, 2] = np.clip(mid + wrap_yaw(c[:, 2] - mid), *self.yaw)
+            c[:, 2] = np.clip(mid + PlanarContextMap.wrap_yaw(c[:, 2] - mid), *self.yaw)
         return c
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -149,7 +289,7 @@ class TaskRegion:
         xs = np.arange(self.x[0], self.x[1] + 1e-9, step)
         ys = np.arange(self.y[0], self.y[1] + 1e-9, step)
         if self.full_yaw:
-            yaws = wrap_yaw(self.yaw[0] + np.arange(n_yaw) * 2 * np.pi / n_yaw)
+            yaws = PlanarContextMap.wrap_yaw(self.yaw[0] + np.arange(n_yaw) * 2 * np.pi / n_yaw)
         else:
             yaws = np.linspace(self.yaw[0], self.yaw[1], n_yaw)
         gx, gy, gyaw = np.meshgrid(xs, ys, yaws, indexing="ij")
@@ -223,7 +363,8 @@ class GraspPoseGMM:
     criterion : {"bic", "aic"}
         Model-selection criterion.
     object_height : float
-        Height of the object frame origin in the base frame, see :mod:`alpromp.context`.
+        Height of the object frame origin in the base frame: the parameter of the context map
+        (:attr:`context_map`).
     seed : int
         Seed of the mixture's initialisation.
 
@@ -249,6 +390,11 @@ class GraspPoseGMM:
         self.object_height = object_height
         self.seed = seed
 
+    @property
+    def context_map(self) -> PlanarContextMap:
+        """The map ``g`` between the object frame and the base frame (Eq. (15))."""
+        return PlanarContextMap(self.object_height)
+
     def _check_params(self) -> None:
         if not isinstance(self.max_components, (int, np.integer)) or self.max_components < 1:
             raise ValueError(f"max_components must be an integer >= 1, got {self.max_components!r}")
@@ -263,7 +409,7 @@ class GraspPoseGMM:
         ctx = check_contexts(contexts)
         if len(ctx) != len(poses):
             raise ValueError(f"{len(poses)} grasp poses but {len(ctx)} contexts")
-        return self.fit_object_frame(to_object_frame(poses, ctx, self.object_height))
+        return self.fit_object_frame(self.context_map.to_object_frame(poses, ctx))
 
     def fit_object_frame(self, poses: object) -> GraspPoseGMM:
         """Fit from grasp poses ``(N, 7)`` already expressed in the object frame."""
@@ -294,7 +440,7 @@ class GraspPoseGMM:
             :math:`\\tilde\\Sigma^r = A_\\eta \\Sigma^r A_\\eta^T`.
         """
         self._check_fitted()
-        a, b = context_affine(contexts, self.object_height)
+        a, b = self.context_map.affine(contexts)
         means = np.einsum("cij,rj->cri", a, self.means_) + b[:, None, :]
         covs = a[:, None] @ self.covariances_[None] @ np.swapaxes(a, 1, 2)[:, None]
         return means, covs
@@ -310,25 +456,11 @@ class GraspPoseGMM:
     def base_frame_means(self, contexts: object) -> np.ndarray:
         """Component means mapped to the base frame, ``(C, R, 7)`` (no covariances).
 
-        Equal to the first output of :meth:`in_base_frame`, at a fraction of its cost: the
-        position is rotated about z and shifted, the quaternion left-multiplied by
-        :math:`q_\\psi = (\\cos\\frac\\psi2, 0, 0, \\sin\\frac\\psi2)`.
+        Equal to the first output of :meth:`in_base_frame`, at a fraction of its cost
+        (:meth:`PlanarContextMap.apply_affine`).
         """
         self._check_fitted()
-        c = check_contexts(contexts)
-        mu = self.means_
-        cos, sin = np.cos(c[:, 2])[:, None], np.sin(c[:, 2])[:, None]
-        ch, sh = np.cos(0.5 * c[:, 2])[:, None], np.sin(0.5 * c[:, 2])[:, None]
-        out = np.empty((len(c), len(mu), 7))
-        out[..., 0] = cos * mu[:, 0] - sin * mu[:, 1] + c[:, :1]
-        out[..., 1] = sin * mu[:, 0] + cos * mu[:, 1] + c[:, 1:2]
-        out[..., 2] = mu[:, 2] + float(self.object_height)
-        # rows of L(q_psi) for q_psi = (ch, 0, 0, sh)
-        out[..., 3] = ch * mu[:, 3] - sh * mu[:, 6]
-        out[..., 4] = ch * mu[:, 4] - sh * mu[:, 5]
-        out[..., 5] = ch * mu[:, 5] + sh * mu[:, 4]
-        out[..., 6] = ch * mu[:, 6] + sh * mu[:, 3]
-        return out
+        return self.context_map.apply_affine(self.means_, contexts)
 
     def to_dict(self) -> dict:
         """JSON-safe dictionary of parameters and fitted state."""
@@ -374,7 +506,7 @@ class StartPoseModel:
         A'_\\eta = \\begin{pmatrix} R_z(\\psi)^T & 0 \\\\ 0 & L(q_\\psi^*) \\end{pmatrix}, \\quad
         b'_\\eta = (-R_z(\\psi)^T (x, y, h), 0, 0, 0, 0),
 
-    the inverse of the map of :mod:`alpromp.context` (Sec. III-D), again affine in the pose, so
+    the inverse of the map ``g`` of :class:`PlanarContextMap` (Eq. (15)), again affine in the pose, so
     that a Gaussian :math:`N(\\mu_s, \\Sigma_s)` over start poses maps exactly to
     :math:`N(A'\\mu_s + b', A'\\Sigma_s A'^T)`. This is the via-point at phase 0 of an
     object-frame ProMP, in the role the grasp GMM's components play at the grasp phase for
@@ -385,7 +517,8 @@ class StartPoseModel:
     reg_covar : float
         Added to the diagonal of the start poses' sample covariance (default 1e-6: 1 mm).
     object_height : float
-        Height of the object frame origin in the base frame.
+        Height of the object frame origin in the base frame: the parameter of the context map
+        (:attr:`context_map`).
 
     Attributes
     ----------
@@ -400,6 +533,11 @@ class StartPoseModel:
     def __init__(self, reg_covar: float = 1e-6, object_height: float = 0.0) -> None:
         self.reg_covar = reg_covar
         self.object_height = object_height
+
+    @property
+    def context_map(self) -> PlanarContextMap:
+        """The map ``g`` between the object frame and the base frame (Eq. (15))."""
+        return PlanarContextMap(self.object_height)
 
     def fit(self, start_poses: object) -> StartPoseModel:
         """Fit from the demonstrations' first poses ``(N, 7)`` in the base frame."""
@@ -423,7 +561,7 @@ class StartPoseModel:
     def condition_poses(self, contexts: object) -> tuple[np.ndarray, np.ndarray]:
         """Start pose in the object frame of each context: means ``(C, 1, 7)``, covs ``(C, 1, 7, 7)``."""
         self._check_fitted()
-        a, b = context_affine(contexts, self.object_height)
+        a, b = self.context_map.affine(contexts)
         a_inv = np.swapaxes(a, 1, 2)  # both blocks are orthogonal
         means = np.einsum("cij,cj->ci", a_inv, self.mean_[None] - b)
         covs = a_inv @ self.covariance_ @ a

@@ -70,7 +70,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import zipfile
 import zlib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -80,7 +79,8 @@ from typing import Any
 
 import numpy as np
 
-from alpromp.context import wrap_yaw
+from alpromp._validation import parse_number
+from alpromp.context import PlanarContextMap
 from alpromp.poses import wxyz_to_xyzw, xyzw_to_wxyz
 
 __all__ = [
@@ -280,19 +280,6 @@ def _infeasible_array(contexts: Any) -> np.ndarray | None:
     return np.asarray(contexts, dtype=float).reshape(-1, 3)
 
 
-def parse_number(text: str) -> float:
-    """A float from text, as :func:`float` but refusing digit separators (``0_0.25`` is a typo).
-
-    Raises
-    ------
-    ValueError
-        If ``text`` is not a number or contains ``_``.
-    """
-    if "_" in text:
-        raise ValueError(f"{text!r} is not a number (it contains '_')")
-    return float(text)
-
-
 def format_context(context: Any) -> str:
     """``x=... y=... yaw=...`` (4 decimals): how the CLI and the web page name a context."""
     x, y, yaw = (float(v) for v in np.asarray(context, dtype=float).reshape(3))
@@ -311,42 +298,18 @@ def plan_metadata(plan: Any, planned_by: str) -> dict[str, Any]:
 
 
 def parse_context(value: Any, *, source: str = "context") -> np.ndarray:
-    """Parse and validate a planar context ``(x, y, yaw)``.
-
-    Parameters
-    ----------
-    value : str or array-like
-        ``"x,y,yaw"`` (commas and/or whitespace) or three numbers.
-    source : str
-        Where the value came from, for error messages.
-
-    Returns
-    -------
-    ndarray of shape (3,)
-        The context with yaw wrapped to ``[-pi, pi)``.
+    """Parse and validate a planar context ``(x, y, yaw)``: :meth:`PlanarContextMap.parse
+    <alpromp.context.PlanarContextMap.parse>` with its errors raised as :class:`DemoFormatError`.
 
     Raises
     ------
     DemoFormatError
         If the value is not three finite numbers.
     """
-    if isinstance(value, str):
-        parts = [p for p in value.replace(",", " ").split() if p]
-        try:
-            arr = np.array([parse_number(p) for p in parts], dtype=float)
-        except ValueError:
-            raise DemoFormatError(f"{source}: cannot parse context {value!r}; expected 'x,y,yaw'") from None
-    else:
-        try:
-            arr = np.asarray(value, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise DemoFormatError(f"{source}: context must be three numbers x,y,yaw") from None
-    if arr.shape != (3,):
-        raise DemoFormatError(f"{source}: context must have 3 values (x, y, yaw), got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise DemoFormatError(f"{source}: context has non-finite values {arr.tolist()}")
-    yaw = float(arr[2])  # wrapped only when outside [-pi, pi), so a typed yaw is kept exactly
-    return np.array([arr[0], arr[1], yaw if -math.pi <= yaw < math.pi else float(wrap_yaw(yaw))])
+    try:
+        return PlanarContextMap.parse(value, source=source)
+    except ValueError as exc:
+        raise DemoFormatError(str(exc)) from None
 
 
 def validate_demonstration(

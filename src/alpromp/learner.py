@@ -44,12 +44,10 @@ from alpromp._state import json_safe
 from alpromp._validation import as_finite_array, check_contexts
 from alpromp.context import (
     GraspPoseGMM,
+    PlanarContextMap,
     StartPoseModel,
     TaskRegion,
     fit_gmm,
-    to_base_frame,
-    to_object_frame,
-    wrap_yaw,
 )
 from alpromp.library import AddResult, ProMPLibrary
 from alpromp.poses import check_poses, make_continuous
@@ -121,7 +119,8 @@ class ActiveLearner:
         ``greatest_mahalanobis`` (default) or ``feasibility`` (two-class entropy, Sec. V-C).
     seed : int
     object_height : float
-        Height of the object frame origin in the base frame.
+        Height of the object frame origin in the base frame: the parameter of the context map
+        (:attr:`context_map`).
     n_initial : int
         Proposals drawn at random before the strategy takes over (default 3).
     candidates : {"grid", "continuous"}
@@ -264,8 +263,7 @@ class ActiveLearner:
             raise ValueError(f"candidates must be 'grid' or 'continuous', got {self.candidates!r}")
         if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        if not (isinstance(self.object_height, (int, float)) and np.isfinite(self.object_height)):
-            raise ValueError(f"object_height must be a finite number (metres), got {self.object_height!r}")
+        PlanarContextMap(self.object_height)  # a clear error for a bad object_height
         for name, low in (("n_initial", 1), ("n_yaw", 1), ("n_dense", 1), ("n_refine", 1)):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < low:
@@ -315,11 +313,16 @@ class ActiveLearner:
     def _library_trajectory(self, poses: np.ndarray, context: np.ndarray) -> np.ndarray:
         if self.frame == "base":
             return poses
-        return make_continuous(to_object_frame(poses, context[None], self.object_height))
+        return make_continuous(self.context_map.to_object_frame(poses, context[None]))
 
     def _grasp_model(self) -> GraspPoseGMM:
         params = {"seed": self.seed, **(self.grasp_params or {}), "object_height": self.object_height}
         return GraspPoseGMM(**params)
+
+    @property
+    def context_map(self) -> PlanarContextMap:
+        """The map ``g`` of the object frames (Eq. (15)) at this learner's ``object_height``."""
+        return PlanarContextMap(self.object_height)
 
     @property
     def n_demos(self) -> int:
@@ -407,7 +410,7 @@ class ActiveLearner:
         """Remove the grid candidate(s) within a quarter grid cell of ``context`` (so a context
         typed back from a printed proposal, or placed by hand, still counts)."""
         diff = np.abs(self.grid_ - context)
-        diff[:, 2] = np.abs(wrap_yaw(self.grid_[:, 2] - context[2]))
+        diff[:, 2] = np.abs(PlanarContextMap.wrap_yaw(self.grid_[:, 2] - context[2]))
         yaw_cell = (2 * np.pi if self.task_region.full_yaw else np.ptp(self.task_region.yaw)) / self.n_yaw
         near = (
             (diff[:, 0] <= self.grid_step / 4)
@@ -625,7 +628,7 @@ class ActiveLearner:
         poses = promp.mean_trajectory(np.linspace(0.0, 1.0, n))
         poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
         if self.frame == "object":
-            poses = make_continuous(to_base_frame(poses, ctx, self.object_height))
+            poses = make_continuous(self.context_map.to_base_frame(poses, ctx))
         return Plan(times, poses, match.confidence, match.promp_index, match.component, match.distance, rank)
 
     def _condition_on_grasp(self, promp: ProMP) -> ProMP:

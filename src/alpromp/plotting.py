@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 
+from alpromp.context import PlanarContextMap
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
@@ -184,7 +186,7 @@ def footprint_polygon(context: Sequence[float], footprint: Sequence[float]) -> n
     x, y, yaw = (float(v) for v in context)
     x0, x1, y0, y1 = (float(v) for v in footprint)
     corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-    rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    rot = PlanarContextMap.rotation(yaw)[:2, :2]
     return corners @ rot.T + np.array([x, y])
 
 

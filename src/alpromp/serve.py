@@ -61,12 +61,12 @@ from starlette.templating import Jinja2Templates
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from alpromp import formats, plotting
+from alpromp.context import PlanarContextMap
 from alpromp.formats import (
     QUAT_ORDERS,
     DemoFormatError,
     Demonstration,
     format_context,
-    parse_context,
     plan_metadata,
     write_csv,
 )
@@ -213,7 +213,7 @@ def _context_from(form: FormData) -> np.ndarray:
         if not all(parts):
             raise RequestError("give the object pose: x, y (metres) and yaw (radians)")
         text = ",".join(parts)
-    return parse_context(text, source="context")
+    return PlanarContextMap.parse(text, source="context")
 
 
 def _quat_order(value: str, *, allow_none: bool) -> str | None:
@@ -629,7 +629,7 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
         data = await upload.read()
         context = _text(form, "context")
         options = {
-            "context": parse_context(context, source="context") if context else None,
+            "context": PlanarContextMap.parse(context, source="context") if context else None,
             "quat_order": _quat_order(_text(form, "quat_order"), allow_none=True),
             "allow_outside": _flag(form, "allow_outside"),
             "allow_duplicate": _flag(form, "allow_duplicate"),
@@ -672,7 +672,7 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
     @_json_errors
     async def api_plan_csv(request: Request) -> Response:
         q = request.query_params
-        context = parse_context(q.get("context", ""), source="context")
+        context = PlanarContextMap.parse(q.get("context", ""), source="context")
         quat_order = _quat_order(q.get("quat_order", "wxyz"), allow_none=False)
         allow_outside = q.get("allow_outside", "0") == "1"
         data = await run_in_threadpool(site.plan_csv, context, allow_outside, quat_order)

@@ -84,6 +84,7 @@ import numpy as np
 from alpromp import __version__
 from alpromp._state import pack, unpack
 from alpromp.config import DEFAULT_SNAPSHOT_EVERY, SESSION_KEYS, learner_kwargs_from_config, load_config
+from alpromp.context import TaskRegion
 from alpromp.errors import ReplayWarning, SchemaVersionError, SessionError, SessionLockedError
 from alpromp.formats import (
     Demonstration,
@@ -1111,14 +1112,10 @@ class Session:
         if allow_outside:
             return
         tol_xy, tol_yaw = REGION_TOLERANCE
-        region = self.region
+        region = TaskRegion.from_dict(self.region)
         x, y, yaw = (float(v) for v in np.asarray(context, dtype=float).reshape(3))
-        (x0, x1), (y0, y1) = region["x"], region["y"]
-        yaw0, yaw1 = region.get("yaw", (-math.pi, math.pi))
-        inside = x0 - tol_xy <= x <= x1 + tol_xy and y0 - tol_xy <= y <= y1 + tol_xy
-        if yaw1 - yaw0 < 2 * math.pi - 1e-9:
-            inside &= (yaw - yaw0 + tol_yaw) % (2 * math.pi) <= yaw1 - yaw0 + 2 * tol_yaw
-        if not inside:
+        (x0, x1), (y0, y1), (yaw0, yaw1) = region.x, region.y, region.yaw
+        if not region.contains([x, y, yaw], REGION_TOLERANCE)[0]:
             raise SessionError(
                 f"context ({x:.4g}, {y:.4g}, {yaw:.4g}) lies outside the task region x [{x0:g}, {x1:g}], "
                 f"y [{y0:g}, {y1:g}] m, yaw [{yaw0:.4g}, {yaw1:.4g}] rad (tolerance {tol_xy:g} m, "

@@ -26,12 +26,12 @@ from typing import Any
 
 import click
 
+from alpromp.context import PlanarContextMap
 from alpromp.formats import (
     QUAT_ORDERS,
     DemoFormatError,
     Demonstration,
     format_context,
-    parse_context,
     plan_metadata,
     write_csv,
 )
@@ -67,8 +67,8 @@ def _context_arg(ctx: click.Context, param: click.Parameter, value: str | None) 
     if value is None:
         return None
     try:
-        return parse_context(value, source=f"--{param.name}")
-    except DemoFormatError as exc:
+        return PlanarContextMap.parse(value, source=f"--{param.name}")
+    except ValueError as exc:
         raise click.BadParameter(str(exc)) from None
 
 

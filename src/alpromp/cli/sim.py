@@ -9,12 +9,12 @@ __all__ = ["group"]
 
 
 def _context(ctx: click.Context, param: click.Parameter, value: str) -> np.ndarray:
-    """``--context x,y,yaw`` parsed as everywhere else (:func:`alpromp.formats.parse_context`)."""
-    from alpromp.formats import DemoFormatError, parse_context
+    """``--context x,y,yaw`` parsed as everywhere else (:meth:`alpromp.context.PlanarContextMap.parse`)."""
+    from alpromp.context import PlanarContextMap
 
     try:
-        return parse_context(value, source="--context")
-    except DemoFormatError as exc:
+        return PlanarContextMap.parse(value, source="--context")
+    except ValueError as exc:
         raise click.BadParameter(str(exc)) from None
 
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from alpromp._validation import as_finite_array, check_contexts, check_times
-from alpromp.context import to_base_frame, to_object_frame, wrap_yaw
+from alpromp.context import PlanarContextMap
 from alpromp.learner import PlanCheck
 from alpromp.poses import check_poses, make_continuous
 
@@ -96,11 +96,6 @@ def _is_real(value: object) -> bool:
     )
 
 
-def _check_height(value: object) -> None:
-    if not _is_real(value):
-        raise ValueError(f"object_height must be a finite number, got {value!r}")
-
-
 class NearestDemonstration:
     """Replay the nearest demonstration, moved with the object: a baseline without learning.
 
@@ -108,9 +103,9 @@ class NearestDemonstration:
     Euclidean norm of :math:`(\\Delta x, \\Delta y, w\\,\\Delta\\psi)` with :math:`\\Delta\\psi`
     the yaw difference wrapped to :math:`[-\\pi, \\pi)` and :math:`w` = ``yaw_weight`` metres
     per radian. That demonstration is expressed in its own object frame and moved to the new
-    object (:func:`alpromp.context.to_base_frame` with the new context). The plan blends from the
-    original base-frame trajectory (which starts where the robot starts) to the moved copy
-    (which grasps the object where it now is) with the smoothstep :math:`w(s) = s^2 (3 - 2s)`,
+    object (:meth:`alpromp.context.PlanarContextMap.to_base_frame` with the new context). The
+    plan blends from the original base-frame trajectory (which starts where the robot starts) to
+    the moved copy (which grasps the object where it now is) with the smoothstep :math:`w(s) = s^2 (3 - 2s)`,
     :math:`s = \\mathrm{clip}((\\phi - b_0) / (b_1 - b_0), 0, 1)` of the phase
     :math:`\\phi = (t - t_0) / (t_{end} - t_0)`. Before the linear blend the moved copy's
     quaternions are flipped, per sample, into the hemisphere of the original's; the blended
@@ -119,7 +114,8 @@ class NearestDemonstration:
     Parameters
     ----------
     object_height : float
-        Height of the object frame origin in the base frame, see :mod:`alpromp.context`.
+        Height of the object frame origin in the base frame: the parameter of the context map
+        (:attr:`context_map`).
     yaw_weight : float
         Metres of distance per radian of yaw difference when choosing the nearest
         demonstration (default 0.1: 10 cm per radian).
@@ -146,8 +142,13 @@ class NearestDemonstration:
         self.yaw_weight = yaw_weight
         self.blend = blend
 
+    @property
+    def context_map(self) -> PlanarContextMap:
+        """The map ``g`` of the object frames (Eq. (15)) at ``object_height``."""
+        return PlanarContextMap(self.object_height)
+
     def _check_params(self) -> tuple[float, float]:
-        _check_height(self.object_height)
+        PlanarContextMap(self.object_height)  # a clear error for a bad object_height
         w = self.yaw_weight
         if not (_is_real(w) and w >= 0):
             raise ValueError(f"yaw_weight must be a finite number >= 0, got {w!r}")
@@ -186,7 +187,7 @@ class NearestDemonstration:
         self.times_ = ts
         self.poses_ = ps
         self.object_frame_poses_ = [
-            to_object_frame(p, c, self.object_height) for p, c in zip(ps, ctx, strict=True)
+            self.context_map.to_object_frame(p, c) for p, c in zip(ps, ctx, strict=True)
         ]
         return self
 
@@ -199,7 +200,7 @@ class NearestDemonstration:
         self._check_fitted()
         c = _check_context(context)
         diff = self.contexts_ - c
-        dyaw = wrap_yaw(diff[:, 2]) * float(self.yaw_weight)
+        dyaw = PlanarContextMap.wrap_yaw(diff[:, 2]) * float(self.yaw_weight)
         return np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2 + dyaw**2)
 
     def nearest(self, context: object) -> int:
@@ -250,7 +251,7 @@ class NearestDemonstration:
     def _moved_copy(self, i: int, c: np.ndarray, blend: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
         b0, b1 = blend
         times, original = self.times_[i], self.poses_[i]
-        moved = to_base_frame(self.object_frame_poses_[i], c, self.object_height)
+        moved = self.context_map.to_base_frame(self.object_frame_poses_[i], c)
         flip = np.einsum("ti,ti->t", moved[:, 3:], original[:, 3:]) < 0
         moved[flip, 3:] *= -1.0
         phase = (times - times[0]) / (times[-1] - times[0])
@@ -364,7 +365,7 @@ class ContextualProMP:
         self.n_iter = n_iter
 
     def _check_params(self) -> None:
-        _check_height(self.object_height)
+        PlanarContextMap(self.object_height)  # a clear error for a bad object_height
         _check_int(self.n_basis, "n_basis", 2)
         _check_int(self.n_components, "n_components", 1)
         _check_int(self.seed, "seed", 0)

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from alpromp.configurations import ABLATION, get_configuration
-from alpromp.context import to_object_frame
+from alpromp.context import PlanarContextMap
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import DemoPool, build_pool, pool_key
 from alpromp.experiments.trials import TrialConfig, label_from_pool, plan_check, resolve_pool, run_episode
@@ -68,11 +68,12 @@ class Settings:
 def grasp_modes(pool: DemoPool, object_height: float) -> list[str]:
     """Mode label per pool context (``""`` where infeasible), see the module docstring."""
     labels, reps = [], []
+    context_map = PlanarContextMap(object_height)
     for i in range(len(pool.contexts)):
         if not pool.feasible[i]:
             labels.append("")
             continue
-        q = to_object_frame(pool.poses[i][-1], pool.contexts[i], object_height)[0, 3:]
+        q = context_map.to_object_frame(pool.poses[i][-1], pool.contexts[i])[0, 3:]
         family = pool.families[i]
         for k, (fam, r) in enumerate(reps):
             if fam == family and abs(q @ r) >= _MODE_DOT:

@@ -18,7 +18,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from alpromp.context import TaskRegion
+from alpromp.context import PlanarContextMap, TaskRegion
 from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
 
@@ -52,7 +52,7 @@ class DemoPool:
     def index_of(self, context: np.ndarray) -> int:
         """Index of the pool context equal to ``context`` (yaw modulo 2 pi)."""
         diff = self.contexts - np.asarray(context, dtype=float)
-        diff[:, 2] = (diff[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        diff[:, 2] = PlanarContextMap.wrap_yaw(diff[:, 2])
         i = int(np.argmin(np.abs(diff).sum(axis=1)))
         if np.abs(diff[i]).max() > 1e-6:
             raise KeyError(f"context {np.round(context, 4).tolist()} is not in the pool")

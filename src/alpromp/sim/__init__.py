@@ -3,7 +3,7 @@
 Public API::
 
     from alpromp.sim import World, Teacher, execute, Demo, Outcome, InfeasibleContextError
-    from alpromp.sim import OBJECT_HEIGHT, TASK_REGION, START_POSE
+    from alpromp.sim import OBJECT_HEIGHT, TASK_REGION, START_POSE, CONTEXT_MAP
 
     demo = Teacher(seed=0).demonstrate(context)        # Demo, or InfeasibleContextError
     outcome = execute(demo.times, demo.poses, context)  # Outcome(status, reason, ...)
@@ -11,7 +11,8 @@ Public API::
 Poses are ``(x, y, z, qw, qx, qy, qz)`` in the robot base frame (see docs/architecture.md).
 The world frame of the MuJoCo model is the robot base frame; the table top is at
 ``TABLE_HEIGHT = -0.20`` (the robot stands on a 20 cm pedestal), the object frame origin (the
-centre of the drill's handle) at ``OBJECT_HEIGHT = -0.10``.
+centre of the drill's handle) at ``OBJECT_HEIGHT = -0.10``; ``CONTEXT_MAP`` is the context map
+:class:`~alpromp.context.PlanarContextMap` at that height.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from alpromp.sim.teacher import (  # noqa: E402
     object_overlaps_obstacle,
 )
 from alpromp.sim.world import (  # noqa: E402
+    CONTEXT_MAP,
     GRIPPER_OPEN,
     HOME_Q,
     OBJECT_HEIGHT,
@@ -47,6 +49,7 @@ from alpromp.sim.world import (  # noqa: E402
 )
 
 __all__ = [
+    "CONTEXT_MAP",
     "GRIPPER_OPEN",
     "HOME_Q",
     "OBJECT_HEIGHT",

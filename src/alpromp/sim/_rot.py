@@ -52,9 +52,3 @@ def slerp(q0: np.ndarray, q1: np.ndarray, s: np.ndarray) -> np.ndarray:
         th = np.arccos(dot)
         out = (np.sin((1 - s) * th) * q0 + np.sin(s * th) * q1) / np.sin(th)
     return out / np.linalg.norm(out, axis=-1, keepdims=True)
-
-
-def yaw_mat(yaw: float) -> np.ndarray:
-    """Rotation matrix of ``yaw`` about z."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

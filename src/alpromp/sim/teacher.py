@@ -20,11 +20,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from alpromp.poses import quat_to_matrix
-from alpromp.sim._rot import angle_between, mat_to_quat, slerp, yaw_mat
+from alpromp.sim._rot import angle_between, mat_to_quat, slerp
 from alpromp.sim.control import min_jerk
 from alpromp.sim.executor import Outcome, execute
 from alpromp.sim.world import (
-    OBJECT_HEIGHT,
+    CONTEXT_MAP,
     OBSTACLE_CENTER,
     OBSTACLE_HALF_SIZE,
     START_POSE,
@@ -105,7 +105,7 @@ def object_overlaps_obstacle(context: np.ndarray, margin: float = 0.01) -> bool:
     """Whether the drill's footprint at ``context`` overlaps the obstacle (separating axes)."""
     x, y, yaw = (float(v) for v in context)
     x0, x1, y0, y1 = DRILL_FOOTPRINT
-    r = yaw_mat(yaw)[:2, :2]
+    r = CONTEXT_MAP.rotation(yaw)[:2, :2]
     corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]) @ r.T + [x, y]
     c = np.asarray(OBSTACLE_CENTER[:2])
     h = np.asarray(OBSTACLE_HALF_SIZE[:2]) + margin
@@ -144,8 +144,8 @@ def grasp_candidates(context: np.ndarray, family: str) -> list[GraspCandidate]:
     parallel gripper is symmetric), the one closer to the start orientation first.
     """
     x, y, yaw = (float(v) for v in context)
-    r_obj = yaw_mat(yaw)
-    origin = np.array([x, y, OBJECT_HEIGHT])
+    r_obj = CONTEXT_MAP.rotation(yaw)
+    origin = CONTEXT_MAP.origins([x, y, yaw])[0]
     r_start = quat_to_matrix(START_POSE[3:])
     down = np.array([0.0, 0.0, -1.0])
 

@@ -4,8 +4,8 @@ Frames follow ``docs/architecture.md``: the MuJoCo world frame *is* the robot ba
 ``0`` (z up). The robot stands on a 0.20 m pedestal, so the table top lies at
 ``z = TABLE_HEIGHT = -0.20``. The drill's body frame has its origin at the centre of the
 handle; resting upright on the table it sits at ``z = OBJECT_HEIGHT = -0.10`` and the context
-``(x, y, yaw)`` places it at ``(x, y, OBJECT_HEIGHT)`` rotated by ``yaw`` about z. The drill's
-head (with the chuck) points along the object frame's +x axis.
+``(x, y, yaw)`` places it at ``(x, y, OBJECT_HEIGHT)`` rotated by ``yaw`` about z: the context map
+:data:`CONTEXT_MAP`. The drill's head (with the chuck) points along the object frame's +x axis.
 """
 
 from __future__ import annotations
@@ -15,10 +15,11 @@ from importlib import resources
 import mujoco
 import numpy as np
 
-from alpromp.context import object_poses
+from alpromp.context import PlanarContextMap
 
 __all__ = [
     "ARM_JOINTS",
+    "CONTEXT_MAP",
     "GRIPPER_OPEN",
     "HOME_Q",
     "OBJECT_HEIGHT",
@@ -43,6 +44,8 @@ def _frozen(a: list[float]) -> np.ndarray:
 TABLE_HEIGHT: float = -0.20
 #: z (base frame) of the object-frame origin (centre of the drill's handle) when resting.
 OBJECT_HEIGHT: float = -0.10
+#: The map g of the simulator's object frames (Eq. (15)): origin at OBJECT_HEIGHT.
+CONTEXT_MAP = PlanarContextMap(object_height=OBJECT_HEIGHT)
 #: Task region of planar object contexts: (low, high) bounds for x, y (m) and yaw (rad).
 TASK_REGION: dict[str, tuple[float, float]] = {
     "x": (0.40, 0.80),
@@ -78,9 +81,9 @@ def load_model() -> mujoco.MjModel:
 
 
 def object_pose_from_context(context: np.ndarray) -> np.ndarray:
-    """Object-frame pose ``(7,)`` (scalar-first quaternion) of a context ``(x, y, yaw)``: the
-    context map of :func:`alpromp.context.object_poses` at the simulator's ``OBJECT_HEIGHT``."""
-    return object_poses(np.asarray(context, dtype=float).reshape(1, 3), OBJECT_HEIGHT)[0]
+    """Object-frame pose ``(7,)`` (scalar-first quaternion) of a context ``(x, y, yaw)``:
+    :meth:`CONTEXT_MAP.object_poses <alpromp.context.PlanarContextMap.object_poses>`."""
+    return CONTEXT_MAP.object_poses(np.asarray(context, dtype=float).reshape(1, 3))[0]
 
 
 class World:
