@@ -145,9 +145,48 @@ def test_pool_is_cached_and_reloaded_identically(tiny_run, tmp_path):
     again = DemoPool.load(cached[0])
     assert np.array_equal(pool.contexts, again.contexts)
     assert all(np.array_equal(a, b) for a, b in zip(pool.poses, again.poses, strict=True))
-    assert pool.feasible.mean() > 0.8
+    assert all(np.array_equal(a, b) for a, b in zip(pool.times, again.times, strict=True))
+    assert pool.families == again.families and pool.reasons == again.reasons
+    assert np.array_equal(pool.feasible, again.feasible) and pool.feasible.mean() > 0.8
+    assert set(pool.families) <= {"top", "side", ""}
     with pytest.raises(KeyError, match="not in the pool"):
         pool.index_of([9.0, 9.0, 0.0])
+
+
+def test_pool_file_is_a_demonstration_file(tmp_path):
+    """The pool is stored by alpromp.formats (HDF5): its demonstrations, grasp families and
+    infeasible contexts read back with the package's readers, and the pool comes back exactly,
+    grid order (an infeasible context between feasible ones), a grid yaw of pi (a reader's
+    context would wrap it to -pi) and reasons included."""
+    from alpromp import formats as F
+
+    rng = np.random.default_rng(0)
+    contexts = np.array([[0.4, 0.0, -np.pi], [0.5, 0.1, 0.3], [0.6, -0.2, 1.0], [0.7, 0.2, np.pi]])
+
+    def demo(context, family):
+        times = np.cumsum(rng.uniform(0.01, 0.02, 5))
+        q = rng.normal(size=(5, 4))
+        poses = np.hstack([rng.normal(size=(5, 3)), q / np.linalg.norm(q, axis=1, keepdims=True)])
+        return F.Demonstration(times, poses, context, grasp_family=family)
+
+    demos = [demo(contexts[0], "top"), None, demo(contexts[2], "side"), demo(contexts[3], "top")]
+    pool = DemoPool(contexts, demos, ["", "unreachable", "", ""])
+    path = tmp_path / "pool.h5"
+    pool.save(path, {"what": "a test"})
+    back = DemoPool.load(path)
+    assert np.array_equal(back.contexts, contexts) and back.reasons == pool.reasons
+    assert back.feasible.tolist() == [True, False, True, True] and back.families == ["top", "", "side", "top"]
+    for a, b in zip(back.demos, demos, strict=True):
+        assert (a is None) == (b is None)
+        if b is not None:
+            assert np.array_equal(a.times, b.times) and np.array_equal(a.poses, b.poses)
+    assert back.times[1].shape == (0,) and back.poses[1].shape == (0, 7)
+    read = F.read_demos(path)
+    assert [d.grasp_family for d in read] == ["top", "side", "top"]
+    np.testing.assert_array_equal(F.read_infeasible_contexts(path), contexts[[1]])
+    F.write_hdf5(path, read)  # a demonstration file, but not a pool
+    with pytest.raises(ValueError, match="not a demonstration pool of format 2"):
+        DemoPool.load(path)
 
 
 def test_damaged_caches_are_rebuilt_with_a_warning(tiny_run):

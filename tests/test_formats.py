@@ -81,12 +81,43 @@ def test_csv_header_conflicting_quat_order(tmp_path):
 @pytest.mark.parametrize("quat_order", F.QUAT_ORDERS)
 def test_npz_round_trip_single_and_many(tmp_path, quat_order):
     d = make_demo()
-    (back,) = F.read_npz(F.write_npz(tmp_path / "one.npz", d, quat_order=quat_order))
+    path = F.write_npz(tmp_path / "one.npz", d, quat_order=quat_order)
+    with np.load(path) as archive:  # one layout: a single demonstration is a sequence of one
+        assert sorted(archive.files) == [
+            "demo_0000/context",
+            "demo_0000/metadata",
+            "demo_0000/poses",
+            "demo_0000/quat_order",
+            "demo_0000/times",
+            "format_version",
+        ]
+        assert str(archive["demo_0000/quat_order"]) == quat_order
+    (back,) = F.read_npz(path)
     assert back.equals(d)
     demos = [make_demo(i) for i in range(3)]
     demos[1].context = None
     back = F.read_npz(F.write_npz(tmp_path / "many.npz", demos, quat_order=quat_order))
     assert len(back) == 3 and all(a.equals(b) for a, b in zip(back, demos, strict=True))
+
+
+@pytest.mark.parametrize("quat_order", F.QUAT_ORDERS)
+def test_npz_flat_layout_of_earlier_versions_is_still_read(tmp_path, quat_order):
+    """Earlier versions wrote one demonstration without the ``demo_0000/`` prefix; such files
+    (in users' folders, added to sessions) still read, quaternion order and all."""
+    d = make_demo()
+    path = tmp_path / "old.npz"
+    np.savez(
+        path,
+        times=d.times,
+        poses=F._from_wxyz(d.poses, quat_order),
+        quat_order=np.array(quat_order),
+        context=d.context,
+        metadata=np.array(json.dumps(d.metadata)),
+    )
+    (back,) = F.read_npz(path)
+    assert back.equals(d)
+    assert F.read_demo(path).equals(back)
+    assert F.read_infeasible_contexts(path).shape == (0, 3)
 
 
 @pytest.mark.parametrize("quat_order", F.QUAT_ORDERS)
@@ -120,13 +151,82 @@ def test_hdf5_foreign_layout_under_data_group(tmp_path):
     np.testing.assert_allclose(back.poses, d.poses)
 
 
+@pytest.mark.parametrize("quat_order", F.QUAT_ORDERS)
 @pytest.mark.parametrize("fmt", ["csv", "npz", "hdf5"])
-def test_write_demos_read_demos_dispatch(tmp_path, fmt):
-    demos = [make_demo(i) for i in range(2)]
+def test_export_then_import_keeps_everything(tmp_path, fmt, quat_order):
+    """Every format: times and poses exactly, contexts (one unknown), metadata (one empty) and
+    the infeasible labels, in order."""
+    demos = [make_demo(i) for i in range(3)]
+    demos[1].context = None
+    demos[2].metadata = {}
+    infeasible = np.array([[0.4, 0.0, 1.0], [0.7, -0.2, -math.pi]])
     out = tmp_path / {"csv": "dir", "npz": "d.npz", "hdf5": "d.h5"}[fmt]
-    F.write_demos(out, demos, fmt=fmt, infeasible_contexts=[[0.4, 0.0, 1.0]])
+    F.write_demos(out, demos, fmt=fmt, quat_order=quat_order, infeasible_contexts=infeasible)
     back = F.read_demos(out)
-    assert len(back) == 2 and all(a.equals(b) for a, b in zip(back, demos, strict=True))
+    assert len(back) == 3 and all(a.equals(b) for a, b in zip(back, demos, strict=True))
+    if quat_order == "wxyz":  # no conversion: bit for bit
+        assert all(np.array_equal(a.poses, b.poses) for a, b in zip(back, demos, strict=True))
+    assert back[1].context is None and back[2].metadata == {}
+    np.testing.assert_array_equal(F.read_infeasible_contexts(out), infeasible)
+
+
+def teacher_like(seed: int = 0) -> Demonstration:
+    """A demonstration with the simulated teacher's fields (no outcome: that is never written)."""
+    d = make_demo(seed)
+    d.joint_positions = np.random.default_rng(seed).normal(size=(d.n_samples, 7))
+    d.grasp_family = "side"
+    return d
+
+
+@pytest.mark.parametrize("fmt", ["npz", "hdf5"])
+def test_joint_positions_and_grasp_family_round_trip(tmp_path, fmt):
+    demos = [teacher_like(0), make_demo(1)]
+    out = tmp_path / {"npz": "d.npz", "hdf5": "d.h5"}[fmt]
+    F.write_demos(out, demos)
+    back = F.read_demos(out)
+    np.testing.assert_array_equal(back[0].joint_positions, demos[0].joint_positions)
+    assert back[0].grasp_family == "side" and back[0].equals(demos[0])
+    assert back[1].joint_positions is None and back[1].grasp_family is None
+
+
+def test_csv_keeps_no_simulator_fields(tmp_path):
+    d = teacher_like()
+    back = F.read_csv(F.write_csv(tmp_path / "d.csv", d))
+    assert back.joint_positions is None and back.grasp_family is None
+    assert not back.equals(d)  # equals compares them
+    back.joint_positions, back.grasp_family = d.joint_positions, d.grasp_family
+    assert back.equals(d)
+
+
+def test_bad_joint_positions_in_a_file(tmp_path):
+    d = make_demo()
+    path = tmp_path / "bad.npz"
+    arrays = {f"demo_0000/{k}": v for k, v in (("times", d.times), ("poses", d.poses))}
+    arrays["demo_0000/quat_order"] = np.array("wxyz")
+    np.savez(path, **arrays, **{"demo_0000/joint_positions": np.zeros((d.n_samples - 1, 7))})
+    with pytest.raises(DemoFormatError, match=r"bad\.npz, demo_0000: joint positions must have shape \(12,"):
+        F.read_npz(path)
+    q = np.zeros((d.n_samples, 7))
+    q[2, 3] = np.nan
+    np.savez(path, **arrays, **{"demo_0000/joint_positions": q})
+    with pytest.raises(DemoFormatError, match="joint positions have non-finite values"):
+        F.read_npz(path)
+
+
+def test_hdf5_extra_file_attributes(tmp_path):
+    path = F.write_hdf5(tmp_path / "d.h5", [make_demo()], attrs={"producer": "a test", "n": 3})
+    with h5py.File(path, "r") as f:
+        assert f.attrs["producer"] == "a test" and f.attrs["n"] == 3
+    assert len(F.read_hdf5(path)) == 1
+    with pytest.raises(ValueError, match="layout's own attributes"):
+        F.write_hdf5(tmp_path / "e.h5", [make_demo()], attrs={"infeasible_contexts": np.zeros((1, 3))})
+
+
+def test_written_names_sort_in_written_order():
+    """Readers take demonstrations in name order: beyond 10 000 the names get more digits."""
+    names = [name for name, _ in F._named_demos([make_demo(n=2)] * 10_001)]
+    assert names[:2] == ["demo_00000", "demo_00001"] and sorted(names) == names
+    assert [name for name, _ in F._named_demos(make_demo())] == ["demo_0000"]
 
 
 def test_read_demo_requires_exactly_one(tmp_path):

@@ -19,6 +19,7 @@ def test_purity_counts_the_majority_label_of_each_promp():
 
 def test_grasp_modes_split_by_family_and_object_frame_orientation():
     from alpromp.experiments.pool import DemoPool
+    from alpromp.formats import Demonstration
     from alpromp.poses import yaw_quaternion
 
     down = np.array([0.0, 1.0, 0.0, 0.0])  # pointing down, in the object frame
@@ -40,15 +41,11 @@ def test_grasp_modes_split_by_family_and_object_frame_orientation():
         grasp(contexts[1], down),
         grasp(contexts[2], quat_multiply(turned, down)),
     ]
-    poses.append(np.zeros((0, 7)))
-    pool = DemoPool(
-        contexts,
-        np.array([True, True, True, False]),
-        [np.arange(2.0)] * 3 + [np.zeros(0)],
-        poses,
-        ["top", "top", "top", ""],
-        ["", "", "", "unreachable"],
-    )
+    demos = [
+        Demonstration(np.arange(2.0), p, c, grasp_family="top")
+        for p, c in zip(poses, contexts[:3], strict=True)
+    ]
+    pool = DemoPool(contexts, [*demos, None], ["", "", "", "unreachable"])
     labels = grasp_modes(pool, 0.0)
     assert labels[0] == labels[1] != labels[2] and labels[3] == ""
 

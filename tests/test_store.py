@@ -408,6 +408,7 @@ def test_export_round_trip(tmp_path, kind, fmt):
             times, poses = synthetic_demo(context_of(i))
             s.add(times=times, poses=poses, context=context_of(i), metadata={"i": i})
         s.infeasible([0.5, 0.1, 0.2])
+        s.infeasible([0.6, -0.1, -1.0])
         out = tmp_path / {"hdf5": "out.h5", "npz": "out.npz", "csv": "out"}[fmt]
         files = s.export(fmt, out)
         assert files
@@ -417,6 +418,7 @@ def test_export_round_trip(tmp_path, kind, fmt):
     for a, b in zip(back, stored, strict=True):
         assert a.equals(b)
         assert a.metadata["i"] == b.metadata["i"] and "alpromp_event" in a.metadata
+    np.testing.assert_array_equal(F.read_infeasible_contexts(out), [[0.5, 0.1, 0.2], [0.6, -0.1, -1.0]])
 
 
 def test_schema_version_checks(tmp_path):

@@ -1,8 +1,10 @@
 """Demonstration files: CSV, NumPy ``.npz`` and HDF5 import/export with validation.
 
-A demonstration is a trajectory of end-effector poses in the robot base frame, ``times`` of
-shape ``(T,)`` (seconds, strictly increasing) and ``poses`` of shape ``(T, 7)``, plus an
-optional planar object context ``(x, y, yaw)`` and a JSON-safe metadata dict. In memory poses
+A demonstration (:class:`Demonstration`, the package's one record of it) is a trajectory of
+end-effector poses in the robot base frame, ``times`` of shape ``(T,)`` (seconds, strictly
+increasing) and ``poses`` of shape ``(T, 7)``, plus an optional planar object context
+``(x, y, yaw)``, a JSON-safe metadata dict and, from the simulated teacher, joint positions and
+a grasp family (kept by the NPZ and HDF5 layouts, not by CSV). In memory poses
 always follow the package convention (``docs/architecture.md``): position ``(x, y, z)`` then a
 unit quaternion in **scalar-first** order ``(qw, qx, qy, qz)``. Files may store the quaternion
 scalar-last (``xyzw``, as ROS tf does); every format records which order it uses, and the
@@ -30,20 +32,25 @@ CSV (one file per demonstration)
     are ignored. Values are written with ``repr`` precision, so a round trip is exact.
 
 NumPy ``.npz``
-    One demonstration: arrays ``times`` ``(T,)``, ``poses`` ``(T, 7)``, ``quat_order`` (a
-    string, ``"wxyz"`` or ``"xyzw"``), optionally ``context`` ``(3,)`` and ``metadata`` (a
-    JSON string). Several demonstrations: the same arrays under the prefixes ``demo_0000/``,
-    ``demo_0001/``, ... (e.g. ``demo_0003/poses``), plus an optional top-level
-    ``infeasible_contexts`` ``(n, 3)``. Files are read with ``allow_pickle=False``.
+    Per demonstration, under the prefixes ``demo_0000/``, ``demo_0001/``, ... (e.g.
+    ``demo_0003/poses``): arrays ``times`` ``(T,)``, ``poses`` ``(T, 7)``, ``quat_order`` (a
+    string, ``"wxyz"`` or ``"xyzw"``), optionally ``context`` ``(3,)``, ``metadata`` (a JSON
+    string), ``joint_positions`` ``(T, n_joints)`` and ``grasp_family`` (a string). At the top
+    level ``format_version`` and, optionally, ``infeasible_contexts`` ``(n, 3)``. One
+    demonstration is written the same way (``demo_0000/`` only). Earlier versions wrote a
+    single demonstration's arrays without prefix (``times``, ``poses``, ``quat_order``, ...);
+    such files are still read. Files are read with ``allow_pickle=False``.
 
 HDF5 (via h5py), the layout common in robot-learning datasets
     One group per demonstration, ``demo_0000``, ``demo_0001``, ... (at the root or inside a
     ``data`` group), each with datasets ``time`` ``(T,)`` and ``poses`` ``(T, 7)``; the
-    ``poses`` dataset carries the attribute ``quat_order``. Group attributes: ``context``
-    ``(3,)`` (absent when unknown), ``metadata`` (a JSON string) and ``num_samples``. The file
-    attributes ``format = "alpromp-demos"`` and ``format_version`` identify the layout, and
-    ``infeasible_contexts`` ``(n, 3)`` may list contexts labelled infeasible (in every
-    layout, :func:`read_infeasible_contexts` reads them back).
+    ``poses`` dataset carries the attribute ``quat_order``; optionally a dataset
+    ``joint_positions`` ``(T, n_joints)``. Group attributes: ``context`` ``(3,)`` (absent when
+    unknown), ``metadata`` (a JSON string), ``num_samples`` and, optionally, ``grasp_family``.
+    The file attributes ``format = "alpromp-demos"`` and ``format_version`` identify the
+    layout, and ``infeasible_contexts`` ``(n, 3)`` may list contexts labelled infeasible (in
+    every layout, :func:`read_infeasible_contexts` reads them back); further file attributes
+    are the writer's caller's (``write_hdf5(attrs=...)``, e.g. the experiments' pool).
 
 ROS bags (via the pure-Python ``rosbags`` package: ``pip install 'alpromp[ros]'``)
     A ROS 1 ``.bag`` file or a ROS 2 bag (a folder with ``metadata.yaml``, SQLite or MCAP
@@ -55,6 +62,10 @@ ROS bags (via the pure-Python ``rosbags`` package: ``pip install 'alpromp[ros]'`
     ``start``/``end`` cut a part of the recording (seconds after its first message). Bags
     carry no context. :func:`alpromp.rosbag.write_rosbag` writes a trajectory as a ROS 2 bag
     of ``PoseStamped`` messages. Details in :mod:`alpromp.rosbag`.
+
+The writers number the demonstrations (groups, prefixes, CSV files) ``demo_0000``, ...; with more
+than 10 000 of them, with as many digits as the last number needs, so that the readers' name
+order is the written order.
 
 Validation on import
 --------------------
@@ -76,12 +87,15 @@ import zlib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from alpromp.context import wrap_yaw
 from alpromp.poses import wxyz_to_xyzw, xyzw_to_wxyz
+
+if TYPE_CHECKING:
+    from alpromp.sim.executor import Outcome
 
 __all__ = [
     "QUAT_ORDERS",
@@ -139,10 +153,13 @@ class DemoFormatError(ValueError):
 
 @dataclass
 class Demonstration:
-    """One demonstration in the package convention.
+    """One demonstration in the package convention: the package's one demonstration record.
 
-    Field names match ``alpromp.sim.Demo`` (``times``, ``poses``, ``context``), so either can
-    be passed wherever a demonstration is expected.
+    The readers return it, the writers and :meth:`alpromp.store.Session.add` take it, and the
+    simulated teacher's :meth:`alpromp.sim.Teacher.demonstrate` returns it (``alpromp.sim.Demo``
+    is this class), with the simulator's fields filled in; the experiments' demonstration pool
+    holds it. The simulator's fields (``joint_positions``, ``grasp_family``, ``outcome``) are
+    ``None`` for a recorded demonstration.
 
     Parameters
     ----------
@@ -154,12 +171,22 @@ class Demonstration:
         Object context ``(x, y, yaw)`` or ``None`` when unknown.
     metadata : dict
         JSON-safe free-form information (operator, robot, source file, ...).
+    joint_positions : ndarray of shape (T, n_joints) or None
+        Arm joint positions at each sample (the simulated teacher's IK solution).
+    grasp_family : str or None
+        The kind of grasp demonstrated (the simulated teacher's ``"top"`` or ``"side"``).
+    outcome : alpromp.sim.Outcome or None
+        The execution that verified the demonstration (simulated teacher only). Kept in memory,
+        never written to a file, and not compared by :meth:`equals`.
     """
 
     times: np.ndarray
     poses: np.ndarray
     context: np.ndarray | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    joint_positions: np.ndarray | None = None
+    grasp_family: str | None = None
+    outcome: Outcome | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.times = np.asarray(self.times, dtype=float)
@@ -167,6 +194,10 @@ class Demonstration:
         if self.context is not None:
             self.context = np.asarray(self.context, dtype=float)
         self.metadata = dict(self.metadata or {})
+        if self.joint_positions is not None:
+            self.joint_positions = np.asarray(self.joint_positions, dtype=float)
+        if self.grasp_family is not None:
+            self.grasp_family = str(self.grasp_family)
 
     @property
     def n_samples(self) -> int:
@@ -201,18 +232,23 @@ class Demonstration:
         return cls(times, poses, context, dict(metadata))
 
     def equals(self, other: Demonstration, *, atol: float = 0.0) -> bool:
-        """Whether two demonstrations hold the same data (within ``atol``)."""
+        """Whether two demonstrations hold the same data (within ``atol``): times, poses,
+        context, metadata, joint positions and grasp family (not the ``outcome``)."""
         other = Demonstration.from_any(other)
-        if self.times.shape != other.times.shape or self.poses.shape != other.poses.shape:
-            return False
-        if (self.context is None) != (other.context is None):
-            return False
-        ok = np.allclose(self.times, other.times, atol=atol, rtol=0) and np.allclose(
-            self.poses, other.poses, atol=atol, rtol=0
+
+        def close(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+            if a is None or b is None:
+                return a is None and b is None
+            return a.shape == b.shape and np.allclose(a, b, atol=atol, rtol=0)
+
+        return bool(
+            close(self.times, other.times)
+            and close(self.poses, other.poses)
+            and close(self.context, other.context)
+            and close(self.joint_positions, other.joint_positions)
+            and self.grasp_family == other.grasp_family
+            and self.metadata == other.metadata
         )
-        if self.context is not None:
-            ok = ok and np.allclose(self.context, other.context, atol=atol, rtol=0)
-        return bool(ok and self.metadata == other.metadata)
 
 
 # --------------------------------------------------------------------------------------------
@@ -355,6 +391,8 @@ def validate_demonstration(
     context: Any = None,
     metadata: Mapping[str, Any] | None = None,
     *,
+    joint_positions: Any = None,
+    grasp_family: str | None = None,
     quat_order: str = "wxyz",
     source: str = "<array>",
     row_name: Callable[[int], str] | None = None,
@@ -373,6 +411,10 @@ def validate_demonstration(
         Object context ``(x, y, yaw)``.
     metadata : mapping or None
         JSON-safe metadata.
+    joint_positions : array-like of shape (T, n_joints) or None
+        Joint positions at each sample; must be finite.
+    grasp_family : str or None
+        The kind of grasp demonstrated.
     quat_order : {"wxyz", "xyzw"}
         Quaternion order of ``poses``; the result is always ``wxyz``.
     source : str
@@ -467,7 +509,26 @@ def validate_demonstration(
         json.dumps(meta, allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise DemoFormatError(f"{source}: metadata is not JSON-serialisable ({exc})") from None
-    return Demonstration(times, poses, context, meta)
+    if joint_positions is not None:
+        joint_positions = _checked_joint_positions(joint_positions, n, source)
+    if grasp_family is not None and not isinstance(grasp_family, str):
+        raise DemoFormatError(f"{source}: grasp_family must be a string, got {type(grasp_family).__name__}")
+    return Demonstration(times, poses, context, meta, joint_positions, grasp_family)
+
+
+def _checked_joint_positions(values: Any, n: int, source: str) -> np.ndarray:
+    """Joint positions as a finite ``(n, n_joints)`` float array, or :class:`DemoFormatError`."""
+    if np.iscomplexobj(values):
+        raise DemoFormatError(f"{source}: joint positions are complex numbers; expected real values")
+    try:
+        q = np.array(values, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise DemoFormatError(f"{source}: joint positions are not numeric ({exc})") from None
+    if q.ndim != 2 or q.shape[0] != n:
+        raise DemoFormatError(f"{source}: joint positions must have shape ({n}, n_joints), got {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise DemoFormatError(f"{source}: joint positions have non-finite values")
+    return q
 
 
 # --------------------------------------------------------------------------------------------
@@ -720,11 +781,14 @@ def _demo_from_mapping(
             raise DemoFormatError(f"{source}: metadata is not a valid JSON string") from None
         if not isinstance(metadata, dict):
             raise DemoFormatError(f"{source}: metadata must be a JSON object")
+    family = _str_value(get("grasp_family"), f"{source}: grasp_family") if has("grasp_family") else None
     return validate_demonstration(
         get(tkey),
         get("poses"),
         context,
         metadata,
+        joint_positions=get("joint_positions") if has("joint_positions") else None,
+        grasp_family=family,
         quat_order=order,
         source=source,
         min_length=min_length,
@@ -739,9 +803,11 @@ def read_npz(
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
 ) -> list[Demonstration]:
-    """Read one or several demonstrations from a ``.npz`` archive (layout in the module docstring).
+    """Read the demonstrations of a ``.npz`` archive (layout in the module docstring).
 
-    ``quat_order`` is needed only when the file does not record its quaternion order;
+    Reads the layout :func:`write_npz` writes and the flat one-demonstration layout that
+    earlier versions wrote for a single demonstration (``times``, ``poses``, ... at the top
+    level). ``quat_order`` is needed only when the file does not record its quaternion order;
     ``min_length`` and ``quat_tol`` are those of :func:`validate_demonstration`. Returns a list
     of :class:`Demonstration`; raises :class:`DemoFormatError` if the file is not a valid
     archive or a demonstration fails validation.
@@ -787,6 +853,14 @@ def read_npz(
         ]
 
 
+def _named_demos(demos: Any) -> list[tuple[str, Demonstration]]:
+    """The writers' ``demos`` (one demonstration or a sequence) with their names ``demo_0000``,
+    ... (more digits beyond 10 000, so that the readers' name order is the written order)."""
+    demos = [Demonstration.from_any(d) for d in (demos if isinstance(demos, Sequence) else [demos])]
+    width = max(4, len(str(len(demos) - 1)))
+    return [(f"demo_{i:0{width}d}", d) for i, d in enumerate(demos)]
+
+
 def _npz_arrays(demo: Demonstration, quat_order: str) -> dict[str, np.ndarray]:
     out = {
         "times": np.asarray(demo.times, dtype=float),
@@ -797,6 +871,10 @@ def _npz_arrays(demo: Demonstration, quat_order: str) -> dict[str, np.ndarray]:
         out["context"] = np.asarray(demo.context, dtype=float)
     if demo.metadata:
         out["metadata"] = np.array(json.dumps(demo.metadata, sort_keys=True))
+    if demo.joint_positions is not None:
+        out["joint_positions"] = np.asarray(demo.joint_positions, dtype=float)
+    if demo.grasp_family is not None:
+        out["grasp_family"] = np.array(demo.grasp_family)
     return out
 
 
@@ -807,36 +885,31 @@ def write_npz(
     quat_order: str = "wxyz",
     infeasible_contexts: Any = None,
 ) -> Path:
-    """Write demonstrations to a ``.npz`` archive.
+    """Write demonstrations to a ``.npz`` archive, ``demo_XXXX/`` arrays per demonstration.
 
     Parameters
     ----------
     path : str or Path
-        Output file.
+        Output file (replaced atomically).
     demos : Demonstration or sequence of Demonstration
-        A single demonstration is written with the flat layout, a sequence with
-        ``demo_XXXX/`` prefixes.
+        The demonstrations (one is written as a sequence of one).
     quat_order : {"wxyz", "xyzw"}
         Quaternion order to write (recorded in the file).
     infeasible_contexts : array-like of shape (n, 3) or None
-        Contexts labelled infeasible (multi-demo layout only).
+        Contexts labelled infeasible.
 
     Returns
     -------
     Path
     """
     path, quat_order = _writer_setup(path, quat_order)
-    arrays: dict[str, np.ndarray]
-    if isinstance(demos, Sequence):
-        arrays = {"format_version": np.array(FORMAT_VERSION)}
-        for i, d in enumerate(demos):
-            for k, v in _npz_arrays(Demonstration.from_any(d), quat_order).items():
-                arrays[f"demo_{i:04d}/{k}"] = v
-        infeasible = _infeasible_array(infeasible_contexts)
-        if infeasible is not None:
-            arrays["infeasible_contexts"] = infeasible
-    else:
-        arrays = _npz_arrays(Demonstration.from_any(demos), quat_order)
+    arrays = {"format_version": np.array(FORMAT_VERSION)}
+    for name, d in _named_demos(demos):
+        for k, v in _npz_arrays(d, quat_order).items():
+            arrays[f"{name}/{k}"] = v
+    infeasible = _infeasible_array(infeasible_contexts)
+    if infeasible is not None:
+        arrays["infeasible_contexts"] = infeasible
     with _atomic_output(path, ".npz") as tmp:
         np.savez(tmp, **arrays)
     return path
@@ -845,6 +918,12 @@ def write_npz(
 # --------------------------------------------------------------------------------------------
 # HDF5
 # --------------------------------------------------------------------------------------------
+
+
+#: What an HDF5 demonstration group stores as attributes (everything else is a dataset).
+_HDF5_GROUP_ATTRS = ("context", "metadata", "grasp_family")
+#: The file attributes of the layout itself, which ``write_hdf5(attrs=...)`` may not replace.
+_HDF5_FILE_ATTRS = ("format", "format_version", "infeasible_contexts")
 
 
 def read_hdf5(
@@ -883,7 +962,7 @@ def read_hdf5(
             def get(key: str, g: h5py.Group = g, src: str = src) -> Any:
                 if key == "quat_order":
                     return g["poses"].attrs["quat_order"]
-                if key in ("context", "metadata"):
+                if key in _HDF5_GROUP_ATTRS:
                     return g.attrs[key]
                 obj = g[key]
                 if not isinstance(obj, h5py.Dataset):
@@ -893,7 +972,7 @@ def read_hdf5(
             def has(key: str, g: h5py.Group = g) -> bool:
                 if key == "quat_order":
                     return "poses" in g and "quat_order" in g["poses"].attrs
-                if key in ("context", "metadata"):
+                if key in _HDF5_GROUP_ATTRS:
                     return key in g.attrs
                 return key in g
 
@@ -907,6 +986,7 @@ def write_hdf5(
     *,
     quat_order: str = "wxyz",
     infeasible_contexts: Any = None,
+    attrs: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write demonstrations to an HDF5 file, one group ``demo_XXXX`` per demonstration.
 
@@ -920,32 +1000,47 @@ def write_hdf5(
         Quaternion order of the ``poses`` datasets (recorded as their attribute).
     infeasible_contexts : array-like of shape (n, 3) or None
         Contexts labelled infeasible, stored as a file attribute.
+    attrs : mapping or None
+        Further file attributes (strings, numbers or arrays) that the writer's caller records
+        about the file, e.g. the experiments' pool its settings; not the layout's own
+        ``format``, ``format_version`` or ``infeasible_contexts``.
 
     Returns
     -------
     Path
+
+    Raises
+    ------
+    ValueError
+        If ``attrs`` names one of the layout's own attributes.
     """
     import h5py
 
     path, quat_order = _writer_setup(path, quat_order)
-    if not isinstance(demos, Sequence):
-        demos = [demos]
+    extra = dict(attrs or {})
+    clash = sorted(set(extra) & set(_HDF5_FILE_ATTRS))
+    if clash:
+        raise ValueError(f"attrs may not replace the layout's own attributes {clash}")
     infeasible = _infeasible_array(infeasible_contexts)
     with _atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = HDF5_FORMAT
         f.attrs["format_version"] = FORMAT_VERSION
         if infeasible is not None:
             f.attrs["infeasible_contexts"] = infeasible
-        for i, d in enumerate(demos):
-            d = Demonstration.from_any(d)
-            g = f.create_group(f"demo_{i:04d}")
+        f.attrs.update(extra)
+        for name, d in _named_demos(demos):
+            g = f.create_group(name)
             g.create_dataset("time", data=np.asarray(d.times, dtype=float))
             ds = g.create_dataset("poses", data=_from_wxyz(np.asarray(d.poses, float), quat_order))
             ds.attrs["quat_order"] = quat_order
+            if d.joint_positions is not None:
+                g.create_dataset("joint_positions", data=np.asarray(d.joint_positions, dtype=float))
             g.attrs["num_samples"] = d.n_samples
             if d.context is not None:
                 g.attrs["context"] = np.asarray(d.context, dtype=float)
             g.attrs["metadata"] = json.dumps(d.metadata, sort_keys=True)
+            if d.grasp_family is not None:
+                g.attrs["grasp_family"] = d.grasp_family
     return path
 
 
@@ -1119,13 +1214,13 @@ def write_demos(
         The written files.
     """
     path = Path(path)
-    demos = [Demonstration.from_any(d) for d in demos]
+    demos = list(demos)
     fmt = _output_format(path, fmt)
     if fmt != "csv":
         writer = write_npz if fmt == "npz" else write_hdf5
         return [writer(path, demos, quat_order=quat_order, infeasible_contexts=infeasible_contexts)]
     path.mkdir(parents=True, exist_ok=True)
-    out = [write_csv(path / f"demo_{i:04d}.csv", d, quat_order=quat_order) for i, d in enumerate(demos)]
+    out = [write_csv(path / f"{name}.csv", d, quat_order=quat_order) for name, d in _named_demos(demos)]
     infeasible = _infeasible_array(infeasible_contexts)
     if infeasible is not None:
         text = "x,y,yaw\n" + "".join(",".join(_fmt(v) for v in c) + "\n" for c in infeasible)
@@ -1192,7 +1287,7 @@ def write_demo(path: str | Path, demo: Any, *, fmt: str | None = None, quat_orde
     ----------
     path : str or Path
         ``.csv`` (also the default without extension), ``.npz`` or ``.h5``/``.hdf5``.
-    demo : Demonstration or compatible (e.g. ``alpromp.sim.Demo``)
+    demo : Demonstration or compatible
         The demonstration.
     fmt : {"csv", "npz", "hdf5"} or None
         Format; from the extension when ``None``.
@@ -1207,6 +1302,4 @@ def write_demo(path: str | Path, demo: Any, *, fmt: str | None = None, quat_orde
     fmt = _output_format(path, fmt)
     if fmt == "csv":
         return write_csv(path, demo, quat_order=quat_order)
-    if fmt == "npz":
-        return write_npz(path, Demonstration.from_any(demo), quat_order=quat_order)
-    return write_hdf5(path, [demo], quat_order=quat_order)
+    return write_demos(path, [demo], fmt=fmt, quat_order=quat_order)[0]

@@ -80,6 +80,19 @@ def test_demo_record(demos: list[Demo | None]) -> None:
     assert np.allclose(np.linalg.norm(demo.poses[:, 3:], axis=1), 1.0)
 
 
+def test_teacher_demo_is_the_package_record(tmp_path, demos: list[Demo | None]) -> None:
+    """``sim.Demo`` is ``formats.Demonstration``: a teacher's demonstration is written and read
+    back as it is, joint positions and grasp family included (the outcome stays in memory)."""
+    from alpromp import formats
+
+    demo = next(d for d in demos if d is not None)
+    assert Demo is formats.Demonstration and isinstance(demo, formats.Demonstration)
+    assert demo.metadata == {} and demo.outcome.success
+    np.testing.assert_array_equal(demo.joint_positions, demo.outcome.joint_positions)
+    back = formats.read_demo(formats.write_demo(tmp_path / "demo.h5", demo))
+    assert back.equals(demo) and back.grasp_family == demo.grasp_family and back.outcome is None
+
+
 def test_teacher_replay_success_over_grid(demos: list[Demo | None]) -> None:
     grid = _grid()
     successes = 0

@@ -2,9 +2,10 @@
 
 As in the paper, the task region is discretised (x and y every ``grid_step``, ``n_yaw`` yaws)
 and the teacher demonstrates every grid context once, so that every selection strategy sees the
-*same* demonstrations. The pool is recorded once and cached on disk as HDF5, keyed by
-everything that determines it (region, grid, teacher seed, and a hash of the simulator's source
-and model files and of this module, see :mod:`alpromp.experiments.cache`).
+*same* demonstrations. The pool is recorded once and cached on disk as an HDF5 demonstration
+file (:func:`alpromp.formats.write_hdf5`), keyed by everything that determines it (region,
+grid, teacher seed, and a hash of the simulator's source and model files, of this module and of
+the file code, see :mod:`alpromp.experiments.cache`).
 """
 
 from __future__ import annotations
@@ -21,8 +22,11 @@ import numpy as np
 from alpromp.context import TaskRegion
 from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
+from alpromp.formats import Demonstration, read_hdf5, write_hdf5
 
-POOL_FORMAT = 1
+#: Version of the pool's own file attribute (``pool``); 1 was a private layout, before the
+#: pool was written with :func:`alpromp.formats.write_hdf5`.
+POOL_FORMAT = 2
 
 
 @dataclass
@@ -32,22 +36,37 @@ class DemoPool:
     Attributes
     ----------
     contexts : ndarray (N, 3)
-    feasible : ndarray (N,) of bool
-        Whether the teacher managed a verified demonstration.
-    times, poses : list of ndarray
-        Per context (empty arrays where infeasible).
-    families : list of str
-        Grasp family per context (``""`` where infeasible).
+        The grid contexts.
+    demos : list of Demonstration or None
+        The teacher's verified demonstration per context (its ``context`` is the grid
+        context, ``grasp_family`` set), ``None`` where the context is infeasible.
     reasons : list of str
         Why a context is infeasible (``""`` where feasible).
     """
 
     contexts: np.ndarray
-    feasible: np.ndarray
-    times: list[np.ndarray]
-    poses: list[np.ndarray]
-    families: list[str]
+    demos: list[Demonstration | None]
     reasons: list[str]
+
+    @property
+    def feasible(self) -> np.ndarray:
+        """ndarray (N,) of bool: whether the teacher managed a verified demonstration."""
+        return np.array([d is not None for d in self.demos], dtype=bool)
+
+    @property
+    def times(self) -> list[np.ndarray]:
+        """Time stamps per context (an empty array where infeasible)."""
+        return [np.zeros(0) if d is None else d.times for d in self.demos]
+
+    @property
+    def poses(self) -> list[np.ndarray]:
+        """Poses per context (an empty ``(0, 7)`` array where infeasible)."""
+        return [np.zeros((0, 7)) if d is None else d.poses for d in self.demos]
+
+    @property
+    def families(self) -> list[str]:
+        """Grasp family per context (``""`` where infeasible)."""
+        return ["" if d is None or d.grasp_family is None else d.grasp_family for d in self.demos]
 
     def index_of(self, context: np.ndarray) -> int:
         """Index of the pool context equal to ``context`` (yaw modulo 2 pi)."""
@@ -59,41 +78,50 @@ class DemoPool:
         return i
 
     def save(self, path: str | Path, meta: dict) -> None:
-        """Write the pool to HDF5 (one group per demonstration, as in robot-learning datasets)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = POOL_FORMAT
-            f.attrs["meta"] = json.dumps(meta)
-            f.attrs["quat_order"] = "wxyz"
-            f["contexts"] = self.contexts
-            f["feasible"] = self.feasible
-            for i in range(len(self.contexts)):
-                g = f.create_group(f"demo_{i:04d}")
-                g["time"] = self.times[i]
-                g["poses"] = self.poses[i]
-                g.attrs["context"] = self.contexts[i]
-                g.attrs["grasp_family"] = self.families[i]
-                g.attrs["reason"] = self.reasons[i]
-        tmp.replace(path)  # atomic: a crash never leaves a half-written cache
+        """Write the pool as a demonstration file of :func:`alpromp.formats.write_hdf5`.
+
+        The feasible contexts' demonstrations are the file's demonstration groups (in grid
+        order), the infeasible contexts its ``infeasible_contexts``, so that the package's
+        readers read it as any demonstration file. The file attribute ``pool`` (JSON) holds
+        what only the pool has: :data:`POOL_FORMAT`, ``meta``, the grid contexts (exactly),
+        which of them are feasible and the reasons. Written atomically.
+        """
+        feasible = self.feasible
+        info = {
+            "format": POOL_FORMAT,
+            "meta": meta,
+            "contexts": self.contexts.tolist(),
+            "feasible": feasible.tolist(),
+            "reasons": self.reasons,
+        }
+        write_hdf5(
+            path,
+            [d for d in self.demos if d is not None],
+            infeasible_contexts=self.contexts[~feasible],
+            attrs={"pool": json.dumps(info)},
+        )
 
     @classmethod
     def load(cls, path: str | Path) -> DemoPool:
-        """Read a pool written by :meth:`save`."""
+        """Read a pool written by :meth:`save`.
+
+        Raises
+        ------
+        ValueError
+            If the file is not a pool of format :data:`POOL_FORMAT`, or not a demonstration
+            file at all (:class:`~alpromp.formats.DemoFormatError`).
+        """
         with h5py.File(path, "r") as f:
-            if int(f.attrs.get("format", -1)) != POOL_FORMAT:
-                raise ValueError(f"{path}: not a demonstration pool of format {POOL_FORMAT}")
-            contexts = f["contexts"][()]
-            groups = [f[f"demo_{i:04d}"] for i in range(len(contexts))]
-            return cls(
-                contexts=contexts,
-                feasible=f["feasible"][()].astype(bool),
-                times=[g["time"][()] for g in groups],
-                poses=[g["poses"][()] for g in groups],
-                families=[str(g.attrs["grasp_family"]) for g in groups],
-                reasons=[str(g.attrs["reason"]) for g in groups],
-            )
+            info = json.loads(f.attrs["pool"]) if "pool" in f.attrs else {}
+        if info.get("format") != POOL_FORMAT:
+            raise ValueError(f"{path}: not a demonstration pool of format {POOL_FORMAT}")
+        feasible = info["feasible"]
+        recorded = read_hdf5(path) if any(feasible) else []
+        if len(recorded) != sum(feasible):
+            raise ValueError(f"{path}: {len(recorded)} demonstrations for {sum(feasible)} feasible contexts")
+        demo = iter(recorded)
+        demos = [next(demo) if ok else None for ok in feasible]
+        return cls(np.array(info["contexts"], dtype=float).reshape(-1, 3), demos, list(info["reasons"]))
 
 
 def pool_key(region: TaskRegion, grid_step: float, n_yaw: int, seed: int) -> tuple[str, dict]:
@@ -103,14 +131,15 @@ def pool_key(region: TaskRegion, grid_step: float, n_yaw: int, seed: int) -> tup
         "grid_step": grid_step,
         "n_yaw": n_yaw,
         "teacher_seed": seed,
-        "code": source_digest("sim", "experiments/pool.py", "poses.py", "context.py"),
+        "code": source_digest("sim", "experiments/pool.py", "formats.py", "poses.py", "context.py"),
         "format": POOL_FORMAT,
     }
     key = hashlib.sha256(json.dumps(meta, sort_keys=True).encode()).hexdigest()[:16]
     return key, meta
 
 
-def _demonstrate(args: tuple[int, np.ndarray, int]) -> tuple:
+def _demonstrate(args: tuple[int, np.ndarray, int]) -> tuple[Demonstration | None, str]:
+    """The teacher's demonstration of one grid context (or ``None``) and why it is infeasible."""
     from alpromp.sim import InfeasibleContextError, Teacher
 
     index, context, seed = args
@@ -118,8 +147,9 @@ def _demonstrate(args: tuple[int, np.ndarray, int]) -> tuple:
     try:
         demo = teacher.demonstrate(context)
     except InfeasibleContextError as exc:
-        return False, np.zeros(0), np.zeros((0, 7)), "", exc.reason
-    return True, demo.times, demo.poses, demo.grasp_family, ""
+        return None, exc.reason
+    # what the experiments use: the trajectory, the grid context and the grasp family
+    return Demonstration(demo.times, demo.poses, context, grasp_family=demo.grasp_family), ""
 
 
 def build_pool(
@@ -150,8 +180,8 @@ def build_pool(
         desc="recording demonstration pool",
         progress=progress,
     )
-    feasible, times, poses, families, reasons = (list(x) for x in zip(*results, strict=True))
-    pool = DemoPool(contexts, np.array(feasible, dtype=bool), times, poses, families, reasons)
+    demos, reasons = (list(x) for x in zip(*results, strict=True))
+    pool = DemoPool(contexts, demos, reasons)
     if path is not None:
         pool.save(path, meta)
     return pool

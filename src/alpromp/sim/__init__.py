@@ -5,8 +5,11 @@ Public API::
     from alpromp.sim import World, Teacher, execute, Demo, Outcome, InfeasibleContextError
     from alpromp.sim import OBJECT_HEIGHT, TASK_REGION, START_POSE
 
-    demo = Teacher(seed=0).demonstrate(context)        # Demo, or InfeasibleContextError
+    demo = Teacher(seed=0).demonstrate(context)        # a Demo, or InfeasibleContextError
     outcome = execute(demo.times, demo.poses, context)  # Outcome(status, reason, ...)
+
+``Demo`` is :class:`alpromp.formats.Demonstration`, the package's one demonstration record, with
+the simulator's ``joint_positions``, ``grasp_family`` and verifying ``outcome`` filled in.
 
 Poses are ``(x, y, z, qw, qx, qy, qz)`` in the robot base frame (see docs/architecture.md).
 The world frame of the MuJoCo model is the robot base frame; the table top is at

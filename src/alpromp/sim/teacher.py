@@ -15,14 +15,15 @@ robot best for the object's yaw.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from alpromp.formats import Demonstration
 from alpromp.poses import quat_to_matrix
 from alpromp.sim._rot import angle_between, mat_to_quat, slerp, yaw_mat
 from alpromp.sim.control import min_jerk
-from alpromp.sim.executor import Outcome, execute
+from alpromp.sim.executor import execute
 from alpromp.sim.world import (
     OBJECT_HEIGHT,
     OBSTACLE_CENTER,
@@ -64,31 +65,11 @@ class InfeasibleContextError(RuntimeError):
         super().__init__(f"context ({ctx}) is infeasible: {reason}")
 
 
-@dataclass
-class Demo:
-    """One verified demonstration.
-
-    Attributes
-    ----------
-    context : ndarray, shape (3,)
-    times : ndarray, shape (T,)
-        Seconds from 0, about 100 Hz.
-    poses : ndarray, shape (T, 7)
-        Tcp poses in the base frame, unit scalar-first quaternions.
-    joint_positions : ndarray, shape (T, 7)
-        Arm joint positions (IK) at each sample.
-    grasp_family : str
-        ``"top"`` or ``"side"``.
-    outcome : Outcome
-        The verifying execution.
-    """
-
-    context: np.ndarray
-    times: np.ndarray
-    poses: np.ndarray
-    joint_positions: np.ndarray
-    grasp_family: str
-    outcome: Outcome | None = field(default=None, repr=False)
+#: A verified demonstration: the package's one demonstration record,
+#: :class:`alpromp.formats.Demonstration`, as :meth:`Teacher.demonstrate` fills it (``context``,
+#: ``times`` about 100 Hz from 0, ``poses``, ``joint_positions`` of the IK, ``grasp_family``
+#: ``"top"`` or ``"side"``, the verifying ``outcome``). The name of the public ``alpromp.sim`` API.
+Demo = Demonstration
 
 
 @dataclass(frozen=True)
@@ -267,8 +248,14 @@ class Teacher:
         order = prim[:3] + sec[:1] + prim[3:] + sec[1:]
         return order[: self.max_tries]
 
-    def demonstrate(self, context: np.ndarray) -> Demo:
+    def demonstrate(self, context: np.ndarray) -> Demonstration:
         """Produce a verified demonstration for ``context``.
+
+        Returns
+        -------
+        Demonstration
+            With ``context`` (yaw wrapped), ``times``, ``poses``, ``joint_positions``,
+            ``grasp_family`` and the verifying ``outcome``; no ``metadata``.
 
         Raises
         ------
@@ -290,7 +277,7 @@ class Teacher:
             seed = int(self.rng.integers(2**31))
             out = execute(times, poses, ctx, seed=seed, world=self.world)
             if out.success:
-                return Demo(
+                return Demonstration(
                     context=ctx,
                     times=times,
                     poses=poses,
