@@ -3,10 +3,12 @@
 Times, as fresh processes (best and median of ``--repeat`` runs), ``alpromp --help``,
 ``alpromp session status S`` and ``alpromp session next S`` (with its picture, and with
 ``--no-png``) on a small session of 5 simulated demonstrations, beside the interpreter's own
-start-up (``python -c pass``) measured in the same run. Also lists the slowest imports of
-``alpromp session status`` (``python -X importtime``). The last line is machine-readable::
+start-up (``python -c pass``) measured in the same run; ``next_proposal`` is the time until
+``session next`` has printed its proposal (the picture is finished after it). Also lists the
+slowest imports of ``alpromp session status`` (``python -X importtime``). The last line is
+machine-readable::
 
-    help_s=<f> status_s=<f> next_s=<f> next_no_png_s=<f> python_s=<f>
+    help_s=<f> status_s=<f> next_s=<f> next_proposal_s=<f> next_no_png_s=<f> python_s=<f>
 
 Run ``python benchmarks/cli_startup.py`` (half a minute).
 """
@@ -18,27 +20,21 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
+from _processes import ENV, timed_run
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
 
 
-def wall_times(args: list[str], repeat: int) -> np.ndarray:
-    """Wall times (s) of ``args`` as new processes."""
-    out = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        proc = subprocess.run(args, capture_output=True, text=True, env=ENV)
-        out.append(time.perf_counter() - start)
-        if proc.returncode != 0:
-            raise RuntimeError(f"{' '.join(args)} failed:\n{proc.stderr}")
-    return np.array(out)
+def wall_times(args: list[str], repeat: int) -> tuple[np.ndarray, np.ndarray]:
+    """Wall times (s) of ``args`` as new processes: until the first line of output, and in all."""
+    runs = [timed_run(args) for _ in range(repeat)]
+    return np.array([r.first_line for r in runs]), np.array([r.total for r in runs])
 
 
 def small_session(path: Path) -> None:
@@ -86,8 +82,10 @@ def main() -> None:
             "next": [*cli, "session", "next", str(session), "--png", png],
             "next_no_png": [*cli, "session", "next", str(session), "--no-png"],
         }
-        results = {name: wall_times(cmd, args.repeat) for name, cmd in commands.items()}
+        timings = {name: wall_times(cmd, args.repeat) for name, cmd in commands.items()}
         imports = slowest_imports(["-m", "alpromp.cli", "session", "status", str(session)])
+    results = {name: total for name, (_, total) in timings.items()}
+    results["next_proposal"] = timings["next"][0]  # the proposal is printed before the picture is done
     print(f"{'command':14s} {'best':>7s} {'median':>7s}  (s, {args.repeat} runs each)")
     for name, t in results.items():
         print(f"{name:14s} {t.min():7.3f} {np.median(t):7.3f}")
@@ -97,7 +95,8 @@ def main() -> None:
     best = {name: float(t.min()) for name, t in results.items()}
     print(
         f"help_s={best['help']:.3f} status_s={best['status']:.3f} next_s={best['next']:.3f} "
-        f"next_no_png_s={best['next_no_png']:.3f} python_s={best['python']:.3f}"
+        f"next_proposal_s={best['next_proposal']:.3f} next_no_png_s={best['next_no_png']:.3f} "
+        f"python_s={best['python']:.3f}"
     )
 
 

@@ -6,7 +6,8 @@ a teacher runs between demonstrations, each as a fresh ``alpromp`` process (comm
 start-up included), best of ``--repeat`` runs:
 
 * ``session status``;
-* ``session next`` with its picture (the heatmap PNG);
+* ``session next`` with its picture (the heatmap PNG), and until it has printed its proposal
+  (``next_proposal``: the contexts are printed before the picture is finished);
 * ``session plan --context ...`` for a new object pose, writing the trajectory as CSV;
 * ``session add`` of one more demonstration file (on a copy of the session, so every run adds
   the same demonstration to the same session).
@@ -27,13 +28,14 @@ import argparse
 import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from _processes import Timing, timed_run
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -43,7 +45,8 @@ from alpromp.formats import Demonstration, write_csv  # noqa: E402
 from alpromp.store import Session, load_config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMANDS = ("status", "next", "plan", "add")
+COMMANDS = ("status", "next", "next_proposal", "plan", "add")
+LABELS = {"next_proposal": "session next, until its proposal is printed"}
 PLAN_CONTEXT = "0.62,0.05,0.4"
 
 
@@ -54,26 +57,20 @@ def build_session(path: Path, pool, order: np.ndarray, n: int) -> None:
             s.add(times=pool.times[i], poses=pool.poses[i], context=pool.contexts[i])
 
 
-def time_command(args: list[str], repeat: int, setup=None) -> float:
-    """Best wall time (s) of ``alpromp ARGS`` as a new process; ``setup()`` runs before each."""
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-    best = np.inf
+def time_command(args: list[str], repeat: int, setup=None) -> Timing:
+    """Best wall times (s) of ``alpromp ARGS`` as a new process, until its first line of output and
+    in all; ``setup()`` runs before each run."""
+    runs = []
     for _ in range(repeat):
         if setup is not None:
             setup()
-        start = time.perf_counter()
-        proc = subprocess.run(
-            [sys.executable, "-m", "alpromp.cli", *args], capture_output=True, text=True, env=env
-        )
-        elapsed = time.perf_counter() - start
-        if proc.returncode != 0:
-            raise RuntimeError(f"alpromp {' '.join(args)} failed:\n{proc.stderr}")
-        best = min(best, elapsed)
-    return float(best)
+        runs.append(timed_run([sys.executable, "-m", "alpromp.cli", *args]))
+    return Timing(min(r.first_line for r in runs), min(r.total for r in runs))
 
 
 def time_session(path: Path, extra_demo: Path, work: Path, repeat: int) -> dict[str, float]:
-    """Times of the four commands on the session at ``path`` (left unchanged)."""
+    """Times (s) of the four commands on the session at ``path`` (left unchanged), and of
+    ``next`` until it has printed its proposal (``next_proposal``; the picture comes after)."""
     copy = work / "copy"
 
     def fresh_copy() -> None:
@@ -101,7 +98,7 @@ def time_session(path: Path, extra_demo: Path, work: Path, repeat: int) -> dict[
         ["session", "next", str(copy), "--png", str(work / "next.png")], repeat, fresh_copy
     )
     out["add"] = time_command(["session", "add", str(copy), str(extra_demo)], repeat, fresh_copy)
-    return out
+    return {"next_proposal": out["next"].first_line, **{name: t.total for name, t in out.items()}}
 
 
 def plot(path: Path, sizes: list[int], times: dict[str, list[float]]) -> None:
@@ -110,7 +107,8 @@ def plot(path: Path, sizes: list[int], times: dict[str, list[float]]) -> None:
     fig = Figure(figsize=(6, 4), layout="constrained")
     ax = fig.subplots()
     for name in COMMANDS:
-        ax.plot(sizes, times[name], marker="o", label=f"session {name}")
+        label = LABELS.get(name, f"session {name}")
+        ax.plot(sizes, times[name], marker="o", label=label)
     ax.axhline(0.5, color="0.5", ls="--", lw=1)
     ax.axhline(0.3, color="0.5", ls=":", lw=1)
     ax.set(xscale="log", xlabel="demonstrations in the session", ylabel="wall time (s), start-up included")

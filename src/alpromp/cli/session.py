@@ -20,6 +20,7 @@ import json
 import math
 import os
 import pickle
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -164,7 +165,9 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
     """Propose the next object pose(s) to demonstrate.
 
     Prints the contexts (x, y in metres, yaw in radians, base frame) and writes a top-down
-    PNG of the table with the proposals over the current acquisition heatmap.
+    PNG of the table with the proposals over the current acquisition heatmap. The contexts are
+    printed as soon as they are chosen, before the picture is finished (``--json`` prints one
+    object at the end).
     """
     from alpromp import plotting
 
@@ -173,6 +176,8 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
     try:
         with Session.open(directory) as s:
             contexts = s.next(batch)  # logged: from here on, a failing picture is only a warning
+            if not as_json:
+                _print_proposals(contexts)
             if painter is not None:
                 panel, warning = plotting.session_panel(s, contexts, grid=grid)
                 try:
@@ -186,14 +191,18 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
             painter.close()
     if as_json:
         _emit({"contexts": contexts.tolist(), "png": None if png_path is None else str(png_path)})
-        return
+    elif png_path is not None:
+        click.echo(f"picture: {png_path}")
+
+
+def _print_proposals(contexts: Any) -> None:
+    """One line per proposed context, flushed: the teacher reads it while the picture is drawn."""
     for i, c in enumerate(contexts):
         click.echo(
             f"demonstrate {i + 1}/{len(contexts)}: {format_context(c)}   "
             f"(--context {c[0]:.12g},{c[1]:.12g},{c[2]:.12g})"
         )
-    if png_path is not None:
-        click.echo(f"picture: {png_path}")
+    sys.stdout.flush()
 
 
 @group.command()
