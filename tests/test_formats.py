@@ -126,7 +126,8 @@ def test_hdf5_round_trip_and_layout(tmp_path, quat_order):
     demos[2].context = None
     path = F.write_hdf5(tmp_path / "d.h5", demos, quat_order=quat_order, infeasible_contexts=[[1, 2, 0]])
     with h5py.File(path, "r") as f:
-        assert sorted(f) == ["demo_0000", "demo_0001", "demo_0002"]
+        assert sorted(f) == ["demo_0000", "demo_0001", "demo_0002", "infeasible_contexts"]
+        np.testing.assert_array_equal(f["infeasible_contexts"][()], [[1.0, 2.0, 0.0]])
         g = f["demo_0001"]
         assert g["time"].shape == (12,) and g["poses"].shape == (12, 7)
         assert g["poses"].attrs["quat_order"] == quat_order
@@ -456,3 +457,19 @@ def test_infeasible_labels_round_trip_through_every_export(tmp_path, fmt):
         (out / "infeasible.csv").write_text("x,y,yaw\n0.6,0.1\n")
         with pytest.raises(DemoFormatError, match="infeasible.csv, row 1"):
             F.read_infeasible_contexts(out)
+
+
+def test_hdf5_holds_thousands_of_infeasible_labels_and_reads_the_earlier_attribute(tmp_path):
+    """A file attribute holds at most 64 KiB (about 2 700 contexts): the labels are a dataset now;
+    files of the earlier layout, with the attribute, are still read."""
+    import h5py
+
+    rng = np.random.default_rng(0)
+    many = rng.uniform([0.4, -0.2, -3.0], [0.8, 0.2, 3.0], size=(5000, 3))
+    path = F.write_hdf5(tmp_path / "many.h5", [make_demo()], infeasible_contexts=many)
+    np.testing.assert_array_equal(F.read_infeasible_contexts(path), many)
+    assert len(F.read_demos(path)) == 1  # the dataset is not taken for a demonstration
+    earlier = F.write_hdf5(tmp_path / "earlier.h5", [make_demo()])
+    with h5py.File(earlier, "a") as f:
+        f.attrs["infeasible_contexts"] = many[:3]
+    np.testing.assert_array_equal(F.read_infeasible_contexts(earlier), many[:3])

@@ -48,9 +48,11 @@ HDF5 (via h5py), the layout common in robot-learning datasets
     ``joint_positions`` ``(T, n_joints)``. Group attributes: ``context`` ``(3,)`` (absent when
     unknown), ``metadata`` (a JSON string), ``num_samples`` and, optionally, ``grasp_family``.
     The file attributes ``format = "alpromp-demos"`` and ``format_version`` identify the
-    layout, and ``infeasible_contexts`` ``(n, 3)`` may list contexts labelled infeasible (in
-    every layout, :func:`read_infeasible_contexts` reads them back); further file attributes
-    are the writer's caller's (``write_hdf5(attrs=...)``, e.g. the experiments' pool).
+    layout, and a root dataset ``infeasible_contexts`` ``(n, 3)`` may list contexts labelled
+    infeasible (in every layout, :func:`read_infeasible_contexts` reads them back; earlier
+    versions stored them as a file attribute, which HDF5 limits to about 2 700 contexts, and
+    such files are still read); further file attributes are the writer's caller's
+    (``write_hdf5(attrs=...)``, e.g. the experiments' pool).
 
 ROS bags (via the pure-Python ``rosbags`` package: ``pip install 'alpromp[ros]'``)
     A ROS 1 ``.bag`` file or a ROS 2 bag (a folder with ``metadata.yaml``, SQLite or MCAP
@@ -962,7 +964,7 @@ def write_hdf5(
     quat_order : {"wxyz", "xyzw"}
         Quaternion order of the ``poses`` datasets (recorded as their attribute).
     infeasible_contexts : array-like of shape (n, 3) or None
-        Contexts labelled infeasible, stored as a file attribute.
+        Contexts labelled infeasible, stored as the root dataset ``infeasible_contexts``.
     attrs : mapping or None
         Further file attributes (strings, numbers or arrays) that the writer's caller records
         about the file, e.g. the experiments' pool its settings; not the layout's own
@@ -989,7 +991,7 @@ def write_hdf5(
         f.attrs["format"] = HDF5_FORMAT
         f.attrs["format_version"] = FORMAT_VERSION
         if infeasible is not None:
-            f.attrs["infeasible_contexts"] = infeasible
+            f.create_dataset("infeasible_contexts", data=infeasible)
         f.attrs.update(extra)
         for name, d in _named_demos(demos):
             g = f.create_group(name)
@@ -1195,8 +1197,9 @@ def write_demos(
 def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.ndarray:
     """The contexts labelled infeasible in a file written by :func:`write_demos`, ``(n, 3)``.
 
-    ``.npz``: the array ``infeasible_contexts``; HDF5: the file attribute of that name; a CSV
-    directory: its ``infeasible.csv`` (columns ``x,y,yaw``). A file without any gives ``(0, 3)``,
+    ``.npz``: the array ``infeasible_contexts``; HDF5: the root dataset of that name (in earlier
+    files, the file attribute); a CSV directory: its ``infeasible.csv`` (columns ``x,y,yaw``).
+    A file without any gives ``(0, 3)``,
     so ``write_demos`` then ``read_demos`` and this function round-trip a session's export.
 
     Raises
@@ -1219,7 +1222,8 @@ def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.
 
         try:
             with h5py.File(path, "r") as f:
-                raw = f.attrs.get("infeasible_contexts")
+                table = f.get("infeasible_contexts")  # a dataset; an attribute in earlier files
+                raw = table[()] if isinstance(table, h5py.Dataset) else f.attrs.get("infeasible_contexts")
         except OSError as exc:
             raise DemoFormatError(f"{source}: not a readable HDF5 file ({exc})") from None
     elif fmt == "csv":
