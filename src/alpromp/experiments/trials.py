@@ -155,8 +155,9 @@ def resolve_pool(pool: DemoPool | str | Path) -> DemoPool:
 def label_from_pool(learner: ActiveLearner, pool: DemoPool, context: np.ndarray) -> bool:
     """Answer a proposal from the pool; returns whether it was a demonstration."""
     i = pool.index_of(context)
-    if pool.feasible[i]:
-        learner.add_demonstration(pool.contexts[i], pool.poses[i], pool.times[i])
+    demo = pool.demos[i]
+    if demo is not None:
+        learner.add_demonstration(pool.contexts[i], demo.poses, demo.times)
         return True
     learner.add_infeasible(pool.contexts[i])
     return False
