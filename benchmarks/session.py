@@ -10,7 +10,11 @@ start-up included), best of ``--repeat`` runs:
   (``next_proposal``: the contexts are printed before the picture is finished);
 * ``session plan --context ...`` for a new object pose, writing the trajectory as CSV;
 * ``session add`` of one more demonstration file (on a copy of the session, so every run adds
-  the same demonstration to the same session).
+  the same demonstration to the same session);
+* ``page_next``: the same step at the web page of ``alpromp session serve`` (its app, driven
+  in-process by Starlette's test client): asking for a proposal, then fetching the picture and
+  the page's parts, on a server that has drawn once already (the server keeps matplotlib
+  loaded, which a command-line process cannot).
 
 Writes ``OUT/session_latency.png`` (time against size) and ``OUT/session_latency.json``, prints
 a table, and ends with one machine-readable line for the session of ``--at`` demonstrations
@@ -45,8 +49,11 @@ from alpromp.formats import Demonstration, write_csv  # noqa: E402
 from alpromp.store import Session, load_config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMANDS = ("status", "next", "next_proposal", "plan", "add")
-LABELS = {"next_proposal": "session next, until its proposal is printed"}
+COMMANDS = ("status", "next", "next_proposal", "plan", "add", "page_next")
+LABELS = {
+    "next_proposal": "session next, until its proposal is printed",
+    "page_next": "web page: next with its picture (warm server)",
+}
 PLAN_CONTEXT = "0.62,0.05,0.4"
 
 
@@ -98,7 +105,35 @@ def time_session(path: Path, extra_demo: Path, work: Path, repeat: int) -> dict[
         ["session", "next", str(copy), "--png", str(work / "next.png")], repeat, fresh_copy
     )
     out["add"] = time_command(["session", "add", str(copy), str(extra_demo)], repeat, fresh_copy)
-    return {"next_proposal": out["next"].first_line, **{name: t.total for name, t in out.items()}}
+    fresh_copy()
+    return {
+        "next_proposal": out["next"].first_line,
+        **{name: t.total for name, t in out.items()},
+        "page_next": time_page_next(copy, repeat),
+    }
+
+
+def time_page_next(path: Path, repeat: int) -> float:
+    """Best wall time (s) of a proposal at the web page with its picture and parts (see above)."""
+    from starlette.testclient import TestClient
+
+    from alpromp.serve import create_app
+
+    def step(client: TestClient) -> float:
+        start = time.perf_counter()
+        responses = [
+            client.post("/api/next", data={"batch": "1"}, headers={"x-alpromp-request": "1"}),
+            client.get("/map.png"),
+            client.get("/api/parts"),
+        ]
+        for r in responses:
+            if r.status_code != 200:
+                raise RuntimeError(f"{r.url}: {r.status_code} {r.text}")
+        return time.perf_counter() - start
+
+    with TestClient(create_app(path), base_url="http://127.0.0.1") as client:
+        step(client)  # the server's first picture imports matplotlib
+        return min(step(client) for _ in range(repeat))
 
 
 def plot(path: Path, sizes: list[int], times: dict[str, list[float]]) -> None:
