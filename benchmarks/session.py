@@ -148,9 +148,9 @@ def plot(path: Path, sizes: list[int], times: dict[str, list[float]]) -> None:
     ax.axhline(0.3, color="0.5", ls=":", lw=1)
     ax.set(xscale="log", xlabel="demonstrations in the session", ylabel="wall time (s), start-up included")
     ax.set_title("session commands against session size (2 cores)", fontsize=10)
-    ax.set_ylim(bottom=0)
+    ax.set_ylim(0, 1.45 * max(max(v) for v in times.values()))  # room for the legend above
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, ncol=2, loc="upper center")
     fig.savefig(path, dpi=110)
 
 
