@@ -43,3 +43,27 @@ def test_damaged_packs_are_a_value_error():
             unpack(damaged)
     with pytest.raises(ValueError, match="may not use the key"):
         pack({"__ndarray__": 1})
+
+
+def test_equal_arrays_are_stored_once_and_read_back_as_separate_copies():
+    """A library's prior covariances are one matrix: stored once, they halve a snapshot."""
+    rng = np.random.default_rng(2)
+    big = rng.normal(size=(50, 50))
+    distinct = [rng.normal(size=(50, 50)) for _ in range(3)]
+    tree = {"priors": [big.copy() for _ in range(6)], "covs": distinct, "same_object": [big, big]}
+    blob = pack(tree)
+    assert len(blob) < 6 * big.nbytes  # 6 + 2 equal matrices and 3 others: 4 members, not 11
+    back = unpack(blob)
+    restored = [*back["priors"], *back["same_object"]]
+    assert all(np.array_equal(a, big) for a in restored)
+    assert len({id(a) for a in restored}) == len(restored)  # no aliasing: each its own array
+    restored[0][0, 0] = 1e9
+    assert restored[1][0, 0] == big[0, 0]
+    assert all(np.array_equal(a, b) for a, b in zip(back["covs"], distinct, strict=True))
+    # equal values of another dtype or shape are different arrays
+    back = unpack(pack({"a": np.zeros(4), "b": np.zeros((2, 2)), "c": np.zeros(4, dtype=np.float32)}))
+    assert [(v.shape, v.dtype) for v in back.values()] == [
+        ((4,), "float64"),
+        ((2, 2), "float64"),
+        ((4,), "float32"),
+    ]

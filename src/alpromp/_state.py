@@ -5,11 +5,14 @@ arrays; ``to_dict()`` is that tree made JSON-safe (:func:`json_safe`), and ``fro
 accepts either, since it reads every array with ``np.asarray``. The session store keeps a
 learner's snapshot as :func:`pack` bytes: the arrays in NumPy's ``.npz`` format, the rest as a
 JSON skeleton, which reads back (:func:`unpack`, ``allow_pickle=False``) without parsing text
-numbers, so restoring a large learner costs milliseconds instead of seconds.
+numbers, so restoring a large learner costs milliseconds instead of seconds. Arrays that are
+bitwise equal are stored once (a library's prior covariances are one matrix, or each ProMP's
+own covariance), and read back as separate copies.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 from typing import Any
@@ -34,13 +37,19 @@ def json_safe(tree: Any) -> Any:
 
 
 def pack(tree: Any) -> bytes:
-    """Bytes of ``tree``: its arrays as ``.npz`` members, everything else as a JSON skeleton."""
+    """Bytes of ``tree``: its arrays as ``.npz`` members (bitwise-equal arrays once), everything
+    else as a JSON skeleton."""
     arrays: dict[str, np.ndarray] = {}
+    stored: dict[tuple, str] = {}  # (dtype, shape, digest of the bytes) -> member name
 
     def walk(node: Any) -> Any:
         if isinstance(node, np.ndarray):
-            key = f"a{len(arrays)}"
-            arrays[key] = node
+            data = node.tobytes()
+            identity = (node.dtype.str, node.shape, hashlib.blake2b(data).digest())
+            key = stored.get(identity)
+            if key is None or arrays[key].tobytes() != data:
+                key = stored[identity] = f"a{len(arrays)}"
+                arrays[key] = node
             return {_ARRAY: key}
         if isinstance(node, np.generic):
             return node.item()
@@ -73,10 +82,15 @@ def unpack(blob: bytes) -> Any:
     except Exception as exc:  # zipfile, zlib, numpy header and JSON errors alike
         raise ValueError(f"not a packed state ({type(exc).__name__}: {exc})") from None
 
+    handed_out: set[str] = set()
+
     def walk(node: Any) -> Any:
         if isinstance(node, dict):
             if set(node) == {_ARRAY}:
-                return arrays[node[_ARRAY]]
+                key = node[_ARRAY]
+                array = arrays[key] if key not in handed_out else arrays[key].copy()
+                handed_out.add(key)  # a member stored once for equal arrays: one copy each
+                return array
             return {k: walk(v) for k, v in node.items()}
         if isinstance(node, list):
             return [walk(v) for v in node]
