@@ -904,3 +904,59 @@ def test_snapshots_are_binary_and_written_only_when_the_learner_changed(tmp_path
         times, poses = synthetic_demo(context_of(5))
         s.add(times=times, poses=poses, context=context_of(5))
     assert snapshot_row()[0] == 7
+
+
+def _status_without_time(s: Session) -> dict:
+    st = s.status()
+    assert st.pop("path") == str(s.path)
+    return st
+
+
+def test_status_comes_from_the_snapshot_while_the_learner_is_unchanged(tmp_path):
+    """Issue 12: the snapshot keeps the learner's status, so `status` need not load the learner
+    (nor import its modules) until a demonstration or an infeasible label changes it; what it
+    reports equals a full replay's status at every step, and a snapshot that is behind the log
+    is not used for it."""
+    path = tmp_path / "sess"
+    with new_session(tmp_path, "real") as s:
+        for i in range(3):
+            times, poses = synthetic_demo(context_of(i))
+            s.add(times=times, poses=poses, context=context_of(i))
+    db = path / "session.sqlite"
+    behind = sqlite3.connect(db).execute("SELECT n_events, learner FROM snapshot").fetchone()
+
+    def check(cached: bool) -> None:
+        with (
+            Session.open(path, read_only=True) as s,
+            Session.open(path, use_snapshot=False, read_only=True) as full,
+        ):
+            assert _status_without_time(s) == _status_without_time(full)
+            assert (s._learner is None) == cached  # the learner was loaded only without a usable status
+
+    check(cached=True)
+    with Session.open(path) as s:
+        s.next(batch=2)  # proposals do not change the learner
+    check(cached=True)
+    with Session.open(path) as s:
+        s.infeasible(s.pending()[0])
+        times, poses = synthetic_demo(context_of(4))
+        s.add(times=times, poses=poses, context=context_of(4))
+    check(cached=True)
+    con = sqlite3.connect(db)  # the snapshot of 3 demonstrations back in place: behind the log
+    con.execute("UPDATE snapshot SET n_events = ?, learner = ?", behind)
+    con.commit()
+    con.close()
+    check(cached=False)
+    with Session.open(path, read_only=True) as s:
+        assert s.status()["n_demos"] == 4 and s.status()["n_infeasible"] == 1
+    with Session.open(path) as s:
+        s.snapshot()  # current again
+    code = (
+        "import sys; from alpromp.store import Session\n"
+        f"with Session.open({str(path)!r}, read_only=True) as s: n = s.status()['n_demos']\n"
+        "heavy = ('alpromp.learner', 'alpromp.acquisition', 'scipy.linalg')\n"
+        "print(n, [m for m in heavy if m in sys.modules])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=_child_env())
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "4 []"

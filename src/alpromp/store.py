@@ -82,7 +82,7 @@ from typing import Any
 import numpy as np
 
 from alpromp import __version__
-from alpromp._state import pack, unpack
+from alpromp._state import json_safe, pack, unpack
 from alpromp.config import DEFAULT_SNAPSHOT_EVERY, SESSION_KEYS, learner_kwargs_from_config, load_config
 from alpromp.context import TaskRegion
 from alpromp.errors import ReplayWarning, SchemaVersionError, SessionError, SessionLockedError
@@ -799,7 +799,10 @@ class Session:
         row = self.conn.execute("SELECT n_events FROM snapshot WHERE id = 1").fetchone()
         return row[0] if row and isinstance(row[0], int) else 0  # a damaged count: no snapshot
 
-    def _load_snapshot(self) -> tuple[Any, int]:
+    def _snapshot_payload(self, *, warn: bool = True) -> tuple[dict | None, int]:
+        """The snapshot's payload and its number of events, or ``(None, 0)`` if there is none
+        this code can use (a stale version, another learner class, a count beyond the log;
+        an unreadable one with a warning unless ``warn`` is false)."""
         try:  # the snapshot is only a cache: whatever is wrong with it, replay the log instead
             row = self.conn.execute("SELECT n_events, version, learner FROM snapshot WHERE id = 1").fetchone()
             if row is None:
@@ -810,17 +813,24 @@ class Session:
             if not isinstance(payload, dict) or not isinstance(n_events, int):
                 raise ValueError("not a snapshot record")
         except (sqlite3.Error, ValueError, TypeError) as exc:  # e.g. bytes that are not UTF-8
-            warnings.warn(
-                f"{self.path}: the learner snapshot is unreadable ({exc}); replaying the log",
-                ReplayWarning,
-                stacklevel=3,
-            )
+            if warn:
+                warnings.warn(
+                    f"{self.path}: the learner snapshot is unreadable ({exc}); replaying the log",
+                    ReplayWarning,
+                    stacklevel=4,
+                )
             return None, 0
         if (
             version != __version__
             or payload.get("learner_class") != self.config["learner_class"]
             or n_events > self._max_seq()
         ):
+            return None, 0
+        return payload, int(n_events)
+
+    def _load_snapshot(self) -> tuple[Any, int]:
+        payload, n_events = self._snapshot_payload()
+        if payload is None:
             return None, 0
         try:
             learner = self.learner_class.from_dict(payload["state"])
@@ -831,7 +841,21 @@ class Session:
                 stacklevel=3,
             )
             return None, 0
-        return learner, int(n_events)
+        return learner, n_events
+
+    def _snapshot_status(self) -> dict | None:
+        """The learner's ``status()`` kept with the snapshot, if the learner has not changed
+        since (only proposals were logged after it), else None. It spares ``status`` loading
+        the learner, and so importing its modules: a fifth of a second of start-up."""
+        if self._learner is not None or not self._use_snapshot:
+            return None
+        payload, n_events = self._snapshot_payload(warn=False)
+        if payload is None or not isinstance(payload.get("status"), dict):
+            return None
+        changed = self.conn.execute(
+            "SELECT COUNT(*) FROM events WHERE seq > ? AND kind != 'proposal'", (n_events,)
+        ).fetchone()[0]
+        return dict(payload["status"]) if changed == 0 else None
 
     def _max_seq(self) -> int:
         row = self.conn.execute("SELECT COALESCE(MAX(seq), 0) FROM events").fetchone()
@@ -855,7 +879,9 @@ class Session:
     def _write_snapshot(self) -> None:
         learner = self._learner
         state = learner.to_state() if hasattr(learner, "to_state") else learner.to_dict()
-        blob = pack({"learner_class": self.config["learner_class"], "state": state})
+        # the status too (a few ms): `status` then needs no learner until the next change
+        status = json_safe(learner.status()) if hasattr(learner, "status") else None
+        blob = pack({"learner_class": self.config["learner_class"], "state": state, "status": status})
         with self._transaction() as conn:
             conn.execute(
                 "INSERT OR REPLACE INTO snapshot (id, n_events, version, learner, created_at) "
@@ -1177,7 +1203,7 @@ class Session:
         if damaged:
             seq, problem = damaged[0]
             raise self._damaged(str(seq), problem)
-        st = dict(self.learner.status())
+        st = self._snapshot_status() or dict(self.learner.status())
         counts = dict(self.conn.execute("SELECT kind, COUNT(*) FROM events GROUP BY kind"))
         last = self.conn.execute("SELECT MAX(created_at) FROM events").fetchone()[0]
         params = self.config["learner_params"]
