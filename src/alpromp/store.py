@@ -41,7 +41,9 @@ format and a JSON skeleton, in a BLOB; older sessions' JSON-text snapshots are s
 is written every ``snapshot_every`` events and on :meth:`Session.close`, only when the learner
 changed since the last one (a demonstration or an infeasible label; a proposal changes
 nothing), never by a read-only session; it is ignored when it was written by a different
-alpromp version or learner class.
+alpromp version or learner class. It also keeps the learner's ``status()``, which
+:meth:`Session.status` reports without loading the learner while only proposals have been
+logged since.
 
 Concurrency. Opening a session takes an exclusive, non-blocking ``fcntl.flock`` on
 ``session.lock`` for as long as the session is open; a second opener (another process or the
