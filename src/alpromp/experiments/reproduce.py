@@ -256,6 +256,17 @@ def _curves(trials: list[dict], strategies: tuple[str, ...], key: str) -> dict:
 def _figures(
     out: Path, trials: list[dict], feas: dict, grid: np.ndarray, preset: Preset, summary: dict
 ) -> dict:
+    """Every figure of the report, written to ``out``; their file names by figure."""
+    return {
+        **_heatmap_figures(out, trials, grid, preset),
+        **_outcome_figures(out, trials, preset, summary),
+        "feasibility": _feasibility_figure(out, feas),
+    }
+
+
+def _heatmap_figures(out: Path, trials: list[dict], grid: np.ndarray, preset: Preset) -> dict:
+    """The paper's qualitative figures: each strategy's utilities, and the Greatest Mahalanobis
+    heatmaps of random and active selection as demonstrations accumulate."""
     figs = {}
     first = {t["strategy"]: t for t in trials if t["seed"] == min(tt["seed"] for tt in trials)}
     k = preset.heatmap_at[len(preset.heatmap_at) // 2]
@@ -297,6 +308,12 @@ def _figures(
             shared_scale=True,
             suptitle="Greatest Mahalanobis Distance: random selection (top) vs active selection (bottom)",
         ).name
+    return figs
+
+
+def _outcome_figures(out: Path, trials: list[dict], preset: Preset, summary: dict) -> dict:
+    """Episode pictures, outcome counts, the trial-to-trial spread and the learning curves."""
+    figs = {}
     episodes = {s: f"episode-{s}.png" for s in preset.strategies if (out / f"episode-{s}.png").exists()}
     if episodes:
         figs["episodes"] = episodes
@@ -328,8 +345,13 @@ def _figures(
         "max Greatest Mahalanobis Distance",
         "validation metric vs demonstrations",
     ).name
+    return figs
+
+
+def _feasibility_figure(out: Path, feas: dict) -> str:
+    """The feasible / infeasible scenario: two-class entropy, p(feasible) and the truth."""
     fgrid = np.array(feas["grid"])
-    figs["feasibility"] = plotting.heatmap_figure(
+    return plotting.heatmap_figure(
         out / "feasibility.png",
         [
             {
@@ -356,7 +378,6 @@ def _figures(
         ],
         ncols=3,
     ).name
-    return figs
 
 
 def _trial_key(job: TrialJob, pool_key: str) -> str:
@@ -406,15 +427,7 @@ def reproduce(
     Finished trials are recorded under ``cache_dir/trials`` and reused by a rerun with the same
     settings (an interrupted run resumes); ``fresh=True`` discards those records first.
     """
-    if isinstance(preset, str) and preset not in PRESETS:
-        raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
-    base = PRESETS[preset] if isinstance(preset, str) else preset
-    p = replace(base, **overrides)
-    for s in (*p.strategies, *p.paper_strategies):
-        get_strategy(s)  # a clear error for an unknown name
-    get_configuration(p.configuration)  # a clear error for an unknown name
-    if min(p.n_trials, p.n_demos, p.n_test) < 1:
-        raise ValueError("n_trials, n_demos and n_test must be at least 1")
+    p = _checked_preset(preset, overrides)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cache = Path(cache_dir) if cache_dir is not None else out / "cache"
@@ -438,25 +451,10 @@ def reproduce(
         heatmap_at=p.heatmap_at,
         configuration=p.configuration,
     )
-    paper_config = replace(config, configuration=PAPER_CONFIGURATION)
     paper_strategies = () if p.configuration == PAPER_CONFIGURATION else p.paper_strategies
-    rng = np.random.default_rng([seed, 7])
-    test_contexts = region.sample(p.n_test, rng)
-    curve_contexts = test_contexts[: p.n_curve]
-    jobs = [
-        TrialJob(s, seed * 1000 + k, pool_path, conf, test_contexts, curve_contexts, exec_seed=seed)
-        for conf, names in ((config, p.strategies), (paper_config, paper_strategies))
-        for s in names
-        for k in range(p.n_trials)
-    ]
-    records = cache / "trials"
-    if fresh and records.exists():
-        shutil.rmtree(records)
-    records.mkdir(parents=True, exist_ok=True)
-    for job in jobs:
-        job.record = str(records / f"trial-{_trial_key(job, key)}.json")
-        if job.seed == seed * 1000 and job.config is config:  # first trial: its first test episode
-            job.render_first = str(out / f"episode-{job.strategy}.png")
+    test_contexts = region.sample(p.n_test, np.random.default_rng([seed, 7]))
+    jobs = _trial_jobs(p, seed, config, paper_strategies, test_contexts, pool_path)
+    _assign_records(jobs, key, cache / "trials", fresh, out, seed, config)
     t0 = time.perf_counter()
     records = parallel_map(run_trial_cached, jobs, n_jobs, scheduler, "active-learning trials", progress)
     trials = [r for r, job in zip(records, jobs, strict=True) if job.config is config]
@@ -471,7 +469,6 @@ def reproduce(
     paper = summarise(paper_trials, paper_strategies, p.n_demos, grid)
     for summary_ in (strategies, paper):
         _paired_differences(summary_)
-    figs = _figures(out, trials, feas, grid, p, strategies)
     summary = {
         "preset": preset if isinstance(preset, str) else "custom",
         "settings": asdict(p),
@@ -488,7 +485,7 @@ def reproduce(
         "strategies": strategies,
         "paper_configuration": paper,
         "timing_s": timing,
-        "figures": figs,
+        "figures": _figures(out, trials, feas, grid, p, strategies),
     }
     if "random" in strategies and "greatest_mahalanobis" in strategies:
         summary["greatest_mahalanobis_beats_random"] = bool(
@@ -510,3 +507,57 @@ def reproduce(
     _write_tables(out, trials)
     write_report(out, summary)
     return summary
+
+
+def _checked_preset(preset: str | Preset, overrides: dict) -> Preset:
+    """The preset (by name or as given) with ``overrides``; clear errors for unknown names."""
+    if isinstance(preset, str) and preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    p = replace(PRESETS[preset] if isinstance(preset, str) else preset, **overrides)
+    for s in (*p.strategies, *p.paper_strategies):
+        get_strategy(s)  # a clear error for an unknown name
+    get_configuration(p.configuration)  # a clear error for an unknown name
+    if min(p.n_trials, p.n_demos, p.n_test) < 1:
+        raise ValueError("n_trials, n_demos and n_test must be at least 1")
+    return p
+
+
+def _trial_jobs(
+    p: Preset,
+    seed: int,
+    config: TrialConfig,
+    paper_strategies: tuple[str, ...],
+    test_contexts: np.ndarray,
+    pool_path: str,
+) -> list[TrialJob]:
+    """``p.n_trials`` trials of every strategy, in ``config`` and in the paper's configuration
+    (``paper_strategies``), all tested on the same contexts with the same placement noise."""
+    paper_config = replace(config, configuration=PAPER_CONFIGURATION)
+    curve_contexts = test_contexts[: p.n_curve]
+    return [
+        TrialJob(s, seed * 1000 + k, pool_path, conf, test_contexts, curve_contexts, exec_seed=seed)
+        for conf, names in ((config, p.strategies), (paper_config, paper_strategies))
+        for s in names
+        for k in range(p.n_trials)
+    ]
+
+
+def _assign_records(
+    jobs: list[TrialJob],
+    pool_key_: str,
+    records: Path,
+    fresh: bool,
+    out: Path,
+    seed: int,
+    config: TrialConfig,
+) -> None:
+    """Give each job its cached record under ``records`` (discarded first with ``fresh``; the key
+    includes the pool's, ``pool_key_``), and the first trial of each strategy in ``config`` the
+    picture of its first test episode."""
+    if fresh and records.exists():
+        shutil.rmtree(records)
+    records.mkdir(parents=True, exist_ok=True)
+    for job in jobs:
+        job.record = str(records / f"trial-{_trial_key(job, pool_key_)}.json")
+        if job.seed == seed * 1000 and job.config is config:  # first trial: its first test episode
+            job.render_first = str(out / f"episode-{job.strategy}.png")
