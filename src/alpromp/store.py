@@ -882,7 +882,10 @@ class Session:
         learner = self._learner
         state = learner.to_state() if hasattr(learner, "to_state") else learner.to_dict()
         # the status too (a few ms): `status` then needs no learner until the next change
-        status = json_safe(learner.status()) if hasattr(learner, "status") else None
+        try:
+            status = json_safe(learner.status())
+        except Exception:  # optional in the cache: `status` then asks the learner itself
+            status = None
         blob = pack({"learner_class": self.config["learner_class"], "state": state, "status": status})
         with self._transaction() as conn:
             conn.execute(
