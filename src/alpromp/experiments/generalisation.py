@@ -241,7 +241,6 @@ def run_generalisation(
     cache_dir: str | Path | None = None,
 ) -> dict:
     """Run the study; writes ``generalisation.json``, ``generalisation.md`` and a figure to ``out_dir``."""
-    from alpromp import plotting
     from alpromp.experiments.reproduce import sim_region
     from alpromp.sim.world import OBJECT_HEIGHT
 
@@ -255,10 +254,6 @@ def run_generalisation(
     pool_path = str(cache / f"pool-{pool_key(region, s.grid_step, s.n_yaw, s.pool_seed)[0]}.h5")
     modes = grasp_modes(pool, OBJECT_HEIGHT)
     tests = region.sample(s.n_test, np.random.default_rng([s.test_seed, 777]))
-    feasible = np.flatnonzero(pool.feasible)
-    orders = [
-        np.random.default_rng([s.test_seed, k]).permutation(feasible).tolist() for k in range(s.n_orders)
-    ]
     common = {
         "pool": pool_path,
         "settings": s,
@@ -267,6 +262,25 @@ def run_generalisation(
         "object_height": OBJECT_HEIGHT,
         "modes": modes,
     }
+    jobs = _study_jobs(s, np.flatnonzero(pool.feasible), common)
+    results = parallel_map(_run_job, jobs, n_jobs, desc="generalisation", progress=progress)
+    rows = [r for (kind, _), res in zip(jobs, results, strict=True) if kind == "curve" for r in res]
+    active = [res for (kind, _), res in zip(jobs, results, strict=True) if kind == "active"]
+    summary = _study_summary(s, pool, modes, rows, active, results[-1], time.perf_counter() - t0)
+    _curves_figure(out / "generalisation_curves.png", summary, s)
+    with open(out / "generalisation.json", "w") as f:
+        json.dump(summary, f, indent=2)
+    (out / "generalisation.md").write_text(markdown_report(summary))
+    return summary
+
+
+def _study_jobs(s: Settings, feasible: np.ndarray, common: dict) -> list[tuple[str, dict]]:
+    """The study's jobs: every configuration and baseline on ``s.n_orders`` random orders of the
+    pool's ``feasible`` demonstrations ("curve"), Greatest-Mahalanobis trials ("active") and,
+    last, the teacher's own demonstrations of the test poses ("teacher")."""
+    orders = [
+        np.random.default_rng([s.test_seed, k]).permutation(feasible).tolist() for k in range(s.n_orders)
+    ]
     curve_jobs = []
     for name in (*ABLATION, *BASELINES):
         checkpoints = s.curve if name in CURVE_CONFIGURATIONS else s.ablation_at
@@ -280,12 +294,21 @@ def run_generalisation(
         for k in range(s.n_orders)
     ]
     jobs = [("curve", j) for j in curve_jobs] + [("active", j) for j in active_jobs]
-    jobs.append(("teacher", {"tests": tests, "seed": s.test_seed + 1000}))
-    results = parallel_map(_run_job, jobs, n_jobs, desc="generalisation", progress=progress)
-    rows = [r for (kind, _), res in zip(jobs, results, strict=True) if kind == "curve" for r in res]
-    active = [res for (kind, _), res in zip(jobs, results, strict=True) if kind == "active"]
-    teacher = results[-1]
-    n_all = len(feasible)
+    jobs.append(("teacher", {"tests": common["tests"], "seed": s.test_seed + 1000}))
+    return jobs
+
+
+def _sizes(spec: tuple[int, ...], n_all: int) -> list[int]:
+    """Numbers of demonstrations of a checkpoint list (0 = all ``n_all``), capped and sorted."""
+    return sorted({n_all if n == 0 else min(n, n_all) for n in spec})
+
+
+def _study_summary(
+    s: Settings, pool, modes: list, rows: list[dict], active: list[dict], teacher: dict, wall_s: float
+) -> dict:
+    """Median and range over orders per configuration and size, and the headline numbers
+    (``wall_s``: the study's run time)."""
+    n_all = int(pool.feasible.sum())
 
     def summary_of(name: str, n: int) -> dict:
         mine = [r for r in rows if r["name"] == name and r["n_demos"] == n]
@@ -297,21 +320,19 @@ def run_generalisation(
         out_["reasons"] = dict(sum((Counter(r["reasons"]) for r in mine), Counter()).most_common(4))
         return out_
 
-    def ns(spec: tuple[int, ...]) -> list[int]:
-        return sorted({n_all if n == 0 else min(n, n_all) for n in spec})
-
+    curve_ns, ablation_ns = _sizes(s.curve, n_all), _sizes(s.ablation_at, n_all)
     summary = {
         "settings": asdict(s),
         "pool": {
-            "feasible": int(len(feasible)),
+            "feasible": n_all,
             "contexts": int(len(pool.contexts)),
             "families": dict(Counter(f for f in pool.families if f)),
             "grasp_modes": len({m for m in modes if m}),
         },
         "teacher": teacher,
-        "curves": {name: {str(n): summary_of(name, n) for n in ns(s.curve)} for name in CURVE_CONFIGURATIONS},
-        "ablation": {name: {str(n): summary_of(name, n) for n in ns(s.ablation_at)} for name in ABLATION},
-        "baselines": {name: {str(n): summary_of(name, n) for n in ns(s.ablation_at)} for name in BASELINES},
+        "curves": {name: {str(n): summary_of(name, n) for n in curve_ns} for name in CURVE_CONFIGURATIONS},
+        "ablation": {name: {str(n): summary_of(name, n) for n in ablation_ns} for name in ABLATION},
+        "baselines": {name: {str(n): summary_of(name, n) for n in ablation_ns} for name in BASELINES},
         "active": {
             name: _median_range([a["success_rate"] for a in active if a["name"] == name])
             | {"mean": float(np.mean([a["success_rate"] for a in active if a["name"] == name]))}
@@ -319,7 +340,7 @@ def run_generalisation(
         },
         "rows": rows,
         "active_trials": active,
-        "wall_s": time.perf_counter() - t0,
+        "wall_s": wall_s,
     }
     summary["headline"] = {
         "all_demos_success": float(
@@ -331,25 +352,29 @@ def run_generalisation(
         ),
         "n_promps_all": int(summary["ablation"]["default"][str(n_all)]["n_promps"]["median"]),
     }
+    return summary
+
+
+def _curves_figure(path: Path, summary: dict, s: Settings) -> None:
+    """The learning curves of the configurations: median and range over orders."""
+    from alpromp import plotting
+
+    sizes = _sizes(s.curve, summary["pool"]["feasible"])
     curves = {
         name: {
-            "x": ns(s.curve),
-            "median": [summary["curves"][name][str(n)]["success_rate"]["median"] for n in ns(s.curve)],
-            "low": [summary["curves"][name][str(n)]["success_rate"]["min"] for n in ns(s.curve)],
-            "high": [summary["curves"][name][str(n)]["success_rate"]["max"] for n in ns(s.curve)],
+            "x": sizes,
+            "median": [summary["curves"][name][str(n)]["success_rate"]["median"] for n in sizes],
+            "low": [summary["curves"][name][str(n)]["success_rate"]["min"] for n in sizes],
+            "high": [summary["curves"][name][str(n)]["success_rate"]["max"] for n in sizes],
         }
         for name in CURVE_CONFIGURATIONS
     }
     plotting.learning_curves(
-        out / "generalisation_curves.png",
+        path,
         curves,
         "success rate on new object poses",
         f"random demonstrations (median and range over {s.n_orders} orders)",
     )
-    with open(out / "generalisation.json", "w") as f:
-        json.dump(summary, f, indent=2)
-    (out / "generalisation.md").write_text(markdown_report(summary))
-    return summary
 
 
 def _run_job(job: tuple[str, dict]):
