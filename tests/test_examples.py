@@ -86,6 +86,13 @@ def check_rosbag(stdout: str, out: Path) -> None:
     assert (out / "demo_bag" / "metadata.yaml").is_file()
 
 
+def check_custom_strategy(stdout: str, out: Path) -> None:
+    assert "lowest_mixture_density" in stdout.split("registered strategies:")[1], stdout
+    pattern = r"{}: max Greatest Mahalanobis Distance (\S+)"
+    for name in ("greatest_mahalanobis", "lowest_mixture_density"):  # each learner learned
+        assert 0 < numbers(pattern.format(name), stdout)[0] < 20  # before any demonstration: inf
+
+
 #: example file name -> (figures it writes, check of its printed result)
 CHECKS: dict[str, tuple[tuple[str, ...], Callable[[str, Path], None]]] = {
     "plot_promp_conditioning.py": (("promp_conditioning.png",), check_conditioning),
@@ -93,6 +100,7 @@ CHECKS: dict[str, tuple[tuple[str, ...], Callable[[str, Path], None]]] = {
     "active_learning_loop.py": (("active_loop.png",), check_loop),
     "teach_with_your_robot.py": (("teach_next.png",), check_teaching),
     "read_rosbag.py": (("rosbag.png",), check_rosbag),
+    "custom_strategy.py": (("custom_strategy.png",), check_custom_strategy),
 }
 
 
