@@ -61,7 +61,7 @@ def build_session(path: Path, pool, order: np.ndarray, n: int) -> None:
     """A session of the first ``n`` pool demonstrations in ``order`` (the example task config)."""
     with Session.create(path, load_config(ROOT / "examples" / "task.yaml")) as s:
         for i in order[:n]:
-            s.add(times=pool.times[i], poses=pool.poses[i], context=pool.contexts[i])
+            s.add(times=pool.demos[i].times, poses=pool.demos[i].poses, context=pool.contexts[i])
 
 
 def time_command(args: list[str], repeat: int, setup=None) -> Timing:

@@ -69,12 +69,11 @@ def grasp_modes(pool: DemoPool, object_height: float) -> list[str]:
     """Mode label per pool context (``""`` where infeasible), see the module docstring."""
     labels, reps = [], []
     context_map = PlanarContextMap(object_height)
-    for i in range(len(pool.contexts)):
-        if not pool.feasible[i]:
+    for context, demo, family in zip(pool.contexts, pool.demos, pool.families, strict=True):
+        if demo is None:
             labels.append("")
             continue
-        q = context_map.to_object_frame(pool.poses[i][-1], pool.contexts[i])[0, 3:]
-        family = pool.families[i]
+        q = context_map.to_object_frame(demo.poses[-1], context)[0, 3:]
         for k, (fam, r) in enumerate(reps):
             if fam == family and abs(q @ r) >= _MODE_DOT:
                 labels.append(f"{family}-{k}")
@@ -169,15 +168,17 @@ def run_curve(job: dict) -> list[dict]:
         for n in checkpoints:
             idx = order[:n]
             planner, plan = _baseline(name, job["object_height"], check)
-            planner.fit(pool.contexts[idx], [pool.times[i] for i in idx], [pool.poses[i] for i in idx])
+            demos = [pool.demos[i] for i in idx]
+            planner.fit(pool.contexts[idx], [d.times for d in demos], [d.poses for d in demos])
             result = _execute_all(plan, tests, settings.test_seed, world, {})
             out.append({"name": name, "n_demos": n, **result})
         return out
     learner = _learner(name, job, 0)
     executor = dict(get_configuration(name).executor)
+    families = pool.families
     t0 = time.perf_counter()
     for k, i in enumerate(order, start=1):
-        learner.add_demonstration(pool.contexts[i], pool.poses[i], pool.times[i])
+        learner.add_demonstration(pool.contexts[i], pool.demos[i].poses, pool.demos[i].times)
         if k not in checkpoints:
             continue
         learn_s = time.perf_counter() - t0
@@ -189,7 +190,7 @@ def run_curve(job: dict) -> list[dict]:
                 "n_demos": k,
                 "n_promps": learner.library_.n_promps,
                 "mode_purity": purity(assignments, [job["modes"][i] for i in order[:k]]),
-                "family_purity": purity(assignments, [pool.families[i] for i in order[:k]]),
+                "family_purity": purity(assignments, [families[i] for i in order[:k]]),
                 "learn_s": learn_s,
                 **result,
             }
