@@ -6,9 +6,12 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 from scipy import optimize, stats
 
-from alpromp.library import ProMPLibrary, mad_threshold
+from alpromp.library import ProMPLibrary, _median, mad_threshold
 from alpromp.promp import ProMP
 from conftest import smooth_pose_trajectory
 
@@ -33,6 +36,12 @@ def chi_median_mad(df):
     med = dist.median()
     mad = optimize.brentq(lambda a: dist.cdf(med + a) - dist.cdf(max(med - a, 0.0)) - 0.5, 1e-9, 10 * med)
     return med, mad
+
+
+@given(arrays(np.float64, st.integers(1, 50), elements=st.floats(-1e6, 1e6, allow_nan=False)))
+def test_median_is_numpys_bit_for_bit(values):
+    """The MAD rule's median (which spares ``session add`` the import of ``numpy.ma``)."""
+    assert _median(values) == np.median(values)
 
 
 @pytest.mark.parametrize(("df", "beta"), [(10, 3.0), (10, 2.0), (42, 3.0)])

@@ -906,6 +906,35 @@ def test_snapshots_are_binary_and_written_only_when_the_learner_changed(tmp_path
     assert snapshot_row()[0] == 7
 
 
+def test_the_teaching_commands_import_no_scipy(tmp_path):
+    """Issue 11: ``session add`` and ``session next`` in a fresh process update and query the
+    learner without importing SciPy (0.13 s of start-up); the learner they leave equals a full
+    replay's. (In the object frame, as ``examples/task.yaml``: the paper's base-frame method refits
+    its grasp mixture with scikit-learn on every demonstration.)"""
+    path = tmp_path / "sess"
+    hyper = {"grid_step": 0.1, "n_yaw": 4, "frame": "object", "plan_selection": "weighted_mahalanobis"}
+    with new_session(tmp_path, "real", hyper=hyper) as s:
+        for i in range(4):
+            times, poses = synthetic_demo(context_of(i))
+            s.add(times=times, poses=poses, context=context_of(i))
+    demo = F.write_csv(tmp_path / "demo.csv", F.Demonstration(*synthetic_demo(context_of(4)), context_of(4)))
+    code = (
+        "import sys; from alpromp.cli import main\n"
+        "for args in (['add', sys.argv[1], sys.argv[2]], ['next', sys.argv[1], '--no-png']):\n"
+        "    main(['session', *args], standalone_mode=False)\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(path), str(demo)], capture_output=True, text=True, env=_child_env()
+    )
+    assert out.returncode == 0, out.stderr
+    assert "added demonstration 5" in out.stdout
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+    with Session.open(path) as s, Session.open(path, read_only=True, use_snapshot=False) as full:
+        assert s.count("demonstration") == 5 and s.count("proposal") == 1
+        assert state(s.learner) == state(full.learner)
+
+
 def _status_without_time(s: Session) -> dict:
     st = s.status()
     assert st.pop("path") == str(s.path)

@@ -1,5 +1,9 @@
 """Numerically robust small linear algebra: Cholesky with minimal jitter, batched small solves.
 
+Everything here is LAPACK through NumPy (``numpy.linalg``), not ``scipy.linalg``: importing
+``scipy.linalg`` costs a teaching session's commands 0.13 s of start-up each (half of it is its
+vendored array-API layer touching every NumPy submodule), more than the work of ``session add``.
+
 The batched routines work on stacks of small symmetric positive-definite matrices, which is
 what acquisition over thousands of candidates needs (``C x J x R`` matrices of size 7 x 7).
 LAPACK called once per 7 x 7 matrix is dominated by call overhead, so these routines loop over
@@ -10,7 +14,6 @@ the (tiny) matrix indices and vectorise over the (huge) stack instead. Matrices 
 from __future__ import annotations
 
 import numpy as np
-from scipy import linalg
 
 _JITTERS = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4)
 
@@ -18,6 +21,14 @@ _JITTERS = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4)
 def symmetrize(a: np.ndarray) -> np.ndarray:
     """``(a + a^T) / 2`` over the last two axes."""
     return 0.5 * (a + np.swapaxes(a, -1, -2))
+
+
+def block_diagonal(blocks: np.ndarray) -> np.ndarray:
+    """The block-diagonal ``(k d, k d)`` matrix of a stack of ``k`` blocks ``(k, d, d)``."""
+    k, d, _ = blocks.shape
+    out = np.zeros((k, d, k, d))
+    out[np.arange(k), :, np.arange(k), :] = blocks
+    return out.reshape(k * d, k * d)
 
 
 def robust_cholesky(a: np.ndarray, name: str = "matrix") -> np.ndarray:
@@ -37,16 +48,30 @@ def robust_cholesky(a: np.ndarray, name: str = "matrix") -> np.ndarray:
     eye = np.eye(a.shape[0])
     for jitter in _JITTERS:
         try:
-            return linalg.cholesky(a + jitter * scale * eye, lower=True, check_finite=False)
-        except linalg.LinAlgError:
+            return np.linalg.cholesky(a + jitter * scale * eye)
+        except np.linalg.LinAlgError:
             continue
     raise ValueError(f"{name} is not positive definite")
+
+
+def solve_triangular(t: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``T^{-1} b`` for a non-singular triangular ``T`` ``(n, n)`` and ``b`` ``(n,)`` or ``(n, m)``.
+
+    LAPACK's general solver (LU with partial pivoting, backward stable; NumPy has no triangular
+    one), which costs ``n^3 / 3`` instead of ``n^2`` flops: microseconds at the sizes here.
+    """
+    return np.linalg.solve(t, b)
+
+
+def cho_solve(lower: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``(L L^T)^{-1} b`` from a lower Cholesky factor ``L`` (two triangular solves)."""
+    return solve_triangular(lower.T, solve_triangular(lower, b))
 
 
 def mahalanobis_chol(chol: np.ndarray, diff: np.ndarray) -> np.ndarray:
     """Mahalanobis distances ``sqrt(diff^T (L L^T)^{-1} diff)`` for rows of ``diff`` ``(..., n)``."""
     flat = diff.reshape(-1, diff.shape[-1]).T
-    sol = linalg.solve_triangular(chol, flat, lower=True, check_finite=False)
+    sol = solve_triangular(chol, flat)
     return np.sqrt(np.einsum("ij,ij->j", sol, sol)).reshape(diff.shape[:-1])
 
 

@@ -73,11 +73,24 @@ class AddResult:
     distance: float
 
 
+def _median(values: np.ndarray) -> float:
+    """The median of a non-empty 1-D array of finite numbers, bit for bit ``np.median``'s.
+
+    ``np.median`` checks its result for NaN through ``numpy.ma``, whose first import costs every
+    ``session add`` 15 ms; the distances here are finite, so the two middle order statistics
+    (one, for an odd length) are averaged directly, in the same floating-point operations.
+    """
+    n = len(values)
+    lo, hi = (n - 1) // 2, n // 2
+    part = np.partition(values, [lo, hi])
+    return float((part[lo] + part[hi]) / 2)
+
+
 def mad_threshold(distances: np.ndarray, beta: float = DEFAULT_BETA) -> float:
     """Largest distance not flagged as an outlier by the MAD rule (Eq. (7))."""
     d = np.asarray(distances, dtype=float)
-    median = np.median(d)
-    mad = np.median(np.abs(d - median))
+    median = _median(d)
+    mad = _median(np.abs(d - median))
     if mad <= 0:
         return float(np.max(d))
     return float(np.max(d[(d - median) / mad < beta]))

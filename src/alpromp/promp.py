@@ -24,9 +24,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import linalg
 
-from alpromp._linalg import mahalanobis_chol, robust_cholesky, symmetrize
+from alpromp._linalg import (
+    block_diagonal,
+    cho_solve,
+    mahalanobis_chol,
+    robust_cholesky,
+    solve_triangular,
+    symmetrize,
+)
 from alpromp._state import json_safe
 from alpromp._validation import as_finite_array
 from alpromp.basis import DEFAULT_N_BASIS, GaussianBasis, check_phase, phase_from_times
@@ -86,8 +92,8 @@ def fit_weights(
     # "cholesky" solution without its per-call overhead); minimum-norm least squares if singular
     gram = phi.T @ phi + ridge * np.eye(phi.shape[1])
     try:
-        coef = linalg.cho_solve(linalg.cho_factor(gram, lower=True, check_finite=False), phi.T @ y)
-    except linalg.LinAlgError:
+        coef = cho_solve(np.linalg.cholesky(gram), phi.T @ y)
+    except np.linalg.LinAlgError:
         coef = np.linalg.lstsq(phi, y, rcond=None)[0]
     return np.ascontiguousarray(coef.T).reshape(-1)
 
@@ -304,14 +310,14 @@ class ProMP:
         phi = self.basis(phase)  # (T, n)
         chol_y = robust_cholesky(self.noise_, "noise")
         resid = y - phi @ self.mean_.reshape(d, -1).T  # (T, d)
-        ny_inv = linalg.cho_solve((chol_y, True), np.eye(d))
+        ny_inv = cho_solve(chol_y, np.eye(d))
         # Psi^T A^{-1} Psi = Sigma_y^{-1} ⊗ Phi^T Phi  (dimension-major ordering)
         precision = np.kron(ny_inv, phi.T @ phi)
         rhs = (phi.T @ (resid @ ny_inv)).T.reshape(-1)  # Psi^T A^{-1} r
         chol_w = self.cov_cholesky_
         inner = np.eye(chol_w.shape[0]) + chol_w.T @ precision @ chol_w
         chol_inner = robust_cholesky(inner, "inner matrix")
-        u = linalg.solve_triangular(chol_inner, chol_w.T @ rhs, lower=True)
+        u = solve_triangular(chol_inner, chol_w.T @ rhs)
         quad = np.einsum("td,td->", resid, resid @ ny_inv) - u @ u
         logdet = T * 2.0 * np.sum(np.log(np.diag(chol_y))) + 2.0 * np.sum(np.log(np.diag(chol_inner)))
         return float(-0.5 * (quad + logdet + T * d * np.log(2.0 * np.pi)))
@@ -344,12 +350,12 @@ class ProMP:
             c = c.reshape(k, d, d) if c.size == k * d * d else None
             if c is None:
                 raise ValueError(f"cov must have shape ({d}, {d}) or ({k}, {d}, {d})")
-            cov_full = linalg.block_diag(*symmetrize(c))
+            cov_full = block_diagonal(symmetrize(c))
         psi = self.basis.block_matrix(z, d).reshape(k * d, -1)  # (k d, d n)
         sw_psi_t = self.cov_ @ psi.T  # (d n, k d)
         innovation = cov_full + psi @ sw_psi_t
         chol = robust_cholesky(innovation, "innovation covariance")
-        gain_t = linalg.cho_solve((chol, True), sw_psi_t.T)  # K^T, (k d, d n)
+        gain_t = cho_solve(chol, sw_psi_t.T)  # K^T, (k d, d n)
         mean = self.mean_ + gain_t.T @ (y - psi @ self.mean_)
         new_cov = symmetrize(self.cov_ - sw_psi_t @ gain_t)
         return self._like()._set_distribution(mean, new_cov, d)
