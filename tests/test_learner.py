@@ -478,13 +478,14 @@ def test_the_grasp_and_negative_models_are_fitted_when_first_needed_and_equal_an
 
 
 def test_a_learner_restored_from_its_binary_state_is_the_same_learner():
-    from alpromp._state import pack, unpack
+    from alpromp._state import pack, resolve, to_npy
 
     learner = ActiveLearner(REGION, seed=2, strategy="feasibility")
     for ctx in REGION.sample(6, np.random.default_rng(3)):
         learner.add_demonstration(ctx, *object_frame_demo(ctx)[::-1])
     learner.add_infeasible([0.7, 0.2, 0.0])
-    clone = ActiveLearner.from_dict(unpack(pack(learner.to_state())))
+    skeleton, arrays = pack(learner.to_state())
+    clone = ActiveLearner.from_dict(resolve(json.loads(skeleton), {d: to_npy(a) for d, a in arrays.items()}))
     assert json.dumps(clone.to_dict()) == json.dumps(learner.to_dict())
     np.testing.assert_array_equal(clone.utilities(clone.grid_), learner.utilities(learner.grid_))
     np.testing.assert_array_equal(clone.propose(2), learner.propose(2))

@@ -28,6 +28,7 @@ import numpy as np
 import pytest
 
 from alpromp import formats as F
+from alpromp._state import array_digest, references
 from alpromp.context import TaskRegion
 from alpromp.formats import DemoFormatError
 from alpromp.poses import quat_multiply, yaw_quaternion
@@ -874,36 +875,80 @@ def test_read_only_access_while_another_command_holds_the_session(tmp_path):
         writer.close()
 
 
-def test_snapshots_are_binary_and_written_only_when_the_learner_changed(tmp_path):
-    """Issue 11: the snapshot holds the learner's arrays in binary (not JSON text); a proposal or a
-    read-only command writes none; it restores the learner that a full replay builds."""
+def test_snapshots_store_arrays_by_content_and_are_written_only_when_the_learner_changed(tmp_path):
+    """Issue 11: the snapshot is a JSON skeleton whose arrays are ``.npy`` records keyed by their
+    digest (not JSON text), exactly the ones it refers to; a proposal or a read-only command
+    writes nothing; a demonstration rewrites only the arrays that changed (not the ProMPs it
+    did not join); it restores the learner that a full replay builds."""
     path = tmp_path / "sess"
     with new_session(tmp_path, "real", snapshot_every=0) as s:
-        for i in range(4):
+        for i in range(6):
             times, poses = synthetic_demo(context_of(i))
             s.add(times=times, poses=poses, context=context_of(i))
+        n_promps = len(s.learner.library_.promps_)
+    assert n_promps >= 2
 
-    def snapshot_row():
+    def snapshot_rows():
         con = sqlite3.connect(path / "session.sqlite")
         row = con.execute("SELECT n_events, learner, created_at FROM snapshot").fetchone()
+        arrays = {d: (rowid, data) for rowid, d, data in con.execute("SELECT rowid, * FROM snapshot_arrays")}
         con.close()
-        return row
+        return row, arrays
 
-    n_events, blob, created = snapshot_row()
-    assert n_events == 4 and isinstance(blob, bytes) and blob[:2] == b"PK"  # an .npz archive
+    (n_events, skeleton, created), arrays = snapshot_rows()
+    assert n_events == 6 and isinstance(skeleton, str)
+    assert references(json.loads(skeleton)) == set(arrays)
+    assert all(data.startswith(b"\x93NUMPY") for _, data in arrays.values())
+    assert sum(len(data) for _, data in arrays.values()) > 20 * len(skeleton)  # the bulk is binary
     with Session.open(path) as s:
         s.next()
         s.next(batch=2)
     with Session.open(path, read_only=True) as s:
         s.status()
         s.plan(context_of(7))
-    assert snapshot_row() == (n_events, blob, created)
+    assert snapshot_rows() == ((n_events, skeleton, created), arrays)
     with Session.open(path) as s, Session.open(path, read_only=True, use_snapshot=False) as full:
-        assert s.n_events == 6
+        assert s.n_events == 8
         assert state(s.learner) == state(full.learner)
+        before = [p.cov_.copy() for p in s.learner.library_.promps_]
         times, poses = synthetic_demo(context_of(5))
-        s.add(times=times, poses=poses, context=context_of(5))
-    assert snapshot_row()[0] == 7
+        took = s.add(times=times * 1.01, poses=poses, context=context_of(5)).promp_index
+        unchanged = [j for j, p in enumerate(s.learner.library_.promps_[: len(before)]) if j != took]
+    (n_events, skeleton, _), after = snapshot_rows()
+    assert n_events == 9 and references(json.loads(skeleton)) == set(after)
+    kept = {d for d in after if d in arrays and after[d] == arrays[d]}  # same row: not rewritten
+    for j in unchanged:
+        assert array_digest(before[j]) in kept
+    assert set(arrays) - set(after)  # what the new snapshot no longer refers to is deleted
+    with (
+        Session.open(path, read_only=True) as s,
+        Session.open(path, read_only=True, use_snapshot=False) as full,
+    ):
+        assert state(s.learner) == state(full.learner)
+
+
+@pytest.mark.parametrize("damage", ["flip", "delete"])
+def test_a_damaged_or_missing_snapshot_array_falls_back_to_replay(tmp_path, damage):
+    """Every array's digest is checked when the snapshot is read: damage warns and replays."""
+    with new_session(tmp_path, "real") as s:
+        for i in range(3):
+            times, poses = synthetic_demo(context_of(i))
+            s.add(times=times, poses=poses, context=context_of(i))
+        live = state(s.learner)
+    db = tmp_path / "sess" / "session.sqlite"
+    con = sqlite3.connect(db)
+    rowid, data = con.execute("SELECT rowid, data FROM snapshot_arrays ORDER BY length(data) DESC").fetchone()
+    if damage == "flip":
+        flipped = bytearray(data)
+        flipped[-3] ^= 0x01
+        con.execute("UPDATE snapshot_arrays SET data = ? WHERE rowid = ?", (bytes(flipped), rowid))
+    else:
+        con.execute("DELETE FROM snapshot_arrays WHERE rowid = ?", (rowid,))
+    con.commit()
+    con.close()
+    warns = pytest.warns(UserWarning, match="snapshot is unreadable.*(damaged|missing)")
+    with warns, Session.open(tmp_path / "sess", read_only=True) as s:
+        assert state(s.learner) == live
 
 
 def test_the_teaching_commands_import_no_scipy(tmp_path):
@@ -952,7 +997,10 @@ def test_status_comes_from_the_snapshot_while_the_learner_is_unchanged(tmp_path)
             times, poses = synthetic_demo(context_of(i))
             s.add(times=times, poses=poses, context=context_of(i))
     db = path / "session.sqlite"
-    behind = sqlite3.connect(db).execute("SELECT n_events, learner FROM snapshot").fetchone()
+    con = sqlite3.connect(db)
+    behind = con.execute("SELECT n_events, learner FROM snapshot").fetchone()
+    behind_arrays = con.execute("SELECT digest, data FROM snapshot_arrays").fetchall()
+    con.close()
 
     def check(cached: bool) -> None:
         with (
@@ -973,6 +1021,7 @@ def test_status_comes_from_the_snapshot_while_the_learner_is_unchanged(tmp_path)
     check(cached=True)
     con = sqlite3.connect(db)  # the snapshot of 3 demonstrations back in place: behind the log
     con.execute("UPDATE snapshot SET n_events = ?, learner = ?", behind)
+    con.executemany("INSERT OR IGNORE INTO snapshot_arrays VALUES (?, ?)", behind_arrays)
     con.commit()
     con.close()
     check(cached=False)

@@ -1,13 +1,16 @@
-"""Serialised state of the estimators: one tree, two encodings (JSON text and binary arrays).
+"""Serialised state of the estimators: one tree, two encodings (JSON text, and a JSON skeleton
+with its arrays stored apart by content).
 
 Each estimator's ``to_state()`` returns a tree of dicts, lists, scalars, strings and NumPy
 arrays; ``to_dict()`` is that tree made JSON-safe (:func:`json_safe`), and ``from_dict``
 accepts either, since it reads every array with ``np.asarray``. The session store keeps a
-learner's snapshot as :func:`pack` bytes: the arrays in NumPy's ``.npz`` format, the rest as a
-JSON skeleton, which reads back (:func:`unpack`, ``allow_pickle=False``) without parsing text
-numbers, so restoring a large learner costs milliseconds instead of seconds. Arrays that are
-bitwise equal are stored once (a library's prior covariances are one matrix, or each ProMP's
-own covariance), and read back as separate copies.
+learner's snapshot as :func:`pack` makes it: a JSON skeleton in which each array is a reference
+to its content digest, and the arrays themselves in NumPy's ``.npy`` format, one record per
+distinct digest. Arrays that are bitwise equal are stored once (a library's prior covariances
+are one matrix, or each ProMP's own covariance), and an array that did not change since the
+previous snapshot (every ProMP but the one a demonstration joined) need not be written again.
+:func:`resolve` reads them back (``allow_pickle=False``), checking every digest, as separate
+copies.
 """
 
 from __future__ import annotations
@@ -15,14 +18,14 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-__all__ = ["json_safe", "pack", "unpack"]
+__all__ = ["array_digest", "from_npy", "json_safe", "pack", "references", "resolve", "to_npy"]
 
 _ARRAY = "__ndarray__"
-_SKELETON = "__skeleton__"
 
 
 def json_safe(tree: Any) -> Any:
@@ -36,21 +39,44 @@ def json_safe(tree: Any) -> Any:
     return tree
 
 
-def pack(tree: Any) -> bytes:
-    """Bytes of ``tree``: its arrays as ``.npz`` members (bitwise-equal arrays once), everything
-    else as a JSON skeleton."""
+def array_digest(array: np.ndarray) -> str:
+    """Hex BLAKE2b digest (128 bits) of an array's dtype, shape and bytes."""
+    array = np.ascontiguousarray(array)
+    h = hashlib.blake2b(f"{array.dtype.str}{array.shape}".encode(), digest_size=16)
+    h.update(array.reshape(-1).view(np.uint8))  # the bytes, without a copy
+    return h.hexdigest()
+
+
+def to_npy(array: np.ndarray) -> bytes:
+    """The array in NumPy's ``.npy`` format."""
+    buf = io.BytesIO()
+    np.save(buf, array, allow_pickle=False)
+    return buf.getvalue()
+
+
+def from_npy(data: bytes) -> np.ndarray:
+    """Inverse of :func:`to_npy`; raises ``ValueError`` for bytes that are not one."""
+    try:
+        return np.load(io.BytesIO(data), allow_pickle=False)
+    except Exception as exc:  # numpy header, pickle refusal and truncation errors alike
+        raise ValueError(f"not an .npy array ({type(exc).__name__}: {exc})") from None
+
+
+def pack(tree: Any) -> tuple[str, dict[str, np.ndarray]]:
+    """``tree`` as a JSON skeleton (text) and its arrays by digest (bitwise-equal arrays once).
+
+    Raises
+    ------
+    ValueError
+        If a dict of the tree uses the reserved key ``"__ndarray__"``.
+    """
     arrays: dict[str, np.ndarray] = {}
-    stored: dict[tuple, str] = {}  # (dtype, shape, digest of the bytes) -> member name
 
     def walk(node: Any) -> Any:
         if isinstance(node, np.ndarray):
-            data = node.tobytes()
-            identity = (node.dtype.str, node.shape, hashlib.blake2b(data).digest())
-            key = stored.get(identity)
-            if key is None or arrays[key].tobytes() != data:
-                key = stored[identity] = f"a{len(arrays)}"
-                arrays[key] = node
-            return {_ARRAY: key}
+            digest = array_digest(node)
+            arrays.setdefault(digest, node)
+            return {_ARRAY: digest}
         if isinstance(node, np.generic):
             return node.item()
         if isinstance(node, dict):
@@ -61,42 +87,50 @@ def pack(tree: Any) -> bytes:
             return [walk(v) for v in node]
         return node
 
-    skeleton = json.dumps(walk(tree), allow_nan=True).encode()
-    buf = io.BytesIO()
-    np.savez(buf, **{_SKELETON: np.frombuffer(skeleton, dtype=np.uint8)}, **arrays)
-    return buf.getvalue()
+    return json.dumps(walk(tree), allow_nan=True), arrays
 
 
-def unpack(blob: bytes) -> Any:
-    """Inverse of :func:`pack`.
+def references(skeleton: Any) -> set[str]:
+    """The digests a (parsed) skeleton refers to."""
+    if isinstance(skeleton, dict):
+        if set(skeleton) == {_ARRAY}:
+            return {skeleton[_ARRAY]}
+        return set().union(*map(references, skeleton.values()))
+    if isinstance(skeleton, list):
+        return set().union(*map(references, skeleton))
+    return set()
+
+
+def resolve(skeleton: Any, stored: Mapping[str, bytes]) -> Any:
+    """The tree of a parsed skeleton, its references read from ``stored`` (``.npy`` bytes by
+    digest); each reference gets its own copy. A skeleton without references (a JSON-text
+    state) comes back as it is.
 
     Raises
     ------
     ValueError
-        If ``blob`` is not a packed state (any damage: truncation, a flipped byte, ...).
+        If an array is missing, is not ``.npy`` bytes, or does not match its digest.
     """
-    try:
-        with np.load(io.BytesIO(blob), allow_pickle=False) as archive:
-            arrays = {k: archive[k] for k in archive.files}
-        skeleton = json.loads(arrays.pop(_SKELETON).tobytes().decode())
-    except Exception as exc:  # zipfile, zlib, numpy header and JSON errors alike
-        raise ValueError(f"not a packed state ({type(exc).__name__}: {exc})") from None
+    loaded: dict[str, np.ndarray] = {}
 
-    handed_out: set[str] = set()
+    def array(digest: str) -> np.ndarray:
+        if digest in loaded:
+            return loaded[digest].copy()  # a record stored once for equal arrays: one copy each
+        if digest not in stored:
+            raise ValueError(f"the array {digest} is missing")
+        value = from_npy(stored[digest])
+        if array_digest(value) != digest:
+            raise ValueError(f"the array {digest} is damaged (its digest differs)")
+        loaded[digest] = value
+        return value
 
     def walk(node: Any) -> Any:
         if isinstance(node, dict):
             if set(node) == {_ARRAY}:
-                key = node[_ARRAY]
-                array = arrays[key] if key not in handed_out else arrays[key].copy()
-                handed_out.add(key)  # a member stored once for equal arrays: one copy each
-                return array
+                return array(node[_ARRAY])
             return {k: walk(v) for k, v in node.items()}
         if isinstance(node, list):
             return [walk(v) for v in node]
         return node
 
-    try:
-        return walk(skeleton)
-    except KeyError as exc:
-        raise ValueError(f"not a packed state (missing array {exc})") from None
+    return walk(skeleton)

@@ -15,8 +15,9 @@ The database holds
   ``proposal`` (batch size and the proposed contexts), ``demonstration`` (context, the full
   ``times``/``poses`` arrays as ``np.save`` BLOBs, metadata and the learner's answer) and
   ``infeasible`` (context) events, each with a UTC timestamp;
-* ``snapshot``: an optional cache, the learner's state (binary, see *Replay*) keyed by the
-  number of events it reflects.
+* ``snapshot``: an optional cache, the learner's state (a JSON skeleton, see *Replay*) keyed
+  by the number of events it reflects, and ``snapshot_arrays``: the arrays it refers to, one
+  ``.npy`` BLOB per content digest.
 
 A learner class (registered, see :func:`register_learner`) follows ``ActiveLearner``'s
 contract: ``from_params(get_params())`` builds it (the task region as a dict under
@@ -36,14 +37,20 @@ again (``ActiveLearner`` keeps no random state: its proposals depend only on the
 far); the recomputed contexts are compared with the logged ones and a :class:`ReplayWarning`
 is issued on mismatch (e.g. after the library code changed). A snapshot speeds this up: the
 learner is restored with ``from_dict`` and only the later events are replayed. A snapshot is
-binary (:func:`alpromp._state.pack`: the learner's ``to_state()`` arrays in NumPy's ``.npz``
-format and a JSON skeleton, in a BLOB; older sessions' JSON-text snapshots are still read). It
-is written every ``snapshot_every`` events and on :meth:`Session.close`, only when the learner
-changed since the last one (a demonstration or an infeasible label; a proposal changes
-nothing), never by a read-only session; it is ignored when it was written by a different
-alpromp version or learner class. It also keeps the learner's ``status()``, which
-:meth:`Session.status` reports without loading the learner while only proposals have been
-logged since.
+stored by content (:func:`alpromp._state.pack`): a JSON skeleton of the learner's
+``to_state()`` in which every array is a reference to its digest, and the arrays in NumPy's
+``.npy`` format in ``snapshot_arrays``, each distinct one once. A new snapshot writes only the
+arrays that are not stored yet (after a demonstration: those of the ProMP that took it, and the
+learner's growing lists) and deletes those no longer referenced, in one transaction, so its
+cost follows what changed rather than the session's size; every array's digest is checked when
+it is read. It is written every ``snapshot_every`` events and on :meth:`Session.close`, only
+when the learner changed since the last one (a demonstration or an infeasible label; a proposal
+changes nothing), never by a read-only session; it is ignored when it was written by a different
+alpromp version or learner class (older sessions' JSON-text snapshots are still read; one of
+the interim single-BLOB ``.npz`` format is not: such a session replays its log until the next
+command that writes replaces it). It also keeps the learner's ``status()``, which
+:meth:`Session.status` reports without loading the learner (nor its arrays) while only
+proposals have been logged since.
 
 Concurrency. Opening a session takes an exclusive, non-blocking ``fcntl.flock`` on
 ``session.lock`` for as long as the session is open; a second opener (another process or the
@@ -84,7 +91,7 @@ from typing import Any
 import numpy as np
 
 from alpromp import __version__
-from alpromp._state import json_safe, pack, unpack
+from alpromp._state import json_safe, pack, references, resolve, to_npy
 from alpromp.config import DEFAULT_SNAPSHOT_EVERY, SESSION_KEYS, learner_kwargs_from_config, load_config
 from alpromp.context import TaskRegion
 from alpromp.errors import ReplayWarning, SchemaVersionError, SessionError, SessionLockedError
@@ -124,7 +131,15 @@ EVENT_KINDS = ("proposal", "demonstration", "infeasible")
 #: ``infeasible`` and ``plan`` refuse it (a typo such as cm for m is far outside).
 REGION_TOLERANCE = (0.02, 0.05)
 
-_SCHEMA = """
+# created by the first snapshot of a session made before it existed, too
+_SNAPSHOT_ARRAYS = """
+CREATE TABLE IF NOT EXISTS snapshot_arrays (
+    digest TEXT PRIMARY KEY,
+    data   BLOB NOT NULL
+);
+"""
+_SCHEMA = (
+    """
 CREATE TABLE config (
     key   TEXT PRIMARY KEY,
     value TEXT NOT NULL
@@ -150,6 +165,8 @@ CREATE TABLE snapshot (
     created_at TEXT NOT NULL
 );
 """
+    + _SNAPSHOT_ARRAYS
+)
 
 
 @dataclass(frozen=True)
@@ -801,19 +818,21 @@ class Session:
         row = self.conn.execute("SELECT n_events FROM snapshot WHERE id = 1").fetchone()
         return row[0] if row and isinstance(row[0], int) else 0  # a damaged count: no snapshot
 
-    def _snapshot_payload(self, *, warn: bool = True) -> tuple[dict | None, int]:
+    def _snapshot_payload(self, *, arrays: bool = True, warn: bool = True) -> tuple[dict | None, int]:
         """The snapshot's payload and its number of events, or ``(None, 0)`` if there is none
-        this code can use (a stale version, another learner class, a count beyond the log;
-        an unreadable one with a warning unless ``warn`` is false)."""
+        this code can use (a stale version or format, another learner class, a count beyond the
+        log; an unreadable one with a warning unless ``warn`` is false). Without ``arrays`` the
+        payload's arrays stay unresolved references (its ``status`` needs none)."""
         try:  # the snapshot is only a cache: whatever is wrong with it, replay the log instead
             row = self.conn.execute("SELECT n_events, version, learner FROM snapshot WHERE id = 1").fetchone()
-            if row is None:
+            if row is None or isinstance(row[2], bytes):  # none, or the interim one-BLOB format
                 return None, 0
-            n_events, version, blob = row
-            # binary since the snapshot became arrays; JSON text before
-            payload = unpack(blob) if isinstance(blob, bytes) else json.loads(blob)
+            n_events, version, skeleton = row
+            payload = json.loads(skeleton)
             if not isinstance(payload, dict) or not isinstance(n_events, int):
                 raise ValueError("not a snapshot record")
+            if arrays and references(payload):
+                payload = resolve(payload, self._snapshot_arrays())
         except (sqlite3.Error, ValueError, TypeError) as exc:  # e.g. bytes that are not UTF-8
             if warn:
                 warnings.warn(
@@ -851,13 +870,18 @@ class Session:
         the learner, and so importing its modules: a fifth of a second of start-up."""
         if self._learner is not None or not self._use_snapshot:
             return None
-        payload, n_events = self._snapshot_payload(warn=False)
+        payload, n_events = self._snapshot_payload(arrays=False, warn=False)
         if payload is None or not isinstance(payload.get("status"), dict):
             return None
         changed = self.conn.execute(
             "SELECT COUNT(*) FROM events WHERE seq > ? AND kind != 'proposal'", (n_events,)
         ).fetchone()[0]
         return dict(payload["status"]) if changed == 0 else None
+
+    def _snapshot_arrays(self) -> dict[str, bytes]:
+        """The snapshot's arrays (``.npy`` bytes) by digest: all there are, since writing a
+        snapshot deletes the ones it no longer refers to."""
+        return dict(self.conn.execute("SELECT digest, data FROM snapshot_arrays"))
 
     def _max_seq(self) -> int:
         row = self.conn.execute("SELECT COALESCE(MAX(seq), 0) FROM events").fetchone()
@@ -886,12 +910,23 @@ class Session:
             status = json_safe(learner.status())
         except Exception:  # optional in the cache: `status` then asks the learner itself
             status = None
-        blob = pack({"learner_class": self.config["learner_class"], "state": state, "status": status})
+        skeleton, arrays = pack(
+            {"learner_class": self.config["learner_class"], "state": state, "status": status}
+        )
         with self._transaction() as conn:
+            conn.execute(_SNAPSHOT_ARRAYS)
+            stored = {digest for (digest,) in conn.execute("SELECT digest FROM snapshot_arrays")}
+            conn.executemany(  # only what is new: after a demonstration, one ProMP's arrays
+                "INSERT INTO snapshot_arrays (digest, data) VALUES (?, ?)",
+                ((digest, to_npy(a)) for digest, a in arrays.items() if digest not in stored),
+            )
+            conn.executemany(
+                "DELETE FROM snapshot_arrays WHERE digest = ?", ((d,) for d in stored - arrays.keys())
+            )
             conn.execute(
                 "INSERT OR REPLACE INTO snapshot (id, n_events, version, learner, created_at) "
                 "VALUES (1, ?, ?, ?, ?)",
-                (self._learner_events, __version__, blob, _now()),
+                (self._learner_events, __version__, skeleton, _now()),
             )
         self._snapshot_events = self._state_events = self._learner_events
 
