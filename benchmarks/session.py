@@ -13,8 +13,8 @@ start-up included), best of ``--repeat`` runs:
   the same demonstration to the same session);
 * ``page_next``: the same step at the web page of ``alpromp session serve`` (its app, driven
   in-process by Starlette's test client): asking for a proposal, then fetching the picture and
-  the page's parts, on a server that has drawn once already (the server keeps matplotlib
-  loaded, which a command-line process cannot).
+  the page's parts, on a server that has drawn once already (the server keeps its modules
+  and the session's learner loaded, which a command-line process cannot).
 
 Writes ``OUT/session_latency.png`` (time against size) and ``OUT/session_latency.json``, prints
 a table, and ends with one machine-readable line for the session of ``--at`` demonstrations
@@ -132,7 +132,7 @@ def time_page_next(path: Path, repeat: int) -> float:
         return time.perf_counter() - start
 
     with TestClient(create_app(path), base_url="http://127.0.0.1") as client:
-        step(client)  # the server's first picture imports matplotlib
+        step(client)  # the server's first step imports the learner's and the picture's modules
         return min(step(client) for _ in range(repeat))
 
 

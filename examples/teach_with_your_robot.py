@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from alpromp.formats import Demonstration, write_csv
-from alpromp.plotting import session_map
+from alpromp.picture import session_map
 from alpromp.sim import InfeasibleContextError, Teacher
 from alpromp.store import Session, load_config
 

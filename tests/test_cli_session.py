@@ -21,15 +21,19 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "task.yaml"
 
 
-def alpromp(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+def _env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
     env["MPLBACKEND"] = "Agg"
+    return env
+
+
+def alpromp(*args: str, check: bool = True) -> subprocess.CompletedProcess:
     proc = subprocess.run(
         [sys.executable, "-c", "from alpromp.cli import main; main()", *map(str, args)],
         capture_output=True,
         text=True,
-        env=env,
+        env=_env(),
         timeout=300,
     )
     if check and proc.returncode != 0:
@@ -201,29 +205,41 @@ def test_first_next_draws_region_and_proposal_without_warning(tmp_path):
     assert orange.sum() > 50
 
 
-def test_the_forked_painter_draws_what_the_parent_would_and_reports_its_errors(tmp_path):
-    """`session next` draws its picture in a forked child that imports matplotlib meanwhile: the
-    PNG equals the one drawn in-process, an unwritable path comes back as an OSError with the
-    child's reason, and a painter that is not needed ends its child."""
-    import os
+def test_next_draws_in_process_without_matplotlib_and_an_unwritable_picture_is_a_warning(tmp_path):
+    """`session next` draws its picture in its own process with Pillow, importing no matplotlib;
+    a --png it cannot write (/proc takes no new folders) is a warning: the proposal is still
+    logged and printed."""
+    from alpromp.store import Session
 
-    import matplotlib.image
-
-    from alpromp import plotting
-    from alpromp.cli.session import ForkedPainter
-
-    grid = np.stack(np.meshgrid(np.linspace(0.4, 0.8, 5), np.linspace(-0.2, 0.2, 5), [0.0]), -1)
-    grid = grid.reshape(-1, 3)
-    panel = {"contexts": grid, "values": grid[:, 0] * grid[:, 1], "proposals": grid[3:4], "title": "t"}
-    ForkedPainter().draw(tmp_path / "child.png", panel)
-    plotting.session_figure(tmp_path / "parent.png", panel)
-    np.testing.assert_array_equal(
-        matplotlib.image.imread(tmp_path / "child.png"), matplotlib.image.imread(tmp_path / "parent.png")
+    sess = tmp_path / "sess"
+    alpromp("session", "new", sess, "--config", EXAMPLE)
+    with Session.open(sess) as s:  # one demonstration: the picture has a heatmap
+        ctx = s.next(1)[0]
+        times, poses = synthetic_demo(ctx)
+        s.add(times=times, poses=poses, context=ctx)
+    code = (
+        "import sys\n"
+        "from alpromp.cli import main\n"
+        "try:\n"
+        "    main(sys.argv[1:])\n"
+        "except SystemExit as exc:\n"
+        "    print('exit', exc.code, 'matplotlib' in sys.modules)\n"
     )
-    with pytest.raises(OSError, match="No such file or directory"):
-        ForkedPainter().draw(Path("/proc/x/y.png"), panel)  # /proc takes no new folders
-    idle = ForkedPainter()
-    pid = idle._pid
-    idle.close()
-    with pytest.raises(ChildProcessError):
-        os.waitpid(pid, 0)  # already reaped: no zombie left behind
+
+    def next_(png: Path) -> subprocess.CompletedProcess:
+        args = ["session", "next", str(sess), "--png", str(png), "--grid", "12"]
+        return subprocess.run(
+            [sys.executable, "-c", code, *args], capture_output=True, text=True, env=_env(), timeout=300
+        )
+
+    drawn = next_(tmp_path / "pictures" / "next.png")
+    assert drawn.stdout.count("demonstrate ") == 1 and "warning" not in drawn.stderr, drawn.stderr
+    assert drawn.stdout.splitlines()[-1] == "exit 0 False"
+    image = plt.imread(tmp_path / "pictures" / "next.png")[..., :3]
+    assert image.shape[1] == 660 and np.ptp(image) > 0.5
+    proc = next_(Path("/proc/x/y.png"))
+    assert proc.stdout.count("demonstrate ") == 1 and "picture:" not in proc.stdout
+    assert proc.stdout.splitlines()[-1] == "exit 0 False"
+    assert "warning: the picture could not be written" in proc.stderr and "No such file" in proc.stderr
+    with Session.open(sess, read_only=True) as s:
+        assert s.status()["n_proposals"] == 3  # the API's, the drawn one's and the unwritable one's

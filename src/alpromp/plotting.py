@@ -1,14 +1,16 @@
 """Figures: top-down heatmaps of acquisition utilities over the table, learning curves, outcomes.
 
 All functions draw on :class:`matplotlib.figure.Figure` objects, without pyplot (no window, no
-global figure state, and a third less import time for the interactive commands that draw), and
-write PNG files. Heatmaps are drawn top-down in the robot base frame: x (away from the robot)
-upwards, y to the left, as seen by someone standing behind the robot.
+global figure state), and write PNG files; matplotlib is imported only when a figure is drawn.
+Heatmaps are drawn top-down in the robot base frame: x (away from the robot) upwards, y to the
+left, as seen by someone standing behind the robot. The teacher's picture of a session (``alpromp
+session next``, the web page) is drawn with Pillow by :mod:`alpromp.picture`, which uses this
+module's :func:`xy_aggregate` and :func:`footprint_polygon`: this module imports neither matplotlib
+nor scipy at import.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
@@ -27,7 +29,7 @@ if TYPE_CHECKING:
 
 def _registered(name: str | None) -> Strategy | None:
     """The strategy registered as ``name``, None for another name (e.g. a configuration's)."""
-    from alpromp import strategies  # imported here: the drawing child needs no scipy
+    from alpromp import strategies  # imported here: alpromp.picture needs no scipy
 
     return strategies.get_strategy(name) if name in strategies.strategy_names() else None
 
@@ -231,112 +233,6 @@ def heatmap_figure(
     if suptitle:
         fig.suptitle(suptitle)
     return _save(fig, path)
-
-
-def session_panel(
-    session: Any, proposals: np.ndarray, *, grid: int = 40, n_yaw: int = 8
-) -> tuple[dict, str | None]:
-    """The picture of a teaching session as one :func:`heatmap_figure` panel, and a warning.
-
-    The heatmap shows, for each ``(x, y)`` cell of a ``grid`` x ``grid`` raster of the task
-    region, the maximum of ``session.learner.utilities`` over ``n_yaw`` yaw values. Before the
-    first demonstration a model-based strategy has no utilities yet (the first proposals are
-    random): the panel then shows the task region and the proposals without a heatmap, and that
-    is no warning. Demonstrated and infeasible contexts are marked; the proposals are drawn with
-    the session's ``footprint`` if it has one (see :func:`draw_heatmap`). Needs no matplotlib.
-
-    Parameters
-    ----------
-    session : alpromp.store.Session
-        An open session (read-only is enough).
-    proposals : ndarray of shape (k, 3)
-        The contexts to draw as proposals (e.g. the latest proposal, or ``session.pending()``).
-    grid, n_yaw : int
-        Heatmap resolution in x and y, and yaw values per cell.
-
-    Returns
-    -------
-    panel : dict
-        Keyword arguments of :func:`draw_heatmap`.
-    warning : str or None
-        Set when the heatmap could not be computed (the panel then has no values).
-    """
-    region = session.region
-    (x0, x1), (y0, y1) = region["x"], region["y"]
-    yaw0, yaw1 = region.get("yaw", (-math.pi, math.pi))
-    gx, gy, gyaw = np.meshgrid(
-        np.linspace(x0, x1, grid),
-        np.linspace(y0, y1, grid),
-        np.linspace(yaw0, yaw1, n_yaw, endpoint=False),
-        indexing="ij",
-    )
-    cand = np.stack([gx.ravel(), gy.ravel(), gyaw.ravel()], axis=1)
-    strategy = session.config["learner_params"].get("strategy")
-    demos = session.contexts("demonstration")  # contexts only: no demonstration's arrays are read
-    values, warning = None, None
-    title = f"{session.config.get('name')}: next object pose(s)\n"
-    chosen = _registered(strategy)
-    if len(demos) == 0 and (chosen is None or chosen.needs_model):
-        title += "(no heatmap before the first demonstration)"
-    else:
-        try:
-            values = np.asarray(session.learner.utilities(cand), dtype=float)
-            title += f"heatmap: {strategy} utility"
-        except Exception as exc:  # the picture is a convenience; never fail the proposal on it
-            warning = f"no acquisition heatmap ({type(exc).__name__}: {exc})"
-            title += "(no heatmap)"
-    panel = {
-        "contexts": cand,
-        "values": values,
-        "demos": demos,
-        "infeasible": session.contexts("infeasible"),
-        "proposals": proposals,
-        "title": title,
-        "footprint": session.config.get("footprint"),
-    }
-    return panel, warning
-
-
-def session_figure(out: str | Path | BinaryIO, panel: Mapping, panel_size: float = 6.0) -> Path | BinaryIO:
-    """Write one :func:`session_panel` as the teacher's picture (PNG), ``panel_size`` inches wide.
-
-    A teacher waits for this picture after every ``session next``, so it is drawn in a single
-    pass: the figure's height follows the panel's aspect ratio and the margins are fixed (in
-    inches) instead of a tight layout or a cropped bounding box (each of which draws the figure
-    once more), and the PNG is lightly compressed.
-    """
-    left, right, bottom, top, bar = 0.75, 0.25, 0.55, 0.65, 0.8  # margins, colour bar (inches)
-    fig, ax = _subplots(figsize=(panel_size, panel_size))
-    im = draw_heatmap(ax, **panel)
-    width = panel_size - left - right - (bar if im is not None else 0.0)
-    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
-    height = width * abs(y1 - y0) / abs(x1 - x0)
-    total = height + bottom + top
-    fig.set_size_inches(panel_size, total)
-    ax.set_position((left / panel_size, bottom / total, width / panel_size, height / total))
-    if im is not None:
-        bar_x = (left + width + 0.15) / panel_size
-        fig.colorbar(im, cax=fig.add_axes((bar_x, bottom / total, 0.15 / panel_size, height / total)))
-    return _save(fig, out, layout=False, pil_kwargs={"compress_level": 1})
-
-
-def session_map(
-    session: Any,
-    proposals: np.ndarray,
-    out: str | Path | BinaryIO,
-    *,
-    grid: int = 40,
-    n_yaw: int = 8,
-    panel_size: float = 6.0,
-) -> str | None:
-    """Write the top-down picture of a teaching session (PNG): heatmap, marks and proposals.
-
-    :func:`session_panel` drawn by :func:`session_figure` to ``out`` (a file name or a binary
-    file object). Returns the panel's warning.
-    """
-    panel, warning = session_panel(session, proposals, grid=grid, n_yaw=n_yaw)
-    session_figure(out, panel, panel_size)
-    return warning
 
 
 def learning_curves(path: str | Path, curves: Mapping[str, Mapping], ylabel: str, title: str = "") -> Path:

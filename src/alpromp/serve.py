@@ -60,7 +60,7 @@ from starlette.staticfiles import StaticFiles
 from starlette.templating import Jinja2Templates
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from alpromp import formats, plotting
+from alpromp import formats, picture
 from alpromp.context import PlanarContextMap
 from alpromp.formats import (
     QUAT_ORDERS,
@@ -80,8 +80,9 @@ MAX_UPLOAD_BYTES = 20 * 2**20
 MAX_FORM_BYTES = 64 * 2**10
 #: How often the page asks whether the session changed (seconds).
 POLL_SECONDS = 2.0
-#: Heatmap resolution of the picture (cells per axis) and yaw values per cell.
-MAP_GRID, MAP_N_YAW = 40, 8
+#: Heatmap resolution of the picture (cells per axis), yaw values per cell and the picture's
+#: width (px: the page's largest width for it, app.css).
+MAP_GRID, MAP_N_YAW, MAP_WIDTH = 40, 8, 715
 #: Largest batch "propose next" asks for.
 MAX_BATCH = 20
 #: Header that every changing request must carry (a cross-site form cannot send it).
@@ -329,7 +330,7 @@ class _Site:
     def __init__(self, session_dir: Path):
         self.dir = session_dir
         self._writing = threading.Lock()  # the page's own changes wait for each other
-        self._drawing = threading.Lock()  # one picture at a time: matplotlib is not thread-safe
+        self._drawing = threading.Lock()  # one picture at a time, drawn once per version
         self._map: tuple[int, bytes, str | None] | None = None
 
     def read(self) -> Session:
@@ -353,8 +354,8 @@ class _Site:
             version = s.n_events
             if self._map is None or self._map[0] != version:
                 buf = io.BytesIO()
-                warning = plotting.session_map(
-                    s, s.pending(), buf, grid=MAP_GRID, n_yaw=MAP_N_YAW, panel_size=6.5
+                warning = picture.session_map(
+                    s, s.pending(), buf, grid=MAP_GRID, n_yaw=MAP_N_YAW, width=MAP_WIDTH
                 )
                 self._map = (version, buf.getvalue(), warning)
             return self._map

@@ -19,7 +19,6 @@ import functools
 import json
 import math
 import os
-import pickle
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -39,7 +38,7 @@ from alpromp.formats import (
 from alpromp.rosbag import PLAN_TOPIC
 from alpromp.store import Session, SessionError, jsonable, load_config
 
-__all__ = ["ForkedPainter", "group"]
+__all__ = ["group"]
 
 
 def _fail_cleanly(fn: Callable) -> Callable:
@@ -166,29 +165,28 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
 
     Prints the contexts (x, y in metres, yaw in radians, base frame) and writes a top-down
     PNG of the table with the proposals over the current acquisition heatmap. The contexts are
-    printed as soon as they are chosen, before the picture is finished (``--json`` prints one
+    printed as soon as they are chosen, before the picture is drawn (``--json`` prints one
     object at the end).
     """
-    from alpromp import plotting
-
     png_path = None if no_png else (png or directory / "next.png")
-    painter = ForkedPainter() if png_path is not None else None
-    try:
-        with Session.open(directory) as s:
-            contexts = s.next(batch)  # logged: from here on, a failing picture is only a warning
-            if not as_json:
-                _print_proposals(contexts)
-            if painter is not None:
-                panel, warning = plotting.session_panel(s, contexts, grid=grid)
-                try:
-                    painter.draw(png_path, panel)
-                except OSError as exc:  # an unwritable --png must not hide the logged proposal
-                    warning, png_path = f"the picture could not be written ({exc})", None
-                if warning:
-                    click.echo(f"warning: {warning}", err=True)
-    finally:
-        if painter is not None:
-            painter.close()
+    warning = None
+    with Session.open(directory) as s:
+        contexts = s.next(batch)  # logged: from here on, a failing picture is only a warning
+        if not as_json:
+            _print_proposals(contexts)
+        if png_path is not None:
+            from alpromp import picture  # Pillow: no matplotlib, drawn in milliseconds
+
+            panel, warning = picture.session_panel(s, contexts, grid=grid)
+    if png_path is not None:
+        try:
+            picture.session_figure(png_path, panel)
+        except OSError as exc:  # an unwritable --png must not hide the logged proposal
+            warning, png_path = f"the picture could not be written ({exc})", None
+        except Exception as exc:  # nor a picture that could not be drawn
+            warning, png_path = f"the picture could not be drawn ({type(exc).__name__}: {exc})", None
+    if warning:
+        click.echo(f"warning: {warning}", err=True)
     if as_json:
         _emit({"contexts": contexts.tolist(), "png": None if png_path is None else str(png_path)})
     elif png_path is not None:
@@ -482,81 +480,3 @@ def serve(directory: Path, host: str, port: int) -> None:
             f"the web page needs the 'web' extra ({exc}): pip install 'alpromp[web]'"
         ) from None
     run_server(directory, host=host, port=port, announce=click.echo)
-
-
-# --------------------------------------------------------------------------------------------
-# picture
-# --------------------------------------------------------------------------------------------
-
-
-class ForkedPainter:
-    """Draws the session picture in a forked child process, which imports matplotlib (about
-    0.3 s) while this process opens the session and computes the proposal, on the second core.
-
-    :meth:`draw` hands the child the picture's panel (:func:`alpromp.plotting.session_panel`)
-    and waits until the PNG is written, so the picture exists when the command returns;
-    :meth:`close` ends a child that was not needed. Where ``os.fork`` does not exist the
-    picture is drawn in this process.
-    """
-
-    def __init__(self) -> None:
-        self._pid: int | None = None
-        self._message = ""
-        if not hasattr(os, "fork"):
-            return
-        job_r, job_w = os.pipe()
-        err_r, err_w = os.pipe()
-        pid = os.fork()
-        if pid == 0:  # the child: never returns
-            os.close(job_w)
-            os.close(err_r)
-            self._paint(job_r, err_w)
-        os.close(job_r)
-        os.close(err_w)
-        self._pid, self._job_w, self._err_r = pid, job_w, err_r
-
-    @staticmethod
-    def _paint(job_r: int, err_w: int) -> None:
-        code = 1
-        try:
-            import matplotlib.figure  # noqa: F401  (the slow import, while the parent works)
-
-            with os.fdopen(job_r, "rb") as f:
-                job = pickle.load(f)
-            ForkedPainter._write(job["path"], job["panel"])
-            code = 0
-        except EOFError:  # the parent needed no picture
-            code = 0
-        except BaseException as exc:  # reported by the parent as a warning
-            os.write(err_w, f"{type(exc).__name__}: {exc}".encode()[:4000])
-        finally:
-            os._exit(code)
-
-    @staticmethod
-    def _write(path: Path | str, panel: dict) -> None:
-        from alpromp import plotting
-
-        plotting.session_figure(path, panel)
-
-    def draw(self, path: Path, panel: dict) -> None:
-        """Write ``panel`` as the PNG ``path``; raises ``OSError`` if the child could not."""
-        if self._pid is None:
-            self._write(path, panel)
-            return
-        with os.fdopen(self._job_w, "wb") as f:
-            pickle.dump({"path": str(path), "panel": panel}, f)
-        if self._wait() != 0:
-            raise OSError(self._message or "the drawing process failed")
-
-    def _wait(self) -> int:
-        _, status = os.waitpid(self._pid, 0)
-        self._message = os.read(self._err_r, 4000).decode(errors="replace")
-        os.close(self._err_r)
-        self._pid = None
-        return status
-
-    def close(self) -> None:
-        """End the child if :meth:`draw` was not called."""
-        if self._pid is not None:
-            os.close(self._job_w)
-            self._wait()
