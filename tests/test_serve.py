@@ -524,8 +524,10 @@ def test_whole_session_in_a_browser_equals_the_cli(tmp_path, monkeypatch):
             expect(page.locator("#pending")).to_contain_text("No proposal waiting")
 
             def map_shown() -> bytes:  # the picture of the page's current version, as displayed
+                # a function, not an expression: polling an expression evals it, which the page's
+                # Content-Security-Policy forbids (the wait failed whenever it had to poll)
                 page.wait_for_function(
-                    "document.getElementById('map').dataset.version === document.body.dataset.version"
+                    "() => document.getElementById('map').dataset.version === document.body.dataset.version"
                     " && document.getElementById('map').complete"
                 )
                 return page.locator("#map").screenshot()
