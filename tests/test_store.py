@@ -76,6 +76,13 @@ def context_of(i: int) -> np.ndarray:
     return np.array([rng.uniform(0.4, 0.7), rng.uniform(-0.2, 0.2), rng.uniform(-3.0, 3.0)])
 
 
+def add_demos(session, n: int) -> None:
+    """Add the synthetic demonstrations of contexts ``0 .. n - 1`` to an open session."""
+    for i in range(n):
+        times, poses = synthetic_demo(context_of(i))
+        session.add(times=times, poses=poses, context=context_of(i))
+
+
 # --------------------------------------------------------------------------------------------
 # a fake learner that follows the ActiveLearner contract
 # --------------------------------------------------------------------------------------------
@@ -447,9 +454,7 @@ def test_schema_version_checks(tmp_path):
 
 def test_stale_snapshot_is_ignored(tmp_path):
     with new_session(tmp_path, "fake") as s:
-        for i in range(6):
-            times, poses = synthetic_demo(context_of(i))
-            s.add(times=times, poses=poses, context=context_of(i))
+        add_demos(s, 6)
         live = state(s.learner)
     db = tmp_path / "sess" / "session.sqlite"
     run_sql(db, "UPDATE snapshot SET version = '0.0.0-other'")
@@ -669,9 +674,7 @@ def test_contexts_outside_the_task_region_are_refused(tmp_path):
 def test_a_corrupt_snapshot_falls_back_to_replay(tmp_path, damage):
     """Issue 9.5: the snapshot is a cache; damage to it warns and replays, never blocks."""
     with new_session(tmp_path, "fake", snapshot_every=2) as s:
-        for i in range(3):
-            times, poses = synthetic_demo(context_of(i))
-            s.add(times=times, poses=poses, context=context_of(i))
+        add_demos(s, 3)
         s.snapshot()
         live = state(s.learner)
     run_sql(tmp_path / "sess" / "session.sqlite", damage)
@@ -741,9 +744,7 @@ def test_bit_rot_in_a_stored_demonstration_is_detected(tmp_path):
     from alpromp.store import _array_to_blob, _blob_to_array
 
     with new_session(tmp_path, "fake", snapshot_every=0) as s:
-        for i in range(3):
-            times, poses = synthetic_demo(context_of(i))
-            s.add(times=times, poses=poses, context=context_of(i))
+        add_demos(s, 3)
         assert s.verify() == []
         target = s.events(kind="demonstration")[1].seq
     db = tmp_path / "sess" / "session.sqlite"
@@ -816,9 +817,7 @@ def _unwritable(path: Path):
 def test_read_only_commands_work_on_an_unwritable_folder_and_change_nothing(tmp_path):
     """Issue 9.11: status, plan and export on a folder nobody may write; a change is refused."""
     with new_session(tmp_path, "fake", snapshot_every=0) as s:
-        for i in range(3):
-            times, poses = synthetic_demo(context_of(i))
-            s.add(times=times, poses=poses, context=context_of(i))
+        add_demos(s, 3)
         s.next()
         expected = s.status()
         plan = s.plan(context_of(5))
@@ -882,9 +881,7 @@ def test_snapshots_store_arrays_by_content_and_are_written_only_when_the_learner
     did not join); it restores the learner that a full replay builds."""
     path = tmp_path / "sess"
     with new_session(tmp_path, "real", snapshot_every=0) as s:
-        for i in range(6):
-            times, poses = synthetic_demo(context_of(i))
-            s.add(times=times, poses=poses, context=context_of(i))
+        add_demos(s, 6)
         n_promps = len(s.learner.library_.promps_)
     assert n_promps >= 2
 
@@ -931,9 +928,7 @@ def test_snapshots_store_arrays_by_content_and_are_written_only_when_the_learner
 def test_a_damaged_or_missing_snapshot_array_falls_back_to_replay(tmp_path, damage):
     """Every array's digest is checked when the snapshot is read: damage warns and replays."""
     with new_session(tmp_path, "real") as s:
-        for i in range(3):
-            times, poses = synthetic_demo(context_of(i))
-            s.add(times=times, poses=poses, context=context_of(i))
+        add_demos(s, 3)
         live = state(s.learner)
     db = tmp_path / "sess" / "session.sqlite"
     con = sqlite3.connect(db)
@@ -959,9 +954,7 @@ def test_the_teaching_commands_import_no_scipy(tmp_path):
     path = tmp_path / "sess"
     hyper = {"grid_step": 0.1, "n_yaw": 4, "frame": "object", "plan_selection": "weighted_mahalanobis"}
     with new_session(tmp_path, "real", hyper=hyper) as s:
-        for i in range(4):
-            times, poses = synthetic_demo(context_of(i))
-            s.add(times=times, poses=poses, context=context_of(i))
+        add_demos(s, 4)
     demo = F.write_csv(tmp_path / "demo.csv", F.Demonstration(*synthetic_demo(context_of(4)), context_of(4)))
     code = (
         "import sys; from alpromp.cli import main\n"
@@ -993,9 +986,7 @@ def test_status_comes_from_the_snapshot_while_the_learner_is_unchanged(tmp_path)
     is not used for it."""
     path = tmp_path / "sess"
     with new_session(tmp_path, "real") as s:
-        for i in range(3):
-            times, poses = synthetic_demo(context_of(i))
-            s.add(times=times, poses=poses, context=context_of(i))
+        add_demos(s, 3)
     db = path / "session.sqlite"
     con = sqlite3.connect(db)
     behind = con.execute("SELECT n_events, learner FROM snapshot").fetchone()
