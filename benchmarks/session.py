@@ -144,11 +144,11 @@ def plot(path: Path, sizes: list[int], times: dict[str, list[float]]) -> None:
     for name in COMMANDS:
         label = LABELS.get(name, f"session {name}")
         ax.plot(sizes, times[name], marker="o", label=label)
-    ax.axhline(0.5, color="0.5", ls="--", lw=1)
-    ax.axhline(0.3, color="0.5", ls=":", lw=1)
+    ax.axhline(0.5, color="0.5", ls="--", lw=1, label="target: 0.5 s")
+    ax.axhline(0.3, color="0.5", ls=":", lw=1, label="target of add: 0.3 s")
     ax.set(xscale="log", xlabel="demonstrations in the session", ylabel="wall time (s), start-up included")
     ax.set_title("session commands against session size (2 cores)", fontsize=10)
-    ax.set_ylim(0, 1.45 * max(max(v) for v in times.values()))  # room for the legend above
+    ax.set_ylim(0, max(0.8, 1.45 * max(max(v) for v in times.values())))  # the legend above the targets
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2, loc="upper center")
     fig.savefig(path, dpi=110)
