@@ -924,6 +924,24 @@ def test_snapshots_store_arrays_by_content_and_are_written_only_when_the_learner
         assert state(s.learner) == state(full.learner)
 
 
+def test_a_reader_sees_one_snapshot_while_a_writer_replaces_it(tmp_path):
+    """A snapshot's skeleton and its arrays are read in one transaction: a writer that replaces
+    the snapshot (deleting arrays the old one referred to) in between changes neither."""
+    with new_session(tmp_path, "real", snapshot_every=0) as s:
+        add_demos(s, 3)
+    with Session.open(tmp_path / "sess", read_only=True) as reader, reader._reading() as conn:
+        skeleton = conn.execute("SELECT learner FROM snapshot").fetchone()[0]
+        with Session.open(tmp_path / "sess") as writer:
+            times, poses = synthetic_demo(context_of(3))
+            writer.add(times=times, poses=poses, context=context_of(3))
+        stored = dict(conn.execute("SELECT digest, data FROM snapshot_arrays"))
+    assert references(json.loads(skeleton)) <= set(stored)
+    with Session.open(tmp_path / "sess", read_only=True) as s:
+        assert references(json.loads(s.conn.execute("SELECT learner FROM snapshot").fetchone()[0])) - set(
+            stored
+        )  # the writer's new snapshot did change the arrays, after the reader's transaction
+
+
 @pytest.mark.parametrize("damage", ["flip", "delete"])
 def test_a_damaged_or_missing_snapshot_array_falls_back_to_replay(tmp_path, damage):
     """Every array's digest is checked when the snapshot is read: damage warns and replays."""

@@ -824,15 +824,16 @@ class Session:
         log; an unreadable one with a warning unless ``warn`` is false). Without ``arrays`` the
         payload's arrays stay unresolved references (its ``status`` needs none)."""
         try:  # the snapshot is only a cache: whatever is wrong with it, replay the log instead
-            row = self.conn.execute("SELECT n_events, version, learner FROM snapshot WHERE id = 1").fetchone()
-            if row is None or isinstance(row[2], bytes):  # none, or the interim one-BLOB format
-                return None, 0
-            n_events, version, skeleton = row
-            payload = json.loads(skeleton)
-            if not isinstance(payload, dict) or not isinstance(n_events, int):
-                raise ValueError("not a snapshot record")
-            if arrays and references(payload):
-                payload = resolve(payload, self._snapshot_arrays())
+            with self._reading() as conn:  # the skeleton and the arrays of one snapshot
+                row = conn.execute("SELECT n_events, version, learner FROM snapshot WHERE id = 1").fetchone()
+                if row is None or isinstance(row[2], bytes):  # none, or the interim one-BLOB format
+                    return None, 0
+                n_events, version, skeleton = row
+                payload = json.loads(skeleton)
+                if not isinstance(payload, dict) or not isinstance(n_events, int):
+                    raise ValueError("not a snapshot record")
+                if arrays and references(payload):
+                    payload = resolve(payload, dict(conn.execute("SELECT digest, data FROM snapshot_arrays")))
         except (sqlite3.Error, ValueError, TypeError) as exc:  # e.g. bytes that are not UTF-8
             if warn:
                 warnings.warn(
@@ -878,14 +879,23 @@ class Session:
         ).fetchone()[0]
         return dict(payload["status"]) if changed == 0 else None
 
-    def _snapshot_arrays(self) -> dict[str, bytes]:
-        """The snapshot's arrays (``.npy`` bytes) by digest: all there are, since writing a
-        snapshot deletes the ones it no longer refers to."""
-        return dict(self.conn.execute("SELECT digest, data FROM snapshot_arrays"))
-
     def _max_seq(self) -> int:
         row = self.conn.execute("SELECT COALESCE(MAX(seq), 0) FROM events").fetchone()
         return int(row[0])
+
+    @contextlib.contextmanager
+    def _reading(self) -> Iterator[sqlite3.Connection]:
+        """A read transaction: its queries see one state of the database, whatever a writer
+        commits meanwhile (a snapshot's skeleton and its arrays, which a new snapshot replaces)."""
+        conn = self.conn
+        if conn.in_transaction:
+            yield conn
+            return
+        conn.execute("BEGIN")
+        try:
+            yield conn
+        finally:
+            conn.execute("COMMIT")
 
     @contextlib.contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
