@@ -924,6 +924,31 @@ def test_snapshots_store_arrays_by_content_and_are_written_only_when_the_learner
         assert state(s.learner) == state(full.learner)
 
 
+def test_a_session_with_the_interim_one_blob_snapshot_replays_and_is_upgraded(tmp_path):
+    """A session whose snapshot is one ``.npz`` BLOB (and which has no ``snapshot_arrays``
+    table), as the previous version wrote it: read-only commands replay the log quietly, and
+    the first command that writes stores a snapshot of the current kind."""
+    with new_session(tmp_path, "real") as s:
+        add_demos(s, 3)
+        live = state(s.learner)
+    db = tmp_path / "sess" / "session.sqlite"
+    run_sql(db, "DROP TABLE snapshot_arrays", "UPDATE snapshot SET learner = X'504B0304'")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no warning: an old format is not damage
+        with Session.open(tmp_path / "sess", read_only=True) as s:
+            assert s.status()["n_demos"] == 3 and state(s.learner) == live
+        with Session.open(tmp_path / "sess") as s:
+            times, poses = synthetic_demo(context_of(3))
+            s.add(times=times, poses=poses, context=context_of(3))
+            live = state(s.learner)
+    con = sqlite3.connect(db)
+    skeleton = con.execute("SELECT learner FROM snapshot").fetchone()[0]
+    assert isinstance(skeleton, str) and con.execute("SELECT COUNT(*) FROM snapshot_arrays").fetchone()[0]
+    con.close()
+    with Session.open(tmp_path / "sess", read_only=True) as s:
+        assert s._load_snapshot()[1] == 4 and state(s.learner) == live
+
+
 def test_a_reader_sees_one_snapshot_while_a_writer_replaces_it(tmp_path):
     """A snapshot's skeleton and its arrays are read in one transaction: a writer that replaces
     the snapshot (deleting arrays the old one referred to) in between changes neither."""
