@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
@@ -49,22 +49,16 @@ def _subplots(nrows: int = 1, ncols: int = 1, **kwargs) -> tuple[Figure, object]
     return fig, fig.subplots(nrows, ncols, squeeze=squeeze)
 
 
-def _save(
-    fig: Figure, path: str | Path | BinaryIO, *, layout: bool = True, **savefig: Any
-) -> Path | BinaryIO:
-    """Write ``fig`` as PNG to a file name (its folder created) or a binary file object.
-
-    ``layout`` runs matplotlib's tight layout first (an extra drawing pass); without it the
-    figure's own margins are kept. ``savefig`` keywords go to :meth:`Figure.savefig`.
-    """
-    if layout:
-        fig.tight_layout()
+def _save(fig: Figure, path: str | Path | BinaryIO) -> Path | BinaryIO:
+    """Write ``fig``, in a tight layout, as PNG to a file name (its folder created) or a binary
+    file object."""
+    fig.tight_layout()
     if hasattr(path, "write"):
-        fig.savefig(path, dpi=110, format="png", **savefig)
+        fig.savefig(path, dpi=110, format="png")
         return path
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, **savefig)
+    fig.savefig(path, dpi=110)
     return path
 
 
