@@ -164,9 +164,10 @@ def test_pool_file_is_a_demonstration_file(tmp_path):
     contexts = np.array([[0.4, 0.0, -np.pi], [0.5, 0.1, 0.3], [0.6, -0.2, 1.0], [0.7, 0.2, np.pi]])
 
     def demo(context, family):
-        times = np.cumsum(rng.uniform(0.01, 0.02, 5))
+        times = np.cumsum(rng.uniform(0.05, 0.1, 5))
         q = rng.normal(size=(5, 4))
-        poses = np.hstack([rng.normal(size=(5, 3)), q / np.linalg.norm(q, axis=1, keepdims=True)])
+        positions = rng.normal(scale=0.3, size=3) + np.cumsum(rng.normal(scale=0.01, size=(5, 3)), axis=0)
+        poses = np.hstack([positions, q / np.linalg.norm(q, axis=1, keepdims=True)])
         return F.Demonstration(times, poses, context, grasp_family=family)
 
     demos = [demo(contexts[0], "top"), None, demo(contexts[2], "side"), demo(contexts[3], "top")]

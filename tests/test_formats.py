@@ -17,7 +17,8 @@ def make_demo(seed: int = 0, n: int = 12, context: bool = True) -> Demonstration
     rng = np.random.default_rng(seed)
     times = np.cumsum(rng.uniform(0.01, 0.1, n))
     poses = np.empty((n, 7))
-    poses[:, :3] = rng.normal(size=(n, 3))
+    # a plausible motion: a random walk of centimetre steps from a random start
+    poses[:, :3] = rng.normal(scale=0.3, size=3) + np.cumsum(rng.normal(scale=0.01, size=(n, 3)), axis=0)
     q = rng.normal(size=(n, 4))
     poses[:, 3:] = q / np.linalg.norm(q, axis=1, keepdims=True)
     ctx = np.array([0.5, -0.1, rng.uniform(-math.pi, math.pi)]) if context else None
@@ -266,16 +267,16 @@ def _csv(tmp_path, rows, header=HEADER, name="bad.csv"):
     "rows, pattern",
     [
         ([GOOD_ROWS[0], "0.1,0.41,0.0,0.5,1,0,0"], r"bad\.csv, line 3: expected 8 columns, got 7"),
-        ([GOOD_ROWS[0], "0.1,abc,0.0,0.5,1,0,0,0"], r"line 3: not a number: 'abc'"),
+        ([GOOD_ROWS[0], "0.1,abc,0.0,0.5,1,0,0,0"], r"line 3, column 2: not a number"),
         ([GOOD_ROWS[0], "0.1,nan,0.0,0.5,1,0,0,0"], r"line 3: non-finite value in column x"),
-        ([GOOD_ROWS[0], "inf,0.4,0.0,0.5,1,0,0,0"], r"line 3: non-finite time"),
+        ([GOOD_ROWS[0], "inf,0.4,0.0,0.5,1,0,0,0"], r"line 3: the time is not a finite number"),
         (
             [GOOD_ROWS[0], GOOD_ROWS[1], "0.1,0.4,0.0,0.5,1,0,0,0"],
-            r"line 4: time 0.1 is not strictly greater than the previous time 0.1",
+            r"line 4: the time is not greater than the previous sample's",
         ),
-        ([GOOD_ROWS[1], GOOD_ROWS[0]], r"line 3: time 0.0 is not strictly greater"),
+        ([GOOD_ROWS[1], GOOD_ROWS[0]], r"line 3: the time is not greater than the previous sample's"),
         ([GOOD_ROWS[0], "0.1,0.4,0.0,0.5,0,0,0,0"], r"line 3: zero quaternion"),
-        ([GOOD_ROWS[0], "0.1,0.4,0.0,0.5,1.5,0,0,0"], r"line 3: quaternion is not unit \(norm 1.5"),
+        ([GOOD_ROWS[0], "0.1,0.4,0.0,0.5,1.5,0,0,0"], "line 3: the quaternion is not a unit quaternion"),
         ([GOOD_ROWS[0]], r"bad\.csv: too few samples: 1 \(at least 2 required\)"),
         ([], r"bad\.csv: too few samples: 0"),
     ],
@@ -288,7 +289,7 @@ def test_bad_csv_rows(tmp_path, rows, pattern):
 def test_bad_csv_headers_and_comments(tmp_path):
     with pytest.raises(DemoFormatError, match=r"line 1: header has 7 columns"):
         F.read_csv(_csv(tmp_path, GOOD_ROWS, header="t,x,y,z,qw,qx,qy"))
-    with pytest.raises(DemoFormatError, match=r"unknown: foo"):
+    with pytest.raises(DemoFormatError, match=r"unknown names in column 4"):
         F.read_csv(_csv(tmp_path, GOOD_ROWS, header="t,x,y,foo,qw,qx,qy,qz"))
     with pytest.raises(DemoFormatError, match=r"quaternion columns must appear"):
         F.read_csv(_csv(tmp_path, GOOD_ROWS, header="t,x,y,z,qx,qw,qy,qz"))
@@ -344,7 +345,7 @@ def test_bad_npz(tmp_path):
         },
         **{"demo_0000/quat_order": "wxyz", "demo_0001/quat_order": "wxyz"},
     )
-    with pytest.raises(DemoFormatError, match=r"bad\.npz, demo_0001, sample 5: time"):
+    with pytest.raises(DemoFormatError, match=r"bad\.npz, demo_0001, sample 5: the time"):
         F.read_npz(path)
     np.savez(path, something=np.zeros(3))
     with pytest.raises(DemoFormatError, match="no demonstrations found"):
@@ -361,7 +362,7 @@ def test_bad_hdf5(tmp_path):
         poses[2, 3:] = [2, 0, 0, 0]
         g["poses"] = poses
         g["poses"].attrs["quat_order"] = "wxyz"
-    with pytest.raises(DemoFormatError, match=r"bad\.h5, group /demo_0000, sample 2: quaternion"):
+    with pytest.raises(DemoFormatError, match=r"bad\.h5, group /demo_0000, sample 2: the quaternion"):
         F.read_hdf5(path)
     with h5py.File(path, "w") as f:
         f["x"] = np.zeros(3)
@@ -401,7 +402,7 @@ def test_truncated_complex_far_and_malformed_files_get_clear_errors(tmp_path):
         F.read_npz(tmp_path / "complex.npz")
     far = d.poses.copy()
     far[3, 1] = 1e200
-    with pytest.raises(DemoFormatError, match=r"sample 3: position .* more than 100 m .*metres"):
+    with pytest.raises(DemoFormatError, match=r"sample 3: the position is more than 100 m .*metres"):
         F.validate_demonstration(d.times, far, source="far")
     F.write_hdf5(tmp_path / "arr.h5", [d])
     with h5py.File(tmp_path / "arr.h5", "a") as f:

@@ -368,7 +368,7 @@ def test_bad_files_leave_session_unchanged(tmp_path, kind):
         t2 = times.copy()
         t2[3] = t2[2]
         np.savez(p, times=t2, poses=poses, context=context_of(1), quat_order="wxyz")
-        bad.append((p, r"time\.npz, sample 3: time .* not strictly greater"))
+        bad.append((p, r"time\.npz, sample 3: the time is not greater"))
         p = tmp_path / "quat.h5"
         pz = poses.copy()
         pz[7, 3:] *= 0.5
@@ -377,7 +377,7 @@ def test_bad_files_leave_session_unchanged(tmp_path, kind):
 
         with h5py.File(p, "a") as f:
             f["demo_0000/poses"][...] = pz
-        bad.append((p, r"quat\.h5, group /demo_0000, sample 7: quaternion is not unit"))
+        bad.append((p, r"quat\.h5, group /demo_0000, sample 7: the quaternion is not a unit"))
         p = tmp_path / "short.csv"
         F.write_csv(p, F.Demonstration(times[:1], poses[:1], context_of(1)))
         bad.append((p, r"short\.csv: too few samples: 1"))

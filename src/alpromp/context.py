@@ -215,6 +215,12 @@ class PlanarContextMap:
         return compose(invert(self.object_poses(contexts)), poses)
 
 
+#: How far (m in x, y; rad in yaw) a context may lie outside the task region before the learner
+#: and the session refuse it (``add``, ``infeasible``, ``plan``): a typo such as cm for m, or
+#: degrees for radians, is far outside.
+REGION_TOLERANCE = (0.02, 0.05)
+
+
 @dataclass(frozen=True)
 class TaskRegion:
     """Box of planar contexts :math:`C_d`: bounds on x, y (metres) and yaw (radians).
@@ -264,6 +270,25 @@ class TaskRegion:
             offset = (c[:, 2] - self.yaw[0] + tol_yaw) % (2 * np.pi)
             inside &= offset <= self.yaw[1] - self.yaw[0] + 2 * tol_yaw + 1e-12
         return inside
+
+    def check(self, context: object, tolerance: tuple[float, float] = REGION_TOLERANCE) -> None:
+        """Refuse a context outside the region by more than ``tolerance`` (metres, radians).
+
+        Raises
+        ------
+        ValueError
+            Naming the context and the region, and the units (a context typed in cm or in
+            degrees is far outside).
+        """
+        x, y, yaw = (float(v) for v in check_contexts(context)[0])
+        if not self.contains([x, y, yaw], tolerance)[0]:
+            (x0, x1), (y0, y1), (yaw0, yaw1) = self.x, self.y, self.yaw
+            raise ValueError(
+                f"context ({x:.4g}, {y:.4g}, {yaw:.4g}) lies outside the task region x [{x0:g}, {x1:g}], "
+                f"y [{y0:g}, {y1:g}] m, yaw [{yaw0:.4g}, {yaw1:.4g}] rad (tolerance {tolerance[0]:g} m, "
+                f"{tolerance[1]:g} rad); units are metres and radians. Pass --allow-outside "
+                "(allow_outside=True) if it is meant"
+            )
 
     def project(self, contexts: object) -> np.ndarray:
         """Clip positions into the box and wrap (or clip) yaw; returns a new ``(C, 3)`` array."""

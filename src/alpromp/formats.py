@@ -83,6 +83,9 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
+import posixpath
+import stat
 import zipfile
 import zlib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -104,6 +107,10 @@ __all__ = [
     "DemoFormatError",
     "Demonstration",
     "validate_demonstration",
+    "check_motion",
+    "check_metadata",
+    "parse_metadata",
+    "check_regular_file",
     "parse_context",
     "format_context",
     "plan_metadata",
@@ -134,6 +141,30 @@ MAX_POSITION = 100.0
 MAX_SAMPLES = 200_000
 #: Largest demonstration file read (bytes).
 MAX_FILE_BYTES = 256 * 2**20
+#: Most array data one read may declare (bytes): the shapes an NPZ or HDF5 file declares are
+#: checked against it (and against :data:`MAX_SAMPLES`) *before* any array is read, so what a
+#: read holds is bounded by the limits, not by what a file claims.
+MAX_READ_BYTES = MAX_FILE_BYTES
+#: Most joint positions per sample (columns of ``joint_positions``).
+MAX_JOINTS = 32
+#: Longest metadata JSON text (bytes) and deepest nesting of its objects and arrays.
+MAX_METADATA_BYTES = 2**20
+MAX_METADATA_DEPTH = 32
+
+#: Plausibility limits on a demonstration's (and a plan's) motion, applied at every entry point
+#: (:func:`check_motion`). Generous for a person guiding an arm or a teleoperated robot (the
+#: fastest human reaching movements peak near 2-3 m/s and 20-30 m/s^2; industrial arms' tool
+#: speeds are of the same order): a recording beyond them is almost surely a unit mistake
+#: (positions in cm or mm, times in ms or ns).
+MIN_DURATION = 0.1
+MAX_DURATION = 600.0
+#: Shortest median interval between samples (s): 10 kHz.
+MIN_SAMPLE_INTERVAL = 1e-4
+#: Largest end-effector speed (m/s) and acceleration (m/s^2), each measured between samples at
+#: least :data:`MOTION_WINDOW` seconds apart (so that sensor noise at high rates does not count).
+MAX_SPEED = 5.0
+MAX_ACCELERATION = 50.0
+MOTION_WINDOW = 0.05
 
 HDF5_FORMAT = "alpromp-demos"
 FORMAT_VERSION = 1
@@ -283,6 +314,7 @@ def _from_wxyz(poses: np.ndarray, quat_order: str) -> np.ndarray:
 def _reader_setup(path: str | Path, quat_order: str | None) -> tuple[Path, str | None, str]:
     """What every reader starts with: the path, the checked (optional) order, the source name."""
     path = Path(path)
+    check_regular_file(path)
     try:
         size = path.stat().st_size
     except OSError:
@@ -429,8 +461,7 @@ def validate_demonstration(
         raise DemoFormatError(f"{source}: {n} samples, more than {MAX_SAMPLES}; cut the recording first")
     bad_t = np.flatnonzero(~np.isfinite(times))
     if bad_t.size:
-        i = int(bad_t[0])
-        raise DemoFormatError(f"{source}, {row(i)}: non-finite time {float(times[i])!r}")
+        raise DemoFormatError(f"{source}, {row(int(bad_t[0]))}: the time is not a finite number")
     bad_p = np.argwhere(~np.isfinite(poses))
     if bad_p.size:
         i, j = (int(v) for v in bad_p[0])
@@ -440,17 +471,18 @@ def validate_demonstration(
     if far.size:
         i = int(far[0])
         raise DemoFormatError(
-            f"{source}, {row(i)}: position {poses[i, :3].tolist()} is more than {MAX_POSITION:g} m "
-            f"from the robot base (positions are in metres)"
+            f"{source}, {row(i)}: the position is more than {MAX_POSITION:g} m from the robot base "
+            "(positions are in metres)"
         )
     dt = np.diff(times)
     bad_dt = np.flatnonzero(dt <= 0)
     if bad_dt.size:
         i = int(bad_dt[0]) + 1
         raise DemoFormatError(
-            f"{source}, {row(i)}: time {float(times[i])!r} is not strictly greater than the "
-            f"previous time {float(times[i - 1])!r} (time must be strictly increasing)"
+            f"{source}, {row(i)}: the time is not greater than the previous sample's "
+            "(time must be strictly increasing)"
         )
+    check_motion(times, poses[:, :3], source=source, row_name=row)
     poses = _to_wxyz(poses, quat_order).copy()
     norms = np.linalg.norm(poses[:, 3:], axis=1)
     zero = np.flatnonzero(norms < 1e-12)
@@ -461,24 +493,169 @@ def validate_demonstration(
     if big.size:
         i = int(big[0])
         raise DemoFormatError(
-            f"{source}, {row(i)}: quaternion is not unit (norm {norms[i]:.6g}, deviation "
-            f"{drift[i]:.3g} > tolerance {quat_tol:g})"
+            f"{source}, {row(i)}: the quaternion is not a unit quaternion (its norm deviates from 1 "
+            f"by more than the tolerance {quat_tol:g})"
         )
     # Renormalise only rows that drift measurably, so already-unit data round-trips exactly.
     fix = drift > 1e-12
     poses[fix, 3:] /= norms[fix, None]
     if context is not None:
         context = parse_context(context, source=f"{source}: context")
-    meta = dict(metadata or {})
-    try:
-        json.dumps(meta, allow_nan=False)
-    except (TypeError, ValueError) as exc:
-        raise DemoFormatError(f"{source}: metadata is not JSON-serialisable ({exc})") from None
+    meta = check_metadata(metadata, source=source)
     if joint_positions is not None:
         joint_positions = _checked_joint_positions(joint_positions, n, source)
     if grasp_family is not None and not isinstance(grasp_family, str):
         raise DemoFormatError(f"{source}: grasp_family must be a string, got {type(grasp_family).__name__}")
     return Demonstration(times, poses, context, meta, joint_positions, grasp_family)
+
+
+def _windowed_rates(t: np.ndarray, x: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Finite-difference rates of ``x`` between samples at least ``window`` seconds apart.
+
+    For every sample ``i`` the partner ``j`` is the first sample with ``t[j] >= t[i] + window``
+    (the last one for a recording shorter than the window). Returns the midpoint times
+    ``(t[i] + t[j]) / 2`` (strictly increasing), the rates ``(x[j] - x[i]) / (t[j] - t[i])`` and
+    the indices ``i``.
+    """
+    j = np.searchsorted(t, t + window, side="left")
+    i = np.flatnonzero(j < len(t))
+    if i.size == 0:
+        i, j = np.array([0]), np.array([len(t) - 1])
+    else:
+        j = j[i]
+    return 0.5 * (t[i] + t[j]), (x[j] - x[i]) / (t[j] - t[i])[:, None], i
+
+
+def check_motion(
+    times: np.ndarray,
+    positions: np.ndarray,
+    *,
+    source: str = "<array>",
+    what: str = "demonstration",
+    row_name: Callable[[int], str] | None = None,
+) -> None:
+    """Refuse a motion no arm makes: the plausibility limits, with the likely unit mistake named.
+
+    ``times`` (strictly increasing, seconds) and ``positions`` ``(T, 3)`` (metres) must satisfy
+
+    * duration :math:`t_{T-1} - t_0` in [:data:`MIN_DURATION`, :data:`MAX_DURATION`],
+    * median sample interval at least :data:`MIN_SAMPLE_INTERVAL`,
+    * speed ``|p_j - p_i| / (t_j - t_i) <=`` :data:`MAX_SPEED` and acceleration (the same
+      difference of those velocities) ``<=`` :data:`MAX_ACCELERATION`, where each pair of
+      samples is at least :data:`MOTION_WINDOW` apart.
+
+    The messages describe the problem by the limit, never by values read from the input.
+
+    Raises
+    ------
+    DemoFormatError
+        Naming ``source`` and the first sample beyond a limit.
+    """
+    row = row_name or (lambda i: f"sample {i}")
+    units = "positions must be in metres (not cm or mm) and times in seconds (not ms)"
+    duration = float(times[-1] - times[0])
+    if duration < MIN_DURATION:
+        raise DemoFormatError(
+            f"{source}: the {what} lasts less than {MIN_DURATION:g} s; times must be in seconds "
+            "(are they in minutes, or are the stamps of a recording wrong?)"
+        )
+    if duration > MAX_DURATION:
+        raise DemoFormatError(
+            f"{source}: the {what} lasts longer than {MAX_DURATION:g} s; times must be in seconds "
+            "(are they in milliseconds or nanoseconds?) and a recording cut to the motion"
+        )
+    if len(times) > 1 and float(np.median(np.diff(times))) < MIN_SAMPLE_INTERVAL:
+        raise DemoFormatError(
+            f"{source}: its samples are less than {MIN_SAMPLE_INTERVAL * 1e3:g} ms apart (median), "
+            f"faster than {1 / MIN_SAMPLE_INTERVAL / 1e3:g} kHz; times must be in seconds"
+        )
+    mid, velocity, first = _windowed_rates(times, positions, MOTION_WINDOW)
+    fast = np.flatnonzero(np.linalg.norm(velocity, axis=1) > MAX_SPEED)
+    if fast.size:
+        raise DemoFormatError(
+            f"{source}, {row(int(first[fast[0]]))}: the end effector moves faster than "
+            f"{MAX_SPEED:g} m/s; {units}"
+        )
+    if len(mid) > 1:
+        _, acceleration, a_first = _windowed_rates(mid, velocity, MOTION_WINDOW)
+        sharp = np.flatnonzero(np.linalg.norm(acceleration, axis=1) > MAX_ACCELERATION)
+        if sharp.size:
+            raise DemoFormatError(
+                f"{source}, {row(int(first[a_first[sharp[0]]]))}: the end effector accelerates "
+                f"faster than {MAX_ACCELERATION:g} m/s^2; {units}, without jumps"
+            )
+
+
+def _depth(tree: Any) -> int:
+    """Nesting depth of a parsed JSON value (iterative: any depth is measured safely)."""
+    deepest, stack = 0, [(tree, 1)]
+    while stack:
+        node, d = stack.pop()
+        if isinstance(node, dict | list):
+            deepest = max(deepest, d)
+            stack.extend((v, d + 1) for v in (node.values() if isinstance(node, dict) else node))
+    return deepest
+
+
+def parse_metadata(text: str | bytes, *, source: str = "metadata") -> dict[str, Any]:
+    """A demonstration's metadata from JSON text: an object within the size and depth limits.
+
+    Raises
+    ------
+    DemoFormatError
+        If the text is longer than :data:`MAX_METADATA_BYTES`, not JSON, not an object, or
+        nested deeper than :data:`MAX_METADATA_DEPTH`.
+    """
+    if len(text) > MAX_METADATA_BYTES:
+        raise DemoFormatError(f"{source}: metadata is longer than {MAX_METADATA_BYTES // 2**10} KiB")
+    too_deep = DemoFormatError(f"{source}: metadata is nested deeper than {MAX_METADATA_DEPTH} levels")
+    try:
+        value = json.loads(text)
+    except RecursionError:  # nested beyond Python's own recursion limit
+        raise too_deep from None
+    except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as exc:
+        where = f" ({exc.msg}, position {exc.pos})" if isinstance(exc, json.JSONDecodeError) else ""
+        raise DemoFormatError(f"{source}: metadata is not valid JSON{where}") from None
+    if _depth(value) > MAX_METADATA_DEPTH:
+        raise too_deep
+    if not isinstance(value, dict):
+        raise DemoFormatError(f"{source}: metadata must be a JSON object")
+    return value
+
+
+def check_metadata(metadata: Mapping[str, Any] | None, *, source: str = "metadata") -> dict[str, Any]:
+    """A copy of ``metadata`` once it is JSON-safe and within the limits of :func:`parse_metadata`.
+
+    Raises
+    ------
+    DemoFormatError
+        If it cannot be written as JSON (NaN included) or exceeds the limits.
+    """
+    meta = dict(metadata or {})
+    try:
+        text = json.dumps(meta, allow_nan=False)
+    except (TypeError, ValueError, RecursionError) as exc:
+        raise DemoFormatError(f"{source}: metadata is not JSON-serialisable ({exc})") from None
+    parse_metadata(text, source=source)  # the same limits as metadata read from a file
+    return meta
+
+
+def check_regular_file(path: Path, source: str | None = None) -> None:
+    """Refuse anything but a regular file (or a link to one): a FIFO, a device or a socket
+    would block the read or never end. A missing path passes (the reader reports it).
+
+    Raises
+    ------
+    DemoFormatError
+        If ``path`` exists and is not a regular file.
+    """
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return
+    if not stat.S_ISREG(mode):
+        kind = "a folder" if stat.S_ISDIR(mode) else "a FIFO, device or socket"
+        raise DemoFormatError(f"{source or path}: not a regular file ({kind})")
 
 
 def _checked_joint_positions(values: Any, n: int, source: str) -> np.ndarray:
@@ -489,8 +666,11 @@ def _checked_joint_positions(values: Any, n: int, source: str) -> np.ndarray:
         q = np.array(values, dtype=float)
     except (TypeError, ValueError) as exc:
         raise DemoFormatError(f"{source}: joint positions are not numeric ({exc})") from None
-    if q.ndim != 2 or q.shape[0] != n:
-        raise DemoFormatError(f"{source}: joint positions must have shape ({n}, n_joints), got {q.shape}")
+    if q.ndim != 2 or q.shape[0] != n or q.shape[1] > MAX_JOINTS:
+        raise DemoFormatError(
+            f"{source}: joint positions must have shape ({n}, n_joints) with at most {MAX_JOINTS} "
+            f"joints, got {q.shape}"
+        )
     if not np.all(np.isfinite(q)):
         raise DemoFormatError(f"{source}: joint positions have non-finite values")
     return q
@@ -511,12 +691,12 @@ def _parse_header(cells: list[str], source: str, lineno: int) -> tuple[list[int]
             f"{source}, line {lineno}: header has {len(names)} columns, expected 8 "
             f"(t,x,y,z,qw,qx,qy,qz or t,x,y,z,qx,qy,qz,qw)"
         )
-    unknown = [n for n in names if n not in expected]
+    unknown = [str(k + 1) for k, n in enumerate(names) if n not in expected]
     if unknown or len(set(names)) != 8:
         raise DemoFormatError(
-            f"{source}, line {lineno}: header {','.join(cells)!r} must name the columns "
+            f"{source}, line {lineno}: the header must name the columns "
             f"t, x, y, z, qw, qx, qy, qz exactly once each"
-            + (f" (unknown: {', '.join(unknown)})" if unknown else "")
+            + (f" (unknown names in column {', '.join(unknown)})" if unknown else "")
         )
     q_seen = [n for n in names if n.startswith("q")]
     if q_seen == ["qw", "qx", "qy", "qz"]:
@@ -598,14 +778,7 @@ def _parse_csv(
             if key == "context":
                 context = parse_context(value.strip(), source=f"{source}, line {lineno}")
             elif key == "metadata":
-                try:
-                    metadata = json.loads(value)
-                except json.JSONDecodeError as exc:
-                    raise DemoFormatError(
-                        f"{source}, line {lineno}: metadata is not valid JSON ({exc.msg})"
-                    ) from None
-                if not isinstance(metadata, dict):
-                    raise DemoFormatError(f"{source}, line {lineno}: metadata must be a JSON object")
+                metadata = parse_metadata(value, source=f"{source}, line {lineno}")
             continue
         cells = [c.strip() for c in line.split(",")]
         if perm is None and not all(_is_float(c) for c in cells):
@@ -630,8 +803,8 @@ def _parse_csv(
         try:
             values = [parse_number(c) for c in cells]
         except ValueError:
-            bad = next(c for c in cells if not _is_float(c))
-            raise DemoFormatError(f"{source}, line {lineno}: not a number: {bad!r}") from None
+            bad = next(k for k, c in enumerate(cells) if not _is_float(c))
+            raise DemoFormatError(f"{source}, line {lineno}, column {bad + 1}: not a number") from None
         rows.append([values[k] for k in perm])
         linenos.append(lineno)
         if len(rows) > MAX_SAMPLES:
@@ -729,7 +902,7 @@ def _demo_from_mapping(
     if has("quat_order"):
         stored = _str_value(get("quat_order"), f"{source}: quat_order")
         if stored not in QUAT_ORDERS:
-            raise DemoFormatError(f"{source}: unknown quat_order {stored!r}")
+            raise DemoFormatError(f"{source}: the recorded quat_order is neither 'wxyz' nor 'xyzw'")
         if quat_order is not None and quat_order != stored:
             raise DemoFormatError(
                 f"{source}: file gives quaternion order {stored} but quat_order={quat_order} was requested"
@@ -740,12 +913,7 @@ def _demo_from_mapping(
     context = get("context") if has("context") else None
     metadata: dict[str, Any] = {}
     if has("metadata"):
-        try:
-            metadata = json.loads(_str_value(get("metadata"), f"{source}: metadata"))
-        except (json.JSONDecodeError, ValueError):
-            raise DemoFormatError(f"{source}: metadata is not a valid JSON string") from None
-        if not isinstance(metadata, dict):
-            raise DemoFormatError(f"{source}: metadata must be a JSON object")
+        metadata = parse_metadata(_str_value(get("metadata"), f"{source}: metadata"), source=source)
     family = _str_value(get("grasp_family"), f"{source}: grasp_family") if has("grasp_family") else None
     return validate_demonstration(
         get(tkey),
@@ -761,12 +929,61 @@ def _demo_from_mapping(
     )
 
 
+def _too_many(source: str, max_demos: int, found: int) -> DemoFormatError:
+    expected = "one demonstration" if max_demos == 1 else f"at most {max_demos} demonstrations"
+    return DemoFormatError(f"{source}: expected {expected}, found {found}")
+
+
+def _npz_checked_members(path: Path, source: str) -> set[str]:
+    """The array names of an ``.npz`` archive, after checking, without reading any array, that
+    it is a ZIP archive whose members' declared sizes total at most :data:`MAX_READ_BYTES` and
+    whose ``.npy`` headers declare arrays within the limits and no larger than the member."""
+    if not path.exists():
+        raise DemoFormatError(f"{source}: no such file")
+    if not zipfile.is_zipfile(path):
+        raise DemoFormatError(
+            f"{source}: not a readable .npz archive (a ZIP file of .npy arrays): truncated or corrupt, "
+            "or another kind of file"
+        )
+    try:
+        with zipfile.ZipFile(path) as zf:
+            members = zf.infolist()
+            if sum(m.file_size for m in members) > MAX_READ_BYTES:
+                raise DemoFormatError(
+                    f"{source}: the archive unpacks to more than {MAX_READ_BYTES // 2**20} MiB"
+                )
+            for m in members:
+                with zf.open(m) as member:
+                    _npy_header_checked(member, m.file_size, f"{source}: array {m.filename!r}")
+    except (OSError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError):
+        raise DemoFormatError(f"{source}: not a readable .npz archive, truncated or corrupt") from None
+    return {m.filename.removesuffix(".npy") for m in members}
+
+
+def _npy_header_checked(stream: Any, size: int, what: str) -> None:
+    """Read an ``.npy`` header from ``stream`` and refuse the array it declares if it holds
+    objects, exceeds the limits or needs more bytes than the ``size`` it is stored in."""
+    fmt = np.lib.format
+    try:
+        version = fmt.read_magic(stream)
+        read_header = {(1, 0): fmt.read_array_header_1_0, (2, 0): fmt.read_array_header_2_0}[version]
+        shape, _, dtype = read_header(stream)
+    except (ValueError, KeyError, EOFError, SyntaxError, TypeError):
+        raise DemoFormatError(f"{what} is not an .npy array of this format (version 1 or 2)") from None
+    if dtype.hasobject:
+        raise DemoFormatError(f"{what} holds Python objects, which are never read")
+    _declared_size_checked(shape, dtype.itemsize, what)
+    if math.prod(shape) * dtype.itemsize > size:
+        raise DemoFormatError(f"{what} declares more data than it holds (truncated or forged)")
+
+
 def read_npz(
     path: str | Path,
     *,
     quat_order: str | None = None,
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
+    max_demos: int | None = None,
 ) -> list[Demonstration]:
     """Read the demonstrations of a ``.npz`` archive (layout in the module docstring).
 
@@ -775,18 +992,19 @@ def read_npz(
     level). ``quat_order`` is needed only when the file does not record its quaternion order;
     ``min_length`` and ``quat_tol`` are those of :func:`validate_demonstration`. Returns a list
     of :class:`Demonstration`; raises :class:`DemoFormatError` if the file is not a valid
-    archive or a demonstration fails validation.
+    archive or a demonstration fails validation. Before any array is read, every member's
+    declared size and ``.npy`` header (shape and type) are checked against the limits, and a
+    file with more than ``max_demos`` demonstrations is refused.
     """
     path, quat_order, source = _reader_setup(path, quat_order)
+    names = _npz_checked_members(path, source)
+    prefixes = sorted({k.split("/", 1)[0] for k in names if "/" in k})
+    if max_demos is not None and "poses" not in names and len(prefixes) > max_demos:
+        raise _too_many(str(source), max_demos, len(prefixes))
     try:
         archive = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise DemoFormatError(f"{source}: no such file") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        msg = f"{source}: not a readable .npz archive, truncated or corrupt ({exc})"
-        raise DemoFormatError(msg) from None
-    if not isinstance(archive, np.lib.npyio.NpzFile):
-        raise DemoFormatError(f"{source}: not an .npz archive (a single .npy array)")
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+        raise DemoFormatError(f"{source}: not a readable .npz archive, truncated or corrupt") from None
     opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
     with archive:
         keys = set(archive.files)
@@ -794,14 +1012,11 @@ def read_npz(
         def load(key: str) -> Any:
             try:
                 return archive[key]
-            except ValueError as exc:  # object arrays need pickle
-                raise DemoFormatError(f"{source}: array {key!r} cannot be loaded ({exc})") from None
-            except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
-                raise DemoFormatError(f"{source}: array {key!r} is truncated or corrupt ({exc})") from None
+            except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error):
+                raise DemoFormatError(f"{source}: array {key!r} is truncated or corrupt") from None
 
         if "poses" in keys:
             return [_demo_from_mapping(load, keys.__contains__, source=source, **opts)]
-        prefixes = sorted({k.split("/", 1)[0] for k in keys if "/" in k})
         if not prefixes:
             raise DemoFormatError(
                 f"{source}: no demonstrations found (expected 'times'/'poses' arrays or "
@@ -891,55 +1106,150 @@ _HDF5_GROUP_ATTRS = ("context", "metadata", "grasp_family")
 _HDF5_FILE_ATTRS = ("format", "format_version", "infeasible_contexts")
 
 
+def _declared_size_checked(shape: tuple[int, ...], itemsize: int, what: str) -> None:
+    """Refuse an array, from the shape and item size its file declares, before it is read: at
+    most :data:`MAX_SAMPLES` rows of at most :data:`MAX_JOINTS` columns."""
+    rows = shape[0] if shape else 1
+    columns = math.prod(shape[1:])
+    if rows > MAX_SAMPLES or columns > MAX_JOINTS or rows * columns * itemsize > MAX_READ_BYTES:
+        raise DemoFormatError(
+            f"{what} declares a shape beyond the limits ({MAX_SAMPLES} samples of at most "
+            f"{MAX_JOINTS} values)"
+        )
+
+
+def _hdf5_member(group: Any, key: str, src: str) -> Any:
+    """The object ``key`` of an HDF5 ``group`` if it is stored in the group itself: a hard link,
+    or a soft link to a hard link inside the group. External links, links out of the group and
+    chains of links are refused, so a file can make the reader open no other file or object."""
+    import h5py
+
+    link = group.get(key, getlink=True)
+    if isinstance(link, h5py.ExternalLink):
+        raise DemoFormatError(f"{src}: {key!r} is an external link to another file, which is never followed")
+    if isinstance(link, h5py.SoftLink):
+        inside = group.name.rstrip("/") + "/"
+        target = posixpath.normpath(posixpath.join(inside, link.path))
+        if not target.startswith(inside) or not isinstance(
+            group.get(target[len(inside) :], getlink=True), h5py.HardLink
+        ):
+            raise DemoFormatError(f"{src}: {key!r} is a soft link out of its group, which is never followed")
+    return group[key]
+
+
+def _hdf5_array(group: Any, key: str, src: str, file_size: int) -> np.ndarray:
+    """Read dataset ``key`` of ``group`` only if its data lie contiguously in this file, within
+    its bounds, and its declared shape is within the limits (checked before reading)."""
+    import h5py
+
+    ds = _hdf5_member(group, key, src)
+    what = f"{src}: dataset {key!r}"
+    if not isinstance(ds, h5py.Dataset):
+        raise DemoFormatError(f"{what} is not a dataset")
+    plist = ds.id.get_create_plist()
+    layout = plist.get_layout()
+    if layout == h5py.h5d.VIRTUAL:
+        raise DemoFormatError(f"{what} is a virtual dataset (it maps other files), which is never read")
+    if plist.get_external_count():
+        raise DemoFormatError(f"{what} keeps its data in external files, which are never read")
+    if layout == h5py.h5d.CHUNKED:
+        raise DemoFormatError(
+            f"{what} is chunked (or compressed); alpromp reads contiguous datasets only: rewrite the "
+            "file with `h5repack -l CONTI IN OUT`"
+        )
+    if ds.dtype.kind not in "fiu":
+        raise DemoFormatError(f"{what} is not numeric")
+    _declared_size_checked(ds.shape, ds.dtype.itemsize, what)
+    if layout == h5py.h5d.CONTIGUOUS and ds.size:
+        offset = ds.id.get_offset()
+        if offset is None:
+            raise DemoFormatError(f"{what} was never written")
+        if offset + ds.id.get_storage_size() > file_size:
+            raise DemoFormatError(f"{what} lies beyond the end of the file (truncated?)")
+    return ds[()]
+
+
+def _hdf5_attr(obj: Any, key: str, src: str) -> Any:
+    """Attribute ``key`` of an HDF5 object, its declared size checked before it is read (a
+    variable-length string counts by its pointer: its text lies in the file, so the file's size
+    bounds it)."""
+    aid = obj.attrs.get_id(key)
+    _declared_size_checked(aid.shape or (), aid.dtype.itemsize, f"{src}: attribute {key!r}")
+    return obj.attrs[key]
+
+
+def _open_hdf5(path: Path, source: str) -> Any:
+    import h5py
+
+    if not path.exists():
+        raise DemoFormatError(f"{source}: no such file")
+    try:
+        return h5py.File(path, "r")
+    except OSError:
+        raise DemoFormatError(f"{source}: not a readable HDF5 file") from None
+
+
 def read_hdf5(
     path: str | Path,
     *,
     quat_order: str | None = None,
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
+    max_demos: int | None = None,
 ) -> list[Demonstration]:
     """Read demonstrations from an HDF5 file (layout in the module docstring).
 
     ``quat_order`` is needed only when a ``poses`` dataset has no ``quat_order`` attribute;
-    ``min_length`` and ``quat_tol`` are those of :func:`validate_demonstration`. Returns a list
-    of :class:`Demonstration` ordered by group name; raises :class:`DemoFormatError` if the
-    file is not HDF5, has no demonstration groups, or a demonstration fails validation.
+    ``min_length`` and ``quat_tol`` are those of :func:`validate_demonstration`; a file with
+    more than ``max_demos`` groups is refused before any is read. Returns a list of
+    :class:`Demonstration` ordered by group name; raises :class:`DemoFormatError` if the file
+    is not HDF5, has no demonstration groups, or a demonstration fails validation.
+
+    Only what the file itself stores is read: external links, soft links out of a group,
+    virtual datasets, external storage and datasets that are not contiguous in the file
+    (chunked, compressed or never written) are refused, and every dataset's declared shape is
+    checked against the limits before it is read.
     """
     import h5py
 
     path, quat_order, source = _reader_setup(path, quat_order)
-    if not path.exists():
-        raise DemoFormatError(f"{source}: no such file")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise DemoFormatError(f"{source}: not a readable HDF5 file ({exc})") from None
+    f = _open_hdf5(path, source)
+    file_size = path.stat().st_size
     opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
     with f:
-        root = f["data"] if "data" in f and isinstance(f["data"], h5py.Group) else f
-        groups = [root[k] for k in sorted(root) if isinstance(root[k], h5py.Group)]
+        data = f.get("data", getlink=True)
+        root = _hdf5_member(f, "data", source) if data is not None else f
+        if not isinstance(root, h5py.Group):
+            root = f
+        groups = []
+        for k in sorted(root):
+            if not isinstance(root.get(k, getlink=True), h5py.HardLink):
+                if root is f and k == "data":
+                    continue
+                _hdf5_member(root, k, source)  # refuses links to other files or out of the group
+            elif isinstance(root[k], h5py.Group):  # a soft link inside the file is not a second demo
+                groups.append(root[k])
         if not groups:
             raise DemoFormatError(f"{source}: no demonstration groups (expected demo_0000, ...)")
+        if max_demos is not None and len(groups) > max_demos:
+            raise _too_many(str(source), max_demos, len(groups))
         demos = []
         for g in groups:
             src = f"{source}, group {g.name}"
 
             def get(key: str, g: h5py.Group = g, src: str = src) -> Any:
                 if key == "quat_order":
-                    return g["poses"].attrs["quat_order"]
+                    return _hdf5_attr(_hdf5_member(g, "poses", src), "quat_order", src)
                 if key in _HDF5_GROUP_ATTRS:
-                    return g.attrs[key]
-                obj = g[key]
-                if not isinstance(obj, h5py.Dataset):
-                    raise DemoFormatError(f"{src}: {key!r} is not a dataset")
-                return obj[()]
+                    return _hdf5_attr(g, key, src)
+                return _hdf5_array(g, key, src, file_size)
 
-            def has(key: str, g: h5py.Group = g) -> bool:
+            def has(key: str, g: h5py.Group = g, src: str = src) -> bool:
                 if key == "quat_order":
-                    return "poses" in g and "quat_order" in g["poses"].attrs
+                    return has("poses") and "quat_order" in _hdf5_member(g, "poses", src).attrs
                 if key in _HDF5_GROUP_ATTRS:
                     return key in g.attrs
-                return key in g
+                return g.get(key, getlink=True) is not None
 
             demos.append(_demo_from_mapping(get, has, source=src, **opts))
         return demos
@@ -1086,6 +1396,7 @@ def read_demos(
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
     bag_options: Mapping[str, Any] | None = None,
+    max_demos: int | None = None,
 ) -> list[Demonstration]:
     """Read all demonstrations from a file (or a directory of ``demo_*.csv`` files).
 
@@ -1101,12 +1412,37 @@ def read_demos(
     bag_options : mapping or None
         Keyword arguments of :func:`read_rosbag` (``topic``, ``parent``, ``child``,
         ``start``, ``end``) for a ROS bag; refused for other formats.
+    max_demos : int or None
+        Refuse a file holding more demonstrations, before reading their arrays.
 
     Returns
     -------
     list of Demonstration
+
+    Raises
+    ------
+    DemoFormatError
+        For every problem with the file, naming it: also for one no check foresaw (reported by
+        its kind, e.g. ``MemoryError``), so that bad input never escapes as another error.
     """
     path = Path(path)
+    try:
+        return _read_demos(path, fmt, quat_order, min_length, quat_tol, bag_options, max_demos)
+    except (DemoFormatError, ValueError, TypeError):
+        raise
+    except Exception as exc:  # input no check foresaw: still the file's problem, named as such
+        raise DemoFormatError(f"{path}: cannot be read ({type(exc).__name__})") from None
+
+
+def _read_demos(
+    path: Path,
+    fmt: str | None,
+    quat_order: str | None,
+    min_length: int,
+    quat_tol: float,
+    bag_options: Mapping[str, Any] | None,
+    max_demos: int | None,
+) -> list[Demonstration]:
     fmt = fmt or guess_format(path)
     bag_options = {k: v for k, v in (bag_options or {}).items() if v is not None}
     if fmt == "rosbag":
@@ -1114,6 +1450,9 @@ def read_demos(
             raise DemoFormatError(
                 f"{path}: ROS bags store quaternions as xyzw, not quat_order {quat_order!r}"
             )
+        for part in [path, *(sorted(path.iterdir()) if path.is_dir() else [])]:
+            if not part.is_dir():
+                check_regular_file(part)
         return [read_rosbag(path, min_length=min_length, quat_tol=quat_tol, **bag_options)]
     if bag_options:
         raise DemoFormatError(
@@ -1122,9 +1461,9 @@ def read_demos(
         )
     opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
     if fmt == "npz":
-        return read_npz(path, **opts)
+        return read_npz(path, max_demos=max_demos, **opts)
     if fmt == "hdf5":
-        return read_hdf5(path, **opts)
+        return read_hdf5(path, max_demos=max_demos, **opts)
     if fmt != "csv":
         raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz', 'hdf5' or 'rosbag'")
     if not path.is_dir():
@@ -1132,6 +1471,8 @@ def read_demos(
     files = sorted(path.glob("demo_*.csv"))
     if not files:
         raise DemoFormatError(f"{path}: directory holds no demo_*.csv files")
+    if max_demos is not None and len(files) > max_demos:
+        raise _too_many(str(path), max_demos, len(files))
     return [read_csv(p, **opts) for p in files]
 
 
@@ -1143,7 +1484,7 @@ def read_demo(path: str | Path, **kwargs: Any) -> Demonstration:
     DemoFormatError
         If the file holds zero or several demonstrations.
     """
-    demos = read_demos(path, **kwargs)
+    demos = read_demos(path, max_demos=1, **kwargs)
     if len(demos) != 1:
         raise DemoFormatError(f"{path}: expected one demonstration, found {len(demos)}")
     return demos[0]
@@ -1212,20 +1553,18 @@ def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.
     source = str(path)
     raw: Any = None
     if fmt == "npz":
+        names = _npz_checked_members(path, source)
         try:
             with np.load(path, allow_pickle=False) as archive:
-                raw = archive["infeasible_contexts"] if "infeasible_contexts" in archive.files else None
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-            raise DemoFormatError(f"{source}: not a readable .npz archive ({exc})") from None
+                raw = archive["infeasible_contexts"] if "infeasible_contexts" in names else None
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error):
+            raise DemoFormatError(f"{source}: not a readable .npz archive") from None
     elif fmt == "hdf5":
-        import h5py
-
-        try:
-            with h5py.File(path, "r") as f:
-                table = f.get("infeasible_contexts")  # a dataset; an attribute in earlier files
-                raw = table[()] if isinstance(table, h5py.Dataset) else f.attrs.get("infeasible_contexts")
-        except OSError as exc:
-            raise DemoFormatError(f"{source}: not a readable HDF5 file ({exc})") from None
+        with _open_hdf5(path, source) as f:  # a dataset; an attribute in earlier files
+            if f.get("infeasible_contexts", getlink=True) is not None:
+                raw = _hdf5_array(f, "infeasible_contexts", source, path.stat().st_size)
+            elif "infeasible_contexts" in f.attrs:
+                raw = _hdf5_attr(f, "infeasible_contexts", source)
     elif fmt == "csv":
         table = path / "infeasible.csv" if path.is_dir() else None
         if table is not None and table.is_file():

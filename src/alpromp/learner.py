@@ -44,16 +44,18 @@ import numpy as np
 
 from alpromp import acquisition
 from alpromp._state import json_safe
-from alpromp._validation import as_finite_array, check_contexts
+from alpromp._validation import check_contexts
 from alpromp.context import (
+    REGION_TOLERANCE,
     GraspPoseGMM,
     PlanarContextMap,
     StartPoseModel,
     TaskRegion,
     fit_gmm,
 )
+from alpromp.formats import validate_demonstration
 from alpromp.library import AddResult, ProMPLibrary
-from alpromp.poses import check_poses, make_continuous
+from alpromp.poses import make_continuous
 from alpromp.promp import ProMP
 from alpromp.strategies import AcquisitionModel, get_strategy
 
@@ -343,15 +345,27 @@ class ActiveLearner:
         return np.random.default_rng([int(self.seed), self.n_labels, purpose])
 
     # ------------------------------------------------------------------ labels
-    def add_demonstration(self, context: object, poses: object, times: object | None = None) -> AddResult:
+    def add_demonstration(
+        self, context: object, poses: object, times: object | None = None, *, allow_outside: bool = False
+    ) -> AddResult:
         """Incorporate a demonstration of ``context``: library update (and grasp-GMM refit where
-        it is used, see :attr:`grasp_model_`)."""
+        it is used, see :attr:`grasp_model_`).
+
+        The demonstration passes the same validation as at every other entry point
+        (:func:`alpromp.formats.validate_demonstration`: shapes, finite real values, strictly
+        increasing times, unit quaternions, positions in metres, the plausibility limits of
+        :func:`alpromp.formats.check_motion`), and ``context`` must lie in the task region
+        within :data:`~alpromp.context.REGION_TOLERANCE` unless ``allow_outside``. ``times``
+        default to one second, evenly spaced. Raises ``ValueError`` (a
+        :class:`~alpromp.formats.DemoFormatError` for the demonstration) and changes nothing
+        when a check fails.
+        """
         self._ensure_state()
-        ctx = check_contexts(context, "context")
-        if len(ctx) != 1:
-            raise ValueError("add_demonstration takes exactly one context")
-        poses = check_poses(as_finite_array(poses, "poses", ndim=2))
-        t = np.linspace(0.0, 1.0, len(poses)) if times is None else as_finite_array(times, "times", ndim=1)
+        ctx = self._checked_context(context, allow_outside, "add_demonstration")
+        if times is None:
+            times = np.linspace(0.0, 1.0, np.shape(poses)[0] if np.ndim(poses) else 0)
+        demo = validate_demonstration(times, poses, source="demonstration")
+        poses, t = demo.poses, demo.times
         # fit everything that can fail before changing any state; the grasp GMM only where a
         # plan or a strategy needs it, else when first asked for (see grasp_model_)
         grasp_model = None
@@ -370,15 +384,25 @@ class ActiveLearner:
         self._remove_candidate(ctx[0])
         return result
 
-    def add_infeasible(self, context: object) -> None:
-        """Label ``context`` infeasible: it joins the negative-class GMM over positions."""
+    def add_infeasible(self, context: object, *, allow_outside: bool = False) -> None:
+        """Label ``context`` infeasible: it joins the negative-class GMM over positions.
+
+        ``context`` must lie in the task region (see :meth:`add_demonstration`)."""
         self._ensure_state()
-        ctx = check_contexts(context, "context")
-        if len(ctx) != 1:
-            raise ValueError("add_infeasible takes exactly one context")
+        ctx = self._checked_context(context, allow_outside, "add_infeasible")
         self.infeasible_.append(ctx[0].copy())
         self._negative_fit = None  # refitted when first needed (see negative_model_)
         self._remove_candidate(ctx[0])
+
+    def _checked_context(self, context: object, allow_outside: bool, method: str) -> np.ndarray:
+        """One finite context ``(1, 3)`` in the task region unless ``allow_outside`` (its yaw as
+        given: the region and the grid take yaw modulo 2 pi)."""
+        ctx = check_contexts(context, "context")
+        if len(ctx) != 1:
+            raise ValueError(f"{method} takes exactly one context")
+        if not allow_outside:
+            self.task_region.check(ctx, REGION_TOLERANCE)
+        return ctx
 
     @property
     def _uses_grasp_model(self) -> bool:

@@ -93,10 +93,11 @@ import numpy as np
 from alpromp import __version__
 from alpromp._state import json_safe, pack, references, resolve, to_npy
 from alpromp.config import DEFAULT_SNAPSHOT_EVERY, SESSION_KEYS, learner_kwargs_from_config, load_config
-from alpromp.context import TaskRegion
+from alpromp.context import REGION_TOLERANCE, TaskRegion
 from alpromp.errors import ReplayWarning, SchemaVersionError, SessionError, SessionLockedError
 from alpromp.formats import (
     Demonstration,
+    check_metadata,
     parse_context,
     read_demo,
     validate_demonstration,
@@ -127,9 +128,6 @@ DEFAULT_LEARNER = "alpromp.learner.ActiveLearner"
 DB_NAME = "session.sqlite"
 LOCK_NAME = "session.lock"
 EVENT_KINDS = ("proposal", "demonstration", "infeasible")
-#: How far (m in x, y; rad in yaw) a context may lie outside the task region before ``add``,
-#: ``infeasible`` and ``plan`` refuse it (a typo such as cm for m is far outside).
-REGION_TOLERANCE = (0.02, 0.05)
 
 # created by the first snapshot of a session made before it existed, too
 _SNAPSHOT_ARRAYS = """
@@ -1117,7 +1115,7 @@ class Session:
                     "--allow-duplicate (allow_duplicate=True) to add it again"
                 )
         meta = {**d.metadata, **dict(metadata or {})}
-        meta = validate_demonstration(d.times[:2], d.poses[:2], metadata=meta).metadata
+        meta = check_metadata(meta, source=source or "demonstration")
         with self._updating_learner() as learner:
             res = learner.add_demonstration(ctx.copy(), d.poses.copy(), d.times.copy())
             promp_index, is_new, distance = int(res.promp_index), bool(res.is_new), float(res.distance)
@@ -1187,17 +1185,10 @@ class Session:
         """
         if allow_outside:
             return
-        tol_xy, tol_yaw = REGION_TOLERANCE
-        region = TaskRegion.from_dict(self.region)
-        x, y, yaw = (float(v) for v in np.asarray(context, dtype=float).reshape(3))
-        (x0, x1), (y0, y1), (yaw0, yaw1) = region.x, region.y, region.yaw
-        if not region.contains([x, y, yaw], REGION_TOLERANCE)[0]:
-            raise SessionError(
-                f"context ({x:.4g}, {y:.4g}, {yaw:.4g}) lies outside the task region x [{x0:g}, {x1:g}], "
-                f"y [{y0:g}, {y1:g}] m, yaw [{yaw0:.4g}, {yaw1:.4g}] rad (tolerance {tol_xy:g} m, "
-                f"{tol_yaw:g} rad); units are metres and radians. Pass --allow-outside "
-                "(allow_outside=True) if it is meant"
-            )
+        try:
+            TaskRegion.from_dict(self.region).check(context, REGION_TOLERANCE)
+        except ValueError as exc:
+            raise SessionError(str(exc)) from None
 
     def infeasible(self, context: Any, allow_outside: bool = False) -> int:
         """Label a context infeasible (the teacher cannot demonstrate it) and log it.
