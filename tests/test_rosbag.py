@@ -137,17 +137,19 @@ def base_link1(times: np.ndarray, rate: float = 0.4) -> np.ndarray:
     return np.concatenate([pos, yaw_quaternion(yaw)], axis=1)
 
 
-def write_tf_bag(path: Path, kind: str) -> Path:
+def write_tf_bag(path: Path, kind: str, *, more_static=(), more_tf=()) -> Path:
+    """The tf scene; ``more_static`` adds ``(parent, child, pose)`` to /tf_static, and each
+    ``(i, parent, child, pose)`` of ``more_tf`` is sent in a /tf message of its own, stamped and
+    recorded with sample ``i``."""
     link1_tool0 = compose(invert(base_link1(TIMES)), POSES)
+    static = [("world", "base", WORLD_BASE), ("base", "camera", BASE_CAMERA), *more_static]
     with BagWriter(path, kind) as w:
-        w.write(
-            "/tf_static",
-            w.tf([(T0_NS, "world", "base", WORLD_BASE), (T0_NS, "base", "camera", BASE_CAMERA)]),
-            T0_NS,
-        )
-        for ns, a, b in zip(stamps_of(TIMES), base_link1(TIMES), link1_tool0, strict=True):
+        w.write("/tf_static", w.tf([(T0_NS, *tr) for tr in static]), T0_NS)
+        for i, (ns, a, b) in enumerate(zip(stamps_of(TIMES), base_link1(TIMES), link1_tool0, strict=True)):
             # ROS 1 style leading slash on one frame id: the reader drops it
             w.write("/tf", w.tf([(ns, "base", "/link1", a), (ns, "link1", "tool0", b)]), ns)
+            for _, *tr in (m for m in more_tf if m[0] == i):
+                w.write("/tf", w.tf([(ns, *tr)]), ns)
     return path
 
 
@@ -330,6 +332,73 @@ def test_tf_errors_list_frames(tmp_path):
             w.write("/tf", w.tf([(ns, "base", "tool0", POSES[0]), (ns, "odom", "camera", POSES[1])]), ns)
     with pytest.raises(DemoFormatError, match="no chain of transforms links base to camera"):
         F.read_rosbag(path, parent="base", child="camera")
+
+
+def shifted(pose: np.ndarray, dx: float) -> np.ndarray:
+    return pose + np.array([dx, 0, 0, 0, 0, 0, 0])
+
+
+def test_tf_frame_with_two_parents(tmp_path):
+    """Each frame has one parent, across /tf and /tf_static and whichever frames are asked for."""
+    twice = shifted(POSES[0], 0.2)  # base -> tool0 besides base -> link1 -> tool0: two ways round
+    path = write_tf_bag(tmp_path / "two.bag", "ros1", more_static=[("base", "tool0", twice)])
+    message = (
+        r"two\.bag: frame 'tool0' has 2 parents, 'base' and 'link1', in the transforms on /tf and /tf_static"
+    )
+    for parent, child in (("base", "tool0"), ("world", "link1")):
+        with pytest.raises(DemoFormatError, match=message + r"; tf2 needs one parent per frame"):
+            F.read_rosbag(path, parent=parent, child=child)
+    path = write_tf_bag(tmp_path / "moved", "mcap", more_tf=[(5, "world", "link1", WORLD_BASE)])
+    with pytest.raises(DemoFormatError, match=r"frame 'link1' has 2 parents, 'base' and 'world',"):
+        F.read_rosbag(path, parent="base", child="tool0")
+
+
+def test_tf_loop(tmp_path):
+    closing = [("tool0", "world", WORLD_BASE)]  # world -> base -> link1 -> tool0 -> world
+    path = write_tf_bag(tmp_path / "loop", "sqlite3", more_static=closing)
+    with pytest.raises(
+        DemoFormatError,
+        match=r"loop: the transforms on /tf and /tf_static form a loop, base -> link1 -> tool0 -> world "
+        r"-> base; tf2 needs a tree of frames",
+    ):
+        F.read_rosbag(path, parent="base", child="tool0")
+    # loops away from the frames asked for: two frames, and one frame its own parent
+    pair = [(2, "b", "a", WORLD_BASE), (2, "a", "b", BASE_CAMERA)]
+    path = write_tf_bag(tmp_path / "pair", "mcap", more_tf=pair)
+    with pytest.raises(DemoFormatError, match=r"form a loop, a -> b -> a;"):
+        F.read_rosbag(path, parent="base", child="tool0")
+    path = write_tf_bag(tmp_path / "self", "mcap", more_tf=[(3, "flange", "flange", WORLD_BASE)])
+    with pytest.raises(DemoFormatError, match=r"form a loop, flange -> flange;"):
+        F.read_rosbag(path, parent="base", child="tool0")
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_tf_repeated_stamps(tmp_path, kind):
+    """A transform sent again at one stamp: the same pose (within 1e-9, q or -q) is dropped, another
+    pose is refused."""
+    link1 = base_link1(TIMES)
+    flipped = np.concatenate([link1[7, :3], -link1[7, 3:]])
+    same = [(0, "base", "link1", link1[0]), (7, "base", "link1", flipped), (24, "base", "link1", link1[24])]
+    same += [(3, "base", "link1", shifted(link1[3], 1e-12))]
+    path = write_tf_bag(bag_path(tmp_path, kind, "same"), kind, more_tf=same)
+    d = F.read_rosbag(path, parent="base", child="tool0")
+    assert d.n_samples == len(TIMES) and np.all(np.diff(d.times) > 0)
+    assert_times(d, TIMES)
+    np.testing.assert_allclose(d.poses, POSES, rtol=0, atol=1e-12)
+    turned = link1[4].copy()
+    turned[3:] = quat_multiply(turned[3:], yaw_quaternion(np.array(1e-6)))
+    for name, pose in (
+        ("jump", shifted(link1[4], 0.5)),
+        ("nudge", shifted(link1[4], 1e-8)),
+        ("turn", turned),
+    ):
+        path = write_tf_bag(bag_path(tmp_path, kind, name), kind, more_tf=[(4, "base", "link1", pose)])
+        with pytest.raises(DemoFormatError) as err:
+            F.read_rosbag(path, parent="world", child="camera")  # any frames: the whole tree is read
+        assert str(err.value) == (
+            f"{path}: transform base -> link1 on /tf repeats a stamp with another pose (more than 1e-09 m "
+            "apart, or 1e-09 in a quaternion component); a stamp must give one pose"
+        )
 
 
 def test_not_a_bag(tmp_path):

@@ -21,6 +21,17 @@ Reading (:func:`read_rosbag`)
         are interpolated at those stamps (linear in position, slerp in orientation), never
         extrapolated: stamps outside their recorded span are dropped.
 
+        The transforms read (the topic's within the cut, and ``/tf_static``) must form a tree
+        of frames, as tf2 requires, whichever frames are asked for: each frame has at most one
+        parent frame, counting every transform read, static and moving, at any stamp; and going
+        from frame to parent never comes back to a frame (no loop). A moving transform sent
+        more than once with the same stamp must give the same pose each time: position within
+        :data:`REPEAT_TOL` metres and each quaternion component within :data:`REPEAT_TOL`
+        (``q`` and ``-q`` are the same rotation); such a repeat is dropped (the first one is
+        kept), so every stamp is one sample, and a repeat with another pose is refused. Static
+        transforms are not looked up by stamp: the latest one of each pair of frames wins, as
+        in tf2.
+
     Times are the messages' **header stamps** in seconds, made relative to the first kept
     sample (so the demonstration starts at ``t = 0``); that sample's absolute stamp is kept in
     the metadata (``rosbag.stamp0_ns``, nanoseconds). ``start`` and ``end`` cut a
@@ -44,7 +55,10 @@ Writing (:func:`write_rosbag`)
 Every problem raises :class:`~alpromp.formats.DemoFormatError` naming the bag: unreadable or
 truncated bags, a topic that is missing (the message lists the topics and their types), of
 another message type or without messages in the cut, a frame that never appears (the message
-lists the frames seen), frames not linked by transforms.
+lists the frames seen), frames not linked by transforms, transforms that are not a tree (the
+message names the frame with two parents and its parents, or the frames of the loop), a stamp
+repeated with another pose (the message names the transform's frames; it quotes no values read
+from the bag, only the tolerance).
 """
 
 from __future__ import annotations
@@ -78,6 +92,7 @@ __all__ = [
     "PLAN_TOPIC",
     "PLAN_FRAME",
     "BAG_SUFFIXES",
+    "REPEAT_TOL",
     "is_rosbag",
     "read_rosbag",
     "write_rosbag",
@@ -92,6 +107,9 @@ PLAN_TOPIC = "/alpromp/plan"
 PLAN_FRAME = "base"
 #: File suffixes read as bags: ROS 1 bag, ROS 2 MCAP or SQLite storage file.
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
+#: Largest difference (metres in position, and in each quaternion component) between two
+#: poses of one moving transform at one stamp that still counts as the same pose, sent twice.
+REPEAT_TOL = 1e-9
 
 _ROSBAG2_VERSION = 8
 _INSTALL_HINT = "reading and writing ROS bags needs the 'rosbags' package: pip install 'alpromp[ros]'"
@@ -417,7 +435,12 @@ class _Edge:
 
     @property
     def name(self) -> str:
-        return f"{self.parent} -> {self.child}"
+        return _arrow(self.parent, self.child)
+
+
+def _arrow(*frames: str) -> str:
+    """Frames as a chain of transforms: ``base -> link1 -> tool0``."""
+    return " -> ".join(frames)
 
 
 def _tf_frames(reader: Any, conns: list[Any], source: str) -> list[str]:
@@ -434,7 +457,12 @@ def _collect_edges(
     reader: Any, conns: list[Any], window: tuple[int, int] | None, source: str
 ) -> tuple[dict[tuple[str, str], _Edge], int]:
     """The transforms on ``conns`` (moving, within ``window``) and on ``/tf_static`` (fixed),
-    and the number of messages read from ``conns``."""
+    and the number of messages read from ``conns``.
+
+    Values must be finite. A moving transform repeated at one stamp keeps its first pose if the
+    repeat is the same pose (:func:`_same_pose`) and is refused otherwise; a static one takes
+    the latest message.
+    """
     moving: dict[tuple[str, str], dict[int, tuple[float, ...]]] = {}
     fixed: dict[tuple[str, str], tuple[float, ...]] = {}
     static_conns = [
@@ -451,11 +479,19 @@ def _collect_edges(
                 key = (_frame(tr.header.frame_id), _frame(tr.child_frame_id))
                 p, q = tr.transform.translation, tr.transform.rotation
                 row = (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+                if not all(math.isfinite(v) for v in row):
+                    raise DemoFormatError(f"{source}: transform {_arrow(*key)} has non-finite values")
                 if is_static:
                     fixed[key] = row  # the latest static transform wins, as in tf2
                     continue
                 series = moving.setdefault(key, {})
-                series[_stamp_ns(tr.header.stamp)] = row  # a repeated stamp replaces the earlier one
+                first = series.setdefault(_stamp_ns(tr.header.stamp), row)
+                if first is not row and not _same_pose(first, row):
+                    raise DemoFormatError(
+                        f"{source}: transform {_arrow(*key)} on {topic} repeats a stamp with another pose "
+                        f"(more than {REPEAT_TOL:g} m apart, or {REPEAT_TOL:g} in a quaternion component); "
+                        "a stamp must give one pose"
+                    )
                 if len(series) > MAX_SAMPLES:
                     raise _too_many(source, topic)
     edges: dict[tuple[str, str], _Edge] = {}
@@ -467,14 +503,83 @@ def _collect_edges(
     return edges, n_messages
 
 
+def _same_pose(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """Whether two transforms of one frame pair at one stamp are the same pose, sent twice.
+
+    Parameters
+    ----------
+    a, b : tuple of float
+        Finite transforms ``(x, y, z, qx, qy, qz, qw)`` as recorded (ROS order).
+
+    Returns
+    -------
+    bool
+        True if the positions agree within :data:`REPEAT_TOL` metres in each coordinate and the
+        quaternions within :data:`REPEAT_TOL` in each component, ``q`` or ``-q`` (one rotation).
+    """
+
+    def close(u: tuple[float, ...], v: tuple[float, ...], sign: float = 1.0) -> bool:
+        return all(abs(x - sign * y) <= REPEAT_TOL for x, y in zip(u, v, strict=True))
+
+    return close(a[:3], b[:3]) and (close(a[3:], b[3:]) or close(a[3:], b[3:], -1.0))
+
+
+def _check_tree(edges: dict[tuple[str, str], _Edge], source: str, where: str) -> None:
+    """Refuse transforms that are not a tree of frames: a frame with two parents, or a loop.
+
+    Once every frame has at most one parent (``edges`` holds each ``(parent, child)`` pair
+    once), any loop of transforms, whichever way each is traversed, is a loop of parents: it is
+    found by going from frame to parent until a frame of the same walk comes back, and named in
+    the direction of the transforms from its first frame in sorted order.
+
+    Parameters
+    ----------
+    edges : dict
+        Every transform read, static and moving, keyed by ``(parent, child)``.
+    source : str
+        The bag, for the messages.
+    where : str
+        The topics read, for the messages.
+
+    Raises
+    ------
+    DemoFormatError
+        Naming the frame with more than one parent and its parents, or the frames of a loop.
+    """
+    parents: dict[str, list[str]] = {}
+    for p, c in sorted(edges):
+        parents.setdefault(c, []).append(p)
+    for frame, ps in sorted(parents.items()):
+        if len(ps) > 1:
+            names = ", ".join(repr(p) for p in ps[:-1]) + f" and {ps[-1]!r}"
+            raise DemoFormatError(
+                f"{source}: frame {frame!r} has {len(ps)} parents, {names}, in the transforms on {where}; "
+                "tf2 needs one parent per frame (a tree of frames)"
+            )
+    done: set[str] = set()  # frames known to lead to a root
+    for start in sorted(parents):
+        walk: dict[str, int] = {}  # frames of this walk, child to parent, in order
+        frame = start
+        while frame in parents and frame not in done:
+            if frame in walk:
+                loop = list(walk)[walk[frame] :][::-1]  # parent to child
+                first = loop.index(min(loop))
+                loop = loop[first:] + loop[:first]
+                raise DemoFormatError(
+                    f"{source}: the transforms on {where} form a loop, {_arrow(*loop, loop[0])}; "
+                    "tf2 needs a tree of frames"
+                )
+            walk[frame] = len(walk)
+            frame = parents[frame][0]
+        done.update(walk)
+
+
 def _edge(
     key: tuple[str, str], stamps: list[int], rows: list[tuple[float, ...]], static: bool, source: str
 ) -> _Edge:
     arr = np.array(rows, dtype=float).reshape(-1, 7)
     poses = np.concatenate([arr[:, :3], xyzw_to_wxyz(arr[:, 3:])], axis=1)
     edge = _Edge(key[0], key[1], np.array(stamps, dtype=np.int64), poses, static)
-    if not np.all(np.isfinite(poses)):
-        raise DemoFormatError(f"{source}: transform {edge.name} has non-finite values")
     norms = np.linalg.norm(poses[:, 3:], axis=1)
     bad = np.flatnonzero(np.abs(norms - 1.0) > QUAT_TOL)
     if bad.size:
@@ -564,11 +669,12 @@ def _read_tf(
         raise DemoFormatError(
             f"{source}: no messages on {topic}{cut}; topics in the bag: {_topics_text(reader)}"
         )
+    where = topic + ("" if topic == TF_STATIC_TOPIC else f" and {TF_STATIC_TOPIC}")
+    _check_tree(edges, source, where)
     frames = sorted({f for e in edges.values() for f in (e.parent, e.child)})
     seen = f"frames seen: {', '.join(frames) or 'none'}"
     missing = [f for f in (parent, child) if f not in frames]
     if missing:
-        where = topic + ("" if topic == TF_STATIC_TOPIC else f" and {TF_STATIC_TOPIC}")
         raise DemoFormatError(
             f"{source}: frame {missing[0]!r} never appears in the transforms on {where}{cut}; {seen}"
         )
@@ -586,7 +692,7 @@ def _read_tf(
     if not moving:
         raise DemoFormatError(
             f"{source}: the transform {parent} -> {child} is fixed (only static transforms link them: "
-            f"{' -> '.join(names)}); it does not record a motion"
+            f"{_arrow(*names)}); it does not record a motion"
         )
     ref = min(moving, key=lambda e: len(e.stamps))
     stamps = ref.stamps
@@ -597,7 +703,7 @@ def _read_tf(
     if not len(stamps):
         spans = "; ".join(f"{e.name}: {e.stamps[0]}..{e.stamps[-1]} ns" for e in moving)
         raise DemoFormatError(
-            f"{source}: the moving transforms of {' -> '.join(names)} never overlap in time ({spans})"
+            f"{source}: the moving transforms of {_arrow(*names)} never overlap in time ({spans})"
         )
     pose = None
     for e, back in chain:
