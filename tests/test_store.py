@@ -1032,7 +1032,7 @@ def test_status_comes_from_the_snapshot_while_the_learner_is_unchanged(tmp_path)
         add_demos(s, 3)
     db = path / "session.sqlite"
     con = sqlite3.connect(db)
-    behind = con.execute("SELECT n_events, learner FROM snapshot").fetchone()
+    behind = con.execute("SELECT n_events, learner, last_checksum, digest FROM snapshot").fetchone()
     behind_arrays = con.execute("SELECT digest, data FROM snapshot_arrays").fetchall()
     con.close()
 
@@ -1054,7 +1054,7 @@ def test_status_comes_from_the_snapshot_while_the_learner_is_unchanged(tmp_path)
         s.add(times=times, poses=poses, context=context_of(4))
     check(cached=True)
     con = sqlite3.connect(db)  # the snapshot of 3 demonstrations back in place: behind the log
-    con.execute("UPDATE snapshot SET n_events = ?, learner = ?", behind)
+    con.execute("UPDATE snapshot SET n_events = ?, learner = ?, last_checksum = ?, digest = ?", behind)
     con.executemany("INSERT OR IGNORE INTO snapshot_arrays VALUES (?, ?)", behind_arrays)
     con.commit()
     con.close()

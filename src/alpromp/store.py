@@ -14,10 +14,14 @@ The database holds
 * ``events``: an append-only log (updates and deletes are refused by triggers) of
   ``proposal`` (batch size and the proposed contexts), ``demonstration`` (context, the full
   ``times``/``poses`` arrays as ``np.save`` BLOBs, metadata and the learner's answer) and
-  ``infeasible`` (context) events, each with a UTC timestamp;
-* ``snapshot``: an optional cache, the learner's state (a JSON skeleton, see *Replay*) keyed
-  by the number of events it reflects, and ``snapshot_arrays``: the arrays it refers to, one
-  ``.npy`` BLOB per content digest.
+  ``infeasible`` (context) events, each with a UTC timestamp and a checksum of its stored
+  columns; sequence numbers are never reused (``AUTOINCREMENT``);
+* ``snapshot``: an optional cache, the learner's state (a JSON skeleton, see *Replay*) with
+  the last event it includes (``n_events``, its seq, and ``last_checksum``, that event's
+  checksum) and a ``digest`` over both, and ``snapshot_arrays``: the arrays it refers to, one
+  ``.npy`` BLOB per content digest. The first snapshot of a session adds the
+  ``last_checksum`` and ``digest`` columns (``ALTER TABLE``), as it creates ``snapshot_arrays``
+  for a session made before that table existed.
 
 A learner class (registered, see :func:`register_learner`) follows ``ActiveLearner``'s
 contract: ``from_params(get_params())`` builds it (the task region as a dict under
@@ -43,14 +47,18 @@ stored by content (:func:`alpromp._state.pack`): a JSON skeleton of the learner'
 arrays that are not stored yet (after a demonstration: those of the ProMP that took it, and the
 learner's growing lists) and deletes those no longer referenced, in one transaction, so its
 cost follows what changed rather than the session's size; every array's digest is checked when
-it is read. It is written every ``snapshot_every`` events and on :meth:`Session.close`, only
-when the learner changed since the last one (a demonstration or an infeasible label; a proposal
-changes nothing), never by a read-only session; it is ignored when it was written by a different
-alpromp version or learner class (older sessions' JSON-text snapshots are still read; one of
-the interim single-BLOB ``.npz`` format is not: such a session replays its log until the next
-command that writes replaces it). It also keeps the learner's ``status()``, which
-:meth:`Session.status` reports without loading the learner (nor its arrays) while only
-proposals have been logged since.
+it is read. The skeleton is sealed too: whenever the snapshot is read (for its cached status as
+well), its digest must match and the log must still hold its last event with the checksum
+recorded; otherwise it is ignored with a :class:`ReplayWarning` and the log replayed (an edit
+of the skeleton, or an event deleted from the log, cannot change what the learner holds). It is
+written every ``snapshot_every`` events and on :meth:`Session.close`, only when the learner
+changed since the last one (a demonstration or an infeasible label; a proposal changes
+nothing) or the snapshot was found unusable, never by a read-only session; it is ignored
+quietly when it was written by a different alpromp version or learner class, and when it is
+not sealed (written before snapshots were, or of the interim single-BLOB ``.npz`` format):
+such a session replays its log until the next command that writes replaces it. It also keeps
+the learner's ``status()``, which :meth:`Session.status` reports without loading the learner
+(nor its arrays) while only proposals have been logged since.
 
 Concurrency. Opening a session takes an exclusive, non-blocking ``fcntl.flock`` on
 ``session.lock`` for as long as the session is open; a second opener (another process or the
@@ -59,7 +67,16 @@ lock when the holder dies, so a crashed session can be reopened at once. SQLite'
 (``BEGIN IMMEDIATE`` with a busy timeout) is a second line of defence. ``Session.open(path,
 read_only=True)`` takes no lock and writes nothing (no snapshot, no event): ``status``, ``plan``,
 ``export`` and ``verify`` use it, so they work on a folder you may not write and while another
-process has the session open for writing.
+process has the session open for writing. It sees every committed event or refuses: SQLite
+reads a WAL through a ``-shm`` file beside it, which a folder you may not write cannot hold
+(once no writer keeps one); there the database is read as immutable when its ``-wal`` file is
+empty, and otherwise (a writer was killed, then the folder was copied without its ``-shm``
+file) from a private temporary copy of the database and its WAL, deleted on close
+(:attr:`Session.private_copy`); if no copy can be made, :class:`SessionError` says so.
+
+Integrity. :meth:`Session.verify` (``alpromp session verify``) checks every event's checksum
+and that none was deleted: a gap in the sequence numbers, or a last number handed out
+(``sqlite_sequence``) beyond the last event. ``status`` refuses a log that fails it.
 
 Schema. ``PRAGMA application_id`` marks the file as an alpromp session and ``PRAGMA
 user_version`` holds :data:`SCHEMA_VERSION`; a newer or unknown version raises
@@ -287,16 +304,62 @@ def _event_checksum(
 
 
 def _verify_row(kind: str, context: str | None, data: str, times: bytes | None, poses: bytes | None):
-    """``(parsed data, problem or None)`` for one stored event; events logged before checksums
-    existed (no ``checksum`` in their data) are accepted as they are."""
+    """``(parsed data, checksum, problem or None)`` for one stored event. The checksum is that of
+    its stored columns as they are now (the one it was logged with, while it is intact; None if
+    its data is not JSON); events logged before checksums existed (no ``checksum`` in their
+    data) are accepted as they are."""
     try:
         parsed = json.loads(data)
         stored = parsed.pop("checksum", None) if isinstance(parsed, dict) else None
     except ValueError:
-        return None, "its data is not JSON"
-    if stored is not None and stored != _event_checksum(kind, context, _dumps(parsed), times, poses):
-        return parsed, "checksum mismatch (the stored bytes changed after it was logged)"
-    return parsed, None
+        return None, None, "its data is not JSON"
+    checksum = _event_checksum(kind, context, _dumps(parsed), times, poses)
+    if stored is not None and stored != checksum:
+        return parsed, checksum, "checksum mismatch (the stored bytes changed after it was logged)"
+    return parsed, checksum, None
+
+
+def _checksum_of_event(conn: sqlite3.Connection, seq: int) -> str | None:
+    """The checksum (see :func:`_verify_row`) of event ``seq``, or None if the log has no such
+    event."""
+    row = conn.execute(
+        "SELECT kind, context, data, times, poses FROM events WHERE seq = ?", (seq,)
+    ).fetchone()
+    return None if row is None else _verify_row(*row)[1]
+
+
+def _log_gap(first: int, last: int) -> tuple[int, str]:
+    """The ``(seq, problem)`` entry of :meth:`Session.verify` for events ``first..last`` missing."""
+    if first == last:
+        return first, "missing (deleted from the log)"
+    return first, f"missing, as are the events up to {last} (deleted from the log)"
+
+
+def _snapshot_row(conn: sqlite3.Connection) -> dict[str, Any] | None:
+    """The snapshot's record by column name (a session that predates the columns
+    :func:`_seal_snapshot_table` adds lacks them), or None if there is none."""
+    cur = conn.execute("SELECT * FROM snapshot WHERE id = 1")
+    row = cur.fetchone()
+    return None if row is None else dict(zip((c[0] for c in cur.description), row, strict=True))
+
+
+def _snapshot_digest(record: Mapping[str, Any]) -> str:
+    """Hex BLAKE2b digest (128 bits) of a snapshot record: its skeleton (``learner``) and the
+    last event it includes (``n_events``, its seq, and ``last_checksum``), with its ``version``."""
+    head = json.dumps([record["n_events"], record["version"], record.get("last_checksum")])
+    digest = hashlib.blake2b(head.encode(), digest_size=16)
+    digest.update(b"\x00")
+    digest.update(record["learner"].encode())
+    return digest.hexdigest()
+
+
+def _seal_snapshot_table(conn: sqlite3.Connection) -> None:
+    """Add the columns that seal a snapshot (``last_checksum``, ``digest``) to the ``snapshot``
+    table of a session that has none yet (every session until its first sealed snapshot)."""
+    have = {name for _, name, *_ in conn.execute("PRAGMA table_info(snapshot)")}
+    for name in ("last_checksum", "digest"):
+        if name not in have:
+            conn.execute(f"ALTER TABLE snapshot ADD COLUMN {name} TEXT")
 
 
 def _array_to_blob(arr: np.ndarray) -> bytes:
@@ -402,23 +465,51 @@ class _Lock:
             self.fd = None
 
 
-def _connect_read_only(db: Path) -> sqlite3.Connection:
-    """A read-only connection; ``immutable`` where the folder cannot hold WAL's shared memory.
+def _connect_read_only(db: Path) -> tuple[sqlite3.Connection, tempfile.TemporaryDirectory | None]:
+    """A read-only connection that sees every committed event, and the private copy it reads
+    (None when it reads ``db`` itself).
 
     A WAL database is read through its ``-shm`` file. A writer keeps one; after the last writer
     closed, a reader must create it, which a folder it may not write forbids: such a folder can
-    have no writer either, so SQLite may then read the file as immutable.
+    have no writer either. With no committed event waiting in a ``-wal`` file SQLite may then
+    read the file as immutable; otherwise (a writer was killed, then the folder was copied
+    without its ``-shm`` file) the database and its WAL are copied to a private temporary
+    folder, where SQLite recovers the WAL. If that copy cannot be made, :class:`SessionError`
+    says so rather than showing the session without those events.
     """
     uri = f"{db.resolve().as_uri()}?mode=ro"
     conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=5.0)
     try:
         conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
-        return conn
+        return conn, None
     except sqlite3.OperationalError:
         conn.close()
         if os.access(db.parent, os.W_OK):
             raise
-    return sqlite3.connect(uri + "&immutable=1", uri=True, isolation_level=None)
+    wal = db.with_name(f"{db.name}-wal")
+    if not (wal.is_file() and wal.stat().st_size > 0):
+        return sqlite3.connect(uri + "&immutable=1", uri=True, isolation_level=None), None
+    copy = view = None
+    try:
+        copy = tempfile.TemporaryDirectory(prefix="alpromp-session-")
+        for src in (db, wal):
+            shutil.copyfile(src, Path(copy.name) / src.name)
+        view = sqlite3.connect(
+            f"{(Path(copy.name) / db.name).as_uri()}?mode=ro", uri=True, isolation_level=None
+        )
+        view.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()  # recovers the WAL
+    except (OSError, sqlite3.Error) as exc:
+        if view is not None:
+            view.close()
+        if copy is not None:
+            copy.cleanup()
+        raise SessionError(
+            f"{db.parent}: {wal.name} may hold committed events, and it cannot be read here: SQLite "
+            f"reads it through a {db.name}-shm file this folder cannot hold, and a private copy "
+            f"failed ({exc}); read it where its folder can be written (copy the whole folder to one), "
+            f"or open it once for writing there, which folds the WAL into {db.name}"
+        ) from None
+    return view, copy
 
 
 # --------------------------------------------------------------------------------------------
@@ -440,10 +531,18 @@ class Session:
         The stored configuration (``learner_class``, ``learner_params``, ``name``, ...).
     """
 
-    def __init__(self, path: Path, conn: sqlite3.Connection, lock: _Lock | None, use_snapshot: bool):
+    def __init__(
+        self,
+        path: Path,
+        conn: sqlite3.Connection,
+        lock: _Lock | None,
+        use_snapshot: bool,
+        copy: tempfile.TemporaryDirectory | None = None,
+    ):
         self.path = path
         self._conn: sqlite3.Connection | None = conn
         self._lock = lock
+        self._copy = copy  # the private copy a read-only session reads, see _connect_read_only
         self._use_snapshot = use_snapshot
         self.config = self._read_config()
         self._learner_cls: type | None = None
@@ -572,7 +671,9 @@ class Session:
             ``status``, ``plan``, ``export`` and ``verify``, which then work on a folder you may
             not write and while another process has the session open for writing (SQLite's WAL
             lets readers see the last committed event). A change (``add``, ``next``, ...)
-            raises :class:`SessionError`.
+            raises :class:`SessionError`. Where the folder cannot be written and its ``-wal``
+            file holds committed events (see :attr:`private_copy`), they are read from a
+            private copy of the database.
 
         Returns
         -------
@@ -581,7 +682,8 @@ class Session:
         Raises
         ------
         SessionError
-            If ``path`` is not a session.
+            If ``path`` is not a session, or (``read_only``) committed events wait in a WAL that
+            can be read neither in place nor from a private copy.
         SessionLockedError
             If the session is open elsewhere (not with ``read_only``).
         SchemaVersionError
@@ -595,11 +697,11 @@ class Session:
         if not read_only:
             lock = _Lock(path / LOCK_NAME)
             lock.acquire()
-        conn = None
+        conn = copy = None
         try:
             try:
                 if read_only:
-                    conn = _connect_read_only(db)
+                    conn, copy = _connect_read_only(db)
                 else:
                     conn = sqlite3.connect(db, isolation_level=None, timeout=5.0)
                 app_id = conn.execute("PRAGMA application_id").fetchone()[0]
@@ -622,10 +724,12 @@ class Session:
                 conn.execute("PRAGMA journal_mode=WAL")
                 conn.execute("PRAGMA synchronous=FULL")
             conn.execute("PRAGMA busy_timeout=5000")
-            return cls(path, conn, lock, use_snapshot)
+            return cls(path, conn, lock, use_snapshot, copy)
         except BaseException:
             if conn is not None:
                 conn.close()
+            if copy is not None:
+                copy.cleanup()
             if lock is not None:
                 lock.release()
             raise
@@ -635,10 +739,23 @@ class Session:
         """Whether the session was opened with ``read_only=True``."""
         return self._lock is None
 
+    @property
+    def private_copy(self) -> Path | None:
+        """The folder of the private copy of the database this read-only session reads, or None
+        when it reads the session's own file.
+
+        A copy is made where the session folder cannot be written and its ``-wal`` file holds
+        committed events: SQLite reads a WAL through a ``-shm`` file beside it, which that
+        folder cannot hold (a writer was killed, and the folder was copied without its ``-shm``
+        file). The copy holds every committed event; :meth:`close` deletes it.
+        """
+        return None if self._copy is None else Path(self._copy.name)
+
     # ------------------------------------------------------------------------ life cycle
 
     def close(self) -> None:
-        """Write a snapshot (if there are new events), close the database, release the lock."""
+        """Write a snapshot (if there are new events), close the database, release the lock
+        (or delete the :attr:`private_copy`)."""
         if self._conn is None:
             return
         try:
@@ -651,6 +768,8 @@ class Session:
             try:
                 conn.close()
             finally:
+                if self._copy is not None:
+                    self._copy.cleanup()
                 if self._lock is not None:
                     self._lock.release()
 
@@ -713,7 +832,7 @@ class Session:
             args.append(kind)
         out = []
         for seq, k, created, ctx, data, times, poses in self.conn.execute(sql + " ORDER BY seq", args):
-            parsed, problem = _verify_row(k, ctx, data, times, poses)
+            parsed, _, problem = _verify_row(k, ctx, data, times, poses)
             if problem is not None:
                 raise self._damaged(f"{seq} ({k})", problem)
             out.append(
@@ -747,9 +866,34 @@ class Session:
         )
 
     def verify(self) -> list[tuple[int, str]]:
-        """Check every event's checksum; returns ``(seq, problem)`` for each damaged event."""
-        rows = self.conn.execute("SELECT seq, kind, context, data, times, poses FROM events ORDER BY seq")
-        return [(seq, p) for seq, *row in rows if (p := _verify_row(*row)[1]) is not None]
+        """Check the event log: every event's checksum, and that none was deleted.
+
+        Sequence numbers are never reused (``AUTOINCREMENT``), so a gap in them, or a last
+        number handed out (SQLite's ``sqlite_sequence``) beyond the last event, means events
+        were deleted. A read-only session checks every committed event, those in a ``-wal`` file
+        it read from a :attr:`private_copy` too.
+
+        Returns
+        -------
+        list of (int, str)
+            ``(seq, problem)`` for each damaged event and for the first event of each run of
+            deleted ones, in order; empty for an intact log.
+        """
+        problems = []
+        with self._reading() as conn:
+            expected = 1
+            for seq, *row in conn.execute(
+                "SELECT seq, kind, context, data, times, poses FROM events ORDER BY seq"
+            ):
+                if seq > expected:
+                    problems.append(_log_gap(expected, seq - 1))
+                if (problem := _verify_row(*row)[2]) is not None:
+                    problems.append((seq, problem))
+                expected = seq + 1
+            handed_out = conn.execute("SELECT seq FROM sqlite_sequence WHERE name = 'events'").fetchone()
+            if handed_out is not None and int(handed_out[0]) >= expected:
+                problems.append(_log_gap(expected, int(handed_out[0])))
+        return problems
 
     def demonstrations(self) -> list[Demonstration]:
         """All logged demonstrations, with ``alpromp_event`` and ``recorded_at`` metadata."""
@@ -806,6 +950,8 @@ class Session:
         learner, start = None, 0
         if use_snapshot:
             learner, start = self._load_snapshot()
+            if learner is None:  # none this code can use: a writer's next snapshot replaces it
+                self._snapshot_events = 0
         if learner is None:
             learner, start = self.new_learner(), 0
         events = self.events(after=start)
@@ -819,36 +965,48 @@ class Session:
         return row[0] if row and isinstance(row[0], int) else 0  # a damaged count: no snapshot
 
     def _snapshot_payload(self, *, arrays: bool = True, warn: bool = True) -> tuple[dict | None, int]:
-        """The snapshot's payload and its number of events, or ``(None, 0)`` if there is none
-        this code can use (a stale version or format, another learner class, a count beyond the
-        log; an unreadable one with a warning unless ``warn`` is false). Without ``arrays`` the
-        payload's arrays stay unresolved references (its ``status`` needs none)."""
+        """The snapshot's payload and the seq of the last event it includes, or ``(None, 0)`` if
+        there is none this code can use. That is quiet for a stale version or format (one
+        written before snapshots were sealed, too) or another learner class; one that is
+        unreadable, was changed after it was written (its digest differs) or includes an event
+        the log no longer holds as it was is reported with a :class:`ReplayWarning` unless
+        ``warn`` is false. Without ``arrays`` the payload's arrays stay unresolved references
+        (its ``status`` needs none)."""
+        problem = None
         try:  # the snapshot is only a cache: whatever is wrong with it, replay the log instead
             with self._reading() as conn:  # the skeleton and the arrays of one snapshot
-                row = conn.execute("SELECT n_events, version, learner FROM snapshot WHERE id = 1").fetchone()
-                if row is None or isinstance(row[2], bytes):  # none, or the interim one-BLOB format
-                    return None, 0
-                n_events, version, skeleton = row
-                payload = json.loads(skeleton)
-                if not isinstance(payload, dict) or not isinstance(n_events, int):
+                row = _snapshot_row(conn)
+                if row is None or isinstance(row["learner"], bytes) or row.get("digest") is None:
+                    return None, 0  # none, the interim one-BLOB format, or one not sealed yet
+                n_events, skeleton = row["n_events"], row["learner"]
+                if not isinstance(n_events, int) or not isinstance(skeleton, str):
                     raise ValueError("not a snapshot record")
-                if arrays and references(payload):
-                    payload = resolve(payload, dict(conn.execute("SELECT digest, data FROM snapshot_arrays")))
+                if row["version"] != __version__:
+                    return None, 0
+                if row["digest"] != _snapshot_digest(row):
+                    problem = "was changed after it was written (its digest differs)"
+                elif _checksum_of_event(conn, n_events) != row.get("last_checksum"):
+                    problem = f"includes event {n_events}, which the log no longer holds as it was"
+                else:
+                    payload = json.loads(skeleton)
+                    if not isinstance(payload, dict):
+                        raise ValueError("not a snapshot record")
+                    if payload.get("learner_class") != self.config["learner_class"]:
+                        return None, 0
+                    if arrays and references(payload):
+                        stored = dict(conn.execute("SELECT digest, data FROM snapshot_arrays"))
+                        payload = resolve(payload, stored)
         except (sqlite3.Error, ValueError, TypeError) as exc:  # e.g. bytes that are not UTF-8
+            problem = f"is unreadable ({exc})"
+        if problem is not None:
             if warn:
                 warnings.warn(
-                    f"{self.path}: the learner snapshot is unreadable ({exc}); replaying the log",
+                    f"{self.path}: the learner snapshot {problem}; replaying the log",
                     ReplayWarning,
                     stacklevel=4,
                 )
             return None, 0
-        if (
-            version != __version__
-            or payload.get("learner_class") != self.config["learner_class"]
-            or n_events > self._max_seq()
-        ):
-            return None, 0
-        return payload, int(n_events)
+        return payload, n_events
 
     def _load_snapshot(self) -> tuple[Any, int]:
         payload, n_events = self._snapshot_payload()
@@ -878,10 +1036,6 @@ class Session:
             "SELECT COUNT(*) FROM events WHERE seq > ? AND kind != 'proposal'", (n_events,)
         ).fetchone()[0]
         return dict(payload["status"]) if changed == 0 else None
-
-    def _max_seq(self) -> int:
-        row = self.conn.execute("SELECT COALESCE(MAX(seq), 0) FROM events").fetchone()
-        return int(row[0])
 
     @contextlib.contextmanager
     def _reading(self) -> Iterator[sqlite3.Connection]:
@@ -925,6 +1079,7 @@ class Session:
         )
         with self._transaction() as conn:
             conn.execute(_SNAPSHOT_ARRAYS)
+            _seal_snapshot_table(conn)
             stored = {digest for (digest,) in conn.execute("SELECT digest FROM snapshot_arrays")}
             conn.executemany(  # only what is new: after a demonstration, one ProMP's arrays
                 "INSERT INTO snapshot_arrays (digest, data) VALUES (?, ?)",
@@ -933,10 +1088,17 @@ class Session:
             conn.executemany(
                 "DELETE FROM snapshot_arrays WHERE digest = ?", ((d,) for d in stored - arrays.keys())
             )
+            record = {
+                "n_events": self._learner_events,  # the seq of the last event it includes
+                "version": __version__,
+                "last_checksum": _checksum_of_event(conn, self._learner_events),
+                "learner": skeleton,
+            }
             conn.execute(
-                "INSERT OR REPLACE INTO snapshot (id, n_events, version, learner, created_at) "
-                "VALUES (1, ?, ?, ?, ?)",
-                (self._learner_events, __version__, skeleton, _now()),
+                "INSERT OR REPLACE INTO snapshot (id, n_events, version, learner, created_at, "
+                "last_checksum, digest) VALUES (1, :n_events, :version, :learner, :created_at, "
+                ":last_checksum, :digest)",
+                {**record, "created_at": _now(), "digest": _snapshot_digest(record)},
             )
         self._snapshot_events = self._state_events = self._learner_events
 

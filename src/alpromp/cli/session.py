@@ -312,14 +312,21 @@ def infeasible(directory: Path, context: Any, allow_outside: bool) -> None:
 @session_dir
 @_fail_cleanly
 def verify(directory: Path) -> None:
-    """Check the checksum of every logged event; exit 1 naming each damaged one."""
+    """Check the checksum of every logged event and that none was deleted; exit 1 naming each
+    damaged or missing one."""
     with Session.open(directory, use_snapshot=False, read_only=True) as s:
         damaged = s.verify()
         n = s.n_events
+        copied = s.private_copy is not None
+    if copied:
+        click.echo(
+            f"{directory}: its -wal file may hold committed events and the folder cannot hold the -shm "
+            "file SQLite reads them through: checked a private copy, which holds every committed event"
+        )
     if damaged:
         for seq, problem in damaged:
             click.echo(f"event {seq}: {problem}", err=True)
-        raise click.ClickException(f"{len(damaged)} of {n} events are damaged")
+        raise click.ClickException(f"{len(damaged)} problem(s) in the log of {n} events")
     click.echo(f"all {n} events intact")
 
 
