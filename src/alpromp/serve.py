@@ -397,16 +397,21 @@ class _Site:
         shown = "; ".join(f"{i + 1}: {_fmt_context(c)}" for i, c in enumerate(contexts))
         return {"message": f"demonstrate {shown}", "contexts": contexts.tolist()}
 
-    def add_upload(self, name: str, data: bytes, options: dict[str, Any]) -> dict[str, Any]:
-        """Save an upload under a name chosen here, add it like ``session add``, delete it."""
+    def add_upload(
+        self, name: str, data: bytes, reading: dict[str, Any], adding: dict[str, Any]
+    ) -> dict[str, Any]:
+        """Save an upload under a name chosen here, read it (``reading``: the options of
+        :func:`alpromp.formats.read_demo`) before taking the session, add it like ``session
+        add`` (``adding``: those of :meth:`Session.add`), delete it."""
         with tempfile.TemporaryDirectory(prefix="alpromp-upload-") as tmp:
             suffix = PurePosixPath(name).suffix
             path = Path(tmp) / ("upload" + (suffix if _SAFE_SUFFIX.fullmatch(suffix) else ""))
             try:
                 formats.guess_format(path)  # refuses what `session add` cannot read, before writing
                 path.write_bytes(data)
+                demo = formats.read_demo(path, **reading)
                 with self.write() as s:
-                    rec = s.add_file(path, source=name, **options)
+                    rec = s.add(demo, source=name, **adding)
                     n_demos = s.count("demonstration")
             except Exception as exc:
                 raise _replacing_paths(exc, {str(path): name, tmp: "(upload folder)"}) from None
@@ -478,8 +483,9 @@ class _Guard:
     or HEAD) must carry :data:`ACTION_HEADER`.
     """
 
-    def __init__(self, app: ASGIApp, token: str | None):
+    def __init__(self, app: ASGIApp, token: str | None, paths: frozenset[str] = frozenset()):
         self.app, self.token = app, token
+        self.paths = paths  # the page's own paths: the only places a redirect may lead
 
     def _cookie(self, request: Request) -> str:
         return f"alpromp_token_{request.url.port or 80}"
@@ -510,7 +516,9 @@ class _Guard:
             )
         elif request.method == "GET" and "token" in request.query_params:
             # the link's token goes into a cookie and out of the address bar (and the history)
-            response = RedirectResponse(request.url.path, status_code=303)
+            # to the page's own path only: `//evil.example/x` would leave the site
+            target = request.url.path if request.url.path in self.paths else "/"
+            response = RedirectResponse(target, status_code=303)
             response.set_cookie(self._cookie(request), self.token, httponly=True, samesite="lax")
             return response
         if request.method not in ("GET", "HEAD") and request.headers.get(ACTION_HEADER) != "1":
@@ -629,16 +637,18 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
             raise RequestError("choose a demonstration file to upload")
         data = await upload.read()
         context = _text(form, "context")
-        options = {
-            "context": PlanarContextMap.parse(context, source="context") if context else None,
+        reading = {
             "quat_order": _quat_order(_text(form, "quat_order"), allow_none=True),
-            "allow_outside": _flag(form, "allow_outside"),
-            "allow_duplicate": _flag(form, "allow_duplicate"),
             # a ROS bag (.bag, .mcap, .db3): which poses to read, as `session add --topic ...`
             "bag_options": {k: _text(form, k) for k in ("topic", "parent", "child") if _text(form, k)},
         }
+        adding = {
+            "context": PlanarContextMap.parse(context, source="context") if context else None,
+            "allow_outside": _flag(form, "allow_outside"),
+            "allow_duplicate": _flag(form, "allow_duplicate"),
+        }
         name = _display_name(upload.filename)
-        return JSONResponse(await run_in_threadpool(site.add_upload, name, data, options))
+        return JSONResponse(await run_in_threadpool(site.add_upload, name, data, reading, adding))
 
     @_json_errors
     async def api_infeasible(request: Request) -> Response:
@@ -699,7 +709,7 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
         Mount("/static", StaticFiles(directory=str(_WEB / "static")), name="static"),
     ]
     app = Starlette(routes=routes)
-    app.add_middleware(_Guard, token=token)
+    app.add_middleware(_Guard, token=token, paths=frozenset(r.path for r in routes if isinstance(r, Route)))
     return app
 
 

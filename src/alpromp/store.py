@@ -113,8 +113,10 @@ from alpromp.config import DEFAULT_SNAPSHOT_EVERY, SESSION_KEYS, learner_kwargs_
 from alpromp.context import REGION_TOLERANCE, TaskRegion
 from alpromp.errors import ReplayWarning, SchemaVersionError, SessionError, SessionLockedError
 from alpromp.formats import (
+    DemoFormatError,
     Demonstration,
     check_metadata,
+    check_motion,
     parse_context,
     read_demo,
     validate_demonstration,
@@ -1279,7 +1281,7 @@ class Session:
         meta = {**d.metadata, **dict(metadata or {})}
         meta = check_metadata(meta, source=source or "demonstration")
         with self._updating_learner() as learner:
-            res = learner.add_demonstration(ctx.copy(), d.poses.copy(), d.times.copy())
+            res = _checked_add(learner.add_demonstration, ctx.copy(), d.poses.copy(), d.times.copy())
             promp_index, is_new, distance = int(res.promp_index), bool(res.is_new), float(res.distance)
             result = {"promp_index": promp_index, "is_new": is_new, "distance": distance}
             seq = self._append(
@@ -1327,6 +1329,12 @@ class Session:
         Returns
         -------
         AddRecord
+
+        Notes
+        -----
+        The file is read while this session holds the session's lock; ``alpromp session add``
+        and the web page read it first (with :func:`alpromp.formats.read_demo`) and then
+        :meth:`add` it, so a slow file keeps no other writer waiting.
         """
         d = read_demo(path, quat_order=quat_order, min_length=min_length, bag_options=bag_options)
         return self.add(
@@ -1370,7 +1378,7 @@ class Session:
         ctx = parse_context(context)
         self.check_context(ctx, allow_outside)
         with self._updating_learner() as learner:
-            learner.add_infeasible(ctx.copy())
+            _checked_add(learner.add_infeasible, ctx.copy())
             return self._append("infeasible", context=ctx)
 
     # ---------------------------------------------------------------------------- reading
@@ -1436,10 +1444,22 @@ class Session:
         -------
         Plan
             ``times``, ``poses``, ``confidence``, ``promp_index``, ``component``.
+
+        Raises
+        ------
+        SessionError
+            If the context lies outside the task region, or the plan's motion is beyond the
+            plausibility limits of :func:`alpromp.formats.check_motion` (a robot must never be
+            sent it; the CLI and the page write no file then).
         """
         ctx = parse_context(context)
         self.check_context(ctx, allow_outside)
-        return self.learner.plan(ctx)
+        plan = self.learner.plan(ctx)
+        try:
+            check_motion(plan.times, plan.poses[:, :3], source="plan", what="plan")
+        except DemoFormatError as exc:
+            raise SessionError(f"{exc}; the plan is refused (check the demonstrations' units)") from None
+        return plan
 
     def export(self, fmt: str, out: str | Path, *, quat_order: str = "wxyz") -> list[Path]:
         """Export all demonstrations (and infeasible contexts).
@@ -1470,6 +1490,16 @@ class Session:
         )
 
 
+def _checked_add(method: Any, *args: Any) -> Any:
+    """Call a learner's ``add_demonstration`` or ``add_infeasible`` for a context the session has
+    already checked against its region (or that was logged so): with ``allow_outside=True`` where
+    the method takes it, as ``ActiveLearner``'s do, so that ``--allow-outside`` holds there too."""
+    params = inspect.signature(method).parameters
+    if "allow_outside" in params or any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        return method(*args, allow_outside=True)
+    return method(*args)
+
+
 def replay_events(learner: Any, events: list[Event]) -> Any:
     """Feed logged events to a learner in order (see the module docstring).
 
@@ -1495,7 +1525,7 @@ def replay_events(learner: Any, events: list[Event]) -> Any:
                     stacklevel=2,
                 )
         elif ev.kind == "demonstration":
-            res = learner.add_demonstration(ev.context.copy(), ev.poses.copy(), ev.times.copy())
+            res = _checked_add(learner.add_demonstration, ev.context.copy(), ev.poses.copy(), ev.times.copy())
             logged = (ev.data or {}).get("result")
             if logged and (int(res.promp_index), bool(res.is_new)) != (
                 logged["promp_index"],
@@ -1509,7 +1539,7 @@ def replay_events(learner: Any, events: list[Event]) -> Any:
                     stacklevel=2,
                 )
         elif ev.kind == "infeasible":
-            learner.add_infeasible(ev.context.copy())
+            _checked_add(learner.add_infeasible, ev.context.copy())
         else:  # pragma: no cover - guarded by the CHECK constraint
             raise SessionError(f"unknown event kind {ev.kind!r} (event {ev.seq})")
     return learner

@@ -33,6 +33,7 @@ from alpromp.formats import (
     Demonstration,
     format_context,
     plan_metadata,
+    read_demo,
     write_csv,
 )
 from alpromp.rosbag import PLAN_TOPIC
@@ -269,15 +270,20 @@ def add(
     the header stamps, from 0 at the first sample. A bag has no context: give --context.
     """
     bag = {"topic": topic, "parent": parent, "child": child, "start": start, "end": end}
+    # read before the session is opened: a slow file holds no lock (and only regular files are read)
+    demo = read_demo(
+        demo_file,
+        quat_order=quat_order,
+        min_length=min_length,
+        bag_options={k: v for k, v in bag.items() if v is not None} or None,
+    )
     with Session.open(directory) as s:
-        rec = s.add_file(
-            demo_file,
+        rec = s.add(
+            demo,
             context=context,
-            quat_order=quat_order,
-            min_length=min_length,
+            source=str(demo_file),
             allow_outside=allow_outside,
             allow_duplicate=allow_duplicate,
-            bag_options={k: v for k, v in bag.items() if v is not None} or None,
         )
         n_demos = s.count("demonstration")
     if as_json:
