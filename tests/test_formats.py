@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import zipfile
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -474,3 +476,261 @@ def test_hdf5_holds_thousands_of_infeasible_labels_and_reads_the_earlier_attribu
     with h5py.File(earlier, "a") as f:
         f.attrs["infeasible_contexts"] = many[:3]
     np.testing.assert_array_equal(F.read_infeasible_contexts(earlier), many[:3])
+
+
+# ------------------------------------------------------------- hostile files (review round 2)
+
+
+def hdf5_demo_file(path, demo=None, **replace):
+    """An HDF5 file in the package layout whose datasets ``replace`` names are made by the given
+    callables ``make(group, name)`` instead (external links, virtual datasets, ...)."""
+    demo = demo or make_demo()
+    with h5py.File(path, "w") as f:
+        g = f.create_group("demo_0000")
+        arrays = {"time": demo.times, "poses": demo.poses}
+        for name, data in arrays.items():
+            if name in replace:
+                replace[name](g, name, data)
+            else:
+                g.create_dataset(name, data=data)
+        g["poses"].attrs["quat_order"] = "wxyz"
+        g.attrs["context"] = demo.context
+    return path
+
+
+@pytest.fixture
+def secret(tmp_path):
+    """A file the reader must never read: bytes that, read as floats, are far positions."""
+    path = tmp_path / "secret.bin"
+    path.write_bytes(np.full(12 * 8, 1e6).tobytes())
+    return path
+
+
+def test_hdf5_reads_no_other_file(tmp_path, secret):
+    """External storage, external links, virtual datasets and soft links out of the group would
+    read another file of the machine (and the error quoted its bytes): all are refused, naming
+    the dataset, and no message carries a value the file holds."""
+    good = tmp_path / "good.h5"
+    hdf5_demo_file(good)
+    n = make_demo().n_samples
+
+    def external_storage(g, name, data):
+        g.create_dataset(name, shape=(n,), dtype="<f8", external=[(str(secret), 0, n * 8)])
+
+    def external_link(g, name, data):
+        g[name] = h5py.ExternalLink(str(good), "/demo_0000/time")
+
+    def virtual(g, name, data):
+        layout = h5py.VirtualLayout(shape=(n,), dtype="<f8")
+        layout[:] = h5py.VirtualSource(str(good), "/demo_0000/time", shape=(n,))
+        g.create_virtual_dataset(name, layout)
+
+    def soft_out(g, name, data):
+        g.file.create_dataset("elsewhere", data=data)
+        g[name] = h5py.SoftLink("/elsewhere")
+
+    def chunked(g, name, data):
+        g.create_dataset(name, data=data, chunks=True, compression="gzip")
+
+    def never_written(g, name, data):
+        g.create_dataset(name, shape=data.shape, dtype="<f8")
+
+    cases = {
+        external_storage: "external files",
+        external_link: "external link",
+        virtual: "virtual dataset",
+        soft_out: "soft link out of its group",
+        chunked: "chunked",
+        never_written: "never written",
+    }
+    for make, problem in cases.items():
+        path = hdf5_demo_file(tmp_path / f"{make.__name__}.h5", time=make)
+        with pytest.raises(DemoFormatError, match=f"'time'.*{problem}") as err:
+            F.read_hdf5(path)
+        assert "1e+06" not in str(err.value) and "1000000" not in str(err.value)
+    # a soft link inside the group is the group's own data
+    inside = hdf5_demo_file(tmp_path / "inside.h5", time=lambda g, name, data: None)
+    with h5py.File(inside, "a") as f:
+        f["demo_0000/t0"] = make_demo().times
+        f["demo_0000/time"] = h5py.SoftLink("t0")
+    np.testing.assert_array_equal(F.read_hdf5(inside)[0].times, make_demo().times)
+    # a whole demonstration group linked from another file is refused too
+    with h5py.File(tmp_path / "linked.h5", "w") as f:
+        f["demo_0000"] = h5py.ExternalLink(str(good), "/demo_0000")
+    with pytest.raises(DemoFormatError, match="external link"):
+        F.read_hdf5(tmp_path / "linked.h5")
+
+
+def test_positions_far_away_are_reported_without_their_values(tmp_path):
+    d = make_demo()
+    d.poses[3, :3] = [123456.0, 7.0, 8.0]
+    path = tmp_path / "far.csv"
+    F.write_csv(path, Demonstration(d.times, d.poses, d.context, {}))
+    with pytest.raises(DemoFormatError, match="line 6: the position is more than 100 m") as err:
+        F.read_csv(path)
+    assert "123456" not in str(err.value)
+
+
+def npz_bomb(path, rows: int, *, declared_rows: int | None = None):
+    """An ``.npz`` whose ``demo_0000/poses`` declares ``declared_rows`` x 7 floats and holds
+    ``rows`` rows of zeros, written in chunks (the whole array is never in memory here)."""
+    fmt = np.lib.format
+    header = {"descr": "<f8", "fortran_order": False, "shape": (declared_rows or rows, 7)}
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        with zf.open("demo_0000/times.npy", "w") as m:
+            np.save(m, np.linspace(0, 1, 10))
+        with zf.open("demo_0000/poses.npy", "w", force_zip64=True) as m:
+            fmt.write_array_header_1_0(m, header)
+            chunk = bytes(8 * 7 * 100_000)
+            for start in range(0, rows, 100_000):
+                m.write(chunk[: 8 * 7 * min(100_000, rows - start)])
+    return path
+
+
+def hdf5_bomb(path, rows: int):
+    """An HDF5 file of a few KB whose datasets declare ``rows`` samples and were never written."""
+    with h5py.File(path, "w") as f:
+        g = f.create_group("demo_0000")
+        g.create_dataset("time", shape=(rows,), dtype="<f8")
+        g.create_dataset("poses", shape=(rows, 7), dtype="<f8").attrs["quat_order"] = "wxyz"
+    return path
+
+
+def test_declared_sizes_are_checked_before_any_array_is_read(tmp_path):
+    """A 0.6 MB NPZ or a 7 KB HDF5 file declaring 10 M samples took 1.2 GB to refuse: the
+    declared shapes are checked first, so refusing them allocates almost nothing."""
+    import tracemalloc
+
+    bombs = {
+        npz_bomb(tmp_path / "bomb.npz", 10_000_000): "unpacks to more than 256 MiB",
+        npz_bomb(tmp_path / "rows.npz", 300_000): "beyond the limits",
+        npz_bomb(tmp_path / "forged.npz", 10, declared_rows=10**12): "beyond the limits",
+        hdf5_bomb(tmp_path / "bomb.h5", 10_000_000): "beyond the limits",
+    }
+    assert (tmp_path / "bomb.npz").stat().st_size < 2**20 and (tmp_path / "bomb.h5").stat().st_size < 2**14
+    for path, problem in bombs.items():
+        tracemalloc.start()
+        try:
+            with pytest.raises(DemoFormatError, match=problem):
+                F.read_demos(path)
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        assert peak < 8 * 2**20, (path.name, peak)
+    # an .npy header that claims more than its member holds (the 50.9 TiB header of the review)
+    npz_bomb(tmp_path / "short.npz", 10, declared_rows=100)
+    with pytest.raises(DemoFormatError, match="declares more data than it holds"):
+        F.read_demos(tmp_path / "short.npz")
+    # a bare .npy file named .npz is refused without being loaded
+    with open(tmp_path / "bare.npz", "wb") as m:
+        np.lib.format.write_array_header_1_0(m, {"descr": "<f8", "fortran_order": False, "shape": (2**40, 7)})
+    with pytest.raises(DemoFormatError, match="bare.npz: not a readable .npz archive"):
+        F.read_demos(tmp_path / "bare.npz")
+
+
+def test_read_demo_counts_before_reading(tmp_path):
+    """A file for one demonstration that holds two is refused before either is read."""
+    path = F.write_hdf5(tmp_path / "two.h5", [make_demo(0), make_demo(1)])
+    with h5py.File(path, "a") as f:  # the second one would fail validation if it were read
+        del f["demo_0001/time"]
+    with pytest.raises(DemoFormatError, match="expected one demonstration, found 2"):
+        F.read_demo(path)
+
+
+def test_deeply_nested_metadata_is_a_clear_error(tmp_path):
+    path = F.write_csv(tmp_path / "deep.csv", Demonstration(make_demo().times, make_demo().poses, None, {}))
+    lines = path.read_text().splitlines()
+    for depth, problem in ((100_000, "nested deeper than 32"), (40, "nested deeper than 32")):
+        path.write_text("\n".join([f'# metadata: {{"a": {"[" * depth}{"]" * depth}}}', *lines]) + "\n")
+        with pytest.raises(DemoFormatError, match=f"deep.csv, line 1: metadata is {problem}"):
+            F.read_csv(path)
+    too_deep: dict = {}
+    node = too_deep
+    for _ in range(40):
+        node["a"] = node = {}
+    with pytest.raises(DemoFormatError, match="nested deeper"):
+        F.validate_demonstration(make_demo().times, make_demo().poses, metadata=too_deep)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "folder"])
+def test_only_regular_files_are_read(tmp_path, kind):
+    """A FIFO would block the read forever (with the session's lock held): refused at once."""
+    import os
+    import threading
+
+    if kind == "fifo":
+        path = tmp_path / "demo.csv"
+        os.mkfifo(path)
+    elif kind == "device":
+        path = Path("/dev/zero")
+    else:
+        path = tmp_path / "demo.h5"
+        path.mkdir()
+    errors: list[Exception] = []
+
+    def read() -> None:
+        try:
+            F.read_demos(path, fmt="csv" if kind != "folder" else "hdf5")
+        except DemoFormatError as exc:
+            errors.append(exc)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    reader.join(timeout=10)
+    if reader.is_alive():  # unblock the FIFO so that the thread ends, then fail
+        with open(path, "w"):
+            pass
+        pytest.fail("reading a FIFO blocked")
+    assert len(errors) == 1 and "not a regular file" in str(errors[0]), errors
+
+
+def moving_demo(duration: float = 3.0, n: int = 90, distance: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """A smooth (minimum-jerk) straight reach of ``distance`` metres over ``duration`` seconds."""
+    t = np.linspace(0.0, duration, n)
+    s = t / duration
+    s = 10 * s**3 - 15 * s**4 + 6 * s**5
+    poses = np.zeros((n, 7))
+    poses[:, 0] = 0.3 + distance * s
+    poses[:, 2] = 0.4
+    poses[:, 4] = 1.0
+    return t, poses
+
+
+@pytest.mark.parametrize(
+    ("scale_t", "scale_p", "problem"),
+    [
+        (1000.0, 1.0, "lasts longer than 600 s; times must be in seconds \\(are they in milliseconds"),
+        (1e-9 / 0.0337, 1.0, "lasts less than 0.1 s"),  # stamps about 1 ns apart
+        (1 / 60, 1.0, "lasts less than 0.1 s; times must be in seconds \\(are they in minutes"),
+        (1.0, 100.0, "faster than 5 m/s; positions must be in metres \\(not cm or mm\\)"),
+    ],
+)
+def test_implausible_motions_name_the_likely_unit_mistake(scale_t, scale_p, problem):
+    t, p = moving_demo()
+    F.validate_demonstration(t, p)  # the motion itself is plausible
+    p = p.copy()
+    p[:, :3] *= scale_p
+    with pytest.raises(DemoFormatError, match=problem):
+        F.validate_demonstration(t * scale_t, p)
+
+
+def test_motion_limits_use_windows_not_sample_noise():
+    """Millimetre noise at 1 kHz is no speed; a 30 cm jump within one sample is."""
+    t, p = moving_demo(n=3000)
+    noisy = p.copy()
+    noisy[:, :3] += np.random.default_rng(0).normal(scale=5e-4, size=(3000, 3))
+    F.validate_demonstration(t, noisy)
+    jump = p.copy()
+    jump[1500:, 1] += 0.3
+    with pytest.raises(DemoFormatError, match="sample 14..: the end effector moves faster than 5 m/s"):
+        F.validate_demonstration(t, jump)
+    # a stop from 3 m/s within 1 ms: plausible speeds, an impossible acceleration
+    t = np.linspace(0.0, 1.0, 1001)
+    stop = np.zeros((1001, 7))
+    stop[:, 0] = np.minimum(t, 0.3) * 3.0
+    stop[:, 4] = 1.0
+    with pytest.raises(DemoFormatError, match="accelerates faster than 50 m/s\\^2"):
+        F.validate_demonstration(t, stop)
+    samples = np.linspace(0.0, 1.0, 20_001)  # 20 kHz
+    with pytest.raises(DemoFormatError, match="less than 0.1 ms apart"):
+        F.validate_demonstration(samples, np.tile(p[0], (20_001, 1)))

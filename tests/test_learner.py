@@ -489,3 +489,32 @@ def test_a_learner_restored_from_its_binary_state_is_the_same_learner():
     assert json.dumps(clone.to_dict()) == json.dumps(learner.to_dict())
     np.testing.assert_array_equal(clone.utilities(clone.grid_), learner.utilities(learner.grid_))
     np.testing.assert_array_equal(clone.propose(2), learner.propose(2))
+
+
+def test_add_demonstration_validates_like_every_other_entry_point():
+    """The learner checked less than ``Session.add``: complex poses lost their imaginary part with
+    a warning, 0 samples raised IndexError, a context 60 m away and positions in millimetres were
+    learned. Each is a clear ValueError now, and nothing is learned."""
+    learner = ActiveLearner(REGION, seed=0)
+    t, p = fake_demo([0.5, 0.0, 0.0])
+    mm = p.copy()
+    mm[:, :3] *= 1000.0
+    cases = [
+        (([0.5, 0.0, 0.0], p + 1e-3j, t), "complex numbers"),
+        (([0.5, 0.0, 0.0], np.zeros((0, 7)), np.zeros(0)), "too few samples: 0"),
+        (([0.5, 0.0, 0.0], np.zeros((0, 7))), "too few samples: 0"),
+        (([60.0, 10.0, 0.3], p, t), "outside the task region"),
+        (([0.5, 0.0, 0.0], mm, t), "more than 100 m from the robot base"),
+        (([0.5, 0.0, 0.0], p, t * 1000.0), "times must be in seconds"),
+    ]
+    for args, problem in cases:
+        with pytest.raises(ValueError, match=problem):
+            learner.add_demonstration(*args)
+    with pytest.raises(ValueError, match="outside the task region"):
+        learner.add_infeasible([60.0, 10.0, 0.3])
+    assert learner.n_demos == 0 and not learner.infeasible_
+    # outside the region when meant, as Session.add(allow_outside=True)
+    far = [REGION.x[1] + 0.1, 0.0, 0.0]
+    learner.add_demonstration(far, *fake_demo(far)[::-1], allow_outside=True)
+    learner.add_infeasible([REGION.x[1] + 0.1, 0.1, 0.0], allow_outside=True)
+    assert learner.n_demos == 1 and len(learner.infeasible_) == 1

@@ -385,13 +385,13 @@ def test_a_path_like_file_name_writes_nowhere_else(session, tmp_path, monkeypatc
     scratch.mkdir()
     monkeypatch.setattr("tempfile.tempdir", str(scratch))
     seen = []
-    add_file = Session.add_file
+    read_demo = F.read_demo
 
-    def spy(self, path, **kwargs):
+    def spy(path, **kwargs):
         seen.append(Path(path))
-        return add_file(self, path, **kwargs)
+        return read_demo(path, **kwargs)
 
-    monkeypatch.setattr(Session, "add_file", spy)
+    monkeypatch.setattr(F, "read_demo", spy)
     with client_for(session) as c:
         (ctx,) = c.post("/api/next", data={"batch": "1"}, headers=ACTION).json()["contexts"]
         demo = demo_file(tmp_path / "demo.csv", ctx)
@@ -624,3 +624,67 @@ def test_a_ros_bag_file_is_uploaded_with_its_topic(client, session, tmp_path):
         (ev,) = s.events(kind="demonstration")
         assert ev.data["source"] == "recording.mcap"
         np.testing.assert_allclose(ev.context, context)
+
+
+# ------------------------------------------------------------- hostile uploads (review round 2)
+
+
+def test_the_token_link_redirects_only_to_the_page_itself(session):
+    """``//evil.example/login?token=...`` answered 303 to ``//evil.example/login``, which a
+    browser reads as another site."""
+    with client_for(session, token="s3cret") as c:
+        for path in ("//evil.example/login", "/\\evil.example", "///evil.example", "/nowhere"):
+            res = c.get(f"{path}?token=s3cret", follow_redirects=False)
+            assert res.status_code == 303 and res.headers["location"] == "/", path
+        res = c.get("/map.png?token=s3cret", follow_redirects=False)
+        assert res.headers["location"] == "/map.png"
+
+
+def test_hostile_uploads_get_a_400_naming_the_file_and_leak_nothing(client, session, tmp_path):
+    """An HDF5 upload read other files of the server (external storage, links, virtual datasets)
+    and quoted their bytes; bombs took the server to 1.2 GB; nested JSON and a forged .npy header
+    answered 500. Each is a 400 naming the upload, the CLI says the same, and refusing the bombs
+    takes almost no memory."""
+    import tracemalloc
+
+    import h5py
+
+    from test_formats import hdf5_bomb, npz_bomb
+
+    secret = tmp_path / "secret.env"
+    secret.write_bytes(b"API_KEY=abcdefghijklmnopqrstuvwx" * 4)
+    good = Teacher(seed=0).demonstrate(np.array([0.6, 0.0, 0.0]))
+    n = good.n_samples
+    leak = tmp_path / "leak.h5"
+    with h5py.File(leak, "w") as f:
+        g = f.create_group("demo_0000")
+        g.create_dataset("time", data=good.times)
+        g.create_dataset("poses", shape=(n, 7), dtype="<f8", external=[(str(secret), 0, 56 * n)])
+        g["poses"].attrs["quat_order"] = "wxyz"
+        g.attrs["context"] = [0.6, 0.0, 0.0]
+    deep = tmp_path / "deep.csv"
+    F.write_csv(deep, good)
+    deep.write_text(f'# metadata: {{"a": {"[" * 50_000}{"]" * 50_000}}}\n' + deep.read_text())
+    forged = tmp_path / "forged.npz"
+    npz_bomb(forged, 10, declared_rows=10**13)
+    cases = {
+        leak: "dataset 'poses' keeps its data in external files",
+        npz_bomb(tmp_path / "bomb.npz", 10_000_000): "unpacks to more than",
+        hdf5_bomb(tmp_path / "bomb.h5", 10_000_000): "beyond the limits",
+        deep: "metadata is nested deeper",
+        forged: "beyond the limits",
+    }
+    before = n_events(session)
+    for path, problem in cases.items():
+        tracemalloc.start()
+        try:
+            res = client.post("/api/add", files={"file": (path.name, path.read_bytes())}, headers=ACTION)
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        message = res.json()["error"]
+        assert res.status_code == 400 and message.startswith(path.name) and problem in message, message
+        assert "API_KEY" not in message and "abc" not in message
+        assert peak < 3 * path.stat().st_size + 16 * 2**20, (path.name, peak)  # the upload, parsed
+        assert cli_error("add", session, path).startswith(str(path)), path
+    assert n_events(session) == before

@@ -1072,3 +1072,38 @@ def test_status_comes_from_the_snapshot_while_the_learner_is_unchanged(tmp_path)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=_child_env())
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "4 []"
+
+
+def test_a_plan_beyond_the_motion_limits_is_refused(tmp_path, monkeypatch):
+    """A plan is checked before anything can write it (the CLI and the page write what
+    ``Session.plan`` returns): one timed 15 times too fast would move at 6 m/s."""
+    from alpromp.learner import ActiveLearner
+
+    with new_session(tmp_path, "real") as s:
+        ctx = context_of(0)
+        s.add(times=synthetic_demo(ctx)[0], poses=synthetic_demo(ctx)[1], context=ctx)
+        plan = s.plan(ctx)
+        assert plan.times[-1] == pytest.approx(2.0, rel=0.01)
+        fast = ActiveLearner.plan
+
+        def too_fast(self, context, **kwargs):
+            p = fast(self, context, **kwargs)
+            return replace(p, times=p.times / 15.0)
+
+        monkeypatch.setattr(ActiveLearner, "plan", too_fast)
+        with pytest.raises(SessionError, match="plan.*faster than 5 m/s.*the plan is refused"):
+            s.plan(ctx)
+
+
+def test_add_reads_a_fifo_without_waiting_or_taking_the_session(tmp_path):
+    """A FIFO given as the demonstration file hung ``session add`` forever, with the session's
+    lock held: it is refused at once, and the session stays free."""
+    from test_cli_session import alpromp
+
+    new_session(tmp_path, "real").close()
+    fifo = tmp_path / "demo.csv"
+    os.mkfifo(fifo)
+    proc = alpromp("session", "add", tmp_path / "sess", fifo, "--context", "0.5,0,0", check=False)
+    assert proc.returncode == 1 and f"{fifo}: not a regular file" in proc.stderr, proc.stderr
+    with Session.open(tmp_path / "sess") as s:
+        assert s.n_events == 0
