@@ -71,12 +71,26 @@ order is the written order.
 
 Validation on import
 --------------------
-Every reader validates what it loads and raises :class:`DemoFormatError` (a ``ValueError``)
-whose message names the file, the row or demonstration and the problem: wrong column count or
-shape, unparsable or non-finite values, time not strictly increasing, fewer than
-``min_length`` samples, a zero quaternion or one whose norm deviates from 1 by more than
-``quat_tol`` (smaller drift is renormalised), a malformed context. Yaw is wrapped to
-``[-pi, pi)``.
+Every reader validates what it loads with :func:`validate_demonstration`, the one validation
+of every entry point (``ActiveLearner.add_demonstration``, ``Session.add``, the CLI and the web
+page use it too), and raises :class:`DemoFormatError` (a ``ValueError``) whose message names
+the file, the row or demonstration and the problem: wrong column count or shape, unparsable,
+complex or non-finite values, time not strictly increasing, fewer than ``min_length`` samples,
+a zero quaternion or one whose norm deviates from 1 by more than ``quat_tol`` (smaller drift is
+renormalised), a position more than :data:`MAX_POSITION` from the base, a motion beyond the
+plausibility limits of :func:`check_motion` (duration, sample rate, speed, acceleration: the
+message names the likely unit mistake), metadata beyond :func:`parse_metadata`'s limits, a
+malformed context. Yaw is wrapped to ``[-pi, pi)``. Messages say where and which limit, never
+the values read from the file.
+
+Hostile files. Only regular files are read (:func:`check_regular_file`). What a file declares
+is checked before any array is read: NPZ members' sizes and ``.npy`` headers, HDF5 datasets'
+and attributes' shapes, against :data:`MAX_SAMPLES`, :data:`MAX_JOINTS` and
+:data:`MAX_READ_BYTES`; a file read for one demonstration (:func:`read_demo`) that holds more
+is refused before any is read. HDF5 files are read only from themselves: external links, soft
+links out of a group, virtual datasets, external storage and datasets not stored contiguously
+in the file are refused. Whatever else goes wrong while reading a file is a
+:class:`DemoFormatError` naming it. See ``SECURITY.md``.
 """
 
 from __future__ import annotations
@@ -484,7 +498,8 @@ def validate_demonstration(
         )
     check_motion(times, poses[:, :3], source=source, row_name=row)
     poses = _to_wxyz(poses, quat_order).copy()
-    norms = np.linalg.norm(poses[:, 3:], axis=1)
+    with np.errstate(over="ignore"):  # a huge component: an infinite norm, refused below
+        norms = np.linalg.norm(poses[:, 3:], axis=1)
     zero = np.flatnonzero(norms < 1e-12)
     if zero.size:
         raise DemoFormatError(f"{source}, {row(int(zero[0]))}: zero quaternion")
@@ -569,20 +584,20 @@ def check_motion(
             f"{source}: its samples are less than {MIN_SAMPLE_INTERVAL * 1e3:g} ms apart (median), "
             f"faster than {1 / MIN_SAMPLE_INTERVAL / 1e3:g} kHz; times must be in seconds"
         )
-    mid, velocity, first = _windowed_rates(times, positions, MOTION_WINDOW)
-    fast = np.flatnonzero(np.linalg.norm(velocity, axis=1) > MAX_SPEED)
-    if fast.size:
-        raise DemoFormatError(
-            f"{source}, {row(int(first[fast[0]]))}: the end effector moves faster than "
-            f"{MAX_SPEED:g} m/s; {units}"
-        )
-    if len(mid) > 1:
-        _, acceleration, a_first = _windowed_rates(mid, velocity, MOTION_WINDOW)
-        sharp = np.flatnonzero(np.linalg.norm(acceleration, axis=1) > MAX_ACCELERATION)
-        if sharp.size:
+    # velocities between samples a window apart, then accelerations between those velocities
+    at, rate, first = times, positions, np.arange(len(times))
+    for limit, does in (
+        (MAX_SPEED, "moves faster than {:g} m/s"),
+        (MAX_ACCELERATION, "accelerates faster than {:g} m/s^2"),
+    ):
+        if len(at) < 2:
+            break
+        at, rate, pairs = _windowed_rates(at, rate, MOTION_WINDOW)
+        first = first[pairs]
+        beyond = np.flatnonzero(np.linalg.norm(rate, axis=1) > limit)
+        if beyond.size:
             raise DemoFormatError(
-                f"{source}, {row(int(first[a_first[sharp[0]]]))}: the end effector accelerates "
-                f"faster than {MAX_ACCELERATION:g} m/s^2; {units}, without jumps"
+                f"{source}, {row(int(first[beyond[0]]))}: the end effector {does.format(limit)}; {units}"
             )
 
 
@@ -1178,6 +1193,17 @@ def _hdf5_attr(obj: Any, key: str, src: str) -> Any:
     return obj.attrs[key]
 
 
+@contextlib.contextmanager
+def _damaged_hdf5(source: str) -> Iterator[None]:
+    """HDF5's own errors on a damaged file (an object header, a B-tree) as a DemoFormatError."""
+    try:
+        yield
+    except DemoFormatError:
+        raise
+    except (KeyError, RuntimeError, OSError, ValueError, TypeError):  # UnicodeDecodeError too
+        raise DemoFormatError(f"{source}: a damaged HDF5 file (one of its objects cannot be read)") from None
+
+
 def _open_hdf5(path: Path, source: str) -> Any:
     import h5py
 
@@ -1216,7 +1242,7 @@ def read_hdf5(
     f = _open_hdf5(path, source)
     file_size = path.stat().st_size
     opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
-    with f:
+    with f, _damaged_hdf5(source):
         data = f.get("data", getlink=True)
         root = _hdf5_member(f, "data", source) if data is not None else f
         if not isinstance(root, h5py.Group):
@@ -1388,6 +1414,10 @@ def read_rosbag(path: str | Path, **options: Any) -> Demonstration:
     return rosbag.read_rosbag(path, **options)
 
 
+#: The formats :func:`read_demos` reads.
+_READERS = ("csv", "npz", "hdf5", "rosbag")
+
+
 def read_demos(
     path: str | Path,
     *,
@@ -1426,9 +1456,12 @@ def read_demos(
         its kind, e.g. ``MemoryError``), so that bad input never escapes as another error.
     """
     path = Path(path)
+    _check_quat_order(quat_order, allow_none=True)  # what the caller typed: its own errors
+    if fmt not in (None, *_READERS):
+        raise ValueError(f"unknown format {fmt!r}; expected one of {', '.join(map(repr, _READERS))}")
     try:
         return _read_demos(path, fmt, quat_order, min_length, quat_tol, bag_options, max_demos)
-    except (DemoFormatError, ValueError, TypeError):
+    except DemoFormatError:
         raise
     except Exception as exc:  # input no check foresaw: still the file's problem, named as such
         raise DemoFormatError(f"{path}: cannot be read ({type(exc).__name__})") from None
@@ -1464,8 +1497,6 @@ def _read_demos(
         return read_npz(path, max_demos=max_demos, **opts)
     if fmt == "hdf5":
         return read_hdf5(path, max_demos=max_demos, **opts)
-    if fmt != "csv":
-        raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz', 'hdf5' or 'rosbag'")
     if not path.is_dir():
         return [read_csv(path, **opts)]
     files = sorted(path.glob("demo_*.csv"))
@@ -1560,7 +1591,7 @@ def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.
         except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error):
             raise DemoFormatError(f"{source}: not a readable .npz archive") from None
     elif fmt == "hdf5":
-        with _open_hdf5(path, source) as f:  # a dataset; an attribute in earlier files
+        with _open_hdf5(path, source) as f, _damaged_hdf5(source):  # a dataset; an attribute before
             if f.get("infeasible_contexts", getlink=True) is not None:
                 raw = _hdf5_array(f, "infeasible_contexts", source, path.stat().st_size)
             elif "infeasible_contexts" in f.attrs:

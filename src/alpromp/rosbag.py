@@ -583,10 +583,9 @@ def _edge(
     norms = np.linalg.norm(poses[:, 3:], axis=1)
     bad = np.flatnonzero(np.abs(norms - 1.0) > QUAT_TOL)
     if bad.size:
-        i = int(bad[0])
         raise DemoFormatError(
-            f"{source}: transform {edge.name} at stamp {int(edge.stamps[i])} ns has a quaternion of norm "
-            f"{norms[i]:.6g}, not a unit quaternion"
+            f"{source}: transform {edge.name}, message {int(bad[0]) + 1}: the quaternion is not a unit "
+            f"quaternion (its norm deviates from 1 by more than {QUAT_TOL:g})"
         )
     fix = np.abs(norms - 1.0) > 1e-12
     poses[fix, 3:] /= norms[fix, None]
@@ -701,9 +700,9 @@ def _read_tf(
         keep &= (stamps >= e.stamps[0]) & (stamps <= e.stamps[-1])
     stamps = stamps[keep]
     if not len(stamps):
-        spans = "; ".join(f"{e.name}: {e.stamps[0]}..{e.stamps[-1]} ns" for e in moving)
         raise DemoFormatError(
-            f"{source}: the moving transforms of {_arrow(*names)} never overlap in time ({spans})"
+            f"{source}: the moving transforms of {_arrow(*names)} ({', '.join(e.name for e in moving)}) "
+            "never overlap in time"
         )
     pose = None
     for e, back in chain:

@@ -1514,35 +1514,46 @@ def replay_events(learner: Any, events: list[Event]) -> Any:
     learner
     """
     for ev in events:
-        if ev.kind == "proposal":
-            got = np.asarray(learner.propose(batch_size=int(ev.data["batch_size"])), dtype=float)
-            got, logged = got.reshape(-1, 3), np.asarray(ev.data["contexts"], dtype=float).reshape(-1, 3)
-            if got.shape != logged.shape or not np.allclose(got, logged, atol=1e-9, rtol=0):
-                warnings.warn(
-                    f"replaying proposal event {ev.seq} gave different contexts than logged "
-                    f"(was the learner code changed?)",
-                    ReplayWarning,
-                    stacklevel=2,
-                )
-        elif ev.kind == "demonstration":
-            res = _checked_add(learner.add_demonstration, ev.context.copy(), ev.poses.copy(), ev.times.copy())
-            logged = (ev.data or {}).get("result")
-            if logged and (int(res.promp_index), bool(res.is_new)) != (
-                logged["promp_index"],
-                logged["is_new"],
-            ):
-                warnings.warn(
-                    f"replaying demonstration event {ev.seq} put it in ProMP {res.promp_index} "
-                    f"(new: {res.is_new}), the log says {logged['promp_index']} (new: {logged['is_new']}); "
-                    "was the learner code changed?",
-                    ReplayWarning,
-                    stacklevel=2,
-                )
-        elif ev.kind == "infeasible":
-            _checked_add(learner.add_infeasible, ev.context.copy())
-        else:  # pragma: no cover - guarded by the CHECK constraint
-            raise SessionError(f"unknown event kind {ev.kind!r} (event {ev.seq})")
+        try:
+            _replay_event(learner, ev)
+        except ValueError as exc:  # logged before a check of this version existed
+            raise SessionError(
+                f"event {ev.seq} ({ev.kind}) cannot be replayed: this version refuses it ({exc}); "
+                "export the session with the version that logged it"
+            ) from None
     return learner
+
+
+def _replay_event(learner: Any, ev: Event) -> None:
+    """Feed one logged event to a learner (see :func:`replay_events`)."""
+    if ev.kind == "proposal":
+        got = np.asarray(learner.propose(batch_size=int(ev.data["batch_size"])), dtype=float)
+        got, logged = got.reshape(-1, 3), np.asarray(ev.data["contexts"], dtype=float).reshape(-1, 3)
+        if got.shape != logged.shape or not np.allclose(got, logged, atol=1e-9, rtol=0):
+            warnings.warn(
+                f"replaying proposal event {ev.seq} gave different contexts than logged "
+                f"(was the learner code changed?)",
+                ReplayWarning,
+                stacklevel=3,
+            )
+    elif ev.kind == "demonstration":
+        res = _checked_add(learner.add_demonstration, ev.context.copy(), ev.poses.copy(), ev.times.copy())
+        logged = (ev.data or {}).get("result")
+        if logged and (int(res.promp_index), bool(res.is_new)) != (
+            logged["promp_index"],
+            logged["is_new"],
+        ):
+            warnings.warn(
+                f"replaying demonstration event {ev.seq} put it in ProMP {res.promp_index} "
+                f"(new: {res.is_new}), the log says {logged['promp_index']} (new: {logged['is_new']}); "
+                "was the learner code changed?",
+                ReplayWarning,
+                stacklevel=3,
+            )
+    elif ev.kind == "infeasible":
+        _checked_add(learner.add_infeasible, ev.context.copy())
+    else:  # pragma: no cover - guarded by the CHECK constraint
+        raise SessionError(f"unknown event kind {ev.kind!r} (event {ev.seq})")
 
 
 def _fsync_dir(path: Path) -> None:
