@@ -554,3 +554,37 @@ def test_write_rosbag_mcap_and_refusals(tmp_path):
     assert not (tmp_path / "neg").exists()
     assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
     assert math.isclose(back.times[-1], TIMES[-1], abs_tol=1e-9)
+
+
+@pytest.mark.parametrize("compression", ["BZ2", "LZ4"])
+def test_a_compressed_chunk_is_unpacked_only_within_the_limit(tmp_path, monkeypatch, compression):
+    """rosbags unpacks a whole chunk at once, so a small bag of compressed zeros could take
+    gigabytes: chunks are unpacked at most to ``MAX_CHUNK_BYTES`` (here lowered to 1 MiB)."""
+    import tracemalloc
+
+    from rosbags.rosbag1 import Writer
+
+    def write(path: Path, padding: int) -> Path:
+        w = BagWriter(path, "ros1")
+        w.writer.set_compression(getattr(Writer.CompressionFormat, compression))
+        w.writer.chunk_threshold = 8 * 2**20  # one chunk
+        with w:
+            w.write("/chatter", w.chatter("x" * padding), T0_NS - 1)
+            for ns, pose in zip(stamps_of(TIMES), POSES, strict=True):
+                w.write("/tool_pose", w.pose_stamped(ns, "base", pose), ns)
+        return path
+
+    monkeypatch.setattr(R, "MAX_CHUNK_BYTES", 2**20)
+    small = write(tmp_path / "small.bag", 1000)
+    np.testing.assert_allclose(R.read_rosbag(small, topic="/tool_pose").poses, POSES, atol=1e-12)
+    bomb = write(tmp_path / "bomb.bag", 6 * 2**20)
+    assert bomb.stat().st_size < 2**20 / 4
+    tracemalloc.start()
+    try:
+        unpacks = f"bomb.bag: .*{compression.lower()}-compressed chunk unpacks to more than 1 MiB"
+        with pytest.raises(DemoFormatError, match=unpacks):
+            R.read_rosbag(bomb, topic="/tool_pose")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 3 * 2**20, peak

@@ -68,7 +68,7 @@ import json
 import math
 import os
 import shutil
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -93,6 +93,7 @@ __all__ = [
     "PLAN_FRAME",
     "BAG_SUFFIXES",
     "REPEAT_TOL",
+    "MAX_CHUNK_BYTES",
     "is_rosbag",
     "read_rosbag",
     "write_rosbag",
@@ -105,6 +106,9 @@ TF_STATIC_TOPIC = "/tf_static"
 #: Topic and frame of a plan written by :func:`write_rosbag` (and ``alpromp session plan``).
 PLAN_TOPIC = "/alpromp/plan"
 PLAN_FRAME = "base"
+#: Largest compressed chunk of a bag unpacked (bytes); ROS 1 and MCAP writers make chunks of
+#: about 1 MiB by default.
+MAX_CHUNK_BYTES = 64 * 2**20
 #: File suffixes read as bags: ROS 1 bag, ROS 2 MCAP or SQLite storage file.
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 #: Largest difference (metres in position, and in each quaternion component) between two
@@ -130,12 +134,57 @@ def is_rosbag(path: str | Path) -> bool:
 
 
 def _rosbags() -> Any:
-    """The ``rosbags.highlevel`` module, imported on first use."""
+    """The ``rosbags.highlevel`` module, imported on first use, with bounded decompression."""
     try:
         from rosbags import highlevel
     except ImportError as exc:
         raise ImportError(_INSTALL_HINT) from exc
+    _bound_decompression()
     return highlevel
+
+
+def _unpacked_size_checked(size: int, name: str) -> None:
+    if size > MAX_CHUNK_BYTES:  # a ValueError: _bag_errors names the bag
+        raise ValueError(f"a {name}-compressed chunk unpacks to more than {MAX_CHUNK_BYTES // 2**20} MiB")
+
+
+def _bounded(decompressor_type: Callable[[], Any], name: str) -> Callable[..., bytes]:
+    """A one-shot decompression that stops beyond :data:`MAX_CHUNK_BYTES` and refuses."""
+
+    def decompress(data: bytes, *_: Any) -> bytes:
+        out = decompressor_type().decompress(data, max_length=MAX_CHUNK_BYTES + 1)
+        _unpacked_size_checked(len(out), name)
+        return out
+
+    return decompress
+
+
+def _bound_decompression() -> None:
+    """Replace the decompressors that ``rosbags`` looks up (ROS 1 bz2 and lz4 chunks, MCAP lz4
+    and zstd chunks) by bounded ones, so that a small bag cannot unpack to gigabytes: rosbags
+    decompresses a whole chunk at once and checks its declared size only afterwards.
+    Idempotent."""
+    import bz2
+
+    from rosbags.rosbag1 import reader as ros1
+    from rosbags.rosbag2 import storage_mcap as mcap
+
+    if getattr(ros1, "_alpromp_bounded", False):
+        return
+    ros1.decompressors["bz2"] = _bounded(bz2.BZ2Decompressor, "bz2")
+    with contextlib.suppress(ImportError):  # without lz4, rosbags reads no lz4 chunk either
+        from lz4.frame import LZ4FrameDecompressor
+
+        ros1.decompressors["lz4"] = mcap.DECOMPRESSORS["lz4"] = _bounded(LZ4FrameDecompressor, "lz4")
+    zstd = mcap.DECOMPRESSORS.get("zstd")
+    if zstd is not None:
+
+        def zstd_checked(data: bytes, size: int) -> bytes:
+            _unpacked_size_checked(size, "zstd")  # MCAP declares it; rosbags checks it after
+            return zstd(data, size)
+
+        mcap.DECOMPRESSORS["zstd"] = zstd_checked
+    ros1._alpromp_bounded = True
 
 
 class _Folder:
