@@ -688,3 +688,18 @@ def test_hostile_uploads_get_a_400_naming_the_file_and_leak_nothing(client, sess
         assert peak < 3 * path.stat().st_size + 16 * 2**20, (path.name, peak)  # the upload, parsed
         assert cli_error("add", session, path).startswith(str(path)), path
     assert n_events(session) == before
+
+
+def test_an_hdf5_upload_that_loops_the_hdf5_library_is_refused_in_time(client, session, monkeypatch):
+    """Found by fuzzing: a damaged variable-length string makes the HDF5 C library (2.0) loop
+    forever on reading the attribute, which would cost the server a thread. The page reads an
+    HDF5 upload in a child process and gives up after ``HDF5_READ_SECONDS``."""
+    import time
+
+    monkeypatch.setattr(S, "HDF5_READ_SECONDS", 3.0)
+    data = (Path(__file__).parent / "data" / "hdf5_library_loops.h5").read_bytes()
+    start = time.monotonic()
+    res = client.post("/api/add", files={"file": ("loops.h5", data)}, headers=ACTION)
+    assert res.status_code == 400 and res.json()["error"].startswith("loops.h5"), res.text
+    assert time.monotonic() - start < 30
+    assert n_events(session) == 0

@@ -22,9 +22,12 @@ Safety
   page's script sends and a form on another web site cannot (no cross-site request forgery).
 * An upload may be at most :data:`MAX_UPLOAD_BYTES`; it is saved under a name chosen here
   (only its extension is kept, and only one that ``alpromp session add`` reads) in a fresh
-  temporary folder, read and validated by :meth:`Session.add_file` and deleted. Nothing from a
-  request becomes a path.
-* Errors are shown as the message the CLI prints, never as a traceback.
+  temporary folder, read and validated (:func:`alpromp.formats.read_demo`, before the session is
+  taken; an HDF5 file in a child process within :data:`HDF5_READ_SECONDS`), added with
+  :meth:`Session.add` and deleted. Nothing from a request becomes a path.
+* A redirect (the token link's) leads only to one of the page's own paths.
+* Errors are shown as the message the CLI prints, never as a traceback; a bad file is a 400.
+  See ``SECURITY.md``.
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ from starlette.templating import Jinja2Templates
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from alpromp import formats, picture
+from alpromp._isolation import IsolatedCallError, call_isolated
 from alpromp.context import PlanarContextMap
 from alpromp.formats import (
     QUAT_ORDERS,
@@ -76,6 +80,8 @@ __all__ = ["MAX_UPLOAD_BYTES", "POLL_SECONDS", "create_app", "serve", "is_loopba
 
 #: Largest upload (the whole request) the page accepts, in bytes.
 MAX_UPLOAD_BYTES = 20 * 2**20
+#: How long an uploaded HDF5 file may take to read (in a child process, see ``_read_upload``).
+HDF5_READ_SECONDS = 30.0
 #: Largest request of the other actions (a few form fields), in bytes.
 MAX_FORM_BYTES = 64 * 2**10
 #: How often the page asks whether the session changed (seconds).
@@ -407,9 +413,9 @@ class _Site:
             suffix = PurePosixPath(name).suffix
             path = Path(tmp) / ("upload" + (suffix if _SAFE_SUFFIX.fullmatch(suffix) else ""))
             try:
-                formats.guess_format(path)  # refuses what `session add` cannot read, before writing
+                fmt = formats.guess_format(path)  # refuses what `session add` cannot read, before writing
                 path.write_bytes(data)
-                demo = formats.read_demo(path, **reading)
+                demo = _read_upload(path, fmt, name, reading)
                 with self.write() as s:
                     rec = s.add(demo, source=name, **adding)
                     n_demos = s.count("demonstration")
@@ -462,6 +468,21 @@ _SECURITY_HEADERS = {
     "referrer-policy": "no-referrer",
     "cache-control": "no-store",
 }
+
+
+def _read_upload(path: Path, fmt: str, name: str, reading: dict[str, Any]) -> Demonstration:
+    """Read an uploaded demonstration file; an HDF5 file in a child process, within
+    :data:`HDF5_READ_SECONDS`: a crafted one can make the HDF5 C library loop forever or crash,
+    which would cost the server a thread (or its life)."""
+    if fmt != "hdf5":
+        return formats.read_demo(path, **reading)
+    try:
+        return call_isolated(formats.read_demo, path, timeout=HDF5_READ_SECONDS, **reading)
+    except IsolatedCallError:
+        raise RequestError(
+            f"{name}: the HDF5 library could not read it within {HDF5_READ_SECONDS:g} s (a damaged "
+            "file?); nothing was changed"
+        ) from None
 
 
 def is_loopback(host: str) -> bool:
