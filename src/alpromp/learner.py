@@ -55,7 +55,7 @@ from alpromp.context import (
 )
 from alpromp.formats import validate_demonstration
 from alpromp.library import AddResult, ProMPLibrary
-from alpromp.poses import make_continuous
+from alpromp.poses import check_poses, make_continuous
 from alpromp.promp import ProMP
 from alpromp.strategies import AcquisitionModel, get_strategy
 
@@ -365,7 +365,7 @@ class ActiveLearner:
         if times is None:
             times = np.linspace(0.0, 1.0, np.shape(poses)[0] if np.ndim(poses) else 0)
         demo = validate_demonstration(times, poses, source="demonstration")
-        poses, t = demo.poses, demo.times
+        poses, t = check_poses(demo.poses), demo.times  # unit quaternions, as ever (same bits)
         # fit everything that can fail before changing any state; the grasp GMM only where a
         # plan or a strategy needs it, else when first asked for (see grasp_model_)
         grasp_model = None
