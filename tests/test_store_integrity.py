@@ -278,3 +278,12 @@ def test_a_snapshot_from_before_the_seal_replays_quietly_and_is_replaced(tmp_pat
     sealed = con.execute("SELECT digest, last_checksum FROM snapshot").fetchone()
     con.close()
     assert all(isinstance(v, str) for v in sealed)
+
+
+def test_a_damaged_last_sequence_number_is_a_problem_not_a_crash(tmp_path):
+    path = tmp_path / "sess"
+    with new_session(tmp_path, "fake", snapshot_every=0) as s:
+        add_demos(s, 2)
+    run_sql(path / "session.sqlite", "UPDATE sqlite_sequence SET seq = 'many' WHERE name = 'events'")
+    with Session.open(path, read_only=True) as s:
+        assert s.verify() == [(3, "the log's last sequence number (sqlite_sequence) is damaged")]

@@ -891,8 +891,10 @@ class Session:
                     problems.append((seq, problem))
                 expected = seq + 1
             handed_out = conn.execute("SELECT seq FROM sqlite_sequence WHERE name = 'events'").fetchone()
-            if handed_out is not None and int(handed_out[0]) >= expected:
-                problems.append(_log_gap(expected, int(handed_out[0])))
+            if handed_out is not None and not isinstance(handed_out[0], int):
+                problems.append((expected, "the log's last sequence number (sqlite_sequence) is damaged"))
+            elif handed_out is not None and handed_out[0] >= expected:
+                problems.append(_log_gap(expected, handed_out[0]))
         return problems
 
     def demonstrations(self) -> list[Demonstration]:
