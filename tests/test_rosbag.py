@@ -556,32 +556,39 @@ def test_write_rosbag_mcap_and_refusals(tmp_path):
     assert math.isclose(back.times[-1], TIMES[-1], abs_tol=1e-9)
 
 
-@pytest.mark.parametrize("compression", ["BZ2", "LZ4"])
-def test_a_compressed_chunk_is_unpacked_only_within_the_limit(tmp_path, monkeypatch, compression):
+@pytest.mark.parametrize(("kind", "compression"), [("ros1", "BZ2"), ("ros1", "LZ4"), ("mcap", "ZSTD")])
+def test_a_compressed_chunk_is_unpacked_only_within_the_limit(tmp_path, monkeypatch, kind, compression):
     """rosbags unpacks a whole chunk at once, so a small bag of compressed zeros could take
     gigabytes: chunks are unpacked at most to ``MAX_CHUNK_BYTES`` (here lowered to 1 MiB)."""
     import tracemalloc
 
-    from rosbags.rosbag1 import Writer
-
     def write(path: Path, padding: int) -> Path:
-        w = BagWriter(path, "ros1")
-        w.writer.set_compression(getattr(Writer.CompressionFormat, compression))
-        w.writer.chunk_threshold = 8 * 2**20  # one chunk
-        with w:
-            w.write("/chatter", w.chatter("x" * padding), T0_NS - 1)
-            for ns, pose in zip(stamps_of(TIMES), POSES, strict=True):
+        w = BagWriter(path, kind)
+        if kind == "ros1":
+            from rosbags.rosbag1 import Writer
+
+            w.writer.set_compression(getattr(Writer.CompressionFormat, compression))
+            w.writer.chunk_threshold = 8 * 2**20  # one chunk
+        else:
+            from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+            w.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        stamps = stamps_of(TIMES)
+        with w:  # the padding amid the poses: in the chunk of the first ones
+            for k, (ns, pose) in enumerate(zip(stamps, POSES, strict=True)):
                 w.write("/tool_pose", w.pose_stamped(ns, "base", pose), ns)
+                if k == 2:
+                    w.write("/chatter", w.chatter("x" * padding), ns + 1)
         return path
 
     monkeypatch.setattr(R, "MAX_CHUNK_BYTES", 2**20)
-    small = write(tmp_path / "small.bag", 1000)
+    small = write(bag_path(tmp_path, kind, "small"), 1000)
     np.testing.assert_allclose(R.read_rosbag(small, topic="/tool_pose").poses, POSES, atol=1e-12)
-    bomb = write(tmp_path / "bomb.bag", 6 * 2**20)
-    assert bomb.stat().st_size < 2**20 / 4
+    bomb = write(bag_path(tmp_path, kind, "bomb"), 6 * 2**20)
+    assert sum(f.stat().st_size for f in [bomb, *(bomb.iterdir() if bomb.is_dir() else [])]) < 2**20 / 4
     tracemalloc.start()
     try:
-        unpacks = f"bomb.bag: .*{compression.lower()}-compressed chunk unpacks to more than 1 MiB"
+        unpacks = f"bomb.*: .*{compression.lower()}-compressed chunk unpacks to more than 1 MiB"
         with pytest.raises(DemoFormatError, match=unpacks):
             R.read_rosbag(bomb, topic="/tool_pose")
         peak = tracemalloc.get_traced_memory()[1]
