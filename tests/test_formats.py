@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import h5py
@@ -656,7 +657,6 @@ def test_deeply_nested_metadata_is_a_clear_error(tmp_path):
 def test_only_regular_files_are_read(tmp_path, kind):
     """A FIFO would block the read forever (with the session's lock held): refused at once."""
     import os
-    import threading
 
     if kind == "fifo":
         path = tmp_path / "demo.csv"
@@ -666,22 +666,34 @@ def test_only_regular_files_are_read(tmp_path, kind):
     else:
         path = tmp_path / "demo.h5"
         path.mkdir()
+    message = refusal_without_blocking(
+        lambda: F.read_demos(path, fmt="csv" if kind != "folder" else "hdf5"), path
+    )
+    assert "not a regular file" in message, message
+
+
+def refusal_without_blocking(read: Callable[[], object], path: Path) -> str:
+    """The message of the :class:`DemoFormatError` that ``read()`` raises, within 10 s; a read
+    still blocked then (on a FIFO) is unblocked and the test fails."""
+    import threading
+
     errors: list[Exception] = []
 
-    def read() -> None:
+    def attempt() -> None:
         try:
-            F.read_demos(path, fmt="csv" if kind != "folder" else "hdf5")
+            read()
         except DemoFormatError as exc:
             errors.append(exc)
 
-    reader = threading.Thread(target=read, daemon=True)
+    reader = threading.Thread(target=attempt, daemon=True)
     reader.start()
     reader.join(timeout=10)
     if reader.is_alive():  # unblock the FIFO so that the thread ends, then fail
         with open(path, "w"):
             pass
-        pytest.fail("reading a FIFO blocked")
-    assert len(errors) == 1 and "not a regular file" in str(errors[0]), errors
+        pytest.fail(f"reading {path.name} blocked")
+    assert len(errors) == 1, errors
+    return str(errors[0])
 
 
 def moving_demo(duration: float = 3.0, n: int = 90, distance: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
@@ -734,3 +746,22 @@ def test_motion_limits_use_windows_not_sample_noise():
     samples = np.linspace(0.0, 1.0, 20_001)  # 20 kHz
     with pytest.raises(DemoFormatError, match="less than 0.1 ms apart"):
         F.validate_demonstration(samples, np.tile(p[0], (20_001, 1)))
+
+
+def test_a_csv_line_is_read_only_up_to_its_limit(tmp_path, monkeypatch):
+    """A file without line breaks was read whole into one string: lines are bounded."""
+    monkeypatch.setattr(F, "MAX_LINE_CHARS", 1000)
+    path = tmp_path / "one_line.csv"
+    path.write_text("t,x,y,z,qw,qx,qy,qz\n" + "0," * 100_000)
+    with pytest.raises(DemoFormatError, match="one_line.csv, line 2: longer than 1000 characters"):
+        F.read_csv(path)
+
+
+def test_infeasible_contexts_are_read_from_regular_files_only(tmp_path):
+    import os
+
+    for name in ("labels.npz", "labels.h5"):
+        path = tmp_path / name
+        os.mkfifo(path)
+        message = refusal_without_blocking(lambda path=path: F.read_infeasible_contexts(path), path)
+        assert message.endswith(f"{name}: not a regular file (a FIFO, device or socket)"), message

@@ -164,6 +164,8 @@ MAX_JOINTS = 32
 #: Longest metadata JSON text (bytes) and deepest nesting of its objects and arrays.
 MAX_METADATA_BYTES = 2**20
 MAX_METADATA_DEPTH = 32
+#: Longest line of a CSV file (characters): a metadata comment line and its prefix.
+MAX_LINE_CHARS = MAX_METADATA_BYTES + 64
 
 #: Plausibility limits on a demonstration's (and a plan's) motion, applied at every entry point
 #: (:func:`check_motion`). Generous for a person guiding an arm or a teleoperated robot (the
@@ -761,14 +763,23 @@ def read_csv(
     """
     path, quat_order, source = _reader_setup(path, quat_order)
     try:
-        with open(path, encoding="utf-8-sig") as f:  # line by line: memory bounded by MAX_SAMPLES
-            return _parse_csv(f, source, quat_order, min_length, quat_tol)
+        with open(path, encoding="utf-8-sig") as f:  # line by line: memory bounded by the limits
+            return _parse_csv(_bounded_lines(f, source), source, quat_order, min_length, quat_tol)
     except FileNotFoundError:
         raise DemoFormatError(f"{source}: no such file") from None
     except UnicodeDecodeError:
         raise DemoFormatError(f"{source}: not a UTF-8 text file") from None
     except OSError as exc:
         raise DemoFormatError(f"{source}: cannot read ({exc.strerror})") from None
+
+
+def _bounded_lines(f: Any, source: str) -> Iterator[str]:
+    """The lines of a text file, refusing one longer than :data:`MAX_LINE_CHARS` (a file with
+    no line breaks would otherwise be read whole into one string)."""
+    for lineno, line in enumerate(iter(lambda: f.readline(MAX_LINE_CHARS + 1), ""), start=1):
+        if len(line) > MAX_LINE_CHARS:
+            raise DemoFormatError(f"{source}, line {lineno}: longer than {MAX_LINE_CHARS} characters")
+        yield line
 
 
 def _parse_csv(
@@ -1580,6 +1591,8 @@ def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.
         If the stored contexts are malformed (each is checked like a demonstration's context).
     """
     path = Path(path)
+    if not path.is_dir():
+        check_regular_file(path)
     fmt = fmt or guess_format(path)
     source = str(path)
     raw: Any = None
