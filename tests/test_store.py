@@ -1107,3 +1107,25 @@ def test_add_reads_a_fifo_without_waiting_or_taking_the_session(tmp_path):
     assert proc.returncode == 1 and f"{fifo}: not a regular file" in proc.stderr, proc.stderr
     with Session.open(tmp_path / "sess") as s:
         assert s.n_events == 0
+
+
+def test_a_configuration_whose_aliases_explode_is_refused(tmp_path):
+    """Nine levels of YAML aliases, each repeating the last nine times, made a 500-byte
+    configuration expand to 387 million strings: ``session new`` ran out of memory. Aliases that
+    expand modestly still work."""
+    from alpromp.store import load_config
+
+    levels = ['  - &l0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    levels += [f"  - &l{k} [{', '.join([f'*l{k - 1}'] * 9)}]" for k in range(1, 9)]
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text("name: x\ndescription:\n" + "\n".join(levels) + "\n")
+    assert bomb.stat().st_size < 1000
+    with pytest.raises(SessionError, match="bomb.yaml: the configuration expands to more than 100000"):
+        load_config(bomb)
+    recursive = tmp_path / "recursive.yaml"
+    recursive.write_text("description: &d [a, *d]\n")
+    with pytest.raises(SessionError, match="expands to more than"):
+        load_config(recursive)
+    modest = tmp_path / "modest.yaml"
+    modest.write_text("region: &r {x: [0.3, 0.6], y: [-0.2, 0.2]}\ndescription: [*r, *r]\n")
+    assert load_config(modest)["description"][1]["x"] == [0.3, 0.6]

@@ -1,6 +1,7 @@
 """Session configuration: the YAML file a teaching session is created from, checked.
 
-:func:`load_config` reads the file (``yaml.safe_load``); :func:`learner_kwargs_from_config`
+:func:`load_config` reads the file (``yaml.safe_load``, after checking that its aliases do not
+expand it beyond :data:`MAX_CONFIG_VALUES` values); :func:`learner_kwargs_from_config`
 splits it into the learner's keyword arguments and the session's own options (``name``,
 ``description``, ``snapshot_every``, ``footprint``), checking the task region (numbers or
 expressions like ``-pi`` and ``pi/2``, ``lo < hi``, no unknown keys, with a "did you mean")
@@ -27,6 +28,10 @@ __all__ = ["DEFAULT_SNAPSHOT_EVERY", "SESSION_KEYS", "learner_kwargs_from_config
 SESSION_KEYS = ("name", "description", "snapshot_every", "footprint")
 #: Events between two snapshots, unless the configuration says otherwise.
 DEFAULT_SNAPSHOT_EVERY = 20
+#: Longest configuration file (characters), and most values it may expand to: YAML aliases can
+#: make a file of a few hundred bytes expand to billions of values (a "billion laughs").
+MAX_CONFIG_CHARS = 2**20
+MAX_CONFIG_VALUES = 100_000
 
 _PI_RE = re.compile(r"^\s*([+-]?)\s*(\d*\.?\d*)\s*\*?\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
 
@@ -48,6 +53,35 @@ def _number(value: Any, what: str) -> float:
     raise ValueError(f"{what}: expected a number (or e.g. 'pi/2'), got {value!r}")
 
 
+def _expanded_size(root: Any) -> int:
+    """How many values a composed YAML document becomes once its aliases are expanded (each
+    alias counts as a copy of its anchor's node), counted without expanding them; a recursive
+    alias counts as too many."""
+    import yaml
+
+    sizes: dict[int, int] = {}
+
+    def size(node: Any) -> int:
+        key = id(node)
+        if key in sizes:
+            if sizes[key] < 0:  # met again inside itself: an infinite document
+                return MAX_CONFIG_VALUES + 1
+            return sizes[key]
+        sizes[key] = -1
+        children: list[Any] = []
+        if isinstance(node, yaml.SequenceNode):
+            children = node.value
+        elif isinstance(node, yaml.MappingNode):
+            children = [n for pair in node.value for n in pair]
+        total = 1
+        for child in children:
+            total = min(total + size(child), MAX_CONFIG_VALUES + 1)
+        sizes[key] = total
+        return total
+
+    return 0 if root is None else size(root)
+
+
 def load_config(path: str | Path) -> dict[str, Any]:
     """Read a YAML (or JSON) session configuration file.
 
@@ -67,7 +101,15 @@ def load_config(path: str | Path) -> dict[str, Any]:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise SessionError(f"{path}: cannot read configuration ({exc.strerror})") from None
+    if len(text) > MAX_CONFIG_CHARS:
+        raise SessionError(f"{path}: longer than {MAX_CONFIG_CHARS // 2**10} KiB; not a configuration")
     try:
+        size = _expanded_size(yaml.compose(text, Loader=yaml.SafeLoader))
+        if size > MAX_CONFIG_VALUES:
+            raise SessionError(
+                f"{path}: the configuration expands to more than {MAX_CONFIG_VALUES} values "
+                "(YAML aliases repeating others?)"
+            )
         cfg = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise SessionError(f"{path}: invalid YAML ({exc})") from None
