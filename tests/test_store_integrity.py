@@ -287,3 +287,41 @@ def test_a_damaged_last_sequence_number_is_a_problem_not_a_crash(tmp_path):
     run_sql(path / "session.sqlite", "UPDATE sqlite_sequence SET seq = 'many' WHERE name = 'events'")
     with Session.open(path, read_only=True) as s:
         assert s.verify() == [(3, "the log's last sequence number (sqlite_sequence) is damaged")]
+
+
+def test_a_forged_array_header_is_refused_before_anything_is_allocated(tmp_path):
+    """An event whose poses BLOB declares 10^12 samples, with its checksum forged to match: the
+    header is checked against the BLOB's size before NumPy allocates the array."""
+    import io
+    import tracemalloc
+
+    import numpy as np
+
+    from alpromp.store import _dumps, _event_checksum
+
+    path = tmp_path / "sess"
+    with new_session(tmp_path, "fake", snapshot_every=0) as s:
+        add_demos(s, 1)
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (10**12, 7)})
+    forged = buf.getvalue() + bytes(56)
+    con = sqlite3.connect(path / "session.sqlite")
+    kind, ctx, data, times = con.execute(
+        "SELECT kind, context, data, times FROM events WHERE seq = 1"
+    ).fetchone()
+    payload = json.loads(data)
+    payload.pop("checksum")
+    payload["checksum"] = _event_checksum(kind, ctx, _dumps(payload), times, forged)
+    con.execute("DROP TRIGGER events_append_only_update")
+    con.execute("UPDATE events SET poses = ?, data = ? WHERE seq = 1", (forged, _dumps(payload)))
+    con.commit()
+    con.close()
+    tracemalloc.start()
+    try:
+        damaged = r"event 1 \(demonstration\) is damaged: its arrays cannot be read"
+        with Session.open(path, read_only=True) as s, pytest.raises(SessionError, match=damaged):
+            s.events()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 2**20, peak

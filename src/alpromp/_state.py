@@ -18,12 +18,22 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-__all__ = ["array_digest", "from_npy", "json_safe", "pack", "references", "resolve", "to_npy"]
+__all__ = [
+    "array_digest",
+    "from_npy",
+    "json_safe",
+    "pack",
+    "read_npy_header",
+    "references",
+    "resolve",
+    "to_npy",
+]
 
 _ARRAY = "__ndarray__"
 
@@ -54,8 +64,32 @@ def to_npy(array: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+def read_npy_header(stream: Any) -> tuple[tuple[int, ...], np.dtype]:
+    """The shape and type an ``.npy`` stream declares, read from its header (version 1 or 2, as
+    NumPy writes numeric arrays); the stream is left at the start of the data.
+
+    Raises
+    ------
+    ValueError
+        If the stream does not start with such a header.
+    """
+    fmt = np.lib.format
+    try:
+        version = fmt.read_magic(stream)
+        read_header = {(1, 0): fmt.read_array_header_1_0, (2, 0): fmt.read_array_header_2_0}[version]
+        shape, _, dtype = read_header(stream)
+    except (ValueError, KeyError, EOFError, SyntaxError, TypeError):
+        raise ValueError("not an .npy array of format version 1 or 2") from None
+    return shape, dtype
+
+
 def from_npy(data: bytes) -> np.ndarray:
-    """Inverse of :func:`to_npy`; raises ``ValueError`` for bytes that are not one."""
+    """Inverse of :func:`to_npy`; raises ``ValueError`` for bytes that are not one, and, before
+    allocating anything, for a header that declares objects or more data than the bytes hold."""
+    stream = io.BytesIO(data)
+    shape, dtype = read_npy_header(stream)
+    if dtype.hasobject or math.prod(shape) * dtype.itemsize > len(data) - stream.tell():
+        raise ValueError("not an .npy array (objects, or a header that declares more data than it holds)")
     try:
         return np.load(io.BytesIO(data), allow_pickle=False)
     except Exception as exc:  # numpy header, pickle refusal and truncation errors alike

@@ -109,6 +109,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from alpromp._state import read_npy_header
 from alpromp._validation import parse_number
 from alpromp.context import PlanarContextMap
 from alpromp.poses import wxyz_to_xyzw, xyzw_to_wxyz
@@ -989,13 +990,10 @@ def _npz_checked_members(path: Path, source: str) -> set[str]:
 def _npy_header_checked(stream: Any, size: int, what: str) -> None:
     """Read an ``.npy`` header from ``stream`` and refuse the array it declares if it holds
     objects, exceeds the limits or needs more bytes than the ``size`` it is stored in."""
-    fmt = np.lib.format
     try:
-        version = fmt.read_magic(stream)
-        read_header = {(1, 0): fmt.read_array_header_1_0, (2, 0): fmt.read_array_header_2_0}[version]
-        shape, _, dtype = read_header(stream)
-    except (ValueError, KeyError, EOFError, SyntaxError, TypeError):
-        raise DemoFormatError(f"{what} is not an .npy array of this format (version 1 or 2)") from None
+        shape, dtype = read_npy_header(stream)
+    except ValueError as exc:
+        raise DemoFormatError(f"{what} is {exc}") from None
     if dtype.hasobject:
         raise DemoFormatError(f"{what} holds Python objects, which are never read")
     _declared_size_checked(shape, dtype.itemsize, what)

@@ -108,7 +108,7 @@ from typing import Any
 import numpy as np
 
 from alpromp import __version__
-from alpromp._state import json_safe, pack, references, resolve, to_npy
+from alpromp._state import from_npy, json_safe, pack, references, resolve, to_npy
 from alpromp.config import DEFAULT_SNAPSHOT_EVERY, SESSION_KEYS, learner_kwargs_from_config, load_config
 from alpromp.context import REGION_TOLERANCE, TaskRegion
 from alpromp.errors import ReplayWarning, SchemaVersionError, SessionError, SessionLockedError
@@ -369,9 +369,8 @@ def _array_to_blob(arr: np.ndarray) -> bytes:
 
 
 def _blob_to_array(blob: bytes | None) -> np.ndarray | None:
-    if blob is None:
-        return None
-    return np.load(io.BytesIO(blob), allow_pickle=False)
+    """A stored array (``.npy`` bytes), its header checked before anything is allocated."""
+    return None if blob is None else from_npy(blob)
 
 
 #: Learner classes a session may name, by dotted path. Opening a session imports and calls
@@ -833,6 +832,10 @@ class Session:
         out = []
         for seq, k, created, ctx, data, times, poses in self.conn.execute(sql + " ORDER BY seq", args):
             parsed, _, problem = _verify_row(k, ctx, data, times, poses)
+            try:
+                times, poses = _blob_to_array(times), _blob_to_array(poses)
+            except ValueError as exc:  # forged bytes whose checksum was forged too
+                problem = problem or f"its arrays cannot be read ({exc})"
             if problem is not None:
                 raise self._damaged(f"{seq} ({k})", problem)
             out.append(
@@ -842,8 +845,8 @@ class Session:
                     created_at=created,
                     context=None if ctx is None else np.array(json.loads(ctx), dtype=float),
                     data=parsed,
-                    times=_blob_to_array(times),
-                    poses=_blob_to_array(poses),
+                    times=times,
+                    poses=poses,
                 )
             )
         return out
