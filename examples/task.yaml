@@ -47,3 +47,8 @@ hyper:
 
 # Session option: cache the learner state every this many events (0: only on close).
 snapshot_every: 20
+
+# Session option: how near (metres in x and y, radians in yaw) a demonstration or an infeasible
+# label must be to a proposal to answer it (default [0.02, 0.05]): the object stands where the
+# teacher put it, not exactly where it was proposed.
+answer_tolerance: [0.02, 0.05]

@@ -1129,3 +1129,54 @@ def test_a_configuration_whose_aliases_explode_is_refused(tmp_path):
     modest = tmp_path / "modest.yaml"
     modest.write_text("region: &r {x: [0.3, 0.6], y: [-0.2, 0.2]}\ndescription: [*r, *r]\n")
     assert load_config(modest)["description"][1]["x"] == [0.3, 0.6]
+
+
+def test_a_proposal_is_answered_by_a_measured_pose_near_it(tmp_path):
+    """A proposal counted as answered only by a context equal within 1e-6, with no yaw wrap: a
+    teacher who measured where the object really stood never cleared any. Now the nearest open
+    proposal within the answer tolerance (2 cm, 0.05 rad by default, yaw modulo 2 pi) is."""
+    with new_session(tmp_path, "fake") as s:
+        # the log alone decides what is pending: proposals and labels written directly
+        def propose(*contexts):
+            s._append("proposal", data={"batch_size": len(contexts), "contexts": [list(c) for c in contexts]})
+
+        def label(context):
+            s._append("infeasible", context=np.array(context, dtype=float))
+
+        propose([0.50, 0.00, 1.00], [0.55, 0.00, -math.pi])
+        label([0.512, 0.008, 1.03])  # measured 1.4 cm and 0.03 rad away: answers the first
+        np.testing.assert_array_equal(s.pending(), [[0.55, 0.0, -math.pi]])
+        label([0.55, 0.0, math.pi - 0.01])  # +pi is -pi
+        assert s.pending().shape == (0, 3)
+        propose([0.40, 0.10, 0.0], [0.415, 0.10, 0.0])  # neighbours 1.5 cm apart
+        label([0.412, 0.10, 0.0])  # nearer the second: only that one is answered
+        np.testing.assert_array_equal(s.pending(), [[0.40, 0.10, 0.0]])
+        propose([0.40, 0.10, 0.0])  # the same proposal again, as `next` twice gives
+        label([0.43, 0.10, 0.0])  # 3 cm away: answers nothing
+        assert len(s.pending()) == 2
+        label([0.40, 0.10, 0.0])  # answers the proposal and its repeat
+        assert s.pending().shape == (0, 3)
+
+
+def test_the_answer_tolerance_is_a_checked_session_option(tmp_path):
+    with new_session(tmp_path, "fake", answer_tolerance=[0.0, 0.0]) as s:
+        s._append("proposal", data={"batch_size": 1, "contexts": [[0.5, 0.0, 0.2]]})
+        s._append("infeasible", context=np.array([0.5, 0.001, 0.2]))
+        assert len(s.pending()) == 1  # only the same pose answers now
+        s._append("infeasible", context=np.array([0.5, 0.0, 0.2]))
+        assert len(s.pending()) == 0
+    for bad in ([0.02], [-0.01, 0.05], "0.02,0.05", [0.02, float("nan")]):
+        with pytest.raises(SessionError, match="answer_tolerance must be"):
+            new_session(tmp_path, "fake", name="bad", answer_tolerance=bad)
+
+
+def test_printed_contexts_read_back_to_the_same_pose_and_pi_is_accepted(tmp_path):
+    """``next`` printed ``--context ...,-3.14159265359``, which reads back as +pi."""
+    from alpromp.formats import exact_context, parse_context
+
+    for c in ([0.55, -0.1, -math.pi], [0.1 + 0.2, 1 / 3, math.pi - 1e-15]):
+        np.testing.assert_array_equal(parse_context(exact_context(c)), c)
+    np.testing.assert_array_equal(parse_context("0.5, 0, -pi"), [0.5, 0.0, -math.pi])
+    np.testing.assert_array_equal(parse_context("0.5 0 pi/2"), [0.5, 0.0, math.pi / 2])
+    with pytest.raises(ValueError, match="cannot parse context"):
+        parse_context("pi, 0, 0")  # an angle is a yaw, not a position

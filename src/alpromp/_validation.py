@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import math
+import re
+
 import numpy as np
+
+_PI_RE = re.compile(r"^\s*([+-]?)\s*(\d*\.?\d*)\s*\*?\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
 
 
 def as_finite_array(x: object, name: str, ndim: int | None = None) -> np.ndarray:
@@ -56,3 +61,23 @@ def parse_number(text: str) -> float:
     if "_" in text:
         raise ValueError(f"{text!r} is not a number (it contains '_')")
     return float(text)
+
+
+def parse_angle(text: str) -> float:
+    """An angle (radians) from text: a number as :func:`parse_number` reads it, or a multiple of
+    pi such as ``pi``, ``-pi``, ``pi/2``, ``2*pi``, ``-0.5pi``.
+
+    Raises
+    ------
+    ValueError
+        If ``text`` is neither.
+    """
+    try:
+        return parse_number(text)
+    except ValueError:
+        m = _PI_RE.match(text.lower())
+        if m is None:
+            raise ValueError(f"{text!r} is not a number (nor a multiple of pi such as 'pi/2')") from None
+    sign, factor, divisor = m.groups()
+    out = (float(factor) if factor else 1.0) * math.pi / float(divisor or 1.0)
+    return -out if sign == "-" else out

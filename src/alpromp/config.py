@@ -3,9 +3,9 @@
 :func:`load_config` reads the file (``yaml.safe_load``, after checking that its aliases do not
 expand it beyond :data:`MAX_CONFIG_VALUES` values); :func:`learner_kwargs_from_config`
 splits it into the learner's keyword arguments and the session's own options (``name``,
-``description``, ``snapshot_every``, ``footprint``), checking the task region (numbers or
-expressions like ``-pi`` and ``pi/2``, ``lo < hi``, no unknown keys, with a "did you mean")
-and the options. ``examples/task.yaml`` documents every key. :class:`alpromp.store.Session`
+``description``, ``snapshot_every``, ``footprint``, ``answer_tolerance``), checking the task
+region (numbers or expressions like ``-pi`` and ``pi/2``, ``lo < hi``, no unknown keys, with a
+"did you mean") and the options. ``examples/task.yaml`` documents every key. :class:`alpromp.store.Session`
 validates the learner parameters themselves when it creates a session.
 """
 
@@ -14,26 +14,23 @@ from __future__ import annotations
 import contextlib
 import difflib
 import math
-import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from alpromp._validation import parse_angle
 from alpromp.errors import SessionError
-from alpromp.formats import parse_number
 
 __all__ = ["DEFAULT_SNAPSHOT_EVERY", "SESSION_KEYS", "learner_kwargs_from_config", "load_config"]
 
 #: The session's own options in a configuration (everything else is the learner's).
-SESSION_KEYS = ("name", "description", "snapshot_every", "footprint")
+SESSION_KEYS = ("name", "description", "snapshot_every", "footprint", "answer_tolerance")
 #: Events between two snapshots, unless the configuration says otherwise.
 DEFAULT_SNAPSHOT_EVERY = 20
 #: Longest configuration file (characters), and most values it may expand to: YAML aliases can
 #: make a file of a few hundred bytes expand to billions of values (a "billion laughs").
 MAX_CONFIG_CHARS = 2**20
 MAX_CONFIG_VALUES = 100_000
-
-_PI_RE = re.compile(r"^\s*([+-]?)\s*(\d*\.?\d*)\s*\*?\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
 
 
 def _number(value: Any, what: str) -> float:
@@ -44,12 +41,7 @@ def _number(value: Any, what: str) -> float:
         return float(value)
     if isinstance(value, str):
         with contextlib.suppress(ValueError):
-            return parse_number(value)
-        m = _PI_RE.match(value.lower())
-        if m:
-            sign, factor, divisor = m.groups()
-            out = (float(factor) if factor else 1.0) * math.pi / (float(divisor or 1.0))
-            return -out if sign == "-" else out
+            return parse_angle(value)
     raise ValueError(f"{what}: expected a number (or e.g. 'pi/2'), got {value!r}")
 
 
@@ -130,9 +122,10 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
         numbers or expressions like ``-pi``), ``strategy`` (a name of :mod:`alpromp.strategies`),
         ``seed``, ``object_height``, ``n_initial`` and any other learner parameter at the top
         level or under ``hyper``;
-        session options ``name``, ``description``, ``snapshot_every`` and ``footprint`` (the
+        session options ``name``, ``description``, ``snapshot_every``, ``footprint`` (the
         object's outline seen from above, ``[x_min, x_max, y_min, y_max]`` in its own frame,
-        metres; drawn on the pictures).
+        metres; drawn on the pictures) and ``answer_tolerance`` (``[metres, radians]``: how
+        near a demonstration or infeasible label must be to a proposal to answer it).
 
     Returns
     -------
@@ -185,7 +178,23 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     options["snapshot_every"] = snapshot_every
     if options.get("footprint") is not None:
         options["footprint"] = _footprint(options["footprint"])
+    if options.get("answer_tolerance") is not None:
+        options["answer_tolerance"] = _answer_tolerance(options["answer_tolerance"])
     return kwargs, options
+
+
+def _answer_tolerance(value: Any) -> list[float]:
+    """The ``answer_tolerance`` option checked: ``[metres, radians]``, finite and >= 0."""
+    msg = "config: answer_tolerance must be [metres, radians], two numbers >= 0 (e.g. [0.02, 0.05])"
+    if isinstance(value, str | bytes) or not isinstance(value, list | tuple) or len(value) != 2:
+        raise SessionError(msg)
+    try:
+        tol = [_number(v, "config: answer_tolerance") for v in value]
+    except ValueError as exc:
+        raise SessionError(str(exc)) from None
+    if not all(math.isfinite(v) and v >= 0 for v in tol):
+        raise SessionError(f"{msg}; got {value!r}")
+    return tol
 
 
 def _footprint(value: Any) -> list[float]:

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from alpromp._state import json_safe
-from alpromp._validation import check_contexts, parse_number
+from alpromp._validation import check_contexts, parse_angle, parse_number
 from alpromp.poses import (
     align_hemisphere,
     align_to_clusters,
@@ -115,7 +115,8 @@ class PlanarContextMap:
         Parameters
         ----------
         value : str or array-like
-            ``"x,y,yaw"`` (commas and/or whitespace) or three numbers.
+            ``"x,y,yaw"`` (commas and/or whitespace; the yaw may be a multiple of pi such as
+            ``pi/2``, see :func:`alpromp._validation.parse_angle`) or three numbers.
         source : str
             Where the value came from, for error messages.
 
@@ -132,7 +133,7 @@ class PlanarContextMap:
         if isinstance(value, str):
             parts = [p for p in value.replace(",", " ").split() if p]
             try:
-                arr = np.array([parse_number(p) for p in parts], dtype=float)
+                arr = np.array([*map(parse_number, parts[:2]), *map(parse_angle, parts[2:])], dtype=float)
             except ValueError:
                 raise ValueError(f"{source}: cannot parse context {value!r}; expected 'x,y,yaw'") from None
         else:

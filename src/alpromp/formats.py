@@ -128,6 +128,7 @@ __all__ = [
     "check_regular_file",
     "parse_context",
     "format_context",
+    "exact_context",
     "plan_metadata",
     "parse_number",
     "read_csv",
@@ -371,6 +372,12 @@ def format_context(context: Any) -> str:
     """``x=... y=... yaw=...`` (4 decimals): how the CLI and the web page name a context."""
     x, y, yaw = (float(v) for v in np.asarray(context, dtype=float).reshape(3))
     return f"x={x:.4f} y={y:.4f} yaw={yaw:.4f}"
+
+
+def exact_context(context: Any) -> str:
+    """A context as ``x,y,yaw`` text that :func:`parse_context` reads back to the same floats
+    (``repr`` precision: a yaw of -pi stays -pi, where 12 digits would read back as +pi)."""
+    return ",".join(repr(float(v)) for v in np.asarray(context, dtype=float).reshape(3))
 
 
 def plan_metadata(plan: Any, planned_by: str) -> dict[str, Any]:

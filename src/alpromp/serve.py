@@ -70,6 +70,7 @@ from alpromp.formats import (
     QUAT_ORDERS,
     DemoFormatError,
     Demonstration,
+    exact_context,
     format_context,
     plan_metadata,
     write_csv,
@@ -238,11 +239,6 @@ def _display_name(filename: str | None) -> str:
     return name or "upload"
 
 
-def _exact(context: np.ndarray) -> str:
-    """A context as ``x,y,yaw`` that parses back to the same floats."""
-    return ",".join(repr(float(v)) for v in context)
-
-
 # --------------------------------------------------------------------------------------------
 # views
 # --------------------------------------------------------------------------------------------
@@ -384,7 +380,7 @@ class _Site:
                 {
                     "number": i + 1,
                     "text": _fmt_context(c),
-                    "exact": _exact(c),
+                    "exact": exact_context(c),
                     "cli": format_context(c),
                 }
                 for i, c in enumerate(pending)
@@ -683,7 +679,11 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
         allow_outside = _flag(form, "allow_outside")
         quat_order = _quat_order(_text(form, "quat_order") or "wxyz", allow_none=False)
         p = await run_in_threadpool(site.plan, context, allow_outside)
-        query = {"context": _exact(context), "quat_order": quat_order, "allow_outside": int(allow_outside)}
+        query = {
+            "context": exact_context(context),
+            "quat_order": quat_order,
+            "allow_outside": int(allow_outside),
+        }
         duration = float(p.times[-1] - p.times[0])
         return JSONResponse(
             {

@@ -110,7 +110,7 @@ import numpy as np
 from alpromp import __version__
 from alpromp._state import from_npy, json_safe, pack, references, resolve, to_npy
 from alpromp.config import DEFAULT_SNAPSHOT_EVERY, SESSION_KEYS, learner_kwargs_from_config, load_config
-from alpromp.context import REGION_TOLERANCE, TaskRegion
+from alpromp.context import REGION_TOLERANCE, PlanarContextMap, TaskRegion
 from alpromp.errors import ReplayWarning, SchemaVersionError, SessionError, SessionLockedError
 from alpromp.formats import (
     DemoFormatError,
@@ -621,6 +621,7 @@ class Session:
             "description": options.get("description") or "",
             "snapshot_every": options["snapshot_every"],
             "footprint": options.get("footprint"),
+            "answer_tolerance": options.get("answer_tolerance"),
             "user_config": json.loads(_dumps(dict(config))),
         }
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -1391,18 +1392,30 @@ class Session:
     def pending(self) -> np.ndarray:
         """Proposed contexts not yet answered by a demonstration or infeasible label.
 
-        A proposal counts as answered by a later event whose context equals it within
-        ``1e-6``. Returns an array of shape ``(n, 3)``.
+        A later event answers the open proposal nearest to its context among those within the
+        session's ``answer_tolerance`` (metres in x and y, radians in yaw, taken modulo 2 pi;
+        by default :data:`~alpromp.context.REGION_TOLERANCE`, 2 cm and 0.05 rad), so a teacher
+        who measures where the object really stands still answers the proposal; that proposal
+        proposed again meanwhile (an identical repeat) is answered with it. Returns an array of
+        shape ``(n, 3)``.
         """
-        open_: list[np.ndarray] = []
+        tol = np.array(self.config.get("answer_tolerance") or REGION_TOLERANCE, dtype=float)
+        tol = np.maximum(tol[[0, 0, 1]], 1e-9)  # x, y, yaw; a zero tolerance: only the same pose
+        open_ = np.zeros((0, 3))
         # contexts only: the demonstrations' arrays are not read (status stays cheap)
         for kind, ctx, data in self.conn.execute("SELECT kind, context, data FROM events ORDER BY seq"):
             if kind == "proposal":
-                open_.extend(np.asarray(json.loads(data)["contexts"], dtype=float).reshape(-1, 3))
-            elif ctx is not None:
-                c = np.array(json.loads(ctx), dtype=float)
-                open_ = [p for p in open_ if not np.allclose(p, c, atol=1e-6, rtol=0)]
-        return np.array(open_, dtype=float).reshape(-1, 3)
+                proposed = np.asarray(json.loads(data)["contexts"], dtype=float).reshape(-1, 3)
+                open_ = np.concatenate([open_, proposed])
+            elif ctx is not None and len(open_):
+                offset = open_ - np.array(json.loads(ctx), dtype=float)
+                offset[:, 2] = PlanarContextMap.wrap_yaw(offset[:, 2])
+                scaled = np.abs(offset) / tol
+                within = np.flatnonzero(np.max(scaled, axis=1) <= 1.0)
+                if within.size:
+                    nearest = open_[within[np.argmin(np.sum(scaled[within] ** 2, axis=1))]]
+                    open_ = open_[~np.all(np.abs(open_ - nearest) <= 1e-9, axis=1)]
+        return open_
 
     def status(self) -> dict[str, Any]:
         """The learner's status plus session information.

@@ -31,6 +31,7 @@ from alpromp.formats import (
     QUAT_ORDERS,
     DemoFormatError,
     Demonstration,
+    exact_context,
     format_context,
     plan_metadata,
     read_demo,
@@ -198,8 +199,7 @@ def _print_proposals(contexts: Any) -> None:
     """One line per proposed context, flushed: the teacher reads it while the picture is drawn."""
     for i, c in enumerate(contexts):
         click.echo(
-            f"demonstrate {i + 1}/{len(contexts)}: {format_context(c)}   "
-            f"(--context {c[0]:.12g},{c[1]:.12g},{c[2]:.12g})"
+            f"demonstrate {i + 1}/{len(contexts)}: {format_context(c)}   (--context {exact_context(c)})"
         )
     sys.stdout.flush()
 
