@@ -1180,3 +1180,20 @@ def test_printed_contexts_read_back_to_the_same_pose_and_pi_is_accepted(tmp_path
     np.testing.assert_array_equal(parse_context("0.5 0 pi/2"), [0.5, 0.0, math.pi / 2])
     with pytest.raises(ValueError, match="cannot parse context"):
         parse_context("pi, 0, 0")  # an angle is a yaw, not a position
+
+
+def test_a_configuration_without_frame_gets_the_default_learner(tmp_path):
+    """A configuration that left out ``frame`` silently got the paper's base-frame learner (the
+    rule for sessions from before ``frame`` existed): a new session writes every default out."""
+    from alpromp.context import TaskRegion
+    from alpromp.learner import ActiveLearner
+
+    region = {"x": [0.35, 0.8], "y": [-0.25, 0.25]}
+    with Session.create(tmp_path / "s", {"region": region}) as s:
+        stored = s.config["learner_params"]
+        expected = ActiveLearner(TaskRegion(x=(0.35, 0.8), y=(-0.25, 0.25))).get_params()
+        assert stored["frame"] == "object" == s.learner.frame
+        assert stored.keys() == expected.keys()
+        assert {k: stored[k] for k in ("plan_selection", "likelihood", "grasp_source")} == {
+            k: expected[k] for k in ("plan_selection", "likelihood", "grasp_source")
+        }

@@ -596,14 +596,21 @@ class Session:
         kwargs, options = learner_kwargs_from_config(config)
         kwargs["task_region"] = {k: list(v) for k, v in kwargs.pop("region").items()}
         try:
-            known = set(inspect.signature(lcls).parameters)
+            signature = inspect.signature(lcls).parameters
         except (TypeError, ValueError):  # pragma: no cover - builtins
-            known = set()
+            signature = {}
+        known = set(signature)
         unknown = sorted(set(kwargs) - known) if known else []
         if unknown:
             close = difflib.get_close_matches(unknown[0], sorted(known | set(SESSION_KEYS)), n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise SessionError(f"config: unknown parameter(s) {unknown}{hint}")
+        # every parameter the configuration leaves out takes the class's default, written out:
+        # ``from_params`` reads parameters without ``frame`` as a session from before ``frame``
+        # existed (the paper's base-frame learner), which a new configuration is not
+        for name, parameter in signature.items():
+            if name not in kwargs and parameter.default is not inspect.Parameter.empty:
+                kwargs[name] = parameter.default
         try:
             learner = _make_learner(lcls, kwargs)
             params = learner.get_params()
