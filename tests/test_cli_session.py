@@ -243,3 +243,24 @@ def test_next_draws_in_process_without_matplotlib_and_an_unwritable_picture_is_a
     assert "warning: the picture could not be written" in proc.stderr and "No such file" in proc.stderr
     with Session.open(sess, read_only=True) as s:
         assert s.status()["n_proposals"] == 3  # the API's, the drawn one's and the unwritable one's
+
+
+def test_config_shows_every_parameter_and_the_named_configuration(tmp_path):
+    """``status`` never said which learner a session uses; ``config`` shows it all."""
+    from alpromp.configurations import get_configuration
+    from alpromp.store import load_config
+
+    alpromp("session", "new", tmp_path / "default", "--config", EXAMPLE)
+    shown = one_json(alpromp("session", "config", tmp_path / "default", "--json"))
+    assert shown["configuration"] == "default" and shown["learner_params"]["frame"] == "object"
+    assert shown["answer_tolerance"] == [0.02, 0.05]
+    assert shown["learner_class"] == "alpromp.learner.ActiveLearner"
+    assert "configuration:  default" in alpromp("session", "status", tmp_path / "default").stdout
+    assert "learner_params:" in alpromp("session", "config", tmp_path / "default").stdout
+    paper = get_configuration("paper")
+    cfg = load_config(EXAMPLE)
+    cfg["hyper"] = {**cfg["hyper"], **paper.learner_params, "library_params": paper.library_params}
+    (tmp_path / "paper.json").write_text(json.dumps(cfg))
+    alpromp("session", "new", tmp_path / "paper", "--config", tmp_path / "paper.json")
+    assert one_json(alpromp("session", "config", tmp_path / "paper", "--json"))["configuration"] == "paper"
+    assert one_json(alpromp("session", "status", tmp_path / "paper", "--json"))["configuration"] == "paper"

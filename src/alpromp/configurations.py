@@ -48,9 +48,12 @@ its reported numbers use other seeds (see README).
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
-__all__ = ["ABLATION", "CONFIGURATIONS", "Configuration", "get_configuration"]
+__all__ = ["ABLATION", "CONFIGURATIONS", "Configuration", "get_configuration", "learner_configuration"]
 
 FIRST_EXECUTOR = {"ik_check": "every_waypoint", "over_speed": "refuse"}
 
@@ -178,3 +181,28 @@ def get_configuration(name: str) -> Configuration:
         raise ValueError(
             f"unknown configuration {name!r}; choose one of {', '.join(CONFIGURATIONS)}"
         ) from None
+
+
+def learner_configuration(learner_params: Mapping[str, Any]) -> str | None:
+    """The named configuration whose learner and library options ``learner_params`` (an
+    ``ActiveLearner``'s ``get_params()``, as a session stores it) hold, or None.
+
+    Configurations that differ only in how the simulated robot executes or checks a plan have
+    the same learner (``paper-first-executor`` and ``paper``; ``support-weighted`` and
+    ``default``): the later name is given, ``paper`` or ``default``.
+    """
+    from alpromp.library import ProMPLibrary
+
+    library = {
+        name: p.default
+        for name, p in inspect.signature(ProMPLibrary).parameters.items()
+        if p.default is not inspect.Parameter.empty
+    }
+    library.update(learner_params.get("library_params") or {})
+    found = None
+    for c in CONFIGURATIONS.values():
+        if all(learner_params.get(k) == v for k, v in c.learner_params.items()) and all(
+            library.get(k) == v for k, v in c.library_params.items()
+        ):
+            found = c.name
+    return found

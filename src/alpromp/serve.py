@@ -260,6 +260,7 @@ def _status_view(st: dict[str, Any], config: dict[str, Any]) -> list[dict[str, s
     threshold = config.get("learner_params", {}).get("stop_threshold")
     stop = bool(st.get("stop"))
     rows = [
+        ("Configuration", str(st.get("configuration")), "alpromp session config shows every parameter"),
         ("Demonstrations", str(st.get("n_demos")), ""),
         ("ProMPs", str(st.get("n_promps")), ""),
         ("Infeasible", str(st.get("n_infeasible")), ""),

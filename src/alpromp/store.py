@@ -110,6 +110,7 @@ import numpy as np
 from alpromp import __version__
 from alpromp._state import from_npy, json_safe, pack, references, resolve, to_npy
 from alpromp.config import DEFAULT_SNAPSHOT_EVERY, SESSION_KEYS, learner_kwargs_from_config, load_config
+from alpromp.configurations import learner_configuration
 from alpromp.context import REGION_TOLERANCE, PlanarContextMap, TaskRegion
 from alpromp.errors import ReplayWarning, SchemaVersionError, SessionError, SessionLockedError
 from alpromp.formats import (
@@ -937,6 +938,14 @@ class Session:
         """The task region as a dict ``{"x": [lo, hi], "y": [lo, hi], "yaw": [lo, hi]}``."""
         return _region_of(self.config["learner_params"])
 
+    @property
+    def configuration_name(self) -> str:
+        """The named configuration (:mod:`alpromp.configurations`) the session's learner
+        parameters equal, ``"custom"`` if none, ``"-"`` for a learner class of the user's."""
+        if self.config["learner_class"] != DEFAULT_LEARNER:
+            return "-"
+        return learner_configuration(self.config["learner_params"]) or "custom"
+
     def new_learner(self) -> Any:
         """A fresh learner with the session's parameters and no data."""
         return _make_learner(self.learner_class, self.config["learner_params"])
@@ -1432,8 +1441,8 @@ class Session:
         dict
             The learner's ``status()`` (``n_demos``, ``n_promps``, ``n_infeasible``,
             ``max_greatest_mahalanobis``, ``coverage``, ``stop``) and ``path``, ``name``,
-            ``strategy``, ``n_events``, ``n_proposals``, ``pending``, ``created_at``,
-            ``last_event_at``.
+            ``configuration`` (:attr:`configuration_name`), ``strategy``, ``n_events``,
+            ``n_proposals``, ``pending``, ``created_at``, ``last_event_at``.
         """
         damaged = self.verify()  # hashes every event's bytes; parses none of the arrays
         if damaged:
@@ -1446,6 +1455,7 @@ class Session:
         st.update(
             path=str(self.path),
             name=self.config.get("name"),
+            configuration=self.configuration_name,
             strategy=params.get("strategy"),
             n_events=sum(counts.values()),
             n_proposals=counts.get("proposal", 0),

@@ -8,6 +8,7 @@ A typical loop::
     alpromp session add my-task demo.bag --topic /tool_pose --context 0.6,0.1,0.3   # a ROS bag
     alpromp session infeasible my-task --context 0.7,0.2,3.0
     alpromp session status my-task
+    alpromp session config my-task          # every parameter, and the named configuration
     alpromp session plan my-task --context 0.5,0.0,1.2 --out traj.csv
     alpromp session plan my-task --context 0.5,0.0,1.2 --out plan.bag   # a ROS 2 bag folder
     alpromp session export my-task --format hdf5 demos.h5
@@ -351,6 +352,7 @@ def status(directory: Path, as_json: bool) -> None:
     cov = st.get("coverage")
     lines = [
         f"session:        {st['path']} ({st.get('name')})",
+        f"configuration:  {st.get('configuration')} (`alpromp session config` shows it all)",
         f"strategy:       {st.get('strategy')}",
         f"demonstrations: {st.get('n_demos')}",
         f"ProMPs:         {st.get('n_promps')}",
@@ -362,6 +364,32 @@ def status(directory: Path, as_json: bool) -> None:
         "stopping criterion: " + ("met" if st.get("stop") else "not met"),
     ]
     click.echo("\n".join(lines))
+
+
+@group.command()
+@session_dir
+@json_option
+@_fail_cleanly
+def config(directory: Path, as_json: bool) -> None:
+    """The session's configuration: the named configuration its learner equals (default, paper,
+    ...), every learner parameter as stored at creation, and the session's options."""
+    with Session.open(directory, read_only=True) as s:
+        shown = {
+            "name": s.config.get("name"),
+            "description": s.config.get("description"),
+            "configuration": s.configuration_name,
+            "learner_class": s.config["learner_class"],
+            "created_at": s.config.get("created_at"),
+            "created_by": f"alpromp {s.config.get('alpromp_version')}",
+            **{k: s.config.get(k) for k in ("snapshot_every", "footprint", "answer_tolerance")},
+            "learner_params": s.config["learner_params"],
+        }
+    if as_json:
+        _emit(shown)
+        return
+    import yaml
+
+    click.echo(yaml.safe_dump(jsonable(shown), sort_keys=False, default_flow_style=None).rstrip())
 
 
 @group.command()
