@@ -183,16 +183,24 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     return kwargs, options
 
 
+def _numbers(value: Any, n: int, msg: str, what: str) -> list[float]:
+    """``n`` finite numbers (or pi expressions) from a list option, or ``SessionError(msg)``."""
+    if isinstance(value, str | bytes) or not isinstance(value, list | tuple) or len(value) != n:
+        raise SessionError(msg)
+    try:
+        numbers = [_number(v, what) for v in value]
+    except ValueError as exc:
+        raise SessionError(str(exc)) from None
+    if not all(math.isfinite(v) for v in numbers):
+        raise SessionError(f"{msg}; got {value!r}")
+    return numbers
+
+
 def _answer_tolerance(value: Any) -> list[float]:
     """The ``answer_tolerance`` option checked: ``[metres, radians]``, finite and >= 0."""
     msg = "config: answer_tolerance must be [metres, radians], two numbers >= 0 (e.g. [0.02, 0.05])"
-    if isinstance(value, str | bytes) or not isinstance(value, list | tuple) or len(value) != 2:
-        raise SessionError(msg)
-    try:
-        tol = [_number(v, "config: answer_tolerance") for v in value]
-    except ValueError as exc:
-        raise SessionError(str(exc)) from None
-    if not all(math.isfinite(v) and v >= 0 for v in tol):
+    tol = _numbers(value, 2, msg, "config: answer_tolerance")
+    if min(tol) < 0:
         raise SessionError(f"{msg}; got {value!r}")
     return tol
 
@@ -200,12 +208,7 @@ def _answer_tolerance(value: Any) -> list[float]:
 def _footprint(value: Any) -> list[float]:
     """The ``footprint`` option checked: ``[x_min, x_max, y_min, y_max]`` (m, object frame)."""
     msg = "config: footprint must be [x_min, x_max, y_min, y_max] (metres, in the object's frame)"
-    if isinstance(value, str | bytes) or not isinstance(value, list | tuple) or len(value) != 4:
-        raise SessionError(msg)
-    try:
-        box = [_number(v, "config: footprint") for v in value]
-    except ValueError as exc:
-        raise SessionError(str(exc)) from None
-    if not all(math.isfinite(v) for v in box) or not (box[0] < box[1] and box[2] < box[3]):
+    box = _numbers(value, 4, msg, "config: footprint")
+    if not (box[0] < box[1] and box[2] < box[3]):
         raise SessionError(f"{msg}, with x_min < x_max and y_min < y_max; got {value!r}")
     return box
