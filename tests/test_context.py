@@ -308,3 +308,22 @@ def test_start_pose_model_is_the_start_seen_from_each_object(rng):
         np.testing.assert_allclose(covs[c, 0], empirical, atol=2e-5)
     with pytest.raises(ValueError, match="not fitted"):
         StartPoseModel().condition_poses(ctx)
+
+
+def test_a_yaw_beyond_two_pi_is_refused_as_likely_degrees():
+    """A yaw typed in degrees (34) was wrapped to 2.58 rad and learned; 6.0 rad is still a yaw."""
+    from alpromp.formats import DemoFormatError, parse_context
+
+    with pytest.raises(
+        ValueError, match=r"typed: the yaw is beyond 2 pi.*degrees\? \(34 degrees are 0.5934 rad\)"
+    ):
+        PlanarContextMap.parse("0.5, 0.0, 34", source="typed")
+    np.testing.assert_allclose(PlanarContextMap.parse([0.5, 0.0, 6.0]), [0.5, 0.0, 6.0 - 2 * np.pi])
+    np.testing.assert_array_equal(PlanarContextMap.parse([0.5, 0.0, -2 * np.pi]), [0.5, 0.0, 0.0])
+    # what a file holds is not quoted back
+    with pytest.raises(DemoFormatError) as err:
+        parse_context("0.5,0,123.25", source="file.csv, line 1", echo=False)
+    assert "123.25" not in str(err.value) and "degrees" in str(err.value)
+    with pytest.raises(DemoFormatError) as err:
+        parse_context("0.5,oops,1", source="file.csv, line 1", echo=False)
+    assert "oops" not in str(err.value)

@@ -518,3 +518,13 @@ def test_add_demonstration_validates_like_every_other_entry_point():
     learner.add_demonstration(far, *fake_demo(far)[::-1], allow_outside=True)
     learner.add_infeasible([REGION.x[1] + 0.1, 0.1, 0.0], allow_outside=True)
     assert learner.n_demos == 1 and len(learner.infeasible_) == 1
+
+
+def test_a_context_yaw_in_degrees_is_refused_by_the_learner():
+    learner = ActiveLearner(REGION, seed=0)
+    t, p = fake_demo([0.5, 0.0, 0.3])
+    with pytest.raises(ValueError, match="beyond 2 pi.*degrees"):
+        learner.add_demonstration([0.5, 0.0, 17.2], p, t)
+    with pytest.raises(ValueError, match="beyond 2 pi.*degrees"):
+        learner.add_infeasible([0.5, 0.0, 90.0], allow_outside=True)
+    assert learner.n_demos == 0 and not learner.infeasible_

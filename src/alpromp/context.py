@@ -109,7 +109,7 @@ class PlanarContextMap:
         return (np.asarray(yaw, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
     @classmethod
-    def parse(cls, value: Any, *, source: str = "context") -> np.ndarray:
+    def parse(cls, value: Any, *, source: str = "context", echo: bool = True) -> np.ndarray:
         """Parse and validate one context ``(x, y, yaw)`` typed by a person or read from a file.
 
         Parameters
@@ -119,6 +119,9 @@ class PlanarContextMap:
             ``pi/2``, see :func:`alpromp._validation.parse_angle`) or three numbers.
         source : str
             Where the value came from, for error messages.
+        echo : bool
+            Whether messages may quote the value: yes for what a person typed, no for what a
+            file holds.
 
         Returns
         -------
@@ -128,14 +131,16 @@ class PlanarContextMap:
         Raises
         ------
         ValueError
-            If the value is not three finite numbers, naming ``source``.
+            If the value is not three finite numbers, or its yaw lies beyond 2 pi (see
+            :meth:`check_radians`), naming ``source``.
         """
         if isinstance(value, str):
             parts = [p for p in value.replace(",", " ").split() if p]
             try:
                 arr = np.array([*map(parse_number, parts[:2]), *map(parse_angle, parts[2:])], dtype=float)
             except ValueError:
-                raise ValueError(f"{source}: cannot parse context {value!r}; expected 'x,y,yaw'") from None
+                shown = f" {value!r}" if echo else ""
+                raise ValueError(f"{source}: cannot parse context{shown}; expected 'x,y,yaw'") from None
         else:
             try:
                 arr = np.asarray(value, dtype=float).reshape(-1)
@@ -144,9 +149,25 @@ class PlanarContextMap:
         if arr.shape != (3,):
             raise ValueError(f"{source}: context must have 3 values (x, y, yaw), got {arr.size}")
         if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{source}: context has non-finite values {arr.tolist()}")
+            shown = f" {arr.tolist()}" if echo else ""
+            raise ValueError(f"{source}: context has non-finite values{shown}")
         yaw = float(arr[2])
+        cls.check_radians(yaw, source, echo=echo)
         return np.array([arr[0], arr[1], yaw if -math.pi <= yaw < math.pi else float(cls.wrap_yaw(yaw))])
+
+    @staticmethod
+    def check_radians(yaw: float, source: str = "context", *, echo: bool = True) -> None:
+        """Refuse a yaw beyond 2 pi in magnitude: almost surely degrees (34 is 34 degrees, not
+        34 rad wrapped to 2.58 rad); ``echo`` as in :meth:`parse`.
+
+        Raises
+        ------
+        ValueError
+            Naming ``source`` and, with ``echo``, what the value is in radians.
+        """
+        if abs(yaw) > 2 * math.pi + 1e-9:
+            hint = f" ({yaw:g} degrees are {math.radians(yaw):.4g} rad)" if echo else ""
+            raise ValueError(f"{source}: the yaw is beyond 2 pi; yaw is in radians: is it in degrees?{hint}")
 
     # ------------------------------------------------------------------ the map g
     @staticmethod

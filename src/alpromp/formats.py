@@ -391,17 +391,18 @@ def plan_metadata(plan: Any, planned_by: str) -> dict[str, Any]:
     }
 
 
-def parse_context(value: Any, *, source: str = "context") -> np.ndarray:
+def parse_context(value: Any, *, source: str = "context", echo: bool = True) -> np.ndarray:
     """Parse and validate a planar context ``(x, y, yaw)``: :meth:`PlanarContextMap.parse
     <alpromp.context.PlanarContextMap.parse>` with its errors raised as :class:`DemoFormatError`.
 
     Raises
     ------
     DemoFormatError
-        If the value is not three finite numbers.
+        If the value is not three finite numbers or its yaw lies beyond 2 pi (degrees?);
+        ``echo=False`` (for what a file holds) keeps the value out of the message.
     """
     try:
-        return PlanarContextMap.parse(value, source=source)
+        return PlanarContextMap.parse(value, source=source, echo=echo)
     except ValueError as exc:
         raise DemoFormatError(str(exc)) from None
 
@@ -525,7 +526,7 @@ def validate_demonstration(
     fix = drift > 1e-12
     poses[fix, 3:] /= norms[fix, None]
     if context is not None:
-        context = parse_context(context, source=f"{source}: context")
+        context = parse_context(context, source=f"{source}: context", echo=False)
     meta = check_metadata(metadata, source=source)
     if joint_positions is not None:
         joint_positions = _checked_joint_positions(joint_positions, n, source)
@@ -810,7 +811,7 @@ def _parse_csv(
             if not sep:
                 continue
             if key == "context":
-                context = parse_context(value.strip(), source=f"{source}, line {lineno}")
+                context = parse_context(value.strip(), source=f"{source}, line {lineno}", echo=False)
             elif key == "metadata":
                 metadata = parse_metadata(value, source=f"{source}, line {lineno}")
             continue
@@ -1620,7 +1621,9 @@ def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.
             lines = [ln.strip() for ln in table.read_text(encoding="utf-8").splitlines() if ln.strip()]
             if lines and lines[0].replace(" ", "") == "x,y,yaw":
                 lines = lines[1:]
-            rows = [parse_context(ln, source=f"{table}, row {i + 1}") for i, ln in enumerate(lines)]
+            rows = [
+                parse_context(ln, source=f"{table}, row {i + 1}", echo=False) for i, ln in enumerate(lines)
+            ]
             return np.array(rows, dtype=float).reshape(-1, 3)
     else:
         raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
@@ -1631,7 +1634,7 @@ def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.
     except ValueError:
         raise DemoFormatError(f"{source}: infeasible_contexts must be an (n, 3) array") from None
     return np.array(
-        [parse_context(c, source=f"{source}: infeasible context {i}") for i, c in enumerate(rows)]
+        [parse_context(c, source=f"{source}: infeasible context {i}", echo=False) for i, c in enumerate(rows)]
     )
 
 

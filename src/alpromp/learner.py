@@ -400,6 +400,7 @@ class ActiveLearner:
         ctx = check_contexts(context, "context")
         if len(ctx) != 1:
             raise ValueError(f"{method} takes exactly one context")
+        PlanarContextMap.check_radians(float(ctx[0, 2]))
         if not allow_outside:
             self.task_region.check(ctx, REGION_TOLERANCE)
         return ctx

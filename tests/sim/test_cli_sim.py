@@ -51,8 +51,10 @@ def test_contexts_are_parsed_as_everywhere_else(tmp_path) -> None:
     from alpromp.formats import read_csv
 
     out = tmp_path / "demo.csv"
-    res = CliRunner().invoke(group, ["demonstrate", "--context", "0.55,0.05,6.6", "--out", str(out)])
+    res = CliRunner().invoke(group, ["demonstrate", "--context", "0.55,0.05,6.2", "--out", str(out)])
     assert res.exit_code == 0, res.output
-    assert np.allclose(read_csv(out).context, [0.55, 0.05, 6.6 - 2 * np.pi])
+    assert np.allclose(read_csv(out).context, [0.55, 0.05, 6.2 - 2 * np.pi])
     res = CliRunner().invoke(group, ["render", "--context", "0_0.6,0,0", "--out", str(tmp_path / "x.png")])
     assert res.exit_code == 2 and "cannot parse context" in res.output
+    res = CliRunner().invoke(group, ["demonstrate", "--context", "0.55,0.05,6.6", "--out", str(out)])
+    assert res.exit_code == 2 and "is it in degrees?" in res.output  # beyond 2 pi
