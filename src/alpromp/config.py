@@ -1,6 +1,6 @@
 """Session configuration: the YAML file a teaching session is created from, checked.
 
-:func:`load_config` reads the file (``yaml.safe_load``, after checking that its aliases do not
+:func:`load_config` reads the file (PyYAML's safe loader, after checking that its aliases do not
 expand it beyond :data:`MAX_CONFIG_VALUES` values); :func:`learner_kwargs_from_config`
 splits it into the learner's keyword arguments and the session's own options (``name``,
 ``description``, ``snapshot_every``, ``footprint``, ``answer_tolerance``), checking the task
@@ -95,16 +95,19 @@ def load_config(path: str | Path) -> dict[str, Any]:
         raise SessionError(f"{path}: cannot read configuration ({exc.strerror})") from None
     if len(text) > MAX_CONFIG_CHARS:
         raise SessionError(f"{path}: longer than {MAX_CONFIG_CHARS // 2**10} KiB; not a configuration")
-    try:
-        size = _expanded_size(yaml.compose(text, Loader=yaml.SafeLoader))
-        if size > MAX_CONFIG_VALUES:
+    loader = yaml.SafeLoader(text)
+    try:  # composed once: its size is counted before the document is built from it
+        node = loader.get_single_node()
+        if _expanded_size(node) > MAX_CONFIG_VALUES:
             raise SessionError(
                 f"{path}: the configuration expands to more than {MAX_CONFIG_VALUES} values "
                 "(YAML aliases repeating others?)"
             )
-        cfg = yaml.safe_load(text)
+        cfg = None if node is None else loader.construct_document(node)
     except yaml.YAMLError as exc:
         raise SessionError(f"{path}: invalid YAML ({exc})") from None
+    finally:
+        loader.dispose()
     if cfg is None:
         cfg = {}
     if not isinstance(cfg, dict):

@@ -632,21 +632,28 @@ def parse_metadata(text: str | bytes, *, source: str = "metadata") -> dict[str, 
         If the text is longer than :data:`MAX_METADATA_BYTES`, not JSON, not an object, or
         nested deeper than :data:`MAX_METADATA_DEPTH`.
     """
-    if len(text) > MAX_METADATA_BYTES:
-        raise DemoFormatError(f"{source}: metadata is longer than {MAX_METADATA_BYTES // 2**10} KiB")
-    too_deep = DemoFormatError(f"{source}: metadata is nested deeper than {MAX_METADATA_DEPTH} levels")
+    _metadata_size_checked(len(text), source)
     try:
         value = json.loads(text)
     except RecursionError:  # nested beyond Python's own recursion limit
-        raise too_deep from None
+        raise _too_deep(source) from None
     except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as exc:
         where = f" ({exc.msg}, position {exc.pos})" if isinstance(exc, json.JSONDecodeError) else ""
         raise DemoFormatError(f"{source}: metadata is not valid JSON{where}") from None
     if _depth(value) > MAX_METADATA_DEPTH:
-        raise too_deep
+        raise _too_deep(source)
     if not isinstance(value, dict):
         raise DemoFormatError(f"{source}: metadata must be a JSON object")
     return value
+
+
+def _metadata_size_checked(n_chars: int, source: str) -> None:
+    if n_chars > MAX_METADATA_BYTES:
+        raise DemoFormatError(f"{source}: metadata is longer than {MAX_METADATA_BYTES // 2**10} KiB")
+
+
+def _too_deep(source: str) -> DemoFormatError:
+    return DemoFormatError(f"{source}: metadata is nested deeper than {MAX_METADATA_DEPTH} levels")
 
 
 def check_metadata(metadata: Mapping[str, Any] | None, *, source: str = "metadata") -> dict[str, Any]:
@@ -662,11 +669,13 @@ def check_metadata(metadata: Mapping[str, Any] | None, *, source: str = "metadat
         text = json.dumps(meta, allow_nan=False)
     except (TypeError, ValueError, RecursionError) as exc:
         raise DemoFormatError(f"{source}: metadata is not JSON-serialisable ({exc})") from None
-    parse_metadata(text, source=source)  # the same limits as metadata read from a file
+    _metadata_size_checked(len(text), source)  # the same limits as metadata read from a file
+    if _depth(meta) > MAX_METADATA_DEPTH:
+        raise _too_deep(source)
     return meta
 
 
-def check_regular_file(path: Path, source: str | None = None) -> None:
+def check_regular_file(path: Path) -> None:
     """Refuse anything but a regular file (or a link to one): a FIFO, a device or a socket
     would block the read or never end. A missing path passes (the reader reports it).
 
@@ -681,7 +690,7 @@ def check_regular_file(path: Path, source: str | None = None) -> None:
         return
     if not stat.S_ISREG(mode):
         kind = "a folder" if stat.S_ISDIR(mode) else "a FIFO, device or socket"
-        raise DemoFormatError(f"{source or path}: not a regular file ({kind})")
+        raise DemoFormatError(f"{path}: not a regular file ({kind})")
 
 
 def _checked_joint_positions(values: Any, n: int, source: str) -> np.ndarray:
@@ -1032,7 +1041,7 @@ def read_npz(
     names = _npz_checked_members(path, source)
     prefixes = sorted({k.split("/", 1)[0] for k in names if "/" in k})
     if max_demos is not None and "poses" not in names and len(prefixes) > max_demos:
-        raise _too_many(str(source), max_demos, len(prefixes))
+        raise _too_many(source, max_demos, len(prefixes))
     try:
         archive = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError, zipfile.BadZipFile):
@@ -1275,7 +1284,7 @@ def read_hdf5(
         if not groups:
             raise DemoFormatError(f"{source}: no demonstration groups (expected demo_0000, ...)")
         if max_demos is not None and len(groups) > max_demos:
-            raise _too_many(str(source), max_demos, len(groups))
+            raise _too_many(source, max_demos, len(groups))
         demos = []
         for g in groups:
             src = f"{source}, group {g.name}"
