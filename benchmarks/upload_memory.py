@@ -8,11 +8,13 @@ arrays), the peak allocation of one ``/api/add`` request for:
   positions over 599 s, as a compressed NPZ (read, validated, learned and logged);
 * ``npz_bomb``: a compressed NPZ whose poses declare 10 million samples of zeros (refused);
 * ``hdf5_bomb``: an HDF5 file whose datasets declare 10 million samples and were never
-  written (refused).
+  written (refused). The page reads an HDF5 upload in a child process, which ``tracemalloc``
+  does not see; ``hdf5_bomb_read`` is the peak of that read (``formats.read_demo``) in this
+  process.
 
 Prints a table and ends with one machine-readable line::
 
-    largest_mb=<f> npz_bomb_mb=<f> hdf5_bomb_mb=<f>
+    largest_mb=<f> npz_bomb_mb=<f> hdf5_bomb_mb=<f> hdf5_bomb_read_mb=<f>
 
 Run ``python benchmarks/upload_memory.py`` (about 10 s on 2 cores).
 """
@@ -22,6 +24,7 @@ from __future__ import annotations
 import sys
 import tempfile
 import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -51,14 +54,23 @@ def largest_upload(path: Path) -> Path:
     return path
 
 
-def peak_mb(client: TestClient, path: Path) -> tuple[float, int]:
+def peak_mb(call: Callable[[], object]) -> tuple[float, object]:
+    """The peak allocation (MB) of ``call()`` and what it returned (or raised)."""
     tracemalloc.start()
     try:
-        files = {"file": (path.name, path.read_bytes())}
-        res = client.post("/api/add", files=files, headers={S.ACTION_HEADER: "1"})
-        return tracemalloc.get_traced_memory()[1] / 1e6, res.status_code
+        try:
+            result: object = call()
+        except F.DemoFormatError as exc:
+            result = exc
+        return tracemalloc.get_traced_memory()[1] / 1e6, result
     finally:
         tracemalloc.stop()
+
+
+def upload(client: TestClient, path: Path) -> int:
+    """The HTTP status of uploading ``path`` at the page."""
+    files = {"file": (path.name, path.read_bytes())}
+    return client.post("/api/add", files=files, headers={S.ACTION_HEADER: "1"}).status_code
 
 
 def main() -> None:
@@ -74,8 +86,11 @@ def main() -> None:
         with TestClient(S.create_app(tmp / "sess"), base_url="http://127.0.0.1:8000") as client:
             print(f"{'upload':<10} {'file MB':>8} {'HTTP':>5} {'peak MB':>8}")
             for name, path in files.items():
-                results[name], status = peak_mb(client, path)
+                results[name], status = peak_mb(lambda path=path: upload(client, path))
                 print(f"{name:<10} {path.stat().st_size / 1e6:8.2f} {status:5d} {results[name]:8.1f}")
+        results["hdf5_bomb_read"], refusal = peak_mb(lambda: F.read_demo(files["hdf5_bomb"]))
+        assert isinstance(refusal, F.DemoFormatError), refusal
+        print(f"{'hdf5_bomb read in this process':<30} {results['hdf5_bomb_read']:8.1f} MB (refused)")
     print(" ".join(f"{k}_mb={v:.1f}" for k, v in results.items()))
 
 
