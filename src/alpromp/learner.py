@@ -505,6 +505,15 @@ class ActiveLearner(Parameters):
         verdicts = None if passed is None else np.asarray(passed, dtype=bool).reshape(-1)
         return self.success_model_.predict(ctx, verdicts)
 
+    def plan_success(self, contexts: object, passed: object = None) -> np.ndarray:
+        """Predicted chance ``(C,)`` that the library's plans at ``contexts`` succeed
+        (:attr:`Plan.p_success`): 0 where the robot's check refused the plan (it is not executed),
+        else :meth:`success_probability` given the check's verdicts ``passed`` (None: unchecked)."""
+        p = self.success_probability(contexts, passed)
+        if passed is None:
+            return p
+        return np.where(np.asarray(passed, dtype=bool).reshape(-1), p, 0.0)
+
     def region_success(self, level: float = 0.9) -> SuccessEstimate:
         """Predicted success over the feasible part of the task region: the region grid's
         contexts whose :meth:`feasible_probability` is at least one half (all of them before the
@@ -823,10 +832,10 @@ class ActiveLearner(Parameters):
         for rank, pair in enumerate(ranked[: 1 if check is None else max_tries]):
             plan = self._shortest_turn_plan(model, ctx, pair, phase, rate_hz, rank)
             if check is None:
-                return replace(plan, p_success=float(self.success_probability(ctx)[0]))
+                return replace(plan, p_success=float(self.plan_success(ctx)[0]))
             reason = check(plan.times, plan.poses, ctx[0])
             if reason is None:
-                p = float(self.success_probability(ctx, [True])[0])
+                p = float(self.plan_success(ctx, [True])[0])
                 return replace(plan, refusals=tuple(refusals), p_success=p)
             refusals.append(reason)
             first = first or plan

@@ -178,12 +178,29 @@ class SuiteTrial:
         return self.strategy + (PRACTICE_SUFFIX if self.practice else "")
 
 
-def _evaluate(learner, job: SuiteTrial, world, executor: dict, check, seen: dict) -> dict:
-    """Plan and execute every test pose; ``seen`` maps a plan at a test pose to an earlier outcome
-    of the same plan there (an unchanged ProMP plans the same trajectory again)."""
-    status, reason, passed, confidence, p_success = [], [], [], [], []
+def _plan(learner, ctx: np.ndarray, check, plans: dict):
+    """``learner.plan(ctx, check=check)``, remembered in ``plans`` by the demonstrations the
+    library was fitted on.
+
+    The trials of a group share their seed and configuration, so the same demonstrations in the
+    same order give the same library, and the same plan: a practising learner whose strategy
+    ignores practice outcomes plans what its plain twin did. Only ``p_success``, which weighs
+    the practice outcomes too, is not the twin's (see :meth:`~alpromp.learner.ActiveLearner.plan_success`).
+    """
+    key = (np.asarray(learner.contexts_, dtype=float).tobytes(), np.asarray(ctx, dtype=float).tobytes())
+    if key not in plans:
+        plans[key] = learner.plan(ctx, check=check)
+    return plans[key]
+
+
+def _evaluate(learner, job: SuiteTrial, world, executor: dict, check, shared: dict) -> dict:
+    """Plan and execute every test pose. ``shared["seen"]`` maps a plan at a test pose to an
+    earlier outcome of the same plan there (an unchanged ProMP plans the same trajectory again),
+    ``shared["plans"]`` the library's demonstrations to its plans (:func:`_plan`)."""
+    status, reason, passed, confidence = [], [], [], []
+    seen = shared["seen"]
     for i, ctx in enumerate(job.tests):
-        plan = learner.plan(ctx, check=check)
+        plan = _plan(learner, ctx, check, shared["plans"])
         key = plan_key(plan.times, plan.poses, ctx)
         if key not in seen:
             out = run_episode(plan.times, plan.poses, ctx, job.exec_seed, i, world, executor)
@@ -195,13 +212,13 @@ def _evaluate(learner, job: SuiteTrial, world, executor: dict, check, seen: dict
         reason.append(r)
         passed.append(bool(plan.passed) if check is not None else None)
         confidence.append(float(plan.confidence))
-        p_success.append(float(plan.p_success))
+    p_success = learner.plan_success(job.tests, None if check is None else passed)
     return {
         "status": status,
         "reason": reason,
         "check_passed": passed,
         "confidence": confidence,
-        "p_success": p_success,
+        "p_success": [float(p) for p in p_success],
     }
 
 
@@ -224,7 +241,7 @@ def run_suite_trial(job: SuiteTrial, shared: dict | None = None) -> dict:
     pool = resolve_pool(job.pool)
     learner = job.config.learner(job.strategy, job.seed)
     shared = shared or _shared(job)
-    world, check, seen = shared["world"], shared["check"], shared["seen"]
+    world, check = shared["world"], shared["check"]
     executor = dict(job.config.executor)
     sizes = sorted(set(job.sizes))
     selected, results, practised = [], [], []
@@ -234,8 +251,8 @@ def run_suite_trial(job: SuiteTrial, shared: dict | None = None) -> dict:
         demonstrated = label_from_pool(learner, pool, ctx)
         selected.append({"context": [float(v) for v in ctx], "demonstrated": demonstrated})
         if demonstrated and learner.n_demos in sizes:
-            practised += practice(learner, job, world, executor, check)
-            episodes = _evaluate(learner, job, world, executor, check, seen)
+            practised += practice(learner, job, world, executor, check, shared["plans"])
+            episodes = _evaluate(learner, job, world, executor, check, shared)
             results.append(
                 {
                     "n_demos": learner.n_demos,
@@ -256,23 +273,23 @@ def run_suite_trial(job: SuiteTrial, shared: dict | None = None) -> dict:
     }
 
 
-def practice(learner, job: SuiteTrial, world, executor: dict, check) -> list[dict]:
-    """``job.practice`` practice trials: the robot tries its own plan where its predicted chance
-    of success is most uncertain and records the outcome (:meth:`~alpromp.learner.ActiveLearner.add_outcome`).
+def practice(learner, job: SuiteTrial, world, executor: dict, check, plans: dict) -> list[dict]:
+    """``job.practice`` practice trials: the robot tries its own plan at uniformly random
+    contexts of the region and records the outcome
+    (:meth:`~alpromp.learner.ActiveLearner.add_outcome`).
 
-    The contexts are the ``job.practice`` of a seeded random sample of the region (8 candidates
-    per trial) with the largest ``p (1 - p)``; a plan the check refuses is a failure without
-    moving. The pose errors are their own (seeded apart from the test poses').
+    Uniform, so that the outcomes are an unbiased sample of the region's success, which is what
+    the stop rule estimates (contexts chosen where the predicted success is most uncertain, the
+    first design, were mostly where the check refuses, and taught the check factor instead of the
+    physical one). The contexts are seeded by the trial and the size; a plan the check refuses is
+    a failure without moving. The pose errors are their own (seeded apart from the test poses').
     """
     if not job.practice:
         return []
     rng = np.random.default_rng([job.seed, 13, learner.n_demos])
-    candidates = learner.task_region.sample(8 * job.practice, rng)
-    p = learner.success_probability(candidates)
-    chosen = candidates[np.argsort(-(p * (1.0 - p)), kind="stable")[: job.practice]]
     done = []
-    for j, ctx in enumerate(chosen):
-        plan = learner.plan(ctx, check=check)
+    for j, ctx in enumerate(learner.task_region.sample(job.practice, rng)):
+        plan = _plan(learner, ctx, check, plans)
         success = False
         if plan.passed:
             index = 1_000_000 + 1000 * learner.n_demos + j  # apart from the test poses' indices
@@ -532,11 +549,11 @@ def run_trial_group(jobs: list[SuiteTrial]) -> list[dict]:
 
 def _shared(job: SuiteTrial) -> dict:
     """What trials of ``job``'s task, configuration and index share: the world, the memoised plan
-    check and the outcomes seen."""
+    check, the outcomes seen and the plans made (:func:`_plan`)."""
     from alpromp.sim.tasks import get_task
 
     world = get_task(job.task).world(job.exec_seed)
-    return {"world": world, "check": job.config.plan_check(world), "seen": {}}
+    return {"world": world, "check": job.config.plan_check(world), "seen": {}, "plans": {}}
 
 
 def trial_groups(jobs: list[SuiteTrial]) -> list[list[SuiteTrial]]:
