@@ -750,7 +750,7 @@ def test_a_second_writer_behind_a_deleted_lock_cannot_write_a_stale_view(tmp_pat
 def test_bit_rot_in_a_stored_demonstration_is_detected(tmp_path):
     """Issue 9.6: a z of 0.13 that became 2.4e307 in the stored poses is caught on opening and by
     `session verify`, which names the event; an intact session verifies clean."""
-    from alpromp.store import _array_to_blob, _blob_to_array
+    from alpromp.store.database import array_to_blob, blob_to_array
 
     with new_session(tmp_path, "fake", snapshot_every=0) as s:
         add_demos(s, 3)
@@ -758,10 +758,10 @@ def test_bit_rot_in_a_stored_demonstration_is_detected(tmp_path):
         target = s.events(kind="demonstration")[1].seq
     db = tmp_path / "sess" / "session.sqlite"
     con = sqlite3.connect(db)
-    poses = _blob_to_array(con.execute("SELECT poses FROM events WHERE seq = ?", (target,)).fetchone()[0])
+    poses = blob_to_array(con.execute("SELECT poses FROM events WHERE seq = ?", (target,)).fetchone()[0])
     poses[5, 2] = 2.4e307
     con.execute("DROP TRIGGER events_append_only_update")  # bit rot does not ask the triggers
-    con.execute("UPDATE events SET poses = ? WHERE seq = ?", (_array_to_blob(poses), target))
+    con.execute("UPDATE events SET poses = ? WHERE seq = ?", (array_to_blob(poses), target))
     con.commit()
     con.close()
     with (

@@ -297,7 +297,7 @@ def test_a_forged_array_header_is_refused_before_anything_is_allocated(tmp_path)
 
     import numpy as np
 
-    from alpromp.store import _dumps, _event_checksum
+    from alpromp.store.database import dumps, event_checksum
 
     path = tmp_path / "sess"
     with new_session(tmp_path, "fake", snapshot_every=0) as s:
@@ -311,9 +311,9 @@ def test_a_forged_array_header_is_refused_before_anything_is_allocated(tmp_path)
     ).fetchone()
     payload = json.loads(data)
     payload.pop("checksum")
-    payload["checksum"] = _event_checksum(kind, ctx, _dumps(payload), times, forged)
+    payload["checksum"] = event_checksum(kind, ctx, dumps(payload), times, forged)
     con.execute("DROP TRIGGER events_append_only_update")
-    con.execute("UPDATE events SET poses = ?, data = ? WHERE seq = 1", (forged, _dumps(payload)))
+    con.execute("UPDATE events SET poses = ?, data = ? WHERE seq = 1", (forged, dumps(payload)))
     con.commit()
     con.close()
     tracemalloc.start()

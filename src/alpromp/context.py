@@ -273,6 +273,35 @@ def yaw_period(symmetry: int = 1) -> float:
 REGION_TOLERANCE = (0.02, 0.05)
 
 
+class OutsideRegionError(ValueError):
+    """A context lies outside the task region by more than the tolerance (:meth:`TaskRegion.check`).
+
+    Attributes
+    ----------
+    context : ndarray of shape (3,)
+        The context ``(x, y, yaw)``.
+    region : TaskRegion
+        The region it lies outside.
+    tolerance : tuple of float
+        How far outside is accepted, ``(metres, radians)``.
+    problem : str
+        What is wrong, in words, without the way to accept it anyway (each entry point names
+        its own: a keyword, a CLI flag, a control of the page).
+    """
+
+    def __init__(self, context: Any, region: TaskRegion, tolerance: tuple[float, float]) -> None:
+        self.context = np.array(context, dtype=float)
+        self.region, self.tolerance = region, tolerance
+        x, y, yaw = (float(v) for v in self.context)
+        (x0, x1), (y0, y1), (yaw0, yaw1) = region.x, region.y, region.yaw
+        self.problem = (
+            f"context ({x:.4g}, {y:.4g}, {yaw:.4g}) lies outside the task region x [{x0:g}, {x1:g}], "
+            f"y [{y0:g}, {y1:g}] m, yaw [{yaw0:.4g}, {yaw1:.4g}] rad (tolerance {tolerance[0]:g} m, "
+            f"{tolerance[1]:g} rad); units are metres and radians"
+        )
+        super().__init__(f"{self.problem}. Pass allow_outside=True if it is meant")
+
+
 @dataclass(frozen=True)
 class TaskRegion:
     """Box of planar contexts :math:`C_d`: bounds on x, y (metres) and yaw (radians).
@@ -328,19 +357,13 @@ class TaskRegion:
 
         Raises
         ------
-        ValueError
+        OutsideRegionError
             Naming the context and the region, and the units (a context typed in cm or in
             degrees is far outside).
         """
-        x, y, yaw = (float(v) for v in check_contexts(context)[0])
-        if not self.contains([x, y, yaw], tolerance)[0]:
-            (x0, x1), (y0, y1), (yaw0, yaw1) = self.x, self.y, self.yaw
-            raise ValueError(
-                f"context ({x:.4g}, {y:.4g}, {yaw:.4g}) lies outside the task region x [{x0:g}, {x1:g}], "
-                f"y [{y0:g}, {y1:g}] m, yaw [{yaw0:.4g}, {yaw1:.4g}] rad (tolerance {tolerance[0]:g} m, "
-                f"{tolerance[1]:g} rad); units are metres and radians. Pass --allow-outside "
-                "(allow_outside=True) if it is meant"
-            )
+        ctx = check_contexts(context)[0]
+        if not self.contains(ctx, tolerance)[0]:
+            raise OutsideRegionError(ctx, self, tolerance)
 
     def project(self, contexts: object) -> np.ndarray:
         """Clip positions into the box and wrap (or clip) yaw; returns a new ``(C, 3)`` array."""

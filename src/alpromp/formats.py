@@ -111,6 +111,7 @@ import numpy as np
 
 from alpromp._state import read_npy_header
 from alpromp._validation import parse_number
+from alpromp.compat import is_flat_npz, old_hdf5_infeasible
 from alpromp.context import PlanarContextMap
 from alpromp.poses import wxyz_to_xyzw, xyzw_to_wxyz
 
@@ -1249,7 +1250,7 @@ def read_npz(
     path, quat_order, source = _reader_setup(path, quat_order)
     names = _npz_checked_members(path, source)
     prefixes = sorted({k.split("/", 1)[0] for k in names if "/" in k})
-    if max_demos is not None and "poses" not in names and len(prefixes) > max_demos:
+    if max_demos is not None and not is_flat_npz(names) and len(prefixes) > max_demos:
         raise _too_many(source, max_demos, len(prefixes))
     try:
         archive = np.load(path, allow_pickle=False)
@@ -1265,7 +1266,7 @@ def read_npz(
             except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error):
                 raise DemoFormatError(f"{source}: array {key!r} is truncated or corrupt") from None
 
-        if "poses" in keys:
+        if is_flat_npz(keys):
             return [_demo_from_mapping(load, keys.__contains__, source=source, **opts)]
         if not prefixes:
             raise DemoFormatError(
@@ -1831,8 +1832,8 @@ def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.
         with _open_hdf5(path, source) as f, _damaged_hdf5(source):  # a dataset; an attribute before
             if f.get("infeasible_contexts", getlink=True) is not None:
                 raw = _hdf5_array(f, "infeasible_contexts", source, path.stat().st_size)
-            elif "infeasible_contexts" in f.attrs:
-                raw = _hdf5_attr(f, "infeasible_contexts", source)
+            elif (old := old_hdf5_infeasible(f)) is not None:
+                raw = _hdf5_attr(f, old, source)
     elif fmt == "csv":
         table = path / "infeasible.csv" if path.is_dir() else None
         if table is not None and table.is_file():

@@ -46,6 +46,7 @@ from alpromp import acquisition
 from alpromp._params import Parameters
 from alpromp._state import json_safe
 from alpromp._validation import check_contexts
+from alpromp.compat import upgrade_learner_params
 from alpromp.context import (
     REGION_TOLERANCE,
     GraspPoseGMM,
@@ -269,18 +270,11 @@ class ActiveLearner(Parameters):
     def from_params(cls, params: dict) -> ActiveLearner:
         """Build from :meth:`get_params` output (e.g. a session configuration).
 
-        Parameters written before ``frame`` existed describe the first version's learner (base
-        frame, the paper's decaying prior) and get those settings, so an old session replays as
-        it was recorded; parameters written before ``symmetry`` existed get ``symmetry=1``, the
-        only behaviour there was.
+        Parameters of an earlier version are upgraded first
+        (:func:`alpromp.compat.upgrade_learner_params`), so an old session replays as it was
+        recorded.
         """
-        p = dict(params)
-        if "frame" not in p:
-            p["frame"] = "base"
-            p["plan_selection"] = "mahalanobis"
-            p["likelihood"] = "conditioned"
-            p["grasp_source"] = "gmm"
-            p["library_params"] = {"prior_update": "previous", **(p.get("library_params") or {})}
+        p = upgrade_learner_params(params)
         region = p.pop("task_region")
         return cls(region if isinstance(region, TaskRegion) else TaskRegion.from_dict(region), **p)
 
