@@ -28,6 +28,7 @@ from starlette.testclient import TestClient
 
 from alpromp import formats as F
 from alpromp import serve as S
+from alpromp.cli import session as C
 from alpromp.cli.session import group
 from alpromp.plotting import footprint_polygon
 from alpromp.sim import Teacher
@@ -59,9 +60,12 @@ def new_session(path: Path) -> Path:
 
 
 def page_worded(message: str, form: str | None) -> str:
-    """A CLI error as the page words it: ``--allow-outside`` named by ``form``'s checkbox."""
-    ((cli, page),) = S._outside_hint(form).items()
-    return message.replace(cli, page)
+    """A CLI error as the page words it: each refusal's flag (``--allow-outside``,
+    ``--allow-duplicate``, ``--force``, ``--context``) named by ``form``'s control instead."""
+    page = S._hints(form)
+    for kind, hint in C._HINTS.items():
+        message = message.replace(hint, page[kind])
+    return message
 
 
 def client_for(session: Path, **kwargs) -> TestClient:
@@ -321,7 +325,9 @@ def test_bad_files_show_the_cli_message_and_change_nothing(client, session, tmp_
         assert message == page_worded(cli_error("add", session, name, *flags), "upload"), name
     assert "bad.csv, line" in messages["bad.csv",] and "non-finite" in messages["bad.csv",]
     assert "unknown demonstration file type '.json'" in messages["demo.json",]
-    assert "--allow-duplicate" in messages["demo0.csv",]
+    duplicate = messages["demo0.csv",]
+    assert "identical to the one logged as event" in duplicate and "--allow-duplicate" not in duplicate
+    assert "tick \u201caccept a copy of a logged demonstration\u201d under Options" in duplicate
     outside = messages["demo0.csv", "--context", "3,0,0", "--allow-duplicate"]
     assert "outside the task region" in outside and "--allow-outside" not in outside
     assert "Tick \u201caccept a context outside the task region\u201d under Options" in outside

@@ -66,7 +66,8 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from alpromp import formats, picture
 from alpromp._isolation import IsolatedCallError, call_isolated
-from alpromp.context import PlanarContextMap, TaskRegion
+from alpromp.context import OutsideRegionError, PlanarContextMap, TaskRegion
+from alpromp.errors import DuplicateDemonstrationError, MissingContextError
 from alpromp.formats import (
     QUAT_ORDERS,
     DemoFormatError,
@@ -103,15 +104,19 @@ MAX_BATCH = 20
 #: Header that every changing request must carry (a cross-site form cannot send it).
 ACTION_HEADER = "x-alpromp-request"
 
-#: The Options checkbox of each form that stands for ``--allow-outside`` (the templates show
-#: these labels, and region errors name them, :func:`_outside_hint`).
+#: The Options checkbox of each form that accepts a context outside the task region (the
+#: templates show these labels, and region errors name them, :func:`_hints`).
 OUTSIDE_BOXES = {
     "upload": "accept a context outside the task region",
     "practice": "practised outside the task region",
     "plan": "plan outside the task region",
 }
-#: How the library's region error names the CLI flag (:meth:`alpromp.context.TaskRegion.check`).
-_CLI_OUTSIDE = "Pass --allow-outside (allow_outside=True)"
+#: The upload form's other Options checkboxes: add a copy of a logged demonstration, add a grasp
+#: far from the object (the template shows these labels, and the refusals name them).
+UPLOAD_BOXES = {
+    "duplicate": "accept a copy of a logged demonstration",
+    "force": "force: accept a grasp far from the object",
+}
 _WEB = Path(__file__).with_name("web")
 _SAFE_SUFFIX = re.compile(r"\.[A-Za-z0-9]{1,10}")
 _log = logging.getLogger(__name__)
@@ -170,32 +175,46 @@ def _json_errors(fn: Callable[[Request], Awaitable[Response]]) -> Callable[[Requ
     return wrapper
 
 
-def _outside_hint(form: str | None) -> dict[str, str]:
-    """The replacement of the region error's CLI flag by the page's control: the checkbox of
-    ``form`` (:data:`OUTSIDE_BOXES`), or for None (marking a proposal infeasible, which has none)
-    the CLI command that can."""
+def _quoted(label: str) -> str:
+    """A control's label in typographic quotes, as the page's messages name it."""
+    return f"\u201c{label}\u201d"
+
+
+def _hints(form: str | None) -> dict[type[Exception], str]:
+    """How the page words the way past each refusal it has a control for, after the refusal's
+    ``problem`` (``alpromp session`` names its flags instead): the checkboxes of ``form``
+    (:data:`OUTSIDE_BOXES`, :data:`UPLOAD_BOXES`); for None (marking a proposal infeasible,
+    which has none) the command that can."""
     if form is None:
         cli = "`alpromp session infeasible --allow-outside`"
-        return {_CLI_OUTSIDE: f"The page marks only poses in the task region; {cli}"}
-    return {_CLI_OUTSIDE: f"Tick \u201c{OUTSIDE_BOXES[form]}\u201d under Options"}
+        outside = f". The page marks only poses in the task region; {cli} if it is meant"
+    else:
+        outside = f". Tick {_quoted(OUTSIDE_BOXES[form])} under Options if it is meant"
+    duplicate, force = (_quoted(UPLOAD_BOXES[k]) for k in ("duplicate", "force"))
+    return {
+        OutsideRegionError: outside,
+        DuplicateDemonstrationError: f"; tick {duplicate} under Options to add it again",
+        GraspDistanceError: f"; tick {force} under Options to add it anyway",
+        MissingContextError: "; type its pose (x, y, yaw) in the upload form",
+    }
+
+
+def _page_message(exc: BaseException, form: str | None) -> str:
+    """The message of ``exc`` on the page: a refusal names ``form``'s control (:func:`_hints`)."""
+    for kind, hint in _hints(form).items():
+        if isinstance(exc, kind):
+            return f"{exc.problem}{hint}"  # type: ignore[attr-defined]
+    return error_message(exc)
 
 
 @contextlib.contextmanager
 def _page_controls(form: str | None) -> Iterator[None]:
-    """Session errors worded for the page: a region error names ``form``'s control
-    (:func:`_outside_hint`), not the CLI flag."""
+    """Session errors worded for the page: a refusal names ``form``'s control (:func:`_hints`),
+    not the CLI flag."""
     try:
         yield
     except (SessionError, ValueError) as exc:
-        raise _replacing_paths(exc, _outside_hint(form)) from None
-
-
-def _replacing_paths(exc: BaseException, names: dict[str, str]) -> RequestError:
-    """``exc`` as a :class:`RequestError` whose message names the upload, not its temporary file."""
-    message = error_message(exc)
-    for path, name in names.items():
-        message = message.replace(path, name)
-    return RequestError(message, _status_code(exc))
+        raise RequestError(_page_message(exc, form), _status_code(exc)) from None
 
 
 # --------------------------------------------------------------------------------------------
@@ -477,6 +496,7 @@ class _Site:
             "max_batch": MAX_BATCH,
             "max_upload_mib": MAX_UPLOAD_BYTES // 2**20,
             "outside_boxes": OUTSIDE_BOXES,
+            "upload_boxes": UPLOAD_BOXES,
         }
 
     # ------------------------------------------------------------------------- changing
@@ -513,17 +533,14 @@ class _Site:
                                 raise
                             raise RequestError(
                                 f"added {len(added)} of the {len(demos)} demonstrations of {name} first; "
-                                f"{source}: {exc}"
+                                f"{source}: {_page_message(exc, 'upload')}"
                             ) from None
                     n_demos = s.count("demonstration")
-            except GraspDistanceError as exc:  # the page's control, not the CLI flag
-                raise RequestError(
-                    f"{exc.problem}; tick \u201cforce: accept a grasp far from the object\u201d "
-                    "under Options to add it anyway"
-                ) from None
-            except Exception as exc:
-                names = {str(path): name, tmp: "(upload folder)", **_outside_hint("upload")}
-                raise _replacing_paths(exc, names) from None
+            except Exception as exc:  # naming the upload, not its temporary file
+                message = _page_message(exc, "upload")
+                for stored, shown in ((str(path), name), (tmp, "(upload folder)")):
+                    message = message.replace(stored, shown)
+                raise RequestError(message, _status_code(exc)) from None
         rec = added[-1]
         forced = "" if rec.forced is None else " (forced past the grasp check; logged with the event)"
         if len(added) == 1:

@@ -29,11 +29,13 @@ from typing import Any
 
 import click
 
-from alpromp.context import PlanarContextMap
+from alpromp.context import OutsideRegionError, PlanarContextMap
+from alpromp.errors import DuplicateDemonstrationError, MissingContextError
 from alpromp.formats import (
     QUAT_ORDERS,
     DemoFormatError,
     Demonstration,
+    GraspDistanceError,
     exact_context,
     format_context,
     format_region_success,
@@ -50,6 +52,23 @@ from alpromp.store import Session, SessionError, jsonable, load_config
 
 __all__ = ["group"]
 
+#: How this command line words the way past each refusal it has a flag for, after the
+#: refusal's ``problem`` (the web page names its controls instead).
+_HINTS: dict[type[Exception], str] = {
+    OutsideRegionError: ". Pass --allow-outside if it is meant",
+    DuplicateDemonstrationError: "; pass --allow-duplicate to add it again",
+    GraspDistanceError: "; pass --force to add it anyway",
+    MissingContextError: "; give it with --context X,Y,YAW",
+}
+
+
+def _message(exc: BaseException) -> str:
+    """The message of ``exc`` as this command line prints it: a refusal names its flag."""
+    for kind, hint in _HINTS.items():
+        if isinstance(exc, kind):
+            return f"{exc.problem}{hint}"  # type: ignore[attr-defined]
+    return str(exc)
+
 
 def _fail_cleanly(fn: Callable) -> Callable:
     """Turn library errors into click messages (exit code 1, no traceback).
@@ -64,7 +83,7 @@ def _fail_cleanly(fn: Callable) -> Callable:
         except click.ClickException:
             raise
         except (DemoFormatError, SessionError, ValueError, OSError) as exc:
-            raise click.ClickException(str(exc)) from None
+            raise click.ClickException(_message(exc)) from None
         except Exception as exc:
             if os.environ.get("ALPROMP_DEBUG"):
                 raise
@@ -350,7 +369,7 @@ def add(
                 if len(chosen) == 1:  # the message `Session.add` (and the page) words
                     raise
                 done = f"added {len(added)} of the {len(chosen)} demonstrations first; " if added else ""
-                raise SessionError(f"{done}{source}: {exc}") from None
+                raise SessionError(f"{done}{source}: {_message(exc)}") from None
             added.append((k, rec, trimmed, s.count("demonstration")))
     if as_json:
         rows = [
