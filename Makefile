@@ -11,7 +11,7 @@ export OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS ?= 1
 export MKL_NUM_THREADS ?= 1
 
-.PHONY: demo test lint venv clean browser
+.PHONY: demo results test lint venv clean browser
 
 # Offscreen rendering (MUJOCO_GL=egl) needs Mesa's EGL; installed from Debian's packages
 # when missing and we may (root with apt-get), otherwise a hint is printed.
@@ -43,6 +43,10 @@ browser:
 
 demo: $(STAMP)
 	$(BIN)/alpromp experiment reproduce --quick --seed 0 --out results/demo
+
+# docs/results.md's generated blocks, rendered from the summary.json that `make demo` writes
+results: demo
+	$(BIN)/alpromp experiment docs docs/results.md
 
 test: $(STAMP) browser
 	$(BIN)/ruff check src tests benchmarks examples

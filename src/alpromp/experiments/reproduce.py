@@ -473,6 +473,7 @@ def reproduce(
         "preset": preset if isinstance(preset, str) else "custom",
         "settings": asdict(p),
         "seed": seed,
+        "source_digest": source_digest(),
         "task_region": region.to_dict(),
         "grid_boundary_share": boundary_share(grid, grid),
         "pool": {

@@ -488,6 +488,7 @@ def run_suite(
         {
             "preset": preset if isinstance(preset, str) else "custom",
             "settings": asdict(p),
+            "source_digest": source_digest(),
             "task_info": {
                 name: {
                     "description": get_task(name).description,

@@ -1,0 +1,220 @@
+"""The documentation's generated result blocks: rendered from small synthetic summaries, the
+markers of the pages, and ``alpromp experiment docs`` (no experiment is run)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from small_suite import SPEC, records_of
+
+from alpromp.cli import main
+from alpromp.experiments.results_doc import (
+    BLOCKS,
+    END,
+    check_summary,
+    experiment_name,
+    find_blocks,
+    render_block,
+    success_lines,
+    update_page,
+)
+from alpromp.experiments.suite_statistics import episodes_from_records, summarise_suite, summary_line
+
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+DEMO = "alpromp experiment reproduce --quick --seed 0 --out results/demo"
+SUITE = "alpromp experiment suite --quick --seed 7 --out results/small"
+
+
+def _strategy(success: int, failure: int, infeasible: int, ci: tuple[float, float]) -> dict:
+    n = success + failure + infeasible
+    return {
+        "success_rate": success / n,
+        "success_rate_ci95": list(ci),
+        "success": success,
+        "failure": failure,
+        "infeasible": infeasible,
+    }
+
+
+@pytest.fixture
+def demo_summary() -> dict:
+    """The parts of a reproduction's summary.json that its block shows."""
+    return {
+        "preset": "quick",
+        "seed": 0,
+        "source_digest": "0123456789ab",
+        "settings": {"grid_step": 0.075, "n_yaw": 4, "n_trials": 3, "n_demos": 25},
+        "pool": {"contexts": 168, "feasible": 160},
+        "n_test_poses": 20,
+        "configuration": {"name": "default"},
+        "strategies": {
+            "random": _strategy(58, 0, 2, (0.89, 0.99)),
+            "greatest_mahalanobis": _strategy(59, 1, 0, (0.91, 1.0)),
+        },
+        "paper_configuration": {"random": _strategy(2, 3, 55, (0.01, 0.11))},
+    }
+
+
+@pytest.fixture(scope="module")
+def suite_summary() -> dict:
+    """The small suite of ``small_suite.py``, with the runner's task and success-model parts."""
+    summary = summarise_suite(episodes_from_records(records_of(SPEC)), seed=7, n_boot=200)
+    summary["line"] = summary_line(summary)
+    summary["preset"] = "quick"
+    summary["task_info"] = {
+        t: {"pool": {"contexts": 10, "feasible": 8}, "feasible_share": 0.8, "ceiling": 0.97}
+        for t in ("t1", "t2")
+    }
+    per_size = {
+        "1": {"ece": 0.01, "auc": 0.9, "n_episodes": 16},
+        "2": {"ece": None, "auc": 0.75, "n_episodes": 16},
+    }
+    trials = [
+        {"task": "t1", "stop": 2, "crossing": 2, "error": 0, "shortfall": 0.0},
+        {"task": "t1", "stop": None, "crossing": 4, "error": 4, "shortfall": 0.0},
+        {"task": "t2", "stop": 1, "crossing": None, "error": 7, "shortfall": 0.2},
+    ]
+    summary["success_model"] = {
+        "calibration": {"per_size": per_size},
+        "stop": {"trials": trials, "target": 0.95},
+    }
+    return json.loads(json.dumps(summary))
+
+
+def test_the_demo_block_shows_the_printed_lines_and_the_counts(demo_summary):
+    text = render_block(DEMO, "success", demo_summary, "results/demo/summary.json")
+    lines = text.splitlines()
+    assert lines[0] == (
+        f"*Generated from `results/demo/summary.json`, written by `{DEMO}` (source digest `0123456789ab`).*"
+    )
+    assert "  random                 success 0.97 [0.89, 0.99]  (58/0/2 success/failure/infeasible)" in lines
+    assert "  paper: random          success 0.03 [0.01, 0.11]  (2/3/55 success/failure/infeasible)" in lines
+    assert success_lines(demo_summary) == [line for line in lines if " success 0." in line]
+    assert "Pool: 160 of 168 grid contexts demonstrated (7.5 cm steps, 4 yaws)" in text
+    assert "| Greatest Mahalanobis | `default` | 60 | 59 | 1 | 0 | 0.98 |" in lines
+    assert "| Random | `paper` | 60 | 2 | 3 | 55 | 0.03 |" in lines
+    assert lines[-1] == "| all |  | 180 | 119 | 4 | 57 | 0.66 |"
+
+
+def test_the_suite_blocks_hold_the_hand_computed_numbers(suite_summary):
+    def block(name: str) -> str:
+        return render_block(SUITE, name, suite_summary, "results/small/summary.json")
+
+    assert "the summary records no source digest" in block("line").splitlines()[0]
+    assert suite_summary["line"] in block("line")
+    pooled = block("pooled")
+    assert "| Greatest Mahalanobis | default | 0.81 | 1.00 | 1.00 |" in pooled  # as in suite.md
+    assert "| Random | paper | 0.00 | 0.00 | 0.00 |" in pooled
+    assert "| `t1` | 8 / 10 | 80% | 0.97 |" in block("tasks")
+    assert "| ECE, no practice | 0.010 | nan |" in block("calibration")
+    assert "| AUC, no practice | 0.900 | 0.750 |" in block("calibration")
+    stop = block("stop")
+    assert "| `t1` | no practice | never | 3 | 2 | 0 of 2 | 0.00 |" in stop
+    assert "| `t2` | no practice | 1 | never | 7 | 1 of 1 | 0.20 |" in stop
+
+
+def _loader(summaries: dict):
+    return lambda command: (summaries[experiment_name(command)], f"{command.split()[-1]}/summary.json")
+
+
+def test_rendering_a_page_twice_gives_the_same_text(demo_summary, suite_summary):
+    page = "\n".join(
+        [
+            "# Results",
+            "",
+            "Prose, kept.",
+            f"<!-- generated by: {DEMO} | block: success -->",
+            "stale numbers 0.12",
+            END,
+            "",
+            f"<!-- generated by: {SUITE} | block: pooled -->",
+            END,
+            "More prose.",
+            "",
+        ]
+    )
+    load = _loader({"reproduce": demo_summary, "suite": suite_summary})
+    once = update_page(page, load)
+    assert update_page(once, load) == once
+    assert "stale numbers" not in once
+    assert once.startswith("# Results\n\nProse, kept.\n") and once.endswith(f"{END}\nMore prose.\n")
+    assert [(b.command, b.name) for b in find_blocks(once)] == [(DEMO, "success"), (SUITE, "pooled")]
+
+
+@pytest.mark.parametrize(
+    "page, message",
+    [
+        (f"<!-- generated by: {DEMO} | block: success -->\ntext\n", "without its end marker"),
+        (
+            f"<!-- generated by: {DEMO} | block: success -->\n" * 2,
+            "end",
+        ),
+        (f"text\n{END}\n", "without a `<!-- generated by"),
+        (f"<!-- generated by: {DEMO} -->\n{END}\n", "malformed marker"),
+    ],
+)
+def test_bad_markers_are_refused(page, message):
+    with pytest.raises(ValueError, match=message):
+        find_blocks(page)
+
+
+def test_unknown_commands_and_blocks_are_refused(demo_summary):
+    with pytest.raises(ValueError, match="not a command with blocks"):
+        render_block("python run.py", "success", demo_summary, "x")
+    with pytest.raises(ValueError, match="no block 'pooled'.*success"):
+        render_block(DEMO, "pooled", demo_summary, "x")
+    with pytest.raises(ValueError, match="not a summary of"):
+        render_block(DEMO, "success", {"preset": "quick"}, "x")
+
+
+def test_a_summary_of_another_command_is_refused(demo_summary, suite_summary):
+    check_summary("reproduce", {"quick": True, "seed": 0}, demo_summary)
+    with pytest.raises(ValueError, match="seed: command 1, summary 0"):
+        check_summary("reproduce", {"seed": 1}, demo_summary)
+    with pytest.raises(ValueError, match="preset"):
+        check_summary("reproduce", {"full": True, "seed": 0}, demo_summary)
+    suite_summary = {**suite_summary, "settings": {"tasks": ["t1", "t2"], "n_trials": 2}}
+    check_summary("suite", {"seed": 7, "tasks": "t1,t2", "n_trials": 2}, suite_summary)
+    with pytest.raises(ValueError, match="tasks"):
+        check_summary("suite", {"seed": 7, "tasks": "t1"}, suite_summary)
+
+
+@pytest.mark.parametrize("name", ["results.md", "benchmark.md"])
+def test_the_pages_blocks_are_well_formed_and_name_their_command(name):
+    text = (DOCS / name).read_text()
+    blocks = find_blocks(text)
+    assert blocks or name != "results.md"
+    lines = text.splitlines()
+    for block in blocks:
+        assert (experiment_name(block.command), block.name) in BLOCKS
+        assert lines[block.begin + 1].startswith("*Generated from `")
+        assert f"written by `{block.command}` (" in lines[block.begin + 1]
+
+
+def test_the_command_renders_a_page_from_an_output_folder(tmp_path, demo_summary):
+    folder = tmp_path / "demo-run"
+    folder.mkdir()
+    (folder / "summary.json").write_text(json.dumps(demo_summary))
+    page = tmp_path / "page.md"
+    page.write_text(f"Prose.\n<!-- generated by: {DEMO} | block: success -->\n{END}\n")
+    runner = CliRunner()
+    args = ["experiment", "docs", str(page), "--from", f"results/demo={folder}"]
+    assert runner.invoke(main, [*args, "--check"]).exit_code == 1  # stale, nothing written
+    assert "Pool: " not in page.read_text()
+    result = runner.invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert "  random                 success 0.97" in page.read_text()
+    result = runner.invoke(main, [*args, "--check"])
+    assert result.exit_code == 0 and "up to date" in result.output
+    missing = runner.invoke(
+        main, ["experiment", "docs", str(page), "--from", f"results/demo={tmp_path}/none"]
+    )
+    assert missing.exit_code == 1
+    assert "no summary" in missing.output and f"run `{DEMO}` first" in missing.output
+    other_seed = page.read_text().replace("--seed 0", "--seed 3")
+    page.write_text(other_seed)
+    result = runner.invoke(main, args)
+    assert result.exit_code == 1 and "seed: command 3, summary 0" in result.output
