@@ -1,4 +1,4 @@
-"""Benchmark: command-line start-up (issue 12, item 5).
+"""Benchmark: command-line start-up.
 
 Times, as fresh processes (best and median of ``--repeat`` runs), ``alpromp --help``,
 ``alpromp session status S`` and ``alpromp session next S`` (with its picture, and with

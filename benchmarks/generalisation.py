@@ -1,4 +1,4 @@
-"""Benchmark: does the learned library generalise to new object poses? (issue 8)
+"""Benchmark: does the learned library generalise to new object poses?
 
 Success on random continuous test poses against the number of random demonstrations (5 to all),
 for the default and the paper's configuration; the ablation from the paper's method to the

@@ -1,4 +1,4 @@
-"""Benchmark: how long a teacher waits for each session command, against the session's size (issue 11).
+"""Benchmark: how long a teacher waits for each session command, against the session's size.
 
 Builds teaching sessions of 10 to 500 demonstrations of the simulated teacher (a demonstration
 pool on the paper-scale grid, 5 cm x 8 yaws, recorded once and cached), then times the commands

@@ -1,4 +1,4 @@
-"""Benchmark: the memory the teacher's web page allocates for one upload (issue 19).
+"""Benchmark: the memory the teacher's web page allocates for one upload.
 
 Drives the page's app in-process (Starlette's test client, a fresh session of
 ``examples/task.yaml``) and measures, with Python's ``tracemalloc`` (which counts NumPy's

@@ -138,7 +138,7 @@ def test_whole_session(tmp_path):
         assert len(demos) == n_demos
         np.testing.assert_allclose(demos[1].poses, source.poses, atol=1e-12)
 
-    # issue 9.2: no output onto the session's own files, none over an existing file without --force
+    # No output onto the session's own files, none over an existing file without --force
     db_before = (sess / "session.sqlite").read_bytes()
     for args in (
         ("plan", sess, "--context", "0.55,0.0,0.3", "--out", sess / "session.sqlite"),
@@ -154,12 +154,12 @@ def test_whole_session(tmp_path):
     proc = alpromp("session", "export", sess, "--format", "npz", tmp_path / "all.npz", check=False)
     assert proc.returncode == 1 and "already exists" in proc.stderr
 
-    # issue 9.7: an unwritable picture is a warning; the logged proposal is still printed (exit 0)
+    # An unwritable picture is a warning; the logged proposal is still printed (exit 0)
     (tmp_path / "a_file").write_text("not a folder")
     proc = alpromp("session", "next", sess, "--png", tmp_path / "a_file" / "x.png")
     assert proc.stdout.count("demonstrate ") == 1 and "could not be written" in proc.stderr
 
-    # issue 9.3: the same file again is refused, unless --allow-duplicate
+    # The same file again is refused, unless --allow-duplicate
     proc = alpromp("session", "add", sess, tmp_path / "demo0.csv", check=False)
     assert proc.returncode == 1 and "--allow-duplicate" in proc.stderr
     alpromp("session", "add", sess, tmp_path / "demo0.csv", "--allow-duplicate")
@@ -397,7 +397,7 @@ def _approach(grasp_xy, n: int = 60, duration: float = 2.0) -> tuple[np.ndarray,
 
 
 def test_add_refuses_a_grasp_far_from_the_object_unless_forced(tmp_path):
-    """Issue 23.2: a grasp 50 cm from the context's object is refused, naming --force;
+    """A grasp 50 cm from the context's object is refused, naming --force;
     --force adds it and the event records it; a normal one passes."""
     from alpromp.formats import Demonstration, write_csv
 
@@ -422,7 +422,7 @@ def test_add_refuses_a_grasp_far_from_the_object_unless_forced(tmp_path):
 
 
 def test_practice_and_the_predicted_success_in_status_next_and_plan(tmp_path):
-    """Issue 21: ``session practice`` records a trial (exactly one of --success / --failure);
+    """``session practice`` records a trial (exactly one of --success / --failure);
     status, next and plan show the predicted chance of success and the configured stop rules."""
     from test_store import add_demos, config_for, context_of
 

@@ -191,7 +191,7 @@ def test_pool_file_is_a_demonstration_file(tmp_path):
 
 
 def test_damaged_caches_are_rebuilt_with_a_warning(tiny_run):
-    """Issue 9.10: a truncated trial record and a corrupt pool cache are caches: rerun, warn."""
+    """A truncated trial record and a corrupt pool cache are caches: rerun, warn."""
     out, summary = tiny_run
     record = sorted((out / "cache" / "trials").glob("trial-*.json"))[0]
     record.write_text(record.read_text()[:40])

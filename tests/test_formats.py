@@ -391,7 +391,7 @@ def test_demonstration_from_any_duck_typing():
 
 
 def test_truncated_complex_far_and_malformed_files_get_clear_errors(tmp_path):
-    """Issue 9, items 10 and 12: each of these went through or ended in a bare traceback."""
+    """Each of these went through or ended in a bare traceback."""
     d = make_demo()
     good = tmp_path / "good.npz"
     F.write_npz(good, d)
@@ -423,7 +423,7 @@ def test_numbers_with_digit_separators_are_refused():
 
 
 def test_oversized_recordings_are_refused_early(tmp_path, monkeypatch):
-    """Issue 9.12: a 1e6-row CSV took ~1 GB before any check; reading now stops at MAX_SAMPLES
+    """A 1e6-row CSV took ~1 GB before any check; reading now stops at MAX_SAMPLES
     rows, reading line by line (shown with a smaller limit, to keep the test fast)."""
     import tracemalloc
 
@@ -448,7 +448,7 @@ def test_oversized_recordings_are_refused_early(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("fmt", ["npz", "hdf5", "csv"])
 def test_infeasible_labels_round_trip_through_every_export(tmp_path, fmt):
-    """Issue 10: all three writers stored the infeasible contexts and nothing read them back."""
+    """All three writers stored the infeasible contexts and nothing read them back."""
     demos = [make_demo(0), make_demo(1)]
     infeasible = np.array([[0.6, 0.1, 0.5], [0.45, -0.2, -3.0]])
     out = tmp_path / {"npz": "all.npz", "hdf5": "all.h5", "csv": "all"}[fmt]

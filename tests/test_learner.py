@@ -455,7 +455,7 @@ def test_coverage_radius_is_the_95_percent_chi_square_radius():
 
 
 def test_the_grasp_and_negative_models_are_fitted_when_first_needed_and_equal_an_eager_fit():
-    """Issue 11: an object-frame learner with its own grasps does not refit the grasp GMM on every
+    """An object-frame learner with its own grasps does not refit the grasp GMM on every
     demonstration (nor the negative GMM on every infeasible label); fitted on demand they are
     the models a fit after every label gives."""
     from alpromp.context import GraspPoseGMM, fit_gmm
@@ -532,7 +532,7 @@ def test_a_context_yaw_in_degrees_is_refused_by_the_learner():
 
 
 def test_a_grasp_far_from_the_object_of_its_context_is_refused():
-    """Issue 23.2: a grasp 50 cm from the object (a context typed x/y swapped, say) is refused;
+    """A grasp 50 cm from the object (a context typed x/y swapped, say) is refused;
     the drill teacher's grasps, a few cm from it, pass the default."""
     from alpromp.formats import DEFAULT_GRASP_DISTANCE, GraspDistanceError, check_grasp
     from alpromp.sim import Teacher

@@ -810,7 +810,7 @@ def test_an_hdf5_upload_that_loops_the_hdf5_library_is_refused_in_time(client, s
 
 
 def test_the_page_refuses_a_grasp_far_from_the_object_unless_force_is_ticked(session, client, tmp_path):
-    """Issue 23.2 on the page: the same refusal as ``session add``, naming the page's checkbox
+    """On the page: the same refusal as ``session add``, naming the page's checkbox
     (not ``--force``); ticking it adds the demonstration and its event records it."""
     demo = Teacher(seed=0).demonstrate(np.array([0.5, 0.1, 0.3]))
     far = F.write_csv(
@@ -830,7 +830,7 @@ def test_the_page_refuses_a_grasp_far_from_the_object_unless_force_is_ticked(ses
 
 
 def test_practice_on_the_page_history_status_and_success_map(client, session, tmp_path):
-    """Issue 21: the Practice card posts to /api/practice (context in the page's units, the
+    """The Practice card posts to /api/practice (context in the page's units, the
     outcome from the button); the trial is listed, retractable, in the history; the status shows
     the predicted success with its interval and the stop rule; /success.png is the map of the
     chance of success, minimum over yaw, on a 0..1 colour bar."""

@@ -628,7 +628,7 @@ def test_replay_warns_when_a_demonstration_lands_elsewhere_than_logged(tmp_path)
 
 
 def test_a_crafted_session_file_cannot_run_code(tmp_path):
-    """Issue 9.1: a session naming ``os.system`` as its learner, with a command as parameters,
+    """A session naming ``os.system`` as its learner, with a command as parameters,
     must be refused without running anything, by the API and by the CLI."""
     new_session(tmp_path, "real").close()
     db = tmp_path / "sess" / "session.sqlite"
@@ -652,7 +652,7 @@ def test_a_crafted_session_file_cannot_run_code(tmp_path):
 
 
 def test_contexts_outside_the_task_region_are_refused(tmp_path):
-    """Issue 9.9: cm typed as m, or a pose far off the table, is refused with the region named;
+    """Cm typed as m, or a pose far off the table, is refused with the region named;
     nothing is logged; --allow-outside (allow_outside=True) overrides."""
     with new_session(tmp_path, "fake") as s:
         n_events = len(s.events())
@@ -681,7 +681,7 @@ def test_contexts_outside_the_task_region_are_refused(tmp_path):
     ],
 )
 def test_a_corrupt_snapshot_falls_back_to_replay(tmp_path, damage):
-    """Issue 9.5: the snapshot is a cache; damage to it warns and replays, never blocks."""
+    """The snapshot is a cache; damage to it warns and replays, never blocks."""
     with new_session(tmp_path, "fake", snapshot_every=2) as s:
         add_demos(s, 3)
         s.snapshot()
@@ -703,14 +703,14 @@ def test_a_corrupt_snapshot_falls_back_to_replay(tmp_path, damage):
     ],
 )
 def test_new_refuses_configurations_that_would_break_later_commands(tmp_path, change, match):
-    """Issue 9.8: such configurations are refused by `session new`, and nothing is created."""
+    """Such configurations are refused by `session new`, and nothing is created."""
     with pytest.raises(SessionError, match=match):
         Session.create(tmp_path / "s", {**CONFIG, **change})
     assert not (tmp_path / "s" / "session.sqlite").exists()
 
 
 def test_the_same_demonstration_twice_is_refused(tmp_path):
-    """Issue 9.3: adding the same file again (a retry) does not count it twice, unless asked."""
+    """Adding the same file again (a retry) does not count it twice, unless asked."""
     with new_session(tmp_path, "fake") as s:
         times, poses = synthetic_demo(context_of(0))
         first = s.add(times=times, poses=poses, context=context_of(0))
@@ -726,7 +726,7 @@ def test_the_same_demonstration_twice_is_refused(tmp_path):
 
 
 def test_a_second_writer_behind_a_deleted_lock_cannot_write_a_stale_view(tmp_path):
-    """Issue 9.4: with session.lock deleted, a second writer gets in; the first writer's next
+    """With session.lock deleted, a second writer gets in; the first writer's next
     write is refused by the database check, and status and export agree afterwards."""
     path = tmp_path / "sess"
     new_session(tmp_path, "fake", snapshot_every=1).close()
@@ -748,7 +748,7 @@ def test_a_second_writer_behind_a_deleted_lock_cannot_write_a_stale_view(tmp_pat
 
 
 def test_bit_rot_in_a_stored_demonstration_is_detected(tmp_path):
-    """Issue 9.6: a z of 0.13 that became 2.4e307 in the stored poses is caught on opening and by
+    """A z of 0.13 that became 2.4e307 in the stored poses is caught on opening and by
     `session verify`, which names the event; an intact session verifies clean."""
     from alpromp.store.database import array_to_blob, blob_to_array
 
@@ -781,7 +781,7 @@ def test_bit_rot_in_a_stored_demonstration_is_detected(tmp_path):
 
 
 def test_a_failing_snapshot_on_close_does_not_fail_a_committed_add(tmp_path, monkeypatch):
-    """Issue 9.3: on a full disk the snapshot written on close failed and `add` exited 1 although
+    """On a full disk the snapshot written on close failed and `add` exited 1 although
     the demonstration was committed (so a retry duplicated it). Now it is a warning."""
 
     def disk_full(self):
@@ -824,7 +824,7 @@ def _unwritable(path: Path):
 
 
 def test_read_only_commands_work_on_an_unwritable_folder_and_change_nothing(tmp_path):
-    """Issue 9.11: status, plan and export on a folder nobody may write; a change is refused."""
+    """Status, plan and export on a folder nobody may write; a change is refused."""
     with new_session(tmp_path, "fake", snapshot_every=0) as s:
         add_demos(s, 3)
         s.next()
@@ -856,7 +856,7 @@ def test_read_only_commands_work_on_an_unwritable_folder_and_change_nothing(tmp_
 
 
 def test_read_only_access_while_another_command_holds_the_session(tmp_path):
-    """Issue 9.11: status and export are not refused while a writer has the session open; they
+    """Status and export are not refused while a writer has the session open; they
     see every committed event, and closing them leaves the writer's lock in place."""
     path = tmp_path / "sess"
     writer = new_session(tmp_path, "real")
@@ -884,7 +884,7 @@ def test_read_only_access_while_another_command_holds_the_session(tmp_path):
 
 
 def test_snapshots_store_arrays_by_content_and_are_written_only_when_the_learner_changed(tmp_path):
-    """Issue 11: the snapshot is a JSON skeleton whose arrays are ``.npy`` records keyed by their
+    """The snapshot is a JSON skeleton whose arrays are ``.npy`` records keyed by their
     digest (not JSON text), exactly the ones it refers to; a proposal or a read-only command
     writes nothing; a demonstration rewrites only the arrays that changed (not the ProMPs it
     did not join); it restores the learner that a full replay builds."""
@@ -999,7 +999,7 @@ def test_a_damaged_or_missing_snapshot_array_falls_back_to_replay(tmp_path, dama
 
 
 def test_the_teaching_commands_import_no_scipy(tmp_path):
-    """Issue 11: ``session add`` and ``session next`` in a fresh process update and query the
+    """``session add`` and ``session next`` in a fresh process update and query the
     learner without importing SciPy (0.13 s of start-up); the learner they leave equals a full
     replay's. (In the object frame, as ``examples/task.yaml``: the paper's base-frame method refits
     its grasp mixture with scikit-learn on every demonstration.)"""
@@ -1032,7 +1032,7 @@ def _status_without_time(s: Session) -> dict:
 
 
 def test_status_comes_from_the_snapshot_while_the_learner_is_unchanged(tmp_path):
-    """Issue 12: the snapshot keeps the learner's status, so `status` need not load the learner
+    """The snapshot keeps the learner's status, so `status` need not load the learner
     (nor import its modules) until a demonstration or an infeasible label changes it; what it
     reports equals a full replay's status at every step, and a snapshot that is behind the log
     is not used for it."""
@@ -1341,7 +1341,7 @@ def test_migration_keeps_the_record_of_deleted_events(tmp_path):
 
 
 def test_a_grasp_far_from_the_object_is_refused_unless_forced_and_logged(tmp_path):
-    """Issue 23.2: the grasp (last pose) 50 cm from the object of its context is refused with
+    """The grasp (last pose) 50 cm from the object of its context is refused with
     what looks wrong; ``force=True`` adds it, its metadata records why; replay keeps it."""
     ctx = np.array([0.5, -0.2, 0.2])
     times, far = synthetic_demo([0.5, 0.3, 0.2])
@@ -1370,7 +1370,7 @@ def test_a_grasp_far_from_the_object_is_refused_unless_forced_and_logged(tmp_pat
 
 
 # --------------------------------------------------------------------------------------------
-# practice trials (issue 21.2)
+# Practice trials
 # --------------------------------------------------------------------------------------------
 
 PRACTICE_CHILD = textwrap.dedent(
@@ -1390,7 +1390,7 @@ PRACTICE_CHILD = textwrap.dedent(
 
 
 def test_practice_trials_survive_kill9_with_the_same_success_map(tmp_path):
-    """Issue 21.2: a session whose process is killed (SIGKILL) after practice trials is reopened
+    """A session whose process is killed (SIGKILL) after practice trials is reopened
     with the same success map, bit for bit, from its snapshot and from its log alone."""
     with new_session(tmp_path, "real", snapshot_every=3) as s:
         add_demos(s, 2)

@@ -1,4 +1,4 @@
-"""Object symmetry (issue 23.6): contexts whose yaws differ by 2 pi / n are one task instance."""
+"""Object symmetry: contexts whose yaws differ by 2 pi / n are one task instance."""
 
 from __future__ import annotations
 

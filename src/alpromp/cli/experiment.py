@@ -128,7 +128,7 @@ def reproduce(
 @click.option("--jobs", "n_jobs", default=-1, show_default=True, help="Parallel processes (-1 = all cores).")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def generalisation(pool_seed, test_seed, n_test, n_orders, out_dir, n_jobs, quiet):
-    """Success at new object poses against demonstrations: curves, ablation, baselines (issue 8)."""
+    """Success at new object poses against demonstrations: curves, ablation, baselines."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     from alpromp.experiments.generalisation import Settings, run_generalisation
 
