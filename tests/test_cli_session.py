@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from alpromp import display
 from alpromp import formats as F
 from alpromp.cli.session import group
 from alpromp.store import Session
@@ -448,7 +449,7 @@ def test_practice_and_the_predicted_success_in_status_next_and_plan(tmp_path):
     assert out["event"] == 4 and out["success"] is True and out["n_practice"] == 2
     assert out["p_success"] > 0 and out["promp_index"] == 0
     with Session.open(sess, read_only=True) as s:
-        expected = F.format_region_success(s.status()["success"])
+        expected = display.format_region_success(s.status()["success"])
         assert s.count("practice") == 2 and s.count("demonstration") == 2
     status = runner.invoke(group, ["status", str(sess)]).output
     assert "practice:       2 trials" in status

@@ -427,7 +427,10 @@ def test_oversized_recordings_are_refused_early(tmp_path, monkeypatch):
     rows, reading line by line (shown with a smaller limit, to keep the test fast)."""
     import tracemalloc
 
-    monkeypatch.setattr(F, "MAX_SAMPLES", 2_000)
+    from alpromp import demonstration
+
+    monkeypatch.setattr(F, "MAX_SAMPLES", 2_000)  # the readers' limit
+    monkeypatch.setattr(demonstration, "MAX_SAMPLES", 2_000)  # validate_demonstration's
     path = tmp_path / "long.csv"
     with open(path, "w") as f:
         f.write("t,x,y,z,qw,qx,qy,qz\n")

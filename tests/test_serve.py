@@ -26,6 +26,7 @@ import pytest
 from click.testing import CliRunner
 from starlette.testclient import TestClient
 
+from alpromp import display
 from alpromp import formats as F
 from alpromp import serve as S
 from alpromp.cli.session import group
@@ -867,7 +868,7 @@ def test_practice_on_the_page_history_status_and_success_map(client, session, tm
         (event,) = s.events(kind="practice")
         np.testing.assert_allclose(event.context, [0.6, 0.0, math.radians(30)])
         panel, warning = picture.success_panel(s, s.pending(), grid=S.MAP_GRID, n_yaw=S.MAP_N_YAW)
-        expected = F.format_region_success(s.status()["success"])
+        expected = display.format_region_success(s.status()["success"])
     assert warning is None and panel["how"] == "min" and (panel["vmin"], panel["vmax"]) == (0.0, 1.0)
     assert "predicted chance of success" in panel["title"] and "minimum over yaw" in panel["title"]
     after = client.get("/success.png")

@@ -1181,7 +1181,8 @@ def test_the_answer_tolerance_is_a_checked_session_option(tmp_path):
 
 def test_printed_contexts_read_back_to_the_same_pose_and_pi_is_accepted(tmp_path):
     """``next`` printed ``--context ...,-3.14159265359``, which reads back as +pi."""
-    from alpromp.formats import exact_context, parse_context
+    from alpromp.context import exact_context
+    from alpromp.formats import parse_context
 
     for c in ([0.55, -0.1, -math.pi], [0.1 + 0.2, 1 / 3, math.pi - 1e-15]):
         np.testing.assert_array_equal(parse_context(exact_context(c)), c)

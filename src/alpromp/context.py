@@ -242,6 +242,18 @@ class PlanarContextMap:
         return compose(invert(self.object_poses(contexts)), poses)
 
 
+def format_context(context: Any) -> str:
+    """``x=... y=... yaw=...`` (4 decimals): how the CLI and the web page name a context."""
+    x, y, yaw = (float(v) for v in np.asarray(context, dtype=float).reshape(3))
+    return f"x={x:.4f} y={y:.4f} yaw={yaw:.4f}"
+
+
+def exact_context(context: Any) -> str:
+    """A context as ``x,y,yaw`` text that :meth:`PlanarContextMap.parse` reads back to the same floats
+    (``repr`` precision: a yaw of -pi stays -pi, where 12 digits would read back as +pi)."""
+    return ",".join(repr(float(v)) for v in np.asarray(context, dtype=float).reshape(3))
+
+
 def check_symmetry(symmetry: object) -> int:
     """The order ``n`` of an object's rotational symmetry about its vertical axis, checked.
 

@@ -56,7 +56,7 @@ from alpromp.context import (
     fit_gmm,
     yaw_period,
 )
-from alpromp.formats import DEFAULT_GRASP_DISTANCE, check_grasp, validate_demonstration
+from alpromp.demonstration import DEFAULT_GRASP_DISTANCE, check_grasp, validate_demonstration
 from alpromp.library import AddResult, ProMPLibrary
 from alpromp.poses import check_poses, make_continuous, rotation_angle
 from alpromp.promp import ProMP
@@ -403,14 +403,14 @@ class ActiveLearner(Parameters):
         it is used, see :attr:`grasp_model_`).
 
         The demonstration passes the same validation as at every other entry point
-        (:func:`alpromp.formats.validate_demonstration`: shapes, finite real values, strictly
+        (:func:`alpromp.demonstration.validate_demonstration`: shapes, finite real values, strictly
         increasing times, unit quaternions, positions in metres, the plausibility limits of
-        :func:`alpromp.formats.check_motion`), its grasp (last pose) must lie within
-        ``grasp_distance`` metres of the object (:func:`alpromp.formats.check_grasp`; None:
-        :data:`~alpromp.formats.DEFAULT_GRASP_DISTANCE`, ``math.inf``: unchecked), and
+        :func:`alpromp.demonstration.check_motion`), its grasp (last pose) must lie within
+        ``grasp_distance`` metres of the object (:func:`alpromp.demonstration.check_grasp`; None:
+        :data:`~alpromp.demonstration.DEFAULT_GRASP_DISTANCE`, ``math.inf``: unchecked), and
         ``context`` must lie in the task region within :data:`~alpromp.context.REGION_TOLERANCE`
         unless ``allow_outside``. ``times`` default to one second, evenly spaced. Raises
-        ``ValueError`` (a :class:`~alpromp.formats.DemoFormatError` for the demonstration) and
+        ``ValueError`` (a :class:`~alpromp.demonstration.DemoFormatError` for the demonstration) and
         changes nothing when a check fails.
         """
         self._ensure_state()

@@ -2,7 +2,7 @@
 
 Reading and writing use the pure-Python `rosbags <https://ernw.gitlab.io/rosbags/>`_ library
 (``pip install 'alpromp[ros]'``), imported only when a bag is read or written, so importing
-:mod:`alpromp.formats` stays fast.
+:mod:`alpromp.rosbag` (and :mod:`alpromp.formats`, which reads bags through it) stays fast.
 
 Reading (:func:`read_rosbag`)
     ROS 1 ``.bag`` files and ROS 2 bags (a folder with ``metadata.yaml``, SQLite ``.db3`` or
@@ -40,10 +40,10 @@ Reading (:func:`read_rosbag`)
     recording on any topic; messages recorded outside ``[start, end]`` are ignored (static
     transforms are always used). Quaternions are converted from ROS's scalar-last ``xyzw``
     to the package's scalar-first ``wxyz`` here. The result goes through
-    :func:`alpromp.formats.validate_demonstration`, so all the usual checks apply; a bag
+    :func:`alpromp.demonstration.validate_demonstration`, so all the usual checks apply; a bag
     carries no object context (give one with ``context``). Bags are often large (camera
     images, ...): only the chosen topic's messages (and ``/tf_static``) are read, so the size
-    limit of demonstration files does not apply, but :data:`~alpromp.formats.MAX_SAMPLES` does.
+    limit of demonstration files does not apply, but :data:`~alpromp.demonstration.MAX_SAMPLES` does.
 
 Writing (:func:`write_rosbag`)
     A ROS 2 bag folder (SQLite storage by default, or MCAP; rosbag2 format version 8) with one
@@ -52,7 +52,7 @@ Writing (:func:`write_rosbag`)
     trajectory's times (seconds from ``t = 0``, offset by ``start_ns``). The context and the
     metadata are stored as JSON in the bag's ``custom_data`` under ``alpromp``.
 
-Every problem raises :class:`~alpromp.formats.DemoFormatError` naming the bag: unreadable or
+Every problem raises :class:`~alpromp.demonstration.DemoFormatError` naming the bag: unreadable or
 truncated bags, a topic that is missing (the message lists the topics and their types), of
 another message type or without messages in the cut, a frame that never appears (the message
 lists the frames seen), frames not linked by transforms, transforms that are not a tree (the
@@ -75,7 +75,7 @@ from typing import Any
 
 import numpy as np
 
-from alpromp.formats import (
+from alpromp.demonstration import (
     MAX_SAMPLES,
     QUAT_TOL,
     DemoFormatError,
@@ -352,7 +352,7 @@ def read_rosbag(
     min_length : int
         Minimum number of samples.
     quat_tol : float
-        Renormalisation tolerance, see :func:`~alpromp.formats.validate_demonstration`.
+        Renormalisation tolerance, see :func:`~alpromp.demonstration.validate_demonstration`.
 
     Returns
     -------

@@ -66,21 +66,9 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from alpromp import formats, picture
 from alpromp._isolation import IsolatedCallError, call_isolated
-from alpromp.context import PlanarContextMap, TaskRegion
-from alpromp.formats import (
-    QUAT_ORDERS,
-    DemoFormatError,
-    Demonstration,
-    GraspDistanceError,
-    exact_context,
-    format_context,
-    format_region_success,
-    format_success,
-    plan_metadata,
-    plan_summary,
-    stop_rules,
-    write_csv,
-)
+from alpromp.context import PlanarContextMap, TaskRegion, exact_context, format_context
+from alpromp.display import format_region_success, format_success, plan_metadata, plan_summary, stop_rules
+from alpromp.formats import QUAT_ORDERS, DemoFormatError, Demonstration, GraspDistanceError, write_csv
 from alpromp.store import Event, Session, SessionError, SessionLockedError, symmetry_of
 
 __all__ = ["MAX_UPLOAD_BYTES", "POLL_SECONDS", "create_app", "serve", "is_loopback", "error_message"]

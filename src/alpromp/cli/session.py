@@ -29,22 +29,9 @@ from typing import Any
 
 import click
 
-from alpromp.context import PlanarContextMap
-from alpromp.formats import (
-    QUAT_ORDERS,
-    DemoFormatError,
-    Demonstration,
-    exact_context,
-    format_context,
-    format_region_success,
-    format_success,
-    plan_metadata,
-    plan_summary,
-    read_demos,
-    stop_rules,
-    trim_rest,
-    write_csv,
-)
+from alpromp.context import PlanarContextMap, exact_context, format_context
+from alpromp.display import format_region_success, format_success, plan_metadata, plan_summary, stop_rules
+from alpromp.formats import QUAT_ORDERS, DemoFormatError, Demonstration, read_demos, trim_rest, write_csv
 from alpromp.rosbag import PLAN_FRAME, PLAN_TOPIC
 from alpromp.store import Session, SessionError, jsonable, load_config
 

@@ -12,7 +12,7 @@ Public API::
 error (``execute(..., pose_error=POSE_ERROR)``), and an executed grasp fails by physics, in one of
 ``FAILURE_MODES``.
 
-``Demo`` is :class:`alpromp.formats.Demonstration`, the package's one demonstration record, with
+``Demo`` is :class:`alpromp.demonstration.Demonstration`, the package's one demonstration record, with
 the simulator's ``joint_positions``, ``grasp_family`` and verifying ``outcome`` filled in.
 
 Poses are ``(x, y, z, qw, qx, qy, qz)`` in the robot base frame (see docs/architecture.md).

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from alpromp.formats import Demonstration
+from alpromp.demonstration import Demonstration
 from alpromp.sim._rot import mat_to_quat, slerp
 from alpromp.sim.control import min_jerk
 from alpromp.sim.executor import POSE_ERROR, execute
@@ -46,7 +46,7 @@ class InfeasibleContextError(RuntimeError):
 
 
 #: A verified demonstration: the package's one demonstration record,
-#: :class:`alpromp.formats.Demonstration`, as :meth:`Teacher.demonstrate` fills it (``context``,
+#: :class:`alpromp.demonstration.Demonstration`, as :meth:`Teacher.demonstrate` fills it (``context``,
 #: ``times`` about 100 Hz from 0, ``poses``, ``joint_positions`` of the IK, ``grasp_family``
 #: ``"top"`` or ``"side"``, the verifying ``outcome``). The name of the public ``alpromp.sim`` API.
 Demo = Demonstration

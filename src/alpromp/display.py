@@ -1,0 +1,69 @@
+"""How the CLI (``alpromp session``) and the web page (``alpromp session serve``) word what a
+session holds: chances of success, the region's predicted success, the stopping rules, a plan.
+
+The two front ends share these words; contexts are named with
+:func:`alpromp.context.format_context` (and typed back as :func:`alpromp.context.exact_context`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from alpromp.context import format_context
+
+__all__ = ["format_region_success", "format_success", "plan_metadata", "plan_summary", "stop_rules"]
+
+
+def plan_metadata(plan: Any, planned_by: str) -> dict[str, Any]:
+    """What a written plan records about itself (JSON-safe): its ``confidence``,
+    ``promp_index`` and ``component`` (any plan with those attributes) and who planned it."""
+    return {
+        "confidence": float(plan.confidence),
+        "promp_index": int(plan.promp_index),
+        "component": int(plan.component),
+        "planned_by": planned_by,
+    }
+
+
+def format_success(probability: float | None) -> str:
+    """A predicted chance of success as ``session`` commands and the web page show it
+    (``87.3%``; ``n/a`` for None or NaN)."""
+    if probability is None or not math.isfinite(float(probability)):
+        return "n/a"
+    return f"{100 * float(probability):.1f}%"
+
+
+def format_region_success(success: Mapping[str, Any] | None) -> str:
+    """The predicted success over the task region (a learner status' ``success``: ``estimate``,
+    ``low``, ``high``, ``level``) with its interval, as ``session status`` and the page show it."""
+    if not success:
+        return "n/a (no demonstration yet)"
+    interval = f"{format_success(success['low'])} to {format_success(success['high'])}"
+    return f"{format_success(success['estimate'])} ({100 * success['level']:g}% interval {interval})"
+
+
+def stop_rules(learner_params: Mapping[str, Any]) -> str:
+    """The stopping rule(s) a session's learner parameters configure (``stop_threshold``,
+    ``stop_success``), in words, as ``session status`` and the page show them."""
+    rules = []
+    if learner_params.get("stop_threshold") is not None:
+        rules.append(f"the max Greatest Mahalanobis Distance is below {learner_params['stop_threshold']:g}")
+    if learner_params.get("stop_success") is not None:
+        rules.append(f"the predicted success reaches {format_success(learner_params['stop_success'])}")
+    return (
+        "stops when " + " or ".join(rules) if rules else "no stopping rule configured (stop: in the config)"
+    )
+
+
+def plan_summary(plan: Any, context: Any) -> str:
+    """One line on a plan (``times``, ``confidence``, ``promp_index``, ``component`` and, where
+    it has one, ``p_success``) for ``context``, as ``session plan`` and the page print it."""
+    duration = float(plan.times[-1] - plan.times[0])
+    return (
+        f"plan for {format_context(context)}: ProMP {int(plan.promp_index)} "
+        f"(component {int(plan.component)}), confidence {float(plan.confidence):.3g}, "
+        f"predicted success {format_success(getattr(plan, 'p_success', None))}, "
+        f"{len(plan.times)} samples over {duration:.3g} s"
+    )
