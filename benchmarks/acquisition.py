@@ -32,7 +32,7 @@ from scipy.spatial.transform import Rotation, Slerp  # noqa: E402
 from scipy.special import logsumexp  # noqa: E402
 from scipy.stats import multivariate_normal  # noqa: E402
 
-from alpromp import acquisition  # noqa: E402
+from alpromp import acquisition, strategies  # noqa: E402
 from alpromp.context import GraspPoseGMM, StartPoseModel  # noqa: E402
 from alpromp.library import ProMPLibrary  # noqa: E402
 
@@ -171,7 +171,7 @@ def main() -> None:
     start = StartPoseModel(object_height=0.05).fit(np.array([[0.45, 0.0, 0.25, 0.0, 0.0, 1.0, 0.0]]))
     start_gm = best_time(lambda: acquisition.greatest_mahalanobis(lib, start, grid, 0.0), 10)
     start_me = best_time(
-        lambda: acquisition.utilities("max_entropy", lib, start, grid, 0.0, likelihood="marginal"), 10
+        lambda: strategies.utilities("max_entropy", lib, start, grid, 0.0, likelihood="marginal"), 10
     )
     grid_ms = max(grid_gm, grid_me)
     rand_ms = max(rand_gm, rand_me)

@@ -7,7 +7,7 @@ the via-point the object pose needs: the utility is -log sum_j pi_j p(eta | z = 
 p(eta | z = j) each ProMP's marginal density at the via-point (``likelihood="marginal"`` of
 `acquisition.log_likelihoods`) and pi_j its share of the demonstrations. Unlike the
 Greatest Mahalanobis Distance (Eq. (14)) it weighs ProMPs by their support and their spread.
-Registered under a name, it drives `ActiveLearner(strategy=...)`, `acquisition.utilities` and
+Registered under a name, it drives `ActiveLearner(strategy=...)`, `strategies.utilities` and
 sessions like the built-in ones. The figure compares it with the paper's strategy after the
 same number of demonstrations from the simulated teacher. On this task the two choose the same
 poses (the script prints how many): the mixture density ranks poses much as Eq. (14) does.

@@ -16,6 +16,7 @@ from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
 from alpromp import acquisition as acq
+from alpromp import strategies
 from alpromp.library import ProMPLibrary
 from conftest import build_gmm, build_library, random_contexts
 
@@ -128,7 +129,7 @@ def test_posteriors_and_uncertainty_utilities_match_reference(case):
     np.testing.assert_allclose(post, ref["posteriors"], atol=1e-7)
     np.testing.assert_allclose(post.sum(axis=1), 1.0, atol=1e-12)
     for name in ("least_confident", "min_margin", "max_entropy"):
-        got = acq.utilities(name, lib, gmm, ctx)
+        got = strategies.utilities(name, lib, gmm, ctx)
         np.testing.assert_allclose(got, ref[name], atol=1e-6, err_msg=name)
         np.testing.assert_allclose(getattr(acq, name)(post), ref[name], atol=1e-6, err_msg=name)
 
@@ -139,7 +140,7 @@ def test_mahalanobis_distances_match_reference(case):
     np.testing.assert_allclose(got, dist, rtol=1e-8)
     gm = acq.greatest_mahalanobis(lib, gmm, ctx)
     np.testing.assert_allclose(gm, dist.reshape(len(ctx), -1).min(axis=1), rtol=1e-8)
-    np.testing.assert_allclose(acq.utilities("greatest_mahalanobis", lib, gmm, ctx), gm, rtol=1e-12)
+    np.testing.assert_allclose(strategies.utilities("greatest_mahalanobis", lib, gmm, ctx), gm, rtol=1e-12)
 
 
 def test_polynomial_greatest_mahalanobis_matches_reference(case):
@@ -232,7 +233,7 @@ def test_degenerate_models_give_finite_scores():
         ll = acq.log_likelihoods(lib, gmm, ctx)
         assert np.all(np.isfinite(ll))
         for name in ("least_confident", "min_margin", "max_entropy", "greatest_mahalanobis"):
-            assert np.all(np.isfinite(acq.utilities(name, lib, gmm, ctx))), name
+            assert np.all(np.isfinite(strategies.utilities(name, lib, gmm, ctx))), name
 
 
 def test_hemisphere_flip_is_invisible():
@@ -273,13 +274,13 @@ def test_repeated_yaws_match_distinct_evaluation():
 def test_query_returns_top_indices(case):
     lib, gmm, ctx, loglik, dist = case
     gm = dist.reshape(len(ctx), -1).min(axis=1)
-    idx = acq.query(ctx, "greatest_mahalanobis", lib, gmm)
+    idx = strategies.query(ctx, "greatest_mahalanobis", lib, gmm)
     assert idx.shape == (1,) and idx[0] == int(np.argmax(gm))
-    idx3, u = acq.query(ctx, "greatest_mahalanobis", lib, gmm, batch_size=3, return_utilities=True)
+    idx3, u = strategies.query(ctx, "greatest_mahalanobis", lib, gmm, batch_size=3, return_utilities=True)
     np.testing.assert_array_equal(idx3, np.argsort(-gm)[:3])
     np.testing.assert_allclose(u, gm, rtol=1e-8)
     me = ref_utilities(loglik)["max_entropy"]
-    idx_me, u_me = acq.query(ctx, "max_entropy", lib, gmm, batch_size=4, return_utilities=True)
+    idx_me, u_me = strategies.query(ctx, "max_entropy", lib, gmm, batch_size=4, return_utilities=True)
     assert np.all(np.diff(u_me[idx_me]) <= 0)
     assert set(idx_me.tolist()) <= set(np.flatnonzero(me >= np.sort(me)[-4] - 1e-6).tolist())
 
@@ -288,16 +289,18 @@ def test_query_ties_broken_by_candidate_order():
     rng = np.random.default_rng(10)
     lib, gmm = build_library(rng, 2, per_cluster=2), build_gmm(rng, 1)
     ctx = np.tile(random_contexts(rng, 1), (5, 1))
-    np.testing.assert_array_equal(acq.query(ctx, "greatest_mahalanobis", lib, gmm, batch_size=3), [0, 1, 2])
+    np.testing.assert_array_equal(
+        strategies.query(ctx, "greatest_mahalanobis", lib, gmm, batch_size=3), [0, 1, 2]
+    )
 
 
 def test_random_strategy_seeded():
     rng = np.random.default_rng(11)
     lib, gmm = build_library(rng, 2, per_cluster=2), build_gmm(rng, 1)
     ctx = random_contexts(rng, 40)
-    a = acq.query(ctx, "random", lib, gmm, batch_size=5, rng=3)
-    b = acq.query(ctx, "random", lib, gmm, batch_size=5, rng=3)
-    c = acq.query(ctx, "random", lib, gmm, batch_size=5, rng=4)
+    a = strategies.query(ctx, "random", lib, gmm, batch_size=5, rng=3)
+    b = strategies.query(ctx, "random", lib, gmm, batch_size=5, rng=3)
+    c = strategies.query(ctx, "random", lib, gmm, batch_size=5, rng=4)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
     assert len(set(a.tolist())) == 5 and a.min() >= 0 and a.max() < 40
@@ -334,9 +337,9 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="NaN or inf"):
         acq.log_likelihoods(lib, gmm, [[0.5, np.nan, 0.0]])
     with pytest.raises(ValueError, match="unknown strategy"):
-        acq.query(random_contexts(rng, 3), "nope", lib, gmm)
+        strategies.query(random_contexts(rng, 3), "nope", lib, gmm)
     with pytest.raises(ValueError, match="batch_size"):
-        acq.query(random_contexts(rng, 3), "random", lib, gmm, batch_size=4)
+        strategies.query(random_contexts(rng, 3), "random", lib, gmm, batch_size=4)
     with pytest.raises(ValueError, match="exactly one context"):
         acq.best_match(lib, gmm, random_contexts(rng, 2))
     with pytest.raises(ValueError, match="not fitted"):
@@ -390,7 +393,9 @@ def test_object_frame_via_points_match_the_reference(rng):
     np.testing.assert_allclose(acq.greatest_mahalanobis(lib, model, ctx, 0.0), ref_d.min(axis=1), rtol=1e-8)
     expected = ref_utilities(ref_ll)
     for name in ("least_confident", "min_margin", "max_entropy"):
-        np.testing.assert_allclose(acq.utilities(name, lib, model, ctx, 0.0), expected[name], atol=1e-8)
+        np.testing.assert_allclose(
+            strategies.utilities(name, lib, model, ctx, 0.0), expected[name], atol=1e-8
+        )
 
 
 def test_batched_log_likelihoods_equal_the_fast_grasp_path(rng):

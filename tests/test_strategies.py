@@ -97,14 +97,14 @@ def test_the_function_level_api_runs_the_same_registered_objects():
     lib, gmm = build_library(rng, 3, per_cluster=2), build_gmm(rng, 2)
     ctx = random_contexts(rng, 20)
     post = acquisition.class_posteriors(acquisition.log_likelihoods(lib, gmm, ctx))
-    u = acquisition.utilities("min_margin", lib, gmm, ctx)
+    u = strategies.utilities("min_margin", lib, gmm, ctx)
     np.testing.assert_array_equal(u, acquisition.min_margin(post))
     model = AcquisitionModel(lib, gmm, rng=5)
     np.testing.assert_array_equal(
-        get_strategy("random").utilities(model, ctx), acquisition.utilities("random", lib, gmm, ctx, rng=5)
+        get_strategy("random").utilities(model, ctx), strategies.utilities("random", lib, gmm, ctx, rng=5)
     )
     with pytest.raises(ValueError, match="needs a learner's feasible probability"):
-        acquisition.utilities("feasibility", lib, gmm, ctx)
+        strategies.utilities("feasibility", lib, gmm, ctx)
 
 
 def test_registration_refuses_bad_strategies(registry):
@@ -130,7 +130,7 @@ def test_a_registered_strategy_of_ones_own_runs_through_the_learner(registry):
     np.testing.assert_array_equal(clone.propose(batch_size=3), proposals)
     # and through the function-level API, without a learner
     ctx = np.array([[0.4, 0.0, 0.0], [0.59, 0.1, 1.0], [0.7, 0.0, 0.0]])
-    idx = acquisition.query(ctx, "nearest_x", learner.library_, learner.start_model_, grasp_phase=0.0)
+    idx = strategies.query(ctx, "nearest_x", learner.library_, learner.start_model_, grasp_phase=0.0)
     np.testing.assert_array_equal(idx, [1])
 
 
@@ -172,7 +172,7 @@ def test_expected_failure_asks_where_a_demonstration_can_fix_a_failure():
     u = chosen.utilities(AcquisitionModel(lib, gmm, teachable_failure=failure), ctx)
     np.testing.assert_array_equal(u, failure(ctx))
     with pytest.raises(ValueError, match="'expected_failure' needs a learner's teachable failure"):
-        acquisition.utilities("expected_failure", lib, gmm, ctx)
+        strategies.utilities("expected_failure", lib, gmm, ctx)
     with pytest.raises(ValueError, match="shape"):
         chosen.utilities(AcquisitionModel(lib, gmm, teachable_failure=lambda c: np.ones(2)), ctx)
     # a learner scores with its own success model: after practice at a context where the robot's
@@ -202,7 +202,7 @@ def test_coverage_mahalanobis_is_the_uncovered_region_around_a_context(learner):
     assert learner.utilities(np.array(learner.contexts_), "coverage_mahalanobis").max() < u.max()
     lib, model = learner.library_, learner.start_model_
     with pytest.raises(ValueError, match="'coverage_mahalanobis' needs a learner's task region"):
-        acquisition.utilities("coverage_mahalanobis", lib, model, grid, grasp_phase=0.0)
+        strategies.utilities("coverage_mahalanobis", lib, model, grid, grasp_phase=0.0)
 
 
 @pytest.mark.parametrize("frame", ["object", "base"])

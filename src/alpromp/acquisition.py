@@ -2,8 +2,9 @@
 
 Every utility scores candidate contexts :math:`\\eta` (shape ``(C, 3)``): **higher = more
 informative**. All are vectorised over candidates, ProMPs and grasp-GMM components. The
-strategies that :func:`utilities` and :func:`query` take by name are the registered objects of
-:mod:`alpromp.strategies`, built on these functions.
+strategies (:mod:`alpromp.strategies`: registered objects, looked up by name by
+:func:`alpromp.strategies.utilities` and :func:`alpromp.strategies.query`) are built on these
+functions; this module knows none of them.
 
 For candidate :math:`\\eta`, grasp component :math:`r` (weight :math:`\\beta_r`, mapped to the
 base frame as :math:`\\tilde y_r = \\tilde\\mu_r`, :math:`\\tilde\\Sigma_r`, see
@@ -685,52 +686,11 @@ def greatest_mahalanobis(
     return out
 
 
-def utilities(
-    strategy: str,
-    library: ProMPLibrary,
-    grasp_model: ConditionModel,
-    contexts: object,
-    grasp_phase: float = 1.0,
-    rng: np.random.Generator | int | None = None,
-    likelihood: str = "conditioned",
-) -> np.ndarray:
-    """Utilities ``(C,)`` of the registered ``strategy`` (see :mod:`alpromp.strategies`) for
-    candidate contexts (``likelihood``: see :func:`log_likelihoods`; ``rng``: the random
-    strategy's seed or generator)."""
-    from alpromp.strategies import AcquisitionModel, get_strategy  # that module builds on this one
-
-    chosen = get_strategy(strategy)
-    ctx = check_contexts(contexts)
-    return chosen.utilities(AcquisitionModel(library, grasp_model, grasp_phase, likelihood, rng), ctx)
-
-
-def query(
-    candidates: object,
-    strategy: str,
-    library: ProMPLibrary,
-    grasp_model: ConditionModel,
-    batch_size: int = 1,
-    return_utilities: bool = False,
-    grasp_phase: float = 1.0,
-    rng: np.random.Generator | int | None = None,
-) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-    """Indices of the ``batch_size`` most informative candidates (modAL / scikit-activeml style).
-
-    Ties are broken by candidate order. With ``return_utilities`` the utilities of all
-    candidates are returned as well.
-    """
-    ctx = check_contexts(candidates, "candidates")
-    if not 1 <= int(batch_size) <= len(ctx):
-        raise ValueError(f"batch_size must be between 1 and {len(ctx)}, got {batch_size}")
-    u = utilities(strategy, library, grasp_model, ctx, grasp_phase, rng)
-    idx = select(u, int(batch_size))
-    return (idx, u) if return_utilities else idx
-
-
 def select(utilities: np.ndarray, k: int = 1, tie_breaking: np.random.Generator | None = None) -> np.ndarray:
     """Indices of the ``k`` highest ``utilities`` (higher = more informative), best first.
 
-    The one selection rule of :func:`query` and :meth:`alpromp.learner.ActiveLearner.propose`.
+    The one selection rule of :func:`alpromp.strategies.query` and
+    :meth:`alpromp.learner.ActiveLearner.propose`.
     Ties go to the earlier candidate, or, with a ``tie_breaking`` generator, to a random one
     (the learner's choice: LC, MM and ME saturate, and taking tied grid candidates in grid order
     would push every such proposal into one corner of the region).

@@ -28,7 +28,7 @@ from typing import Any, BinaryIO
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from alpromp.plotting import _registered, footprint_polygon, xy_aggregate
+from alpromp.plotting import footprint_polygon, xy_aggregate
 
 __all__ = [
     "VIRIDIS",
@@ -574,7 +574,9 @@ def session_panel(
     demos = session.contexts("demonstration")  # contexts only: no demonstration's arrays are read
     values, warning = None, None
     title = f"{session.config.get('name')}: next object pose(s)\n"
-    chosen = _registered(strategy)
+    from alpromp.strategies import find_strategy  # imported when a panel is drawn
+
+    chosen = find_strategy(strategy)
     if len(demos) == 0 and (chosen is None or chosen.needs_model):
         title += "(no heatmap before the first demonstration)"
     else:

@@ -24,21 +24,14 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
     from matplotlib.image import AxesImage
 
-    from alpromp.strategies import Strategy
-
-
-def _registered(name: str | None) -> Strategy | None:
-    """The strategy registered as ``name``, None for another name (e.g. a configuration's)."""
-    from alpromp import strategies  # imported here: alpromp.picture needs no scipy
-
-    return strategies.get_strategy(name) if name in strategies.strategy_names() else None
-
 
 def _label(name: str) -> str:
     """A series' name in a figure: the strategy's label (``NAME+practice``: its label and
     "+ practice"), or ``name`` itself."""
+    from alpromp.strategies import find_strategy  # imported when a figure is labelled
+
     base, plus, extra = name.partition("+")
-    strategy = _registered(base)
+    strategy = find_strategy(base)
     return name if strategy is None else strategy.label + (f" + {extra}" if plus else "")
 
 

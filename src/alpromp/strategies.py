@@ -5,9 +5,10 @@ A :class:`Strategy` scores candidate contexts: ``utilities(model, contexts) -> (
 :class:`AcquisitionModel`: the ProMP library, its via-point model and what else a strategy may
 need. Every strategy has a ``name`` (what configurations, session files and ``--strategies``
 say), a ``label`` (figures and reports) and ``needs_model`` (whether it needs at least one
-demonstration). Both :func:`alpromp.acquisition.utilities` (the function-level API, no learner)
+demonstration). Both :func:`utilities` and :func:`query` (the function-level API, no learner)
 and :meth:`alpromp.learner.ActiveLearner.utilities` look strategies up here by name, and both
-select with :func:`alpromp.acquisition.select`.
+select with :func:`alpromp.acquisition.select`. This module builds on :mod:`alpromp.acquisition`,
+never the reverse.
 
 Registered (in this order, :func:`strategy_names`):
 
@@ -41,7 +42,7 @@ Registered (in this order, :func:`strategy_names`):
 
 A user's own strategy subclasses :class:`Strategy` and is registered with
 :func:`register_strategy`; ``ActiveLearner(strategy=its_name)`` then uses it, and so does
-``acquisition.utilities(its_name, ...)``. Registration lasts for the process: a session that
+``strategies.utilities(its_name, ...)``. Registration lasts for the process: a session that
 names the strategy opens where the strategy has been registered again (as with
 :func:`alpromp.store.register_learner`), and worker processes of the experiments know only the
 strategies registered on import.
@@ -56,15 +57,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from alpromp import acquisition
+from alpromp._validation import check_contexts
 from alpromp.context import TaskRegion
 from alpromp.library import ProMPLibrary
 
 __all__ = [
     "AcquisitionModel",
     "Strategy",
+    "find_strategy",
     "get_strategy",
+    "query",
     "register_strategy",
     "strategy_names",
+    "utilities",
 ]
 
 
@@ -287,6 +292,54 @@ def get_strategy(name: str) -> Strategy:
 def strategy_names() -> tuple[str, ...]:
     """Names of the registered strategies, in registration order."""
     return tuple(_REGISTRY)
+
+
+def find_strategy(name: str | None) -> Strategy | None:
+    """The strategy registered as ``name``, or None for any other name (e.g. a configuration's
+    or a series' name in a figure); :func:`get_strategy` raises instead."""
+    return _REGISTRY.get(name) if isinstance(name, str) else None
+
+
+def utilities(
+    strategy: str,
+    library: ProMPLibrary,
+    grasp_model: acquisition.ConditionModel,
+    contexts: object,
+    grasp_phase: float = 1.0,
+    rng: np.random.Generator | int | None = None,
+    likelihood: str = "conditioned",
+) -> np.ndarray:
+    """Utilities ``(C,)`` of the registered ``strategy`` for candidate contexts: the
+    function-level API, no learner (``likelihood``: see
+    :func:`~alpromp.acquisition.log_likelihoods`; ``rng``: the random strategy's seed or
+    generator)."""
+    chosen = get_strategy(strategy)
+    ctx = check_contexts(contexts)
+    return chosen.utilities(AcquisitionModel(library, grasp_model, grasp_phase, likelihood, rng), ctx)
+
+
+def query(
+    candidates: object,
+    strategy: str,
+    library: ProMPLibrary,
+    grasp_model: acquisition.ConditionModel,
+    batch_size: int = 1,
+    return_utilities: bool = False,
+    grasp_phase: float = 1.0,
+    rng: np.random.Generator | int | None = None,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Indices of the ``batch_size`` most informative candidates (modAL / scikit-activeml style),
+    by the registered ``strategy``'s :func:`utilities` and :func:`alpromp.acquisition.select`.
+
+    Ties are broken by candidate order. With ``return_utilities`` the utilities of all
+    candidates are returned as well.
+    """
+    ctx = check_contexts(candidates, "candidates")
+    if not 1 <= int(batch_size) <= len(ctx):
+        raise ValueError(f"batch_size must be between 1 and {len(ctx)}, got {batch_size}")
+    u = utilities(strategy, library, grasp_model, ctx, grasp_phase, rng)
+    idx = acquisition.select(u, int(batch_size))
+    return (idx, u) if return_utilities else idx
 
 
 for _builtin in (
