@@ -16,7 +16,7 @@ from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
 from alpromp import acquisition as acq
-from alpromp import strategies
+from alpromp import planning, strategies
 from alpromp.library import ProMPLibrary
 from conftest import build_gmm, build_library, random_contexts
 
@@ -312,7 +312,7 @@ def test_best_match_consistent_with_distances():
     lib, gmm = build_library(rng, 5, per_cluster=2), build_gmm(rng, 3)
     for ctx in random_contexts(rng, 4):
         d = acq.mahalanobis_distances(lib, gmm, ctx)[0]
-        m = acq.best_match(lib, gmm, ctx)
+        m = planning.best_match(lib, gmm, ctx)
         assert (m.promp_index, m.component) == np.unravel_index(np.argmin(d), d.shape)
         assert m.distance == pytest.approx(d.min(), rel=1e-12)
         assert 0.0 <= m.confidence <= 1.0
@@ -341,7 +341,7 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="batch_size"):
         strategies.query(random_contexts(rng, 3), "random", lib, gmm, batch_size=4)
     with pytest.raises(ValueError, match="exactly one context"):
-        acq.best_match(lib, gmm, random_contexts(rng, 2))
+        planning.best_match(lib, gmm, random_contexts(rng, 2))
     with pytest.raises(ValueError, match="not fitted"):
         acq.greatest_mahalanobis(lib, type(gmm)(), random_contexts(rng, 2))
 
@@ -417,13 +417,13 @@ def test_best_match_with_a_support_prior_prefers_the_supported_promp(rng):
     d = acq.mahalanobis_distances(lib, gmm, ctx)[:, :, 0]
     c = int(np.argmin(np.abs(d[:, 0] ** 2 - d[:, 1] ** 2)))  # nearly tied distances
     close, far = (0, 1) if d[c, 0] < d[c, 1] else (1, 0)
-    assert acq.best_match(lib, gmm, ctx[c]).promp_index == close
+    assert planning.best_match(lib, gmm, ctx[c]).promp_index == close
     gap = d[c, far] ** 2 - d[c, close] ** 2
     prior = np.zeros(2)
     prior[far] = gap / 2 + 0.1  # enough support to outweigh the gap
-    assert acq.best_match(lib, gmm, ctx[c], log_prior=prior).promp_index == far
+    assert planning.best_match(lib, gmm, ctx[c], log_prior=prior).promp_index == far
     with pytest.raises(ValueError, match="log_prior"):
-        acq.best_match(lib, gmm, ctx[c], log_prior=np.zeros(3))
+        planning.best_match(lib, gmm, ctx[c], log_prior=np.zeros(3))
 
 
 def test_marginal_likelihood_matches_the_reference_and_the_conditioned_one_degenerates(rng):
@@ -453,7 +453,7 @@ def test_ranked_matches_sort_every_pair_by_its_score_best_match_is_the_first():
     for ctx in random_contexts(rng, 3):
         d = acq.mahalanobis_distances(lib, gmm, ctx)[0]
         for log_prior in (None, prior):
-            ranked = acq.ranked_matches(lib, gmm, ctx, log_prior=log_prior)
+            ranked = planning.ranked_matches(lib, gmm, ctx, log_prior=log_prior)
             score = d**2 if log_prior is None else d**2 - 2.0 * prior[:, None]
             brute = sorted(
                 ((score[j, r], j, r) for j in range(d.shape[0]) for r in range(d.shape[1])),
@@ -461,12 +461,12 @@ def test_ranked_matches_sort_every_pair_by_its_score_best_match_is_the_first():
             )
             assert [(j, r) for j, r, _ in ranked] == [(j, r) for _, j, r in brute]
             assert all(dist == pytest.approx(d[j, r], rel=1e-12) for j, r, dist in ranked)
-            best = acq.best_match(lib, gmm, ctx, log_prior=log_prior)
+            best = planning.best_match(lib, gmm, ctx, log_prior=log_prior)
             assert (best.promp_index, best.component) == ranked[0][:2]
-            second = acq.condition_match(lib, gmm, ctx, ranked[1])
+            second = planning.condition_match(lib, gmm, ctx, ranked[1])
             assert (second.promp_index, second.component) == ranked[1][:2]
     with pytest.raises(ValueError, match="exactly one context"):
-        acq.ranked_matches(lib, gmm, random_contexts(rng, 2))
+        planning.ranked_matches(lib, gmm, random_contexts(rng, 2))
 
 
 def test_select_takes_the_highest_utilities_and_breaks_ties_by_order_or_at_random():

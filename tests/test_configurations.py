@@ -19,7 +19,7 @@ def _defaults(fn) -> dict:
 def _flat(name: str) -> dict:
     c = get_configuration(name)
     executor = {f"executor.{k}": v for k, v in c.executor.items()}
-    return {**c.learner_params, **c.library_params, **executor, "plan_check": c.plan_check}
+    return {**c.learner_params, **c.library_params, **executor, "plan_check": c.checks_plans}
 
 
 def test_default_configuration_is_what_the_classes_default_to():
@@ -33,7 +33,7 @@ def test_default_configuration_is_what_the_classes_default_to():
     executor = _defaults(execute)
     assert conf.executor == {} and executor["ik_check"] == "grasp" and executor["over_speed"] == "slow_down"
     # the experiments' robot checks its plans; the check is an argument of plan, not a parameter
-    assert conf.plan_check and not get_configuration("support-weighted").plan_check
+    assert conf.checks_plans and not get_configuration("support-weighted").checks_plans
     assert _defaults(ActiveLearner.plan)["check"] is None
 
 

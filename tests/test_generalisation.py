@@ -54,7 +54,7 @@ def test_tiny_study_writes_tables_and_headline(tmp_path, monkeypatch):
     """The study's outcome counts are recounted from the episodes themselves: every simulated
     episode's outcome is recorded as it happens (in process, in job order: the curve rows, then
     the active trials, each of n_test episodes with indices 0..n_test-1)."""
-    from alpromp.experiments import generalisation
+    from alpromp.experiments import trials
 
     episodes = []
 
@@ -63,7 +63,7 @@ def test_tiny_study_writes_tables_and_headline(tmp_path, monkeypatch):
         episodes.append((args[4], outcome.status))  # (episode index, status)
         return outcome
 
-    monkeypatch.setattr(generalisation, "run_episode", recorded_episode)
+    monkeypatch.setattr(trials, "run_episode", recorded_episode)  # the evaluation loop's (run_episodes)
     settings = Settings(
         pool_seed=0,
         test_seed=1,

@@ -50,6 +50,14 @@ def check_contexts(contexts: object, name: str = "contexts") -> np.ndarray:
     return c
 
 
+def check_context(context: object, name: str = "context") -> np.ndarray:
+    """Validate one planar context; returns a float array of shape ``(3,)`` (a copy)."""
+    c = np.array(as_finite_array(context, name), dtype=float)
+    if c.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,) for (x, y, yaw), got shape {c.shape}")
+    return c
+
+
 def parse_number(text: str) -> float:
     """A float from text, as :func:`float` but refusing digit separators (``0_0.25`` is a typo).
 

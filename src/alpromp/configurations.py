@@ -77,10 +77,12 @@ class Configuration:
         Keyword arguments of :class:`~alpromp.library.ProMPLibrary`.
     executor : dict
         Keyword arguments of :func:`alpromp.sim.execute` (``ik_check``, ``over_speed``).
-    plan_check : bool
+    checks_plans : bool
         Whether the robot checks each plan before it moves (:func:`alpromp.sim.check_plan`
         with the same ``executor`` settings) and falls back to the next-best ProMP
-        (``check`` of :meth:`alpromp.learner.ActiveLearner.plan`).
+        (``check`` of :meth:`alpromp.learner.ActiveLearner.plan`; the check itself, a callable,
+        is :func:`alpromp.experiments.trials.plan_check`'s). Recorded as ``plan_check`` by
+        :meth:`to_dict` (the records' and cache keys' spelling).
     """
 
     name: str
@@ -88,7 +90,7 @@ class Configuration:
     learner_params: dict = field(default_factory=dict)
     library_params: dict = field(default_factory=dict)
     executor: dict = field(default_factory=dict)
-    plan_check: bool = False
+    checks_plans: bool = False
 
     def to_dict(self) -> dict:
         """JSON-safe dictionary (for cache keys and records)."""
@@ -97,7 +99,7 @@ class Configuration:
             "learner_params": dict(self.learner_params),
             "library_params": dict(self.library_params),
             "executor": dict(self.executor),
-            "plan_check": self.plan_check,
+            "plan_check": self.checks_plans,
         }
 
 
@@ -169,7 +171,7 @@ CONFIGURATIONS: dict[str, Configuration] = {
             "+ each plan checked by the robot before it moves, else the next-best ProMP (the default)",
             _DEFAULT_LEARNER,
             _FIXED_PRIOR,
-            plan_check=True,
+            checks_plans=True,
         ),
     )
 }

@@ -110,6 +110,7 @@ from alpromp._state import read_npy_header
 from alpromp._validation import parse_number
 from alpromp.demonstration import (
     COLUMNS,
+    DEFAULT_GRASP_DISTANCE,
     MAX_JOINTS,
     MAX_METADATA_BYTES,
     MAX_SAMPLES,
@@ -143,6 +144,7 @@ __all__ = [
     "GraspDistanceError",
     "check_grasp",
     "grasp_distance_limit",
+    "DEFAULT_GRASP_DISTANCE",
     "trim_rest",
     "check_metadata",
     "parse_metadata",

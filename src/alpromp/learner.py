@@ -36,13 +36,12 @@ frame, and maps the mean back to the base frame.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from alpromp import acquisition
+from alpromp import acquisition, planning
 from alpromp._params import Parameters
 from alpromp._state import json_safe
 from alpromp._validation import check_contexts
@@ -58,6 +57,7 @@ from alpromp.context import (
 )
 from alpromp.demonstration import DEFAULT_GRASP_DISTANCE, check_grasp, validate_demonstration
 from alpromp.library import AddResult, ProMPLibrary
+from alpromp.planning import PlanCheck
 from alpromp.poses import check_poses, make_continuous, rotation_angle
 from alpromp.promp import ProMP
 from alpromp.strategies import AcquisitionModel, get_strategy
@@ -71,8 +71,6 @@ PLAN_SELECTIONS = ("weighted_mahalanobis", "mahalanobis")
 LIKELIHOODS = acquisition.LIKELIHOODS
 GRASP_SOURCES = ("promp", "gmm")
 BATCH_SELECTIONS = acquisition.BATCH_SELECTIONS
-#: ``check(times, poses, context) -> reason or None``, see :meth:`ActiveLearner.plan`.
-PlanCheck = Callable[[np.ndarray, np.ndarray, np.ndarray], "str | None"]
 # "covered" contexts lie inside it (see alpromp.acquisition)
 COVERAGE_RADIUS = acquisition.COVERAGE_RADIUS
 #: The negative class of Sec. V-C: a GMM over infeasible positions with at most this many
@@ -90,7 +88,7 @@ class Plan:
     poses : ndarray (T, 7)
         End-effector poses (unit quaternions, scalar-first) ending at the grasp.
     confidence : float
-        See :class:`alpromp.acquisition.Match`.
+        See :class:`alpromp.planning.Match`.
     promp_index, component : int
         The ProMP and grasp component chosen (Greatest Mahalanobis measure).
     distance : float
@@ -170,7 +168,7 @@ class ActiveLearner(Parameters):
         How :meth:`plan` picks the ProMP: ``"mahalanobis"`` is the paper's (the smallest
         Greatest-Mahalanobis distance); ``"weighted_mahalanobis"`` (default) the smallest
         :math:`d^2 - 2 \\log \\pi_j` with :math:`\\pi_j = N_j / N` (see
-        :func:`~alpromp.acquisition.best_match`), which keeps a ProMP of one unusual
+        :func:`~alpromp.planning.best_match`), which keeps a ProMP of one unusual
         demonstration from taking over contexts that a well-supported ProMP covers.
     likelihood : {"marginal", "conditioned"}
         :math:`p(\\eta \\mid z = j)` of Least Confident, Minimum Margin, Max Entropy and the
@@ -698,8 +696,8 @@ class ActiveLearner(Parameters):
         """Vectorised stochastic hill climbing from the best dense candidates."""
         u = self.utilities(dense)
         n_best = max(k, int(self.n_refine))
-        best = dense[np.argsort(-u, kind="stable")[:n_best]]
-        best_u = u[np.argsort(-u, kind="stable")[:n_best]]
+        top = acquisition.select(u, n_best)
+        best, best_u = dense[top], u[top]
         region = self._candidate_region
         scale = np.array(
             [
@@ -719,7 +717,7 @@ class ActiveLearner(Parameters):
             best[better] = moves.reshape(n_best, n_moves, 3)[better, top[better]]
             best_u[better] = mu[better, top[better]]
         if self.batch_selection == "top_k":
-            return best[np.argsort(-best_u, kind="stable")[:k]]
+            return best[acquisition.select(best_u, k)]
         # the refined optima first: the best of them is the best of all (the top-k pick)
         pool = np.concatenate([best, dense])
         return pool[self._spread_batch(np.concatenate([best_u, u]), pool, k, None)]
@@ -809,28 +807,25 @@ class ActiveLearner(Parameters):
         self._ensure_state()
         if self.n_demos == 0:
             raise ValueError("no demonstrations yet: nothing to plan with")
-        if not isinstance(max_tries, (int, np.integer)) or max_tries < 1:
-            raise ValueError(f"max_tries must be an integer >= 1, got {max_tries!r}")
+        planning.check_max_tries(max_tries)
         ctx = check_contexts(context, "context")
         if len(ctx) != 1:
             raise ValueError("plan takes exactly one context")
         ctx = self.canonical(ctx)
         model, phase = self._condition_model()
         log_prior = self._log_mixing_weights() if self.plan_selection == "weighted_mahalanobis" else None
-        ranked = acquisition.ranked_matches(self.library_, model, ctx, phase, log_prior)
-        refusals: list[str] = []
-        first: Plan | None = None
-        for rank, pair in enumerate(ranked[: 1 if check is None else max_tries]):
-            plan = self._shortest_turn_plan(model, ctx, pair, phase, rate_hz, rank)
-            if check is None:
-                return replace(plan, p_success=float(self.success_probability(ctx)[0]))
-            reason = check(plan.times, plan.poses, ctx[0])
-            if reason is None:
-                p = float(self.success_probability(ctx, [True])[0])
-                return replace(plan, refusals=tuple(refusals), p_success=p)
-            refusals.append(reason)
-            first = first or plan
-        return replace(first, refusals=tuple(refusals), passed=False, p_success=0.0)
+        ranked = planning.ranked_matches(self.library_, model, ctx, phase, log_prior)
+        plans = (
+            self._shortest_turn_plan(model, ctx, pair, phase, rate_hz, rank)
+            for rank, pair in enumerate(ranked)
+        )
+        chosen = planning.first_passing(plans, ctx[0], check, max_tries)
+        if check is None:
+            return replace(chosen.plan, p_success=float(self.success_probability(ctx)[0]))
+        if chosen.passed:
+            p = float(self.success_probability(ctx, [True])[0])
+            return replace(chosen.plan, refusals=chosen.refusals, p_success=p)
+        return replace(chosen.plan, refusals=chosen.refusals, passed=False, p_success=0.0)
 
     def _shortest_turn_plan(
         self,
@@ -846,12 +841,12 @@ class ActiveLearner(Parameters):
         plans = []
         for k in range(self.symmetry):
             turned = ctx + [0.0, 0.0, k * yaw_period(self.symmetry)]
-            match = acquisition.condition_match(self.library_, model, turned, pair, phase)
+            match = planning.condition_match(self.library_, model, turned, pair, phase)
             plans.append(self._plan_from(match, turned, rate_hz, rank))
         turns = [float(rotation_angle(p.poses[0, 3:], p.poses[-1, 3:])) for p in plans]
         return plans[int(np.argmin(turns))]
 
-    def _plan_from(self, match: acquisition.Match, ctx: np.ndarray, rate_hz: float, rank: int) -> Plan:
+    def _plan_from(self, match: planning.Match, ctx: np.ndarray, rate_hz: float, rank: int) -> Plan:
         promp = match.promp
         if self.frame == "object" and self.grasp_source == "gmm":
             promp = self._condition_on_grasp(promp)

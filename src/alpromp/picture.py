@@ -28,6 +28,7 @@ from typing import Any, BinaryIO
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from alpromp.context import TaskRegion
 from alpromp.plotting import footprint_polygon, xy_aggregate
 
 __all__ = [
@@ -607,18 +608,9 @@ def _panel(session: Any, cand: np.ndarray, values: np.ndarray | None, demos: np.
 
 def _region_grid(session: Any, grid: int, n_yaw: int) -> np.ndarray:
     """The contexts ``(grid * grid * n_yaw, 3)`` of a picture's raster of the session's task
-    region, its yaws in the canonical range of the object's symmetry
-    (:attr:`Session.canonical_yaw_range <alpromp.store.Session.canonical_yaw_range>`: all of
-    them without symmetry)."""
-    (x0, x1), (y0, y1) = session.region["x"], session.region["y"]
-    yaw0, yaw1 = session.canonical_yaw_range
-    gx, gy, gyaw = np.meshgrid(
-        np.linspace(x0, x1, grid),
-        np.linspace(y0, y1, grid),
-        np.linspace(yaw0, yaw1, n_yaw, endpoint=False),
-        indexing="ij",
-    )
-    return np.stack([gx.ravel(), gy.ravel(), gyaw.ravel()], axis=1)
+    region (:meth:`TaskRegion.raster <alpromp.context.TaskRegion.raster>`), its yaws in the
+    canonical range of the object's symmetry (all of them without symmetry)."""
+    return TaskRegion.from_dict(session.region).raster(grid, n_yaw, session.symmetry)
 
 
 def success_panel(

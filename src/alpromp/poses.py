@@ -172,6 +172,33 @@ def rotation_angle(q: np.ndarray, p: np.ndarray) -> np.ndarray:
     return 2.0 * np.arccos(np.minimum(dot, 1.0))
 
 
+#: Above this :math:`|\langle q_0, q_1 \rangle|` (rotations less than about 3.6 degrees
+#: apart) :func:`slerp` interpolates linearly and renormalises: off by at most 1e-6 rad there.
+SLERP_LINEAR_DOT = 0.9995
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """Spherical linear interpolation from unit quaternions ``q0`` to ``q1`` at ``fractions``.
+
+    ``q0`` and ``q1`` are ``(4,)`` (one pair, at every fraction: ``fractions`` ``(n,)`` gives
+    ``(n, 4)``) or ``(n, 4)`` (row-wise pairs, ``fractions`` ``(n,)``). ``q1`` is taken in the
+    hemisphere of ``q0`` (the shorter way round); nearly equal rotations
+    (:data:`SLERP_LINEAR_DOT`) are interpolated linearly. The result is renormalised.
+    """
+    q0 = np.asarray(q0, dtype=float)
+    q1 = np.asarray(q1, dtype=float)
+    w = np.asarray(fractions, dtype=float)[..., None]
+    dot = np.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = np.where(dot < 0.0, -q1, q1)
+    dot = np.clip(np.abs(dot), -1.0, 1.0)
+    near = dot > SLERP_LINEAR_DOT
+    theta = np.arccos(dot)
+    sin = np.where(near, 1.0, np.sin(theta))
+    spherical = (np.sin((1 - w) * theta) * q0 + np.sin(w * theta) * q1) / sin
+    out = np.where(near, q0 + w * (q1 - q0), spherical)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
 def make_continuous(quats: np.ndarray) -> np.ndarray:
     """Flip quaternion signs along axis 0 so that consecutive quaternions have ``q_t·q_{t-1} >= 0``.
 

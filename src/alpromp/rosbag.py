@@ -82,7 +82,7 @@ from alpromp.demonstration import (
     Demonstration,
     validate_demonstration,
 )
-from alpromp.poses import compose, invert, wxyz_to_xyzw, xyzw_to_wxyz
+from alpromp.poses import compose, invert, slerp, wxyz_to_xyzw, xyzw_to_wxyz
 
 __all__ = [
     "POSE_STAMPED",
@@ -667,21 +667,6 @@ def _chain(edges: dict[tuple[str, str], _Edge], parent: str, child: str) -> list
     return path[::-1]
 
 
-def _slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Row-wise spherical interpolation between unit quaternions ``q0`` and ``q1`` at ``w``."""
-    dot = np.einsum("ij,ij->i", q0, q1)
-    q1 = np.where(dot[:, None] < 0, -q1, q1)
-    dot = np.clip(np.abs(dot), 0.0, 1.0)
-    theta = np.arccos(dot)
-    sin = np.sin(theta)
-    near = sin < 1e-6  # (nearly) equal rotations: linear interpolation is exact enough
-    safe = np.where(near, 1.0, sin)
-    a = np.where(near, 1.0 - w, np.sin((1.0 - w) * theta) / safe)
-    b = np.where(near, w, np.sin(w * theta) / safe)
-    q = a[:, None] * q0 + b[:, None] * q1
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
 def _sample(edge: _Edge, stamps: np.ndarray) -> np.ndarray:
     """Poses of ``edge`` at ``stamps`` (inside its span): exact at its own stamps, else interpolated."""
     if edge.static:
@@ -696,7 +681,7 @@ def _sample(edge: _Edge, stamps: np.ndarray) -> np.ndarray:
         w = (stamps[between] - t0) / (t1 - t0).astype(float)
         p0, p1 = edge.poses[i0], edge.poses[i1]
         out[between, :3] = p0[:, :3] + w[:, None] * (p1[:, :3] - p0[:, :3])
-        out[between, 3:] = _slerp(p0[:, 3:], p1[:, 3:], w)
+        out[between, 3:] = slerp(p0[:, 3:], p1[:, 3:], w)
     return out
 
 

@@ -21,18 +21,19 @@ simulated KUKA grasping task, so success rates are directly comparable.
 
 Both classes follow scikit-learn conventions: the constructor only stores parameters,
 ``fit(contexts, times, poses)`` returns ``self`` and ``plan(context)`` returns
-``(times, poses)``: times ``(T,)`` and base-frame poses ``(T, 7)`` with unit, sign-continuous
-scalar-first quaternions. They need the optional dependencies of the ``baselines`` extra
-(``gmr`` and ``movement-primitives``); these are imported when :class:`ContextualProMP` is fitted.
+``(times, poses)`` (a :class:`~alpromp.planning.Trajectory`): times ``(T,)`` and base-frame
+poses ``(T, 7)`` with unit, sign-continuous scalar-first quaternions. They need the optional
+dependencies of the ``baselines`` extra (``gmr`` and ``movement-primitives``); these are
+imported when :class:`ContextualProMP` is fitted.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from alpromp._validation import as_finite_array, check_contexts, check_times
+from alpromp._validation import as_finite_array, check_context, check_contexts, check_times
 from alpromp.context import PlanarContextMap
-from alpromp.learner import PlanCheck
+from alpromp.planning import PlanCheck, Trajectory, check_max_tries, first_passing
 from alpromp.poses import check_poses, make_continuous
 
 __all__ = ["ContextualProMP", "NearestDemonstration", "context_features"]
@@ -72,14 +73,6 @@ def _check_demonstrations(
         out_p.append(make_continuous(check_poses(p, f"poses[{i}]")))
         out_t.append(check_times(t, len(p), f"times[{i}]"))
     return ctx, out_t, out_p
-
-
-def _check_context(context: object) -> np.ndarray:
-    """Validate one context ``(3,)`` and return it as a float array."""
-    c = as_finite_array(context, "context")
-    if c.shape != (3,):
-        raise ValueError(f"context must have shape (3,) for (x, y, yaw), got shape {c.shape}")
-    return c
 
 
 def _check_int(value: object, name: str, minimum: int) -> None:
@@ -198,7 +191,7 @@ class NearestDemonstration:
     def distances(self, context: object) -> np.ndarray:
         """Distances ``(N,)`` from ``context`` ``(3,)`` to every demonstrated context."""
         self._check_fitted()
-        c = _check_context(context)
+        c = check_context(context)
         diff = self.contexts_ - c
         dyaw = PlanarContextMap.wrap_yaw(diff[:, 2]) * float(self.yaw_weight)
         return np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2 + dyaw**2)
@@ -207,9 +200,7 @@ class NearestDemonstration:
         """Index of the demonstration with the nearest context (the first one on ties)."""
         return int(np.argmin(self.distances(context)))
 
-    def plan(
-        self, context: object, check: PlanCheck | None = None, max_tries: int = 5
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def plan(self, context: object, check: PlanCheck | None = None, max_tries: int = 5) -> Trajectory:
         """Trajectory for ``context``: the nearest demonstration blended into its moved copy.
 
         Parameters
@@ -220,7 +211,7 @@ class NearestDemonstration:
             ``check(times, poses, context) -> str | None`` as in
             :meth:`alpromp.learner.ActiveLearner.plan`: the demonstrations are then tried from
             the nearest on, and the first plan that passes is returned (the nearest one's if
-            none of the ``max_tries`` nearest passes).
+            none of the ``max_tries`` nearest passes; :func:`alpromp.planning.first_passing`).
         max_tries : int
             Most demonstrations whose plans are checked.
 
@@ -238,17 +229,12 @@ class NearestDemonstration:
         """
         blend = self._check_params()
         self._check_fitted()
-        c = _check_context(context)
-        if not isinstance(max_tries, (int, np.integer)) or max_tries < 1:
-            raise ValueError(f"max_tries must be an integer >= 1, got {max_tries!r}")
-        order = np.argsort(self.distances(c), kind="stable")[: 1 if check is None else max_tries]
-        for i in order:
-            times, poses = self._moved_copy(int(i), c, blend)
-            if check is None or check(times, poses, c) is None:
-                return times, poses
-        return self._moved_copy(int(order[0]), c, blend)
+        c = check_context(context)
+        check_max_tries(max_tries)
+        order = np.argsort(self.distances(c), kind="stable")
+        return first_passing((self._moved_copy(int(i), c, blend) for i in order), c, check, max_tries).plan
 
-    def _moved_copy(self, i: int, c: np.ndarray, blend: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    def _moved_copy(self, i: int, c: np.ndarray, blend: tuple[float, float]) -> Trajectory:
         b0, b1 = blend
         times, original = self.times_[i], self.poses_[i]
         moved = self.context_map.to_base_frame(self.object_frame_poses_[i], c)
@@ -259,7 +245,7 @@ class NearestDemonstration:
         w = (s * s * (3.0 - 2.0 * s))[:, None]
         out = (1.0 - w) * original + w * moved
         out[:, 3:] /= np.linalg.norm(out[:, 3:], axis=1, keepdims=True)
-        return times.copy(), make_continuous(out)
+        return Trajectory(times.copy(), make_continuous(out))
 
 
 class ContextualProMP:
@@ -460,11 +446,11 @@ class ContextualProMP:
     def conditional_weights(self, context: object) -> np.ndarray:
         """Mean ProMP weights ``(7 * n_basis,)`` of the mixture conditioned on ``context`` ``(3,)``."""
         self._check_fitted()
-        c = _check_context(context)
+        c = check_context(context)
         conditional = self.gmm_.condition(np.arange(N_CONTEXT_FEATURES), context_features(c)[0])
         return np.asarray(conditional.to_mvn().mean, dtype=float)
 
-    def plan(self, context: object, rate_hz: float = 100.0) -> tuple[np.ndarray, np.ndarray]:
+    def plan(self, context: object, rate_hz: float = 100.0) -> Trajectory:
         """Mean trajectory of the ProMP conditioned on ``context``.
 
         Parameters
@@ -497,4 +483,4 @@ class ContextualProMP:
         if np.any(norms < 1e-8):
             raise ValueError("the conditional mean trajectory has a zero quaternion: cannot normalise it")
         poses[:, 3:] /= norms
-        return times, make_continuous(poses)
+        return Trajectory(times, make_continuous(poses))

@@ -36,14 +36,36 @@ from alpromp.configurations import ABLATION, get_configuration
 from alpromp.context import PlanarContextMap
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import DemoPool, build_pool, pool_key
-from alpromp.experiments.trials import TrialConfig, label_from_pool, plan_check, resolve_pool, run_episode
+from alpromp.experiments.trials import TrialConfig, label_from_pool, plan_check, resolve_pool, run_episodes
 from alpromp.learner import ActiveLearner
+from alpromp.planning import PlanCheck
 
-#: The baselines and their descriptions for tables.
+
+@dataclass(frozen=True)
+class Baseline:
+    """A baseline of the study (:mod:`.baselines`): its ``planner`` (``"nearest-demonstration"``
+    or ``"contextual-promp"``), whether the robot checks its plans (``checks_plans``: the
+    nearest demonstration's ``check``, falling back to the next-nearest) and a ``description``
+    for tables."""
+
+    planner: str
+    description: str
+    checks_plans: bool = False
+
+
+#: The baselines by the name the study's records give them.
 BASELINES = {
-    "nearest-demonstration": "the nearest demonstration moved with the object (no learning)",
-    "nearest-demonstration-checked": "the same, each plan checked like the default's, else the next-nearest",
-    "contextual-promp": "movement_primitives' contextual ProMP (GMM over context and weights, gmr)",
+    "nearest-demonstration": Baseline(
+        "nearest-demonstration", "the nearest demonstration moved with the object (no learning)"
+    ),
+    "nearest-demonstration-checked": Baseline(
+        "nearest-demonstration",
+        "the same, each plan checked like the default's, else the next-nearest",
+        checks_plans=True,
+    ),
+    "contextual-promp": Baseline(
+        "contextual-promp", "movement_primitives' contextual ProMP (GMM over context and weights, gmr)"
+    ),
 }
 CURVE_CONFIGURATIONS = ("default", "paper")
 #: Cosine of half the angle (50 degrees) that separates grasp modes.
@@ -105,29 +127,19 @@ def _learner(name: str, job: dict, seed: int) -> ActiveLearner:
     return config.learner("greatest_mahalanobis", seed)
 
 
-def _plan_of(learner: ActiveLearner, check=None):
-    """``context -> (times, poses)`` of the learner's plans (the baselines' ``plan`` signature)."""
-
-    def plan(ctx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p = learner.plan(ctx, check=check)
-        return p.times, p.poses
-
-    return plan
-
-
-def plan_check_of(name: str, world):
+def plan_check_of(name: str, world) -> PlanCheck | None:
     """The simulated robot's plan check for configuration or baseline ``name``, or None."""
     if name in BASELINES:
         from alpromp.sim import check_plan
 
-        return functools.partial(check_plan, world=world) if name.endswith("-checked") else None
+        return functools.partial(check_plan, world=world) if BASELINES[name].checks_plans else None
     return plan_check(name, world)
 
 
-def _baseline(name: str, object_height: float, check):
+def _baseline(name: str, object_height: float, check: PlanCheck | None):
     from alpromp.experiments.baselines import ContextualProMP, NearestDemonstration
 
-    if name.startswith("nearest-demonstration"):
+    if BASELINES[name].planner == "nearest-demonstration":
         nearest = NearestDemonstration(object_height=object_height)
         return nearest, functools.partial(nearest.plan, check=check)
     contextual = ContextualProMP(object_height=object_height)
@@ -135,11 +147,11 @@ def _baseline(name: str, object_height: float, check):
 
 
 def _execute_all(plan, tests: np.ndarray, seed: int, world, executor: dict) -> dict:
+    """Success counts and failure reasons of ``plan`` (``context -> plan``) on the test poses."""
     from alpromp.experiments.reproduce import reason_category
 
     counts, reasons = Counter(), Counter()
-    for i, ctx in enumerate(tests):
-        out = run_episode(*plan(ctx), ctx, seed, i, world, executor)
+    for _, _, out in run_episodes(plan, tests, seed, world, executor):
         counts[out.status] += 1
         if not out.success:
             reasons[reason_category(out.reason)] += 1
@@ -182,7 +194,8 @@ def run_curve(job: dict) -> list[dict]:
         if k not in checkpoints:
             continue
         learn_s = time.perf_counter() - t0
-        result = _execute_all(_plan_of(learner, check), tests, settings.test_seed, world, executor)
+        plan = functools.partial(learner.plan, check=check)
+        result = _execute_all(plan, tests, settings.test_seed, world, executor)
         assignments = list(learner.library_.assignments_)
         out.append(
             {
@@ -209,7 +222,7 @@ def run_active(job: dict) -> dict:
         label_from_pool(learner, pool, learner.propose()[0])
     world = World(settings.test_seed)
     executor = dict(get_configuration(job["name"]).executor)
-    plan = _plan_of(learner, plan_check_of(job["name"], world))
+    plan = functools.partial(learner.plan, check=plan_check_of(job["name"], world))
     result = _execute_all(plan, np.asarray(job["tests"]), settings.test_seed, world, executor)
     return {"name": job["name"], "seed": job["seed"], "n_promps": learner.library_.n_promps, **result}
 
@@ -419,7 +432,11 @@ def markdown_report(summary: dict) -> str:
         "| --- |" + " --- |" * (2 * len(at) + 1),
     ]
     for name, per_n in {**summary["ablation"], **summary["baselines"]}.items():
-        label = get_configuration(name).description if name in ABLATION else f"baseline: {BASELINES[name]}"
+        label = (
+            get_configuration(name).description
+            if name in ABLATION
+            else f"baseline: {BASELINES[name].description}"
+        )
         cells = [_cell(per_n.get(n, {}), "success_rate") for n in at]
         cells += [_cell(per_n.get(n, {}), "n_promps", "{:.0f}") for n in at]
         cells.append(_cell(per_n.get(at[-1], {}), "mode_purity"))

@@ -47,7 +47,14 @@ from alpromp.experiments.suite_statistics import (
     summary_line,
 )
 from alpromp.experiments.suite_success import calibration_by_size, stop_rule_errors
-from alpromp.experiments.trials import TrialConfig, label_from_pool, plan_key, resolve_pool, run_episode
+from alpromp.experiments.trials import (
+    TrialConfig,
+    label_from_pool,
+    plan_check,
+    plan_key,
+    resolve_pool,
+    run_episode,
+)
 from alpromp.strategies import get_strategy
 
 __all__ = [
@@ -536,7 +543,7 @@ def _shared(job: SuiteTrial) -> dict:
     from alpromp.sim.tasks import get_task
 
     world = get_task(job.task).world(job.exec_seed)
-    return {"world": world, "check": job.config.plan_check(world), "seen": {}}
+    return {"world": world, "check": plan_check(job.config.configuration, world), "seen": {}}
 
 
 def trial_groups(jobs: list[SuiteTrial]) -> list[list[SuiteTrial]]:

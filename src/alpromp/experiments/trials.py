@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TypedDict
@@ -21,7 +22,8 @@ import numpy as np
 from alpromp.configurations import get_configuration
 from alpromp.experiments.cache import cached_record
 from alpromp.experiments.pool import DemoPool
-from alpromp.learner import ActiveLearner, PlanCheck, TaskRegion
+from alpromp.learner import ActiveLearner, TaskRegion
+from alpromp.planning import PlanCheck
 from alpromp.strategies import get_strategy
 
 
@@ -45,10 +47,6 @@ class TrialConfig:
     def executor(self) -> dict:
         """Keyword arguments of :func:`alpromp.sim.execute` of the named configuration."""
         return dict(get_configuration(self.configuration).executor)
-
-    def plan_check(self, world) -> PlanCheck | None:
-        """The simulated robot's check of a plan (:func:`plan_check`) in this configuration."""
-        return plan_check(self.configuration, world)
 
     def learner(self, strategy: str, seed: int) -> ActiveLearner:
         """A fresh learner of the named configuration (:mod:`alpromp.configurations`)."""
@@ -166,11 +164,12 @@ def label_from_pool(learner: ActiveLearner, pool: DemoPool, context: np.ndarray)
 
 
 def plan_check(configuration: str, world) -> PlanCheck | None:
-    """:func:`alpromp.sim.check_plan` in ``world`` with the configuration's executor settings, for
-    ``check`` of :meth:`~alpromp.learner.ActiveLearner.plan`; None if the configuration's robot
-    does not check its plans."""
+    """The simulated robot's check of a plan in the named configuration: :func:`alpromp.sim.check_plan`
+    in ``world`` with the configuration's executor settings, for ``check`` of
+    :meth:`~alpromp.learner.ActiveLearner.plan`; None if the configuration's robot does not
+    check its plans (:attr:`~alpromp.configurations.Configuration.checks_plans`)."""
     conf = get_configuration(configuration)
-    if not conf.plan_check:
+    if not conf.checks_plans:
         return None
     from alpromp.sim import check_plan
 
@@ -215,6 +214,21 @@ def run_episode(times, poses, context, seed: int, index: int, world, executor: d
     return execute(times, poses, context, seed=seed * 100_003 + index, world=world, **(executor or {}))
 
 
+def run_episodes(
+    plan: Callable[[np.ndarray], Any], contexts: np.ndarray, seed: int, world, executor: dict | None = None
+) -> Iterator[tuple[np.ndarray, Any, Any]]:
+    """Plan for each context and execute the plan: the one evaluation loop of the experiments.
+
+    ``plan(context)`` returns anything with ``times`` and ``poses`` (a learner's
+    :class:`~alpromp.learner.Plan`, a baseline's :class:`~alpromp.planning.Trajectory`). Yields
+    ``(context, plan, outcome)`` per context, the ``i``-th executed as episode ``i`` of the test
+    set seeded ``seed`` (:func:`run_episode`).
+    """
+    for i, ctx in enumerate(np.atleast_2d(contexts)):
+        planned = plan(ctx)
+        yield ctx, planned, run_episode(planned.times, planned.poses, ctx, seed, i, world, executor)
+
+
 def evaluate(
     learner: ActiveLearner,
     contexts: np.ndarray,
@@ -234,9 +248,8 @@ def evaluate(
 
     world = world if world is not None else World(seed)
     out = []
-    for i, ctx in enumerate(np.atleast_2d(contexts)):
-        plan = learner.plan(ctx, check=check)
-        outcome = run_episode(plan.times, plan.poses, ctx, seed, i, world, executor)
+    episodes = run_episodes(functools.partial(learner.plan, check=check), contexts, seed, world, executor)
+    for i, (ctx, plan, outcome) in enumerate(episodes):
         if render_first and i == 0:
             render_outcome(outcome, render_first)
         out.append(
@@ -293,7 +306,7 @@ def run_trial(job: TrialJob) -> TrialRecord:
                     world,
                     job.render_first,
                     config.executor,
-                    config.plan_check(world),
+                    plan_check(config.configuration, world),
                 ),
             }
         if n in config.checkpoints:
@@ -311,7 +324,7 @@ def run_trial(job: TrialJob) -> TrialRecord:
                     job.exec_seed,
                     world,
                     executor=config.executor,
-                    check=config.plan_check(world),
+                    check=plan_check(config.configuration, world),
                 )
             checkpoints.append({"n_demos": n, **learner.status(), **count_outcomes(outcomes)})
     return {

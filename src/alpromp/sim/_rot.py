@@ -1,4 +1,5 @@
-"""Rotation-matrix helpers for the simulator (quaternion algebra lives in :mod:`alpromp.poses`)."""
+"""Rotation-matrix helpers for the simulator (quaternion algebra, slerp included, lives in
+:mod:`alpromp.poses`)."""
 
 from __future__ import annotations
 
@@ -36,19 +37,3 @@ def angle_between(r_a: np.ndarray, r_b: np.ndarray) -> np.ndarray:
     """Geodesic angle (radians) between stacks of rotation matrices ``(..., 3, 3)``."""
     tr = np.einsum("...ij,...ij->...", r_a, r_b)
     return np.arccos(np.clip(0.5 * (tr - 1.0), -1.0, 1.0))
-
-
-def slerp(q0: np.ndarray, q1: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Spherical linear interpolation of two unit quaternions at fractions ``s`` (shape (n,))."""
-    q0 = np.asarray(q0, float)
-    q1 = np.asarray(q1, float)
-    if np.dot(q0, q1) < 0.0:
-        q1 = -q1
-    dot = float(np.clip(np.dot(q0, q1), -1.0, 1.0))
-    s = np.asarray(s, float)[:, None]
-    if dot > 0.9995:
-        out = q0 + s * (q1 - q0)
-    else:
-        th = np.arccos(dot)
-        out = (np.sin((1 - s) * th) * q0 + np.sin(s * th) * q1) / np.sin(th)
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)

@@ -18,8 +18,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from alpromp._validation import check_context
+from alpromp.context import PlanarContextMap
 from alpromp.demonstration import Demonstration
-from alpromp.sim._rot import mat_to_quat, slerp
+from alpromp.poses import slerp
+from alpromp.sim._rot import mat_to_quat
 from alpromp.sim.control import min_jerk
 from alpromp.sim.executor import POSE_ERROR, execute
 from alpromp.sim.grasp import GraspCandidate
@@ -154,11 +157,8 @@ class Teacher:
         ValueError
             If ``context`` is not a finite 3-vector.
         """
-        ctx = np.asarray(context, dtype=float)
-        if ctx.shape != (3,) or not np.all(np.isfinite(ctx)):
-            raise ValueError(f"context must be a finite (3,) array, got {context!r}")
-        ctx = ctx.copy()
-        ctx[2] = (ctx[2] + np.pi) % (2 * np.pi) - np.pi
+        ctx = check_context(context)
+        ctx[2] = PlanarContextMap.wrap_yaw(ctx[2])
         reason = self.task.infeasible_reason(ctx)
         if reason is not None:
             raise InfeasibleContextError(ctx, reason)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from alpromp.sim.grasp import GraspCandidate, jaw_options
-from alpromp.sim.tasks import Task, register_task
+from alpromp.sim.tasks.base import Task, register_task
 from alpromp.sim.world import CONTEXT_MAP, OBJECT_HEIGHT, TASK_REGION
 
 __all__ = ["DRILL", "DRILL_FOOTPRINT", "DRILL_OBSTACLE", "SIDE_RADIUS", "drill_attempts", "grasp_candidates"]

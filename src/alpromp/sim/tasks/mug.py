@@ -20,7 +20,7 @@ import numpy as np
 
 from alpromp.context import PlanarContextMap
 from alpromp.sim.grasp import GraspCandidate, jaw_options
-from alpromp.sim.tasks import Task, register_task
+from alpromp.sim.tasks.base import Task, register_task
 from alpromp.sim.world import TABLE_HEIGHT
 
 __all__ = [
