@@ -2,7 +2,7 @@
 
 Records a simulated teacher's demonstration as a ROS 2 bag (SQLite storage) of
 ``geometry_msgs/msg/PoseStamped`` messages on ``/tool_pose`` in frame ``base``, as a robot's
-recorder would, then reads it back with :func:`alpromp.formats.read_rosbag`, prints a
+recorder would, then reads it back with :func:`alpromp.rosbag.read_rosbag`, prints a
 one-line summary and plots the recorded and the read-back positions (``OUT/rosbag.png``).
 The same bag goes into a teaching session with::
 
@@ -26,8 +26,7 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from alpromp import formats  # noqa: E402
-from alpromp.rosbag import write_rosbag  # noqa: E402
+from alpromp.rosbag import read_rosbag, write_rosbag  # noqa: E402
 from alpromp.sim import Teacher  # noqa: E402
 
 RECORDING_START_NS = 1_700_000_000_000_000_000  # header stamp of the first sample
@@ -43,7 +42,7 @@ def main(out: Path) -> None:
         start_ns=RECORDING_START_NS,
         overwrite=True,
     )
-    back = formats.read_rosbag(bag, topic="/tool_pose", context=demo.context)
+    back = read_rosbag(bag, topic="/tool_pose", context=demo.context)
     err = np.max(np.abs(back.poses - demo.poses))
     frame = back.metadata["rosbag"]["frame_id"]
     print(
