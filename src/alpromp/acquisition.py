@@ -2,8 +2,9 @@
 
 Every utility scores candidate contexts :math:`\\eta` (shape ``(C, 3)``): **higher = more
 informative**. All are vectorised over candidates, ProMPs and grasp-GMM components. The
-strategies that :func:`utilities` and :func:`query` take by name are the registered objects of
-:mod:`alpromp.strategies`, built on these functions.
+strategies (:mod:`alpromp.strategies`: registered objects, looked up by name by
+:func:`alpromp.strategies.utilities` and :func:`alpromp.strategies.query`) are built on these
+functions; this module knows none of them.
 
 For candidate :math:`\\eta`, grasp component :math:`r` (weight :math:`\\beta_r`, mapped to the
 base frame as :math:`\\tilde y_r = \\tilde\\mu_r`, :math:`\\tilde\\Sigma_r`, see
@@ -68,7 +69,6 @@ from alpromp._linalg import (
 from alpromp._validation import check_contexts
 from alpromp.context import GraspPoseGMM, PlanarContextMap, StartPoseModel, TaskRegion
 from alpromp.library import ProMPLibrary
-from alpromp.promp import ProMP
 
 ConditionModel = GraspPoseGMM | StartPoseModel
 
@@ -685,52 +685,11 @@ def greatest_mahalanobis(
     return out
 
 
-def utilities(
-    strategy: str,
-    library: ProMPLibrary,
-    grasp_model: ConditionModel,
-    contexts: object,
-    grasp_phase: float = 1.0,
-    rng: np.random.Generator | int | None = None,
-    likelihood: str = "conditioned",
-) -> np.ndarray:
-    """Utilities ``(C,)`` of the registered ``strategy`` (see :mod:`alpromp.strategies`) for
-    candidate contexts (``likelihood``: see :func:`log_likelihoods`; ``rng``: the random
-    strategy's seed or generator)."""
-    from alpromp.strategies import AcquisitionModel, get_strategy  # that module builds on this one
-
-    chosen = get_strategy(strategy)
-    ctx = check_contexts(contexts)
-    return chosen.utilities(AcquisitionModel(library, grasp_model, grasp_phase, likelihood, rng), ctx)
-
-
-def query(
-    candidates: object,
-    strategy: str,
-    library: ProMPLibrary,
-    grasp_model: ConditionModel,
-    batch_size: int = 1,
-    return_utilities: bool = False,
-    grasp_phase: float = 1.0,
-    rng: np.random.Generator | int | None = None,
-) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-    """Indices of the ``batch_size`` most informative candidates (modAL / scikit-activeml style).
-
-    Ties are broken by candidate order. With ``return_utilities`` the utilities of all
-    candidates are returned as well.
-    """
-    ctx = check_contexts(candidates, "candidates")
-    if not 1 <= int(batch_size) <= len(ctx):
-        raise ValueError(f"batch_size must be between 1 and {len(ctx)}, got {batch_size}")
-    u = utilities(strategy, library, grasp_model, ctx, grasp_phase, rng)
-    idx = select(u, int(batch_size))
-    return (idx, u) if return_utilities else idx
-
-
 def select(utilities: np.ndarray, k: int = 1, tie_breaking: np.random.Generator | None = None) -> np.ndarray:
     """Indices of the ``k`` highest ``utilities`` (higher = more informative), best first.
 
-    The one selection rule of :func:`query` and :meth:`alpromp.learner.ActiveLearner.propose`.
+    The one selection rule of :func:`alpromp.strategies.query` and
+    :meth:`alpromp.learner.ActiveLearner.propose`.
     Ties go to the earlier candidate, or, with a ``tie_breaking`` generator, to a random one
     (the learner's choice: LC, MM and ME saturate, and taking tied grid candidates in grid order
     would push every such proposal into one corner of the region).
@@ -856,86 +815,3 @@ def select_spread(
         picks.append(pick)
         blockers = ctx[[pick]]
     return np.array(picks)
-
-
-@dataclass(frozen=True)
-class Match:
-    """The ProMP and grasp component chosen for one context (for deployment).
-
-    Attributes
-    ----------
-    promp_index, component : int
-    distance : float
-        Their Mahalanobis distance (the Greatest-Mahalanobis measure for this context).
-    confidence : float
-        :math:`P(\\chi^2_7 \\ge d^2)`: the probability that a pose drawn from the ProMP's own
-        marginal is at least this far away (1 = at the mean, near 0 = far outside the ProMP).
-    promp : ProMP
-        ProMP ``promp_index`` conditioned on the component's (transformed) mean and covariance.
-    """
-
-    promp_index: int
-    component: int
-    distance: float
-    confidence: float
-    promp: ProMP
-
-
-def ranked_matches(
-    library: ProMPLibrary,
-    grasp_model: ConditionModel,
-    context: object,
-    grasp_phase: float = 1.0,
-    log_prior: np.ndarray | None = None,
-) -> list[tuple[int, int, float]]:
-    """Every (ProMP, component) pair for one context, best first, with its Mahalanobis distance.
-
-    The order is by :math:`d_{jr}^2` (Eq. (6), as in Eq. (14)),
-    or with ``log_prior`` (``(J,)`` log mixing weights :math:`\\log \\pi_j`) by
-    :math:`d_{jr}^2 - 2 \\log \\pi_j`: the most probable ProMP under the mixture prior when
-    the classes' Gaussian normalisers are taken as equal, so that a ProMP with one
-    demonstration needs a clearly smaller distance to win over a well-supported one.
-    """
-    ctx = check_contexts(context, "context")
-    if len(ctx) != 1:
-        raise ValueError("ranked_matches takes exactly one context")
-    d = mahalanobis_distances(library, grasp_model, ctx, grasp_phase)[0]
-    score = d**2
-    if log_prior is not None:
-        log_prior = np.asarray(log_prior, dtype=float)
-        if log_prior.shape != (library.n_promps,):
-            raise ValueError(f"log_prior must have shape ({library.n_promps},), got {log_prior.shape}")
-        score = score - 2.0 * log_prior[:, None]
-    js, rs = np.unravel_index(np.argsort(score, axis=None, kind="stable"), score.shape)
-    return [(int(j), int(r), float(d[j, r])) for j, r in zip(js, rs, strict=True)]
-
-
-def condition_match(
-    library: ProMPLibrary,
-    grasp_model: ConditionModel,
-    context: object,
-    pair: tuple[int, int, float],
-    grasp_phase: float = 1.0,
-) -> Match:
-    """ProMP ``j`` of a ranked ``(j, r, distance)`` pair conditioned on component ``r``."""
-    from scipy.special import chdtrc  # the chi-square tail (as scipy.stats computes it), imported late
-
-    ctx = check_contexts(context, "context")
-    j, r, dist = pair
-    marg_mean = library.promps_[j].marginal_at(grasp_phase)[0]
-    means, covs = grasp_model.condition_poses(ctx)
-    y, cov = align_via_points(means[0, r], covs[0, r], marg_mean[3:])
-    conditioned = library.promps_[j].condition(grasp_phase, y, cov)
-    return Match(int(j), int(r), dist, float(chdtrc(7, dist**2)), conditioned)
-
-
-def best_match(
-    library: ProMPLibrary,
-    grasp_model: ConditionModel,
-    context: object,
-    grasp_phase: float = 1.0,
-    log_prior: np.ndarray | None = None,
-) -> Match:
-    """The first pair of :func:`ranked_matches`, its ProMP conditioned (:func:`condition_match`)."""
-    pair = ranked_matches(library, grasp_model, context, grasp_phase, log_prior)[0]
-    return condition_match(library, grasp_model, context, pair, grasp_phase)

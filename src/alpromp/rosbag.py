@@ -2,7 +2,7 @@
 
 Reading and writing use the pure-Python `rosbags <https://ernw.gitlab.io/rosbags/>`_ library
 (``pip install 'alpromp[ros]'``), imported only when a bag is read or written, so importing
-:mod:`alpromp.formats` stays fast.
+:mod:`alpromp.rosbag` (and :mod:`alpromp.formats`, which reads bags through it) stays fast.
 
 Reading (:func:`read_rosbag`)
     ROS 1 ``.bag`` files and ROS 2 bags (a folder with ``metadata.yaml``, SQLite ``.db3`` or
@@ -40,10 +40,10 @@ Reading (:func:`read_rosbag`)
     recording on any topic; messages recorded outside ``[start, end]`` are ignored (static
     transforms are always used). Quaternions are converted from ROS's scalar-last ``xyzw``
     to the package's scalar-first ``wxyz`` here. The result goes through
-    :func:`alpromp.formats.validate_demonstration`, so all the usual checks apply; a bag
+    :func:`alpromp.demonstration.validate_demonstration`, so all the usual checks apply; a bag
     carries no object context (give one with ``context``). Bags are often large (camera
     images, ...): only the chosen topic's messages (and ``/tf_static``) are read, so the size
-    limit of demonstration files does not apply, but :data:`~alpromp.formats.MAX_SAMPLES` does.
+    limit of demonstration files does not apply, but :data:`~alpromp.demonstration.MAX_SAMPLES` does.
 
 Writing (:func:`write_rosbag`)
     A ROS 2 bag folder (SQLite storage by default, or MCAP; rosbag2 format version 8) with one
@@ -52,7 +52,7 @@ Writing (:func:`write_rosbag`)
     trajectory's times (seconds from ``t = 0``, offset by ``start_ns``). The context and the
     metadata are stored as JSON in the bag's ``custom_data`` under ``alpromp``.
 
-Every problem raises :class:`~alpromp.formats.DemoFormatError` naming the bag: unreadable or
+Every problem raises :class:`~alpromp.demonstration.DemoFormatError` naming the bag: unreadable or
 truncated bags, a topic that is missing (the message lists the topics and their types), of
 another message type or without messages in the cut, a frame that never appears (the message
 lists the frames seen), frames not linked by transforms, transforms that are not a tree (the
@@ -75,14 +75,14 @@ from typing import Any
 
 import numpy as np
 
-from alpromp.formats import (
+from alpromp.demonstration import (
     MAX_SAMPLES,
     QUAT_TOL,
     DemoFormatError,
     Demonstration,
     validate_demonstration,
 )
-from alpromp.poses import compose, invert, wxyz_to_xyzw, xyzw_to_wxyz
+from alpromp.poses import compose, invert, slerp, wxyz_to_xyzw, xyzw_to_wxyz
 
 __all__ = [
     "POSE_STAMPED",
@@ -352,7 +352,7 @@ def read_rosbag(
     min_length : int
         Minimum number of samples.
     quat_tol : float
-        Renormalisation tolerance, see :func:`~alpromp.formats.validate_demonstration`.
+        Renormalisation tolerance, see :func:`~alpromp.demonstration.validate_demonstration`.
 
     Returns
     -------
@@ -667,21 +667,6 @@ def _chain(edges: dict[tuple[str, str], _Edge], parent: str, child: str) -> list
     return path[::-1]
 
 
-def _slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Row-wise spherical interpolation between unit quaternions ``q0`` and ``q1`` at ``w``."""
-    dot = np.einsum("ij,ij->i", q0, q1)
-    q1 = np.where(dot[:, None] < 0, -q1, q1)
-    dot = np.clip(np.abs(dot), 0.0, 1.0)
-    theta = np.arccos(dot)
-    sin = np.sin(theta)
-    near = sin < 1e-6  # (nearly) equal rotations: linear interpolation is exact enough
-    safe = np.where(near, 1.0, sin)
-    a = np.where(near, 1.0 - w, np.sin((1.0 - w) * theta) / safe)
-    b = np.where(near, w, np.sin(w * theta) / safe)
-    q = a[:, None] * q0 + b[:, None] * q1
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
 def _sample(edge: _Edge, stamps: np.ndarray) -> np.ndarray:
     """Poses of ``edge`` at ``stamps`` (inside its span): exact at its own stamps, else interpolated."""
     if edge.static:
@@ -696,7 +681,7 @@ def _sample(edge: _Edge, stamps: np.ndarray) -> np.ndarray:
         w = (stamps[between] - t0) / (t1 - t0).astype(float)
         p0, p1 = edge.poses[i0], edge.poses[i1]
         out[between, :3] = p0[:, :3] + w[:, None] * (p1[:, :3] - p0[:, :3])
-        out[between, 3:] = _slerp(p0[:, 3:], p1[:, 3:], w)
+        out[between, 3:] = slerp(p0[:, 3:], p1[:, 3:], w)
     return out
 
 

@@ -29,21 +29,15 @@ from typing import Any
 
 import click
 
-from alpromp.context import OutsideRegionError, PlanarContextMap
+from alpromp.context import OutsideRegionError, PlanarContextMap, exact_context, format_context
+from alpromp.display import format_region_success, format_success, plan_metadata, plan_summary, stop_rules
 from alpromp.errors import DuplicateDemonstrationError, MissingContextError
 from alpromp.formats import (
     QUAT_ORDERS,
     DemoFormatError,
     Demonstration,
     GraspDistanceError,
-    exact_context,
-    format_context,
-    format_region_success,
-    format_success,
-    plan_metadata,
-    plan_summary,
     read_demos,
-    stop_rules,
     trim_rest,
     write_csv,
 )
