@@ -218,3 +218,44 @@ def test_the_command_renders_a_page_from_an_output_folder(tmp_path, demo_summary
     page.write_text(other_seed)
     result = runner.invoke(main, args)
     assert result.exit_code == 1 and "seed: command 3, summary 0" in result.output
+
+
+GENERALISATION = "alpromp experiment generalisation --pool-seed 1 --test-seed 2 --out results/generalisation"
+
+
+@pytest.fixture
+def generalisation_summary() -> dict:
+    """The parts of a generalisation study's generalisation.json that its blocks show."""
+
+    def rate(median, lo, hi):
+        return {"success_rate": {"median": median, "min": lo, "max": hi}}
+
+    return {
+        "source_digest": "fedcba987654",
+        "settings": {
+            "pool_seed": 1, "test_seed": 2, "n_test": 100, "n_orders": 3,
+            "ablation_at": [25, 0], "gmd_demos": 25,
+        },
+        "pool": {"feasible": 160},
+        "ablation": {"paper": {"25": rate(0.05, 0.02, 0.14), "160": rate(0.05, 0.05, 0.05)}},
+        "baselines": {},
+        "curves": {"default": {"5": rate(0.9, 0.8, 0.95), "25": rate(0.99, 0.99, 0.99)}},
+        "active": {"default": {"mean": 0.97, "values": [0.96, 0.97, 0.98]}},
+    }  # fmt: skip
+
+
+def test_generalisation_blocks_show_the_studys_cells(generalisation_summary):
+    source = "results/generalisation/generalisation.json"
+    ablation = render_block(GENERALISATION, "ablation", generalisation_summary, source)
+    assert "| `paper`: " in ablation and "0.05 (0.02-0.14)" in ablation and "success, all demos" in ablation
+    assert "fedcba987654" in ablation.splitlines()[0] and GENERALISATION in ablation.splitlines()[0]
+    curves = render_block(GENERALISATION, "curves", generalisation_summary, source)
+    assert "| 5 | 0.90 (0.80-0.95) |" in curves and "| 25 | 0.99 |" in curves
+    active = render_block(GENERALISATION, "active", generalisation_summary, source)
+    assert "| `default` | 0.97 | 0.96, 0.97, 0.98 |" in active
+
+
+def test_a_generalisation_summary_of_other_seeds_is_refused(generalisation_summary):
+    check_summary("generalisation", {"pool_seed": 1, "test_seed": 2}, generalisation_summary)
+    with pytest.raises(ValueError, match="pool_seed: command 0, summary 1"):
+        check_summary("generalisation", {"pool_seed": 0, "test_seed": 2}, generalisation_summary)

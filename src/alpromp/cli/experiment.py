@@ -310,7 +310,7 @@ def _load_summary(command: str, folders: dict) -> tuple[dict, str]:
     import shlex
     from pathlib import Path
 
-    from alpromp.experiments.results_doc import check_summary, experiment_name
+    from alpromp.experiments.results_doc import check_summary, experiment_name, summary_file
 
     experiment = experiment_name(command)
     try:
@@ -319,7 +319,8 @@ def _load_summary(command: str, folders: dict) -> tuple[dict, str]:
         message = exc.format_message() if isinstance(exc, click.ClickException) else str(exc)
         raise ValueError(f"`{command}`: {message}") from None
     out = os.path.normpath(ctx.params["out_dir"])
-    path = Path(folders.get(out, out)) / "summary.json"
+    name = summary_file(experiment)
+    path = Path(folders.get(out, out)) / name
     if not path.is_file():
         raise ValueError(f"no summary {path}: run `{command}` first (or pass --from {out}=DIR)")
     try:
@@ -330,7 +331,7 @@ def _load_summary(command: str, folders: dict) -> tuple[dict, str]:
         check_summary(experiment, ctx.params, summary)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}; `{command}`") from None
-    return summary, f"{Path(out).as_posix()}/summary.json"
+    return summary, f"{Path(out).as_posix()}/{name}"
 
 
 def _names(value: str, option: str, allow_empty: bool, noun: str = "name") -> tuple[str, ...]:

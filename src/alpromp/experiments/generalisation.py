@@ -34,6 +34,7 @@ import numpy as np
 
 from alpromp.configurations import ABLATION, get_configuration
 from alpromp.context import PlanarContextMap
+from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import DemoPool, build_pool, pool_key
 from alpromp.experiments.trials import TrialConfig, label_from_pool, plan_check, resolve_pool, run_episodes
@@ -281,6 +282,7 @@ def run_generalisation(
     rows = [r for (kind, _), res in zip(jobs, results, strict=True) if kind == "curve" for r in res]
     active = [res for (kind, _), res in zip(jobs, results, strict=True) if kind == "active"]
     summary = _study_summary(s, pool, modes, rows, active, results[-1], time.perf_counter() - t0)
+    summary["source_digest"] = source_digest()
     _curves_figure(out / "generalisation_curves.png", summary, s)
     with open(out / "generalisation.json", "w") as f:
         json.dump(summary, f, indent=2)
@@ -420,10 +422,29 @@ def markdown_report(summary: dict) -> str:
         "",
         "## Ablation: from the paper's method to the default, one change at a time",
         "",
+        *ablation_table(summary),
+        "",
+        "## Learning curves (random demonstrations)",
+        "",
+        *curve_table(summary),
+        "",
+        "![learning curves](generalisation_curves.png)",
+        "",
+        f"## {s['gmd_demos']} demonstrations chosen by Greatest Mahalanobis",
+        "",
+        *active_table(summary),
+        "",
     ]
+    return "\n".join(lines)
+
+
+def ablation_table(summary: dict) -> list[str]:
+    """The ablation's and the baselines' success, ProMP count and mode purity (Markdown lines)."""
+    s = summary["settings"]
+    n_all = summary["pool"]["feasible"]
     at = [str(n_all if n == 0 else min(n, n_all)) for n in s["ablation_at"]]
     heads = [f"{'all' if n == str(n_all) else n} demos" for n in at]
-    lines += [
+    lines = [
         "| configuration | "
         + " | ".join(f"success, {h}" for h in heads)
         + " | "
@@ -441,10 +462,12 @@ def markdown_report(summary: dict) -> str:
         cells += [_cell(per_n.get(n, {}), "n_promps", "{:.0f}") for n in at]
         cells.append(_cell(per_n.get(at[-1], {}), "mode_purity"))
         lines.append(f"| `{name}`: {label} | " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        "## Learning curves (random demonstrations)",
-        "",
+    return lines
+
+
+def curve_table(summary: dict) -> list[str]:
+    """Success against the number of random demonstrations, per configuration (Markdown lines)."""
+    lines = [
         "| demonstrations | " + " | ".join(f"`{n}`" for n in summary["curves"]) + " |",
         "| --- |" + " --- |" * len(summary["curves"]),
     ]
@@ -453,16 +476,12 @@ def markdown_report(summary: dict) -> str:
         lines.append(
             f"| {n} | " + " | ".join(_cell(c[n], "success_rate") for c in summary["curves"].values()) + " |"
         )
-    lines += [
-        "",
-        "![learning curves](generalisation_curves.png)",
-        "",
-        f"## {s['gmd_demos']} demonstrations chosen by Greatest Mahalanobis",
-        "",
-        "| configuration | mean success | per trial |",
-        "| --- | --- | --- |",
-    ]
+    return lines
+
+
+def active_table(summary: dict) -> list[str]:
+    """Success of the libraries of demonstrations chosen by Greatest Mahalanobis (Markdown lines)."""
+    lines = ["| configuration | mean success | per trial |", "| --- | --- | --- |"]
     for name, v in summary["active"].items():
         lines.append(f"| `{name}` | {v['mean']:.2f} | {', '.join(f'{x:.2f}' for x in v['values'])} |")
-    lines.append("")
-    return "\n".join(lines)
+    return lines

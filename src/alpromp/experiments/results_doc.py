@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from alpromp.experiments.generalisation import ablation_table, active_table, curve_table
 from alpromp.experiments.suite_report import _median, _number, _numbers_table, _success_table, _table
 from alpromp.experiments.suite_statistics import format_n_demos
 from alpromp.plotting import _label
@@ -218,6 +219,9 @@ def _suite_stop(summary: Mapping) -> list[str]:
 
 #: Blocks that can be rendered, by the experiment command (``alpromp experiment NAME``) and name.
 BLOCKS: dict[tuple[str, str], Callable[[Mapping], list[str]]] = {
+    ("generalisation", "ablation"): ablation_table,
+    ("generalisation", "curves"): curve_table,
+    ("generalisation", "active"): active_table,
     ("reproduce", "success"): _reproduce_success,
     ("suite", "line"): _suite_line,
     ("suite", "pooled"): _suite_pooled,
@@ -225,6 +229,15 @@ BLOCKS: dict[tuple[str, str], Callable[[Mapping], list[str]]] = {
     ("suite", "calibration"): _suite_calibration,
     ("suite", "stop"): _suite_stop,
 }
+
+
+#: The summary each experiment writes into its ``--out`` folder (``summary.json`` if not named).
+SUMMARY_FILES = {"generalisation": "generalisation.json"}
+
+
+def summary_file(experiment: str) -> str:
+    """The name of the summary that ``alpromp experiment EXPERIMENT`` writes into its ``--out``."""
+    return SUMMARY_FILES.get(experiment, "summary.json")
 
 
 def experiment_name(command: str) -> str:
@@ -351,7 +364,7 @@ def check_summary(experiment: str, params: Mapping, summary: Mapping) -> None:
     Parameters
     ----------
     experiment : str
-        ``"reproduce"`` or ``"suite"``.
+        ``"reproduce"``, ``"suite"`` or ``"generalisation"``.
     params : mapping
         The command's parameters as its command-line parser gives them (``None``: not given).
     summary : mapping
@@ -363,6 +376,11 @@ def check_summary(experiment: str, params: Mapping, summary: Mapping) -> None:
         When the preset, the seed or a setting given on the command line differs from the
         summary's.
     """
+    if experiment == "generalisation":
+        found = {k: summary["settings"][k] for k in _GENERALISATION_SETTINGS}
+        wanted = {k: params.get(k, found[k]) for k in _GENERALISATION_SETTINGS}
+        _refuse_difference(found, wanted)
+        return
     seed = summary["seed"] if experiment == "reproduce" else summary["run"]["seed"]
     preset = "full" if params.get("full") else "quick"
     found = {"preset": summary.get("preset"), "seed": seed}
@@ -373,9 +391,17 @@ def check_summary(experiment: str, params: Mapping, summary: Mapping) -> None:
         if value is not None and key in settings:
             found[key] = _normalised(key, settings[key])
             wanted[key] = _normalised(key, value)
+    _refuse_difference(found, wanted)
+
+
+def _refuse_difference(found: Mapping, wanted: Mapping) -> None:
     differ = [f"{k}: command {wanted[k]!r}, summary {found[k]!r}" for k in wanted if wanted[k] != found[k]]
     if differ:
         raise ValueError(f"the summary was not written by this command ({'; '.join(differ)})")
+
+
+#: Settings of the generalisation study that its command line sets (the CLI's parameter names).
+_GENERALISATION_SETTINGS = ("pool_seed", "test_seed", "n_test", "n_orders")
 
 
 #: Settings of a summary that a command line may set (the CLI's parameter names).
