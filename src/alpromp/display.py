@@ -13,7 +13,14 @@ from typing import Any
 
 from alpromp.context import format_context
 
-__all__ = ["format_region_success", "format_success", "plan_metadata", "plan_summary", "stop_rules"]
+__all__ = [
+    "format_region_success",
+    "format_success",
+    "plan_metadata",
+    "plan_summary",
+    "status_words",
+    "stop_rules",
+]
 
 
 def plan_metadata(plan: Any, planned_by: str) -> dict[str, Any]:
@@ -67,3 +74,30 @@ def plan_summary(plan: Any, context: Any) -> str:
         f"predicted success {format_success(getattr(plan, 'p_success', None))}, "
         f"{len(plan.times)} samples over {duration:.3g} s"
     )
+
+
+def status_words(status: Mapping[str, Any], learner_params: Mapping[str, Any]) -> dict[str, str]:
+    """A session status' measures in words, as ``session status`` and the page show them.
+
+    Parameters
+    ----------
+    status : mapping
+        ``Session.status()``: ``max_greatest_mahalanobis``, ``coverage``, ``success``, ``stop``.
+    learner_params : mapping
+        The session's learner parameters (for :func:`stop_rules`).
+
+    Returns
+    -------
+    dict
+        ``max_greatest_mahalanobis`` (``n/a`` before a finite value), ``coverage`` (a
+        percentage or ``n/a``), ``success`` (:func:`format_region_success`), ``stop`` (``met`` or
+        ``not met``) and ``stop_rules``.
+    """
+    gmd, coverage = status.get("max_greatest_mahalanobis"), status.get("coverage")
+    return {
+        "max_greatest_mahalanobis": "n/a" if gmd is None or not math.isfinite(gmd) else f"{gmd:.4g}",
+        "coverage": "n/a" if coverage is None else f"{100 * coverage:.1f}%",
+        "success": format_region_success(status.get("success")),
+        "stop": "met" if status.get("stop") else "not met",
+        "stop_rules": stop_rules(learner_params),
+    }

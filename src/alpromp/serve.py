@@ -67,7 +67,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from alpromp import formats, picture
 from alpromp._isolation import IsolatedCallError, call_isolated
 from alpromp.context import OutsideRegionError, PlanarContextMap, TaskRegion, exact_context, format_context
-from alpromp.display import format_region_success, format_success, plan_metadata, plan_summary, stop_rules
+from alpromp.display import format_success, plan_metadata, plan_summary, status_words
 from alpromp.errors import DuplicateDemonstrationError, MissingContextError
 from alpromp.formats import QUAT_ORDERS, DemoFormatError, Demonstration, GraspDistanceError, write_csv
 from alpromp.store import Event, Session, SessionError, SessionLockedError, symmetry_of
@@ -308,7 +308,7 @@ def _fmt_context_short(c: Any) -> str:
 
 def _status_view(st: dict[str, Any], config: dict[str, Any]) -> list[dict[str, str]]:
     """Rows (label, value, note, css class) of the status panel, as ``session status`` words them."""
-    gmd, cov = st.get("max_greatest_mahalanobis"), st.get("coverage")
+    words = status_words(st, config.get("learner_params", {}))
     stop = bool(st.get("stop"))
     rows = [
         ("Configuration", str(st.get("configuration")), "alpromp session config shows every parameter"),
@@ -318,14 +318,10 @@ def _status_view(st: dict[str, Any], config: dict[str, Any]) -> list[dict[str, s
         ("Infeasible", str(st.get("n_infeasible")), ""),
         ("Proposals", str(st.get("n_proposals")), f"{len(st.get('pending', []))} pending"),
         ("Practice trials", str(st.get("n_practice", 0)), ""),
-        (
-            "Max Greatest Mahalanobis Distance",
-            "n/a" if gmd is None or not math.isfinite(gmd) else f"{gmd:.4g}",
-            "",
-        ),
-        ("Estimated coverage", "n/a" if cov is None else f"{100 * cov:.1f}%", ""),
-        ("Predicted success over the region", format_region_success(st.get("success")), ""),
-        ("Stopping criterion", "met" if stop else "not met", stop_rules(config.get("learner_params", {}))),
+        ("Max Greatest Mahalanobis Distance", words["max_greatest_mahalanobis"], ""),
+        ("Estimated coverage", words["coverage"], ""),
+        ("Predicted success over the region", words["success"], ""),
+        ("Stopping criterion", words["stop"], words["stop_rules"]),
     ]
     view = [{"label": a, "value": b, "note": c, "cls": ""} for a, b, c in rows]
     view[-1]["cls"] = "met" if stop else "not-met"

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 import os
 import sys
 from collections.abc import Callable
@@ -30,7 +29,7 @@ from typing import Any
 import click
 
 from alpromp.context import OutsideRegionError, PlanarContextMap, exact_context, format_context
-from alpromp.display import format_region_success, format_success, plan_metadata, plan_summary, stop_rules
+from alpromp.display import format_success, plan_metadata, plan_summary, status_words
 from alpromp.errors import DuplicateDemonstrationError, MissingContextError
 from alpromp.formats import (
     QUAT_ORDERS,
@@ -542,12 +541,10 @@ def status(directory: Path, as_json: bool) -> None:
     stopping."""
     with Session.open(directory, read_only=True) as s:
         st = s.status()
-        rules = stop_rules(s.config["learner_params"])
+        words = status_words(st, s.config["learner_params"])
     if as_json:
         _emit(st)
         return
-    gmd = st.get("max_greatest_mahalanobis")
-    cov = st.get("coverage")
     lines = [
         f"session:        {st['path']} ({st.get('name')})",
         f"configuration:  {st.get('configuration')} (`alpromp session config` shows it all)",
@@ -558,11 +555,10 @@ def status(directory: Path, as_json: bool) -> None:
         f"proposals:      {st.get('n_proposals')} ({len(st['pending'])} pending)",
         f"practice:       {st.get('n_practice', 0)} trial{'' if st.get('n_practice', 0) == 1 else 's'}",
         f"retracted:      {st.get('n_retracted', 0)} events",
-        "max Greatest Mahalanobis Distance: "
-        + ("n/a" if gmd is None or not math.isfinite(gmd) else f"{gmd:.4g}"),
-        "estimated coverage: " + ("n/a" if cov is None else f"{100 * cov:.1f}%"),
-        "predicted success over the region: " + format_region_success(st.get("success")),
-        "stopping criterion: " + ("met" if st.get("stop") else "not met") + f" ({rules})",
+        f"max Greatest Mahalanobis Distance: {words['max_greatest_mahalanobis']}",
+        f"estimated coverage: {words['coverage']}",
+        f"predicted success over the region: {words['success']}",
+        f"stopping criterion: {words['stop']} ({words['stop_rules']})",
     ]
     click.echo("\n".join(lines))
 
