@@ -173,7 +173,7 @@ def test_the_fast_paths_expansions_of_g_are_the_context_maps():
     rng = np.random.default_rng(15)
     lib, gmm = build_library(rng, 4, per_cluster=2), build_gmm(rng, 3)
     ctx = random_contexts(rng, 40)
-    marg = acq.GraspMarginals.of(lib)
+    marg = acq.ViaPointMarginals.of(lib)
     mapped = np.stack([gmm.context_map.to_base_frame(gmm.means_, c) for c in ctx])  # (C, R, 7)
     exact = mapped[..., 3:] @ marg.means[:, 3:].T  # (C, R, J) quaternion dots
     feats = acq._Features(ctx, acq._centre(ctx))
@@ -403,7 +403,7 @@ def test_batched_log_likelihoods_equal_the_fast_grasp_path(rng):
     lib = build_library(rng, 3, per_cluster=2)
     gmm = build_gmm(rng, 3)
     ctx = random_contexts(rng, 60)
-    marg = acq.GraspMarginals.of(lib, 1.0)
+    marg = acq.ViaPointMarginals.of(lib, 1.0)
     np.testing.assert_allclose(
         acq._batched_log_likelihoods(marg, gmm, ctx), acq.log_likelihoods(lib, gmm, ctx), rtol=1e-8, atol=1e-7
     )

@@ -130,7 +130,7 @@ def test_a_registered_strategy_of_ones_own_runs_through_the_learner(registry):
     np.testing.assert_array_equal(clone.propose(batch_size=3), proposals)
     # and through the function-level API, without a learner
     ctx = np.array([[0.4, 0.0, 0.0], [0.59, 0.1, 1.0], [0.7, 0.0, 0.0]])
-    idx = strategies.query(ctx, "nearest_x", learner.library_, learner.start_model_, grasp_phase=0.0)
+    idx = strategies.query(ctx, "nearest_x", learner.library_, learner.start_model_, via_point_phase=0.0)
     np.testing.assert_array_equal(idx, [1])
 
 
@@ -202,7 +202,7 @@ def test_coverage_mahalanobis_is_the_uncovered_region_around_a_context(learner):
     assert learner.utilities(np.array(learner.contexts_), "coverage_mahalanobis").max() < u.max()
     lib, model = learner.library_, learner.start_model_
     with pytest.raises(ValueError, match="'coverage_mahalanobis' needs a learner's task region"):
-        strategies.utilities("coverage_mahalanobis", lib, model, grid, grasp_phase=0.0)
+        strategies.utilities("coverage_mahalanobis", lib, model, grid, via_point_phase=0.0)
 
 
 @pytest.mark.parametrize("frame", ["object", "base"])

@@ -9,7 +9,7 @@ functions; this module knows none of them.
 For candidate :math:`\\eta`, grasp component :math:`r` (weight :math:`\\beta_r`, mapped to the
 base frame as :math:`\\tilde y_r = \\tilde\\mu_r`, :math:`\\tilde\\Sigma_r`, see
 :mod:`alpromp.context`) and ProMP :math:`j` with marginal :math:`N(m_j, S_j + \\Sigma_y)` at the
-grasp phase :math:`z_g`:
+grasp phase :math:`z_g` (``via_point_phase``; here the via-point model is the paper's grasp GMM):
 
 * **Likelihood** (Eq. (17)). Condition ProMP :math:`j` on :math:`(\\tilde y_r,
   \\tilde\\Sigma_r)` at :math:`z_g`; its marginal there becomes
@@ -45,7 +45,8 @@ on the candidate through its yaw alone, so
 :func:`greatest_mahalanobis` whitens with the Cholesky factors of :math:`S_j + \\Sigma_y` for
 small batches and uses the (degree 4) polynomial form for large ones.
 
-The via-points need not come from a grasp GMM: any *condition model* with ``weights_``,
+The via-points need not come from a grasp GMM: any *via-point model* (the distribution over the
+pose the ProMPs are conditioned on at ``via_point_phase``) with ``weights_``,
 ``n_components_``, ``condition_poses(contexts) -> (means (C, R, 7), covs (C, R, 7, 7))`` and
 ``condition_means(contexts)`` (the first of those, possibly cheaper) works, e.g.
 :class:`~alpromp.context.StartPoseModel` for ProMPs of object-frame trajectories (phase 0).
@@ -70,7 +71,7 @@ from alpromp._validation import check_contexts
 from alpromp.context import GraspPoseGMM, PlanarContextMap, StartPoseModel, TaskRegion
 from alpromp.library import ProMPLibrary
 
-ConditionModel = GraspPoseGMM | StartPoseModel
+ViaPointModel = GraspPoseGMM | StartPoseModel
 
 _CHUNK_MATRICES = 4_096  # (candidate, ProMP, component) triples per vectorised block
 # entries (i, k) of a pose covariance that change sign when the quaternion is negated
@@ -81,8 +82,9 @@ _LOG_2PI = float(np.log(2.0 * np.pi))
 
 
 @dataclass(frozen=True)
-class GraspMarginals:
-    """Marginals of every ProMP of a library at the grasp phase.
+class ViaPointMarginals:
+    """Marginals of every ProMP of a library at the via-point's phase (the grasp phase, for the
+    paper's grasp GMM).
 
     Attributes
     ----------
@@ -98,8 +100,8 @@ class GraspMarginals:
     noise: np.ndarray
 
     @classmethod
-    def of(cls, library: ProMPLibrary, grasp_phase: float = 1.0) -> GraspMarginals:
-        """Compute the marginals of ``library`` at ``grasp_phase``."""
+    def of(cls, library: ProMPLibrary, via_point_phase: float = 1.0) -> ViaPointMarginals:
+        """Compute the marginals of ``library`` at ``via_point_phase``."""
         if library.n_promps == 0:
             raise ValueError("the library is empty: add at least one demonstration first")
         if library.n_dims_ != 7:
@@ -111,7 +113,7 @@ class GraspMarginals:
         for p in library.promps_:
             key = (p.n_basis, p.width)
             if key not in phis:
-                phis[key] = p.basis(grasp_phase)
+                phis[key] = p.basis(via_point_phase)
             phi, n = phis[key], p.n_basis
             means.append(p.mean_.reshape(7, n) @ phi)
             half = (p.cov_.reshape(7 * n * 7, n) @ phi).reshape(7, n, 7)
@@ -138,7 +140,7 @@ class _SignedTerms:
     logdet: np.ndarray  # (Q,)  log det K
 
     @classmethod
-    def of(cls, marg: GraspMarginals) -> _SignedTerms:
+    def of(cls, marg: ViaPointMarginals) -> _SignedTerms:
         n_j = len(marg.means)
         k = marg.covs + marg.noise
         try:
@@ -192,7 +194,7 @@ def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
         return top + np.log(total)
 
 
-def _signs(marg: GraspMarginals, means: np.ndarray) -> np.ndarray:
+def _signs(marg: ViaPointMarginals, means: np.ndarray) -> np.ndarray:
     """Sign index ``(C, J, R)``: 1 where the grasp quaternion is in the other hemisphere."""
     c, r = means.shape[:2]
     dots = (means[..., 3:].reshape(c * r, 4) @ marg.means[:, 3:].T).reshape(c, r, -1)
@@ -214,14 +216,14 @@ def align_via_points(
     return means, covs
 
 
-def _sign_coefficients(marg: GraspMarginals, grasp_model: GraspPoseGMM) -> np.ndarray:
+def _sign_coefficients(marg: ViaPointMarginals, gmm: GraspPoseGMM) -> np.ndarray:
     """``(2, R J)`` with ``q_r(psi) . m_j = cos(psi/2) a + sin(psi/2) b`` (columns (R, J)).
 
     The base-frame grasp quaternion is :math:`L(q_\\psi) \\mu_q` with
     :math:`L(q_\\psi) = \\cos\\frac\\psi2 I + \\sin\\frac\\psi2 L(k)`
     (:attr:`PlanarContextMap.YAW_GENERATOR`), linear in the half-angle cosine and sine.
     """
-    mq = grasp_model.means_[:, 3:]
+    mq = gmm.means_[:, 3:]
     rot = mq @ PlanarContextMap.YAW_GENERATOR.T  # k ⊗ mu_q
     return np.stack([mq @ marg.means[:, 3:].T, rot @ marg.means[:, 3:].T]).reshape(2, -1)
 
@@ -240,19 +242,20 @@ def _select_sign(per_q: np.ndarray, sign: np.ndarray) -> np.ndarray:
 
 
 def mahalanobis_distances(
-    library: ProMPLibrary, grasp_model: ConditionModel, contexts: object, grasp_phase: float = 1.0
+    library: ProMPLibrary, via_point_model: ViaPointModel, contexts: object, via_point_phase: float = 1.0
 ) -> np.ndarray:
-    """Distances ``(C, J, R)`` of transformed grasp components to ProMP marginals at the grasp."""
+    """Distances ``(C, J, R)`` of the via-point model's components (mapped to the base frame by
+    each context) to the ProMP marginals at ``via_point_phase``."""
     ctx = check_contexts(contexts)
-    marg = GraspMarginals.of(library, grasp_phase)
-    grasp_model._check_fitted()
+    marg = ViaPointMarginals.of(library, via_point_phase)
+    via_point_model._check_fitted()
     terms = _SignedTerms.of(marg)
     bias = np.einsum("qik,qk->qi", terms.chol_inv, terms.means)
-    n_j, n_r = len(marg.means), grasp_model.n_components_
+    n_j, n_r = len(marg.means), via_point_model.n_components_
     chunk = max(1, 8 * _CHUNK_MATRICES // (n_j * n_r))
     out = np.empty((len(ctx), n_j, n_r))
     for start in range(0, len(ctx), chunk):
-        means = grasp_model.condition_means(ctx[start : start + chunk])
+        means = via_point_model.condition_means(ctx[start : start + chunk])
         c = len(means)
         d2 = _whitened_sq_norms(terms.chol_inv, bias, means.reshape(-1, 7))  # (Q, c R)
         d2 = np.moveaxis(d2.reshape(n_j, 2, c, n_r), (2, 3), (0, 1))  # (c, R, J, 2)
@@ -385,23 +388,23 @@ def _quadratic_funcs(g: np.ndarray, u: np.ndarray, n_nodes: int = _N_NODES) -> t
     return tuple(np.broadcast_to(f, gu.shape[:-1]).reshape(n_nodes, -1) for f in funcs)
 
 
-def _node_offsets(marg, grasp_model, centre):
+def _node_offsets(marg, gmm, centre):
     """Nodes' contexts and ``u = A mu_r + b - m_j`` at the nodes, ``(K, R, J, 7)``."""
     theta = 2.0 * np.pi * np.arange(_N_NODES) / _N_NODES
     nodes = np.column_stack([np.full(_N_NODES, centre[0]), np.full(_N_NODES, centre[1]), 2.0 * theta])
-    mu = grasp_model.base_frame_means(nodes)  # (K, R, 7)
+    mu = gmm.base_frame_means(nodes)  # (K, R, 7)
     return nodes, mu[:, :, None, :] - marg.means[None, None, :, :]
 
 
-def _k_polynomial(marg, terms, grasp_model, centre) -> _YawPolynomial:
+def _k_polynomial(marg, terms, gmm, centre) -> _YawPolynomial:
     """Squared Mahalanobis distances ``delta^T K^{-1} delta`` as a polynomial, columns (R, J)."""
-    _, u = _node_offsets(marg, grasp_model, centre)
+    _, u = _node_offsets(marg, gmm, centre)
     w = terms.chol_inv[0::2]
     k_inv = np.swapaxes(w, 1, 2) @ w  # (J, 7, 7)
     return _YawPolynomial.fit(_quadratic_funcs(k_inv, u), _K_DEGREES)
 
 
-def _cond_polynomials(marg, terms, grasp_model, centre) -> tuple[_YawPolynomial, _YawPolynomial, bool]:
+def _cond_polynomials(marg, terms, gmm, centre) -> tuple[_YawPolynomial, _YawPolynomial, bool]:
     """Numerators ``delta^T adj(M1) delta``, ``delta^T H^T adj(M2) H delta`` and ``det M1, det M2``.
 
     Columns are ordered (which of the two, R, J). The adjugates and determinants of
@@ -410,9 +413,9 @@ def _cond_polynomials(marg, terms, grasp_model, centre) -> tuple[_YawPolynomial,
     :class:`~alpromp.context.PlanarContextMap` (a rotation by :math:`\\psi` of the position and
     by :math:`\\theta` of two quaternion planes).
     """
-    nodes, u = _node_offsets(marg, grasp_model, centre)
-    n_j, n_r = len(marg.means), grasp_model.n_components_
-    _, sig = grasp_model.in_base_frame(nodes)  # (K, R, 7, 7)
+    nodes, u = _node_offsets(marg, gmm, centre)
+    n_j, n_r = len(marg.means), gmm.n_components_
+    _, sig = gmm.in_base_frame(nodes)  # (K, R, 7, 7)
     s_j, t_j, h_j = terms.covs[0::2], terms.inner[0::2], terms.gain[0::2]
     sig_t = np.moveaxis(sig, (2, 3), (0, 1))[:, :, None, :, :, None]  # (7, 7, 1, K, R, 1)
     pair = np.moveaxis(np.stack([s_j, t_j]), (2, 3), (0, 1))[:, :, :, None, None, :]  # (7, 7, 2, 1, 1, J)
@@ -436,7 +439,7 @@ def _signed_value(poly: _YawPolynomial, feats: _Features, sgn: np.ndarray, n: in
     return np.moveaxis(even.reshape(shape) + sgn[:, None] * odd.reshape(shape), 1, 0)
 
 
-def _yaw_quadratics(marg, terms, grasp_model, yaws, centre) -> np.ndarray:
+def _yaw_quadratics(marg, terms, gmm, yaws, centre) -> np.ndarray:
     """Coefficients ``(U, R, J, 6)`` of the exact log-likelihood quadratics for given yaws.
 
     Every term depends on the yaw only through :math:`\\tilde\\Sigma_r` and the hemisphere sign
@@ -446,9 +449,9 @@ def _yaw_quadratics(marg, terms, grasp_model, yaws, centre) -> np.ndarray:
     :math:`G = K^{-1} + H^T M_2^{-1} H - M_1^{-1}` is a quadratic in the candidate's ``(x, y)``,
     returned as coefficients of the monomials ``1, x, y, x^2, xy, y^2`` about ``centre``.
     """
-    n_u, n_j, n_r = len(yaws), len(marg.means), grasp_model.n_components_
+    n_u, n_j, n_r = len(yaws), len(marg.means), gmm.n_components_
     rep = np.column_stack([np.full(n_u, centre[0]), np.full(n_u, centre[1]), yaws])
-    mu, sig = grasp_model.in_base_frame(rep)  # (U, R, 7), (U, R, 7, 7)
+    mu, sig = gmm.in_base_frame(rep)  # (U, R, 7), (U, R, 7, 7)
     sgn = 1.0 - 2.0 * _signs(marg, mu).swapaxes(1, 2)  # (U, R, J)
     # sign-aligned poses and covariances per (U, R, J), index-major
     y = np.broadcast_to(np.moveaxis(mu, -1, 0)[:, :, :, None], (7, n_u, n_r, n_j)).copy()
@@ -471,14 +474,14 @@ def _yaw_quadratics(marg, terms, grasp_model, yaws, centre) -> np.ndarray:
     return coef
 
 
-def _log_lik_per_yaw(marg, terms, grasp_model, ctx, centre, log_beta) -> np.ndarray:
+def _log_lik_per_yaw(marg, terms, gmm, ctx, centre, log_beta) -> np.ndarray:
     """Log-likelihoods ``(C, J)`` from :func:`_yaw_quadratics` of the distinct yaws.
 
     Exact for any candidates; cheap when yaws repeat (e.g. on a grid), where the factorisations
     are shared by all candidates of one yaw.
     """
     yaws, inverse = np.unique(ctx[:, 2], return_inverse=True)
-    n_u, n_j, n_r = len(yaws), len(marg.means), grasp_model.n_components_
+    n_u, n_j, n_r = len(yaws), len(marg.means), gmm.n_components_
     order = np.argsort(inverse, kind="stable")
     sorted_inverse = inverse[order]
     per_block = max(1, _CHUNK_MATRICES // (2 * n_r * n_j))
@@ -486,7 +489,7 @@ def _log_lik_per_yaw(marg, terms, grasp_model, ctx, centre, log_beta) -> np.ndar
     out = np.empty((len(ctx), n_j))
     for u0 in range(0, n_u, per_block):
         u1 = min(n_u, u0 + per_block)
-        coef = _yaw_quadratics(marg, terms, grasp_model, yaws[u0:u1], centre).reshape(u1 - u0, n_r * n_j, 6)
+        coef = _yaw_quadratics(marg, terms, gmm, yaws[u0:u1], centre).reshape(u1 - u0, n_r * n_j, 6)
         lo, hi = np.searchsorted(sorted_inverse, [u0, u1])
         for c0 in range(lo, hi, per_eval):
             idx = order[c0 : min(hi, c0 + per_eval)]
@@ -510,9 +513,9 @@ METHODS = ("auto", "exact", "per_yaw", "polynomial")
 
 def log_likelihoods(
     library: ProMPLibrary,
-    grasp_model: ConditionModel,
+    via_point_model: ViaPointModel,
     contexts: object,
-    grasp_phase: float = 1.0,
+    via_point_phase: float = 1.0,
     likelihood: str = "conditioned",
     method: str = "auto",
 ) -> np.ndarray:
@@ -552,26 +555,26 @@ def log_likelihoods(
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     ctx = check_contexts(contexts)
-    marg = GraspMarginals.of(library, grasp_phase)
-    grasp_model._check_fitted()
-    fast = likelihood == "conditioned" and isinstance(grasp_model, GraspPoseGMM)
+    marg = ViaPointMarginals.of(library, via_point_phase)
+    via_point_model._check_fitted()
+    fast = likelihood == "conditioned" and isinstance(via_point_model, GraspPoseGMM)
     if method in ("per_yaw", "polynomial") and not fast:
         raise ValueError(f"method {method!r} needs a GraspPoseGMM and likelihood='conditioned'")
     if method == "exact" or not fast:
-        return _batched_log_likelihoods(marg, grasp_model, ctx, conditioned=likelihood == "conditioned")
+        return _batched_log_likelihoods(marg, via_point_model, ctx, conditioned=likelihood == "conditioned")
     terms = _SignedTerms.of(marg)
-    log_beta = np.log(grasp_model.weights_)
-    n_j, n_r = len(marg.means), grasp_model.n_components_
+    log_beta = np.log(via_point_model.weights_)
+    n_j, n_r = len(marg.means), via_point_model.n_components_
     centre = _centre(ctx)
     repeated = _REPEAT_FACTOR * len(np.unique(ctx[:, 2])) <= len(ctx)
     if method == "per_yaw" or (method == "auto" and repeated):
-        return _log_lik_per_yaw(marg, terms, grasp_model, ctx, centre, log_beta)
-    cond, dets, reliable = _cond_polynomials(marg, terms, grasp_model, centre)
+        return _log_lik_per_yaw(marg, terms, via_point_model, ctx, centre, log_beta)
+    cond, dets, reliable = _cond_polynomials(marg, terms, via_point_model, centre)
     if not reliable:  # nearly singular M somewhere: the interpolated determinants lose accuracy
-        return _log_lik_per_yaw(marg, terms, grasp_model, ctx, centre, log_beta)
-    k_poly = _k_polynomial(marg, terms, grasp_model, centre)
+        return _log_lik_per_yaw(marg, terms, via_point_model, ctx, centre, log_beta)
+    k_poly = _k_polynomial(marg, terms, via_point_model, centre)
     ld_k = terms.logdet[0::2]
-    sign_coef = _sign_coefficients(marg, grasp_model)
+    sign_coef = _sign_coefficients(marg, via_point_model)
     chunk = max(1, 32 * _CHUNK_MATRICES // (n_j * n_r))
     out = np.empty((len(ctx), n_j))
     for start in range(0, len(ctx), chunk):
@@ -588,7 +591,7 @@ def log_likelihoods(
 
 
 def _batched_log_likelihoods(
-    marg: GraspMarginals, model: ConditionModel, ctx: np.ndarray, conditioned: bool = True
+    marg: ViaPointMarginals, model: ViaPointModel, ctx: np.ndarray, conditioned: bool = True
 ) -> np.ndarray:
     """Eq. (17) evaluated directly, batched over (candidate, component, ProMP).
 
@@ -647,9 +650,9 @@ def max_entropy(posteriors: np.ndarray) -> np.ndarray:
 
 def greatest_mahalanobis(
     library: ProMPLibrary,
-    grasp_model: ConditionModel,
+    via_point_model: ViaPointModel,
     contexts: object,
-    grasp_phase: float = 1.0,
+    via_point_phase: float = 1.0,
     method: str = "auto",
 ) -> np.ndarray:
     """Utility of Eq. (14): min over ProMPs and components, ``(C,)``.
@@ -662,19 +665,19 @@ def greatest_mahalanobis(
     if method not in ("auto", "exact", "polynomial"):
         raise ValueError(f"method must be 'auto', 'exact' or 'polynomial', got {method!r}")
     ctx = check_contexts(contexts)
-    gmm = isinstance(grasp_model, GraspPoseGMM)
-    if method == "polynomial" and not gmm:
+    is_gmm = isinstance(via_point_model, GraspPoseGMM)
+    if method == "polynomial" and not is_gmm:
         raise ValueError("method 'polynomial' needs a GraspPoseGMM")
-    if method == "exact" or not gmm or (method == "auto" and len(ctx) < _POLY_MIN_CANDIDATES):
-        d = mahalanobis_distances(library, grasp_model, ctx, grasp_phase)
+    if method == "exact" or not is_gmm or (method == "auto" and len(ctx) < _POLY_MIN_CANDIDATES):
+        d = mahalanobis_distances(library, via_point_model, ctx, via_point_phase)
         return d.reshape(d.shape[0], -1).min(axis=1)
-    marg = GraspMarginals.of(library, grasp_phase)
-    grasp_model._check_fitted()
+    marg = ViaPointMarginals.of(library, via_point_phase)
+    via_point_model._check_fitted()
     terms = _SignedTerms.of(marg)
     centre = _centre(ctx)
-    k_poly = _k_polynomial(marg, terms, grasp_model, centre)
-    n_j, n_r = len(marg.means), grasp_model.n_components_
-    sign_coef = _sign_coefficients(marg, grasp_model)
+    k_poly = _k_polynomial(marg, terms, via_point_model, centre)
+    n_j, n_r = len(marg.means), via_point_model.n_components_
+    sign_coef = _sign_coefficients(marg, via_point_model)
     chunk = max(1, 32 * _CHUNK_MATRICES // (n_j * n_r))
     out = np.empty(len(ctx))
     for start in range(0, len(ctx), chunk):

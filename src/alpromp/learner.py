@@ -348,7 +348,7 @@ class ActiveLearner(Parameters):
     def _start_model(self, start_poses: list[np.ndarray]) -> StartPoseModel:
         return StartPoseModel(object_height=self.object_height).fit(np.array(start_poses))
 
-    def _condition_model(self) -> tuple[GraspPoseGMM | StartPoseModel, float]:
+    def _via_point_model(self) -> tuple[GraspPoseGMM | StartPoseModel, float]:
         """The via-point model of the library's ProMPs and its phase (see the module docstring)."""
         if self.frame == "object":
             return self.start_model_, 0.0
@@ -605,7 +605,7 @@ class ActiveLearner(Parameters):
         """What the strategies score with: the library, its via-point model, the random draws'
         generator (seeded by the labels so far), the two-class model of Sec. V-C, the predicted
         chance of success (where this learner has one) and the task region."""
-        model, phase = self._condition_model()
+        model, phase = self._via_point_model()
         return AcquisitionModel(
             self.library_,
             model,
@@ -621,7 +621,7 @@ class ActiveLearner(Parameters):
         """``log p(eta | feasible)``: the ProMP mixture (weights N_j / N) at the grasp pose."""
         from scipy.special import logsumexp  # imported here: a quarter second of start-up
 
-        model, phase = self._condition_model()
+        model, phase = self._via_point_model()
         log_lik = acquisition.log_likelihoods(self.library_, model, ctx, phase, self.likelihood)
         return logsumexp(log_lik + self._log_mixing_weights(), axis=1)
 
@@ -661,7 +661,7 @@ class ActiveLearner(Parameters):
         self._ensure_state()
         if self.n_demos == 0:
             return np.full(len(self.grid_), np.inf)
-        model, phase = self._condition_model()
+        model, phase = self._via_point_model()
         return acquisition.greatest_mahalanobis(self.library_, model, self.grid_, phase)
 
     def max_greatest_mahalanobis(self) -> float:
@@ -815,7 +815,7 @@ class ActiveLearner(Parameters):
         if len(ctx) != 1:
             raise ValueError("plan takes exactly one context")
         ctx = self.canonical(ctx)
-        model, phase = self._condition_model()
+        model, phase = self._via_point_model()
         log_prior = self._log_mixing_weights() if self.plan_selection == "weighted_mahalanobis" else None
         ranked = planning.ranked_matches(self.library_, model, ctx, phase, log_prior)
         plans = (

@@ -24,7 +24,7 @@ from typing import Generic, NamedTuple, Protocol, TypeVar
 import numpy as np
 
 from alpromp._validation import check_contexts
-from alpromp.acquisition import ConditionModel, align_via_points, mahalanobis_distances
+from alpromp.acquisition import ViaPointModel, align_via_points, mahalanobis_distances
 from alpromp.library import ProMPLibrary
 from alpromp.promp import ProMP
 
@@ -142,9 +142,9 @@ class Match:
 
 def ranked_matches(
     library: ProMPLibrary,
-    grasp_model: ConditionModel,
+    via_point_model: ViaPointModel,
     context: object,
-    grasp_phase: float = 1.0,
+    via_point_phase: float = 1.0,
     log_prior: np.ndarray | None = None,
 ) -> list[tuple[int, int, float]]:
     """Every (ProMP, component) pair for one context, best first, with its Mahalanobis distance.
@@ -158,7 +158,7 @@ def ranked_matches(
     ctx = check_contexts(context, "context")
     if len(ctx) != 1:
         raise ValueError("ranked_matches takes exactly one context")
-    d = mahalanobis_distances(library, grasp_model, ctx, grasp_phase)[0]
+    d = mahalanobis_distances(library, via_point_model, ctx, via_point_phase)[0]
     score = d**2
     if log_prior is not None:
         log_prior = np.asarray(log_prior, dtype=float)
@@ -171,30 +171,30 @@ def ranked_matches(
 
 def condition_match(
     library: ProMPLibrary,
-    grasp_model: ConditionModel,
+    via_point_model: ViaPointModel,
     context: object,
     pair: tuple[int, int, float],
-    grasp_phase: float = 1.0,
+    via_point_phase: float = 1.0,
 ) -> Match:
     """ProMP ``j`` of a ranked ``(j, r, distance)`` pair conditioned on component ``r``."""
     from scipy.special import chdtrc  # the chi-square tail (as scipy.stats computes it), imported late
 
     ctx = check_contexts(context, "context")
     j, r, dist = pair
-    marg_mean = library.promps_[j].marginal_at(grasp_phase)[0]
-    means, covs = grasp_model.condition_poses(ctx)
+    marg_mean = library.promps_[j].marginal_at(via_point_phase)[0]
+    means, covs = via_point_model.condition_poses(ctx)
     y, cov = align_via_points(means[0, r], covs[0, r], marg_mean[3:])
-    conditioned = library.promps_[j].condition(grasp_phase, y, cov)
+    conditioned = library.promps_[j].condition(via_point_phase, y, cov)
     return Match(int(j), int(r), dist, float(chdtrc(7, dist**2)), conditioned)
 
 
 def best_match(
     library: ProMPLibrary,
-    grasp_model: ConditionModel,
+    via_point_model: ViaPointModel,
     context: object,
-    grasp_phase: float = 1.0,
+    via_point_phase: float = 1.0,
     log_prior: np.ndarray | None = None,
 ) -> Match:
     """The first pair of :func:`ranked_matches`, its ProMP conditioned (:func:`condition_match`)."""
-    pair = ranked_matches(library, grasp_model, context, grasp_phase, log_prior)[0]
-    return condition_match(library, grasp_model, context, pair, grasp_phase)
+    pair = ranked_matches(library, via_point_model, context, via_point_phase, log_prior)[0]
+    return condition_match(library, via_point_model, context, pair, via_point_phase)

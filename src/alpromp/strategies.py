@@ -81,10 +81,12 @@ class AcquisitionModel:
     ----------
     library : ProMPLibrary or None
         The ProMP library (None, or empty, before the first demonstration).
-    condition_model : GraspPoseGMM or StartPoseModel or None
-        The via-point model of the library's ProMPs (see :mod:`alpromp.acquisition`).
-    phase : float
-        Phase of the via-point (the ``grasp_phase`` of :mod:`alpromp.acquisition`).
+    via_point_model : GraspPoseGMM or StartPoseModel or None
+        The via-point model of the library's ProMPs: the distribution of the pose they are
+        conditioned on (see :mod:`alpromp.acquisition`).
+    via_point_phase : float
+        Phase of the via-point (1: the grasp at the end of a demonstration, the base frame's;
+        0: the start pose of object-frame ProMPs).
     likelihood : {"conditioned", "marginal"}
         :math:`p(\\eta \\mid z)` of the posterior-based strategies, see
         :func:`~alpromp.acquisition.log_likelihoods`.
@@ -103,8 +105,8 @@ class AcquisitionModel:
     """
 
     library: ProMPLibrary | None = None
-    condition_model: acquisition.ConditionModel | None = None
-    phase: float = 1.0
+    via_point_model: acquisition.ViaPointModel | None = None
+    via_point_phase: float = 1.0
     likelihood: str = "conditioned"
     rng: np.random.Generator | int | None = None
     feasible_probability: Callable[[np.ndarray], np.ndarray] | None = None
@@ -114,13 +116,15 @@ class AcquisitionModel:
     def class_posteriors(self, contexts: np.ndarray) -> np.ndarray:
         """:math:`p(z \\mid \\eta)` ``(C, J)``, Eq. (18) with the likelihood of Eq. (17)."""
         log_lik = acquisition.log_likelihoods(
-            self.library, self.condition_model, contexts, self.phase, self.likelihood
+            self.library, self.via_point_model, contexts, self.via_point_phase, self.likelihood
         )
         return acquisition.class_posteriors(log_lik)
 
     def greatest_mahalanobis(self, contexts: np.ndarray) -> np.ndarray:
         """The Greatest Mahalanobis Distance ``(C,)``, Eq. (14)."""
-        return acquisition.greatest_mahalanobis(self.library, self.condition_model, contexts, self.phase)
+        return acquisition.greatest_mahalanobis(
+            self.library, self.via_point_model, contexts, self.via_point_phase
+        )
 
 
 class Strategy(ABC):
@@ -303,33 +307,59 @@ def find_strategy(name: str | None) -> Strategy | None:
 def utilities(
     strategy: str,
     library: ProMPLibrary,
-    grasp_model: acquisition.ConditionModel,
+    via_point_model: acquisition.ViaPointModel,
     contexts: object,
-    grasp_phase: float = 1.0,
+    via_point_phase: float = 1.0,
     rng: np.random.Generator | int | None = None,
     likelihood: str = "conditioned",
+    *,
+    feasible_probability: Callable[[np.ndarray], np.ndarray] | None = None,
+    teachable_failure: Callable[[np.ndarray], np.ndarray] | None = None,
+    region: TaskRegion | None = None,
 ) -> np.ndarray:
     """Utilities ``(C,)`` of the registered ``strategy`` for candidate contexts: the
-    function-level API, no learner (``likelihood``: see
-    :func:`~alpromp.acquisition.log_likelihoods`; ``rng``: the random strategy's seed or
-    generator)."""
+    function-level API, no learner.
+
+    ``likelihood``: see :func:`~alpromp.acquisition.log_likelihoods`; ``rng``: the random
+    strategy's seed or generator; ``feasible_probability``, ``teachable_failure`` and ``region``:
+    see :class:`AcquisitionModel` (the strategies that need a learner use them). Given what an
+    :class:`~alpromp.learner.ActiveLearner` holds (its library, via-point model and phase,
+    ``likelihood``, ...), the utilities are the learner's
+    (:meth:`~alpromp.learner.ActiveLearner.utilities`) at canonical contexts.
+    """
     chosen = get_strategy(strategy)
     ctx = check_contexts(contexts)
-    return chosen.utilities(AcquisitionModel(library, grasp_model, grasp_phase, likelihood, rng), ctx)
+    model = AcquisitionModel(
+        library,
+        via_point_model,
+        via_point_phase,
+        likelihood,
+        rng,
+        feasible_probability=feasible_probability,
+        teachable_failure=teachable_failure,
+        region=region,
+    )
+    return chosen.utilities(model, ctx)
 
 
 def query(
     candidates: object,
     strategy: str,
     library: ProMPLibrary,
-    grasp_model: acquisition.ConditionModel,
+    via_point_model: acquisition.ViaPointModel,
     batch_size: int = 1,
     return_utilities: bool = False,
-    grasp_phase: float = 1.0,
+    via_point_phase: float = 1.0,
     rng: np.random.Generator | int | None = None,
+    likelihood: str = "conditioned",
+    *,
+    feasible_probability: Callable[[np.ndarray], np.ndarray] | None = None,
+    teachable_failure: Callable[[np.ndarray], np.ndarray] | None = None,
+    region: TaskRegion | None = None,
 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Indices of the ``batch_size`` most informative candidates (modAL / scikit-activeml style),
-    by the registered ``strategy``'s :func:`utilities` and :func:`alpromp.acquisition.select`.
+    by the registered ``strategy``'s :func:`utilities` (which takes the remaining arguments)
+    and :func:`alpromp.acquisition.select`.
 
     Ties are broken by candidate order. With ``return_utilities`` the utilities of all
     candidates are returned as well.
@@ -337,7 +367,18 @@ def query(
     ctx = check_contexts(candidates, "candidates")
     if not 1 <= int(batch_size) <= len(ctx):
         raise ValueError(f"batch_size must be between 1 and {len(ctx)}, got {batch_size}")
-    u = utilities(strategy, library, grasp_model, ctx, grasp_phase, rng)
+    u = utilities(
+        strategy,
+        library,
+        via_point_model,
+        ctx,
+        via_point_phase,
+        rng,
+        likelihood,
+        feasible_probability=feasible_probability,
+        teachable_failure=teachable_failure,
+        region=region,
+    )
     idx = acquisition.select(u, int(batch_size))
     return (idx, u) if return_utilities else idx
 
