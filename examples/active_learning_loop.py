@@ -35,7 +35,7 @@ while learner.n_demos < 10:
         learner.add_infeasible(context)
         infeasible.append(context)
         continue
-    learner.add_demonstration(context, demo.poses, demo.times)
+    learner.add_demonstration(demo.times, demo.poses, context)
     demonstrated.append(context)
     max_gmd.append(learner.max_greatest_mahalanobis())
     if learner.n_demos in (1, 3, 6, 10):

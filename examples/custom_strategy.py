@@ -54,7 +54,7 @@ for strategy in ("greatest_mahalanobis", "lowest_mixture_density"):
         except InfeasibleContextError:
             learner.add_infeasible(context)
             continue
-        learner.add_demonstration(context, demo.poses, demo.times)
+        learner.add_demonstration(demo.times, demo.poses, context)
     panels.append(
         {
             "contexts": grid,

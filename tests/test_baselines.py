@@ -60,7 +60,7 @@ def line_demos(
 def nearest_fitted() -> tuple[NearestDemonstration, np.ndarray, list, list]:
     rng = np.random.default_rng(3)
     contexts, times, poses = random_demos(rng, 5)
-    return NearestDemonstration(object_height=0.02).fit(contexts, times, poses), contexts, times, poses
+    return NearestDemonstration(object_height=0.02).fit(times, poses, contexts), contexts, times, poses
 
 
 def test_nearest_at_demonstrated_context_returns_the_demonstration(nearest_fitted):
@@ -106,7 +106,7 @@ def test_nearest_picks_the_nearest_demonstration():
     rng = np.random.default_rng(4)
     contexts = np.array([[0.4, -0.1, 0.0], [0.6, 0.1, 0.5]])
     _, times, poses = random_demos(rng, 2)
-    model = NearestDemonstration().fit(contexts, times, poses)
+    model = NearestDemonstration().fit(times, poses, contexts)
     query = np.array([0.58, 0.12, 0.4])
     assert model.nearest(query) == 1
     t, p = model.plan(query)
@@ -115,7 +115,7 @@ def test_nearest_picks_the_nearest_demonstration():
     # yaw is wrapped: 2 pi + 0.5 is the second demonstration's yaw
     assert model.nearest([0.5, 0.0, 0.5 + 2 * np.pi]) == 1
     # with a large yaw weight, the yaw decides
-    heavy = NearestDemonstration(yaw_weight=10.0).fit(contexts, times, poses)
+    heavy = NearestDemonstration(yaw_weight=10.0).fit(times, poses, contexts)
     assert heavy.nearest([0.58, 0.12, 0.0]) == 0
     np.testing.assert_allclose(heavy.distances([0.4, -0.1, 0.0]), [0.0, np.sqrt(0.08 + 25.0)])
 
@@ -139,22 +139,24 @@ def test_nearest_bad_input_raises():
     with pytest.raises(ValueError, match="not fitted"):
         NearestDemonstration().plan(contexts[0])
     with pytest.raises(ValueError, match="contexts"):
-        NearestDemonstration().fit(contexts[:, :2], times, poses)
+        NearestDemonstration().fit(times, poses, contexts[:, :2])
+    with pytest.raises(ValueError, match=r"takes \(times, poses, contexts\).*earlier versions"):
+        NearestDemonstration().fit(contexts, times, poses)
     with pytest.raises(ValueError, match="3 contexts"):
-        NearestDemonstration().fit(contexts, times[:2], poses)
+        NearestDemonstration().fit(times[:2], poses, contexts)
     with pytest.raises(ValueError, match="poses"):
-        NearestDemonstration().fit(contexts, times, [p[:, :6] for p in poses])
+        NearestDemonstration().fit(times, [p[:, :6] for p in poses], contexts)
     with pytest.raises(ValueError, match="times"):
-        NearestDemonstration().fit(contexts, [t[:-1] for t in times], poses)
+        NearestDemonstration().fit([t[:-1] for t in times], poses, contexts)
     bad = [p.copy() for p in poses]
     bad[1][:, 3:] *= 2.0
     with pytest.raises(ValueError, match="unit quaternion"):
-        NearestDemonstration().fit(contexts, times, bad)
+        NearestDemonstration().fit(times, bad, contexts)
     with pytest.raises(ValueError, match="blend"):
-        NearestDemonstration(blend=(0.6, 0.1)).fit(contexts, times, poses)
+        NearestDemonstration(blend=(0.6, 0.1)).fit(times, poses, contexts)
     with pytest.raises(ValueError, match="yaw_weight"):
-        NearestDemonstration(yaw_weight=-1.0).fit(contexts, times, poses)
-    model = NearestDemonstration().fit(contexts, times, poses)
+        NearestDemonstration(yaw_weight=-1.0).fit(times, poses, contexts)
+    model = NearestDemonstration().fit(times, poses, contexts)
     with pytest.raises(ValueError, match="context"):
         model.plan([0.5, 0.0])
     with pytest.raises(ValueError, match="context"):
@@ -172,7 +174,7 @@ def test_contextual_promp_generalises_linear_demonstrations():
     rng = np.random.default_rng(0)
     contexts, held_out = train_and_test_contexts(rng, 15)
     times, poses = line_demos(rng, contexts, flip_every=3)
-    model = ContextualProMP().fit(contexts, times, poses)
+    model = ContextualProMP().fit(times, poses, contexts)
     assert model.n_components_ == 3
     assert model.weights_.shape == (15, 140)
     mean_duration = np.mean([t[-1] for t in times])
@@ -192,13 +194,13 @@ def test_contextual_promp_is_reproducible_and_reduces_components():
     rng = np.random.default_rng(1)
     contexts, held_out = train_and_test_contexts(rng, 10)
     times, poses = line_demos(rng, contexts)
-    a = ContextualProMP(seed=7).fit(contexts, times, poses)
-    b = ContextualProMP(seed=7).fit(contexts, times, poses)
+    a = ContextualProMP(seed=7).fit(times, poses, contexts)
+    b = ContextualProMP(seed=7).fit(times, poses, contexts)
     assert a.n_components_ == 2  # 10 demonstrations: at most 10 // 5 components
     np.testing.assert_array_equal(a.plan(held_out[0])[1], b.plan(held_out[0])[1])
     goal = np.array([held_out[0, 0], held_out[0, 1], 0.1])
     assert np.linalg.norm(a.plan(held_out[0])[1][-1, :3] - goal) < 3e-3
-    few = ContextualProMP(n_basis=10).fit(contexts[:4], times[:4], poses[:4])
+    few = ContextualProMP(n_basis=10).fit(times[:4], poses[:4], contexts[:4])
     assert few.n_components_ == 1
     assert few.n_iter_ == 0
     t, p = few.plan(held_out[0], rate_hz=50.0)
@@ -218,22 +220,24 @@ def test_contextual_promp_bad_input_raises():
     with pytest.raises(ValueError, match="not fitted"):
         ContextualProMP().plan(contexts[0])
     with pytest.raises(ValueError, match="contexts"):
-        ContextualProMP().fit(contexts[:, :2], times, poses)
+        ContextualProMP().fit(times, poses, contexts[:, :2])
+    with pytest.raises(ValueError, match=r"takes \(times, poses, contexts\).*earlier versions"):
+        ContextualProMP().fit(contexts, times, poses)
     with pytest.raises(ValueError, match="contexts"):
-        ContextualProMP().fit(np.zeros((0, 3)), [], [])
+        ContextualProMP().fit([], [], np.zeros((0, 3)))
     with pytest.raises(ValueError, match="6 contexts"):
-        ContextualProMP().fit(contexts, times, poses[:5])
+        ContextualProMP().fit(times, poses[:5], contexts)
     with pytest.raises(ValueError, match="poses"):
-        ContextualProMP().fit(contexts, times, [p[:, :3] for p in poses])
+        ContextualProMP().fit(times, [p[:, :3] for p in poses], contexts)
     with pytest.raises(ValueError, match="times"):
-        ContextualProMP().fit(contexts, [t[::-1] for t in times], poses)
+        ContextualProMP().fit([t[::-1] for t in times], poses, contexts)
     with pytest.raises(ValueError, match="n_basis"):
-        ContextualProMP(n_basis=0).fit(contexts, times, poses)
+        ContextualProMP(n_basis=0).fit(times, poses, contexts)
     with pytest.raises(ValueError, match="n_components"):
-        ContextualProMP(n_components=0).fit(contexts, times, poses)
+        ContextualProMP(n_components=0).fit(times, poses, contexts)
     with pytest.raises(ValueError, match="reg_covar"):
-        ContextualProMP(reg_covar=0.0).fit(contexts, times, poses)
-    model = ContextualProMP(n_basis=8).fit(contexts, times, poses)
+        ContextualProMP(reg_covar=0.0).fit(times, poses, contexts)
+    model = ContextualProMP(n_basis=8).fit(times, poses, contexts)
     with pytest.raises(ValueError, match="context"):
         model.plan([0.5, 0.0, 0.0, 1.0])
     with pytest.raises(ValueError, match="rate_hz"):

@@ -34,7 +34,7 @@ def teach(learner, n):
     for _ in range(n):
         ctx = learner.propose()[0]
         t, p = fake_demo(ctx)
-        learner.add_demonstration(ctx, p, t)
+        learner.add_demonstration(t, p, ctx)
     return learner
 
 
@@ -170,7 +170,7 @@ def test_a_context_typed_back_from_a_printout_removes_its_candidate():
     typed = np.array([float(f"{v:.6g}") for v in proposal])
     t, p = fake_demo(typed)
     before = learner.available_.sum()
-    learner.add_demonstration(typed, p, t)
+    learner.add_demonstration(t, p, typed)
     assert learner.available_.sum() == before - 1
     assert not np.any(np.all(np.isclose(learner.grid_[learner.available_], proposal), axis=1))
 
@@ -202,7 +202,7 @@ def test_yaw_wraps_around():
     # a demonstration at yaw ~ +pi removes the grid candidate at yaw -pi (the same orientation)
     learner = ActiveLearner(region, seed=0, n_yaw=8)
     t, p = fake_demo([0.4, -0.1, np.pi])
-    learner.add_demonstration([0.4, -0.1, np.pi], p, t)
+    learner.add_demonstration(t, p, [0.4, -0.1, np.pi])
     assert learner.available_.sum() == len(learner.grid_) - 1
     # a context at yaw pi - eps and one at -pi + eps are close for the acquisition
     u = learner.utilities([[0.4, -0.1, np.pi - 1e-3], [0.4, -0.1, -np.pi + 1e-3]], "greatest_mahalanobis")
@@ -303,11 +303,11 @@ def test_bad_inputs():
         learner.utilities([[0.5, 0.0, 0.0]], "max_entropy")
     t, p = fake_demo([0.5, 0.0, 0.0])
     with pytest.raises(ValueError, match="NaN"):
-        learner.add_demonstration([0.5, np.nan, 0.0], p, t)
+        learner.add_demonstration(t, p, [0.5, np.nan, 0.0])
     bad = p.copy()
     bad[3, 3:] = 0.0
     with pytest.raises(ValueError, match="zero quaternion"):
-        learner.add_demonstration([0.5, 0.0, 0.0], bad, t)
+        learner.add_demonstration(t, bad, [0.5, 0.0, 0.0])
     assert learner.n_demos == 0
 
 
@@ -349,7 +349,7 @@ def test_object_frame_library_learns_one_promp_and_generalises_the_approach():
     }
     for learner in learners.values():
         for ctx in train:
-            learner.add_demonstration(ctx, *object_frame_demo(ctx)[::-1])
+            learner.add_demonstration(*object_frame_demo(ctx), ctx)
     assert learners["object"].library_.n_promps == 1
     errors = {}
     for name, learner in learners.items():
@@ -382,7 +382,7 @@ def test_parameters_from_before_the_frame_option_replay_as_the_first_version():
 def test_object_frame_serialisation_round_trip_is_exact():
     learner = ActiveLearner(REGION, seed=2)
     for ctx in REGION.sample(4, np.random.default_rng(0)):
-        learner.add_demonstration(ctx, *object_frame_demo(ctx)[::-1])
+        learner.add_demonstration(*object_frame_demo(ctx), ctx)
     clone = ActiveLearner.from_dict(json.loads(json.dumps(learner.to_dict())))
     ctx = np.array([0.6, 0.05, 0.4])
     assert np.array_equal(clone.plan(ctx).poses, learner.plan(ctx).poses)
@@ -397,7 +397,7 @@ def test_grasp_source_promp_keeps_the_promps_grasp_gmm_conditions_on_a_component
         p = p.copy()
         p[-30:, 2] += rng.normal(0, 0.01)  # grasp heights differ a little from demo to demo
         for learner in learners.values():
-            learner.add_demonstration(ctx, p, t)
+            learner.add_demonstration(t, p, ctx)
     ctx = np.array([0.6, 0.05, 0.3])
     own = learners["promp"]
     plan = own.plan(ctx)
@@ -422,7 +422,7 @@ def test_a_plan_check_falls_back_to_the_next_ranked_pair():
     rng = np.random.default_rng(5)
     learner = ActiveLearner(REGION, seed=0, library_params={"threshold": 1e-6})
     for ctx in REGION.sample(4, rng):
-        learner.add_demonstration(ctx, *object_frame_demo(ctx)[::-1])
+        learner.add_demonstration(*object_frame_demo(ctx), ctx)
     assert learner.library_.n_promps >= 3
     ctx = np.array([0.6, 0.05, 0.3])
     unchecked = learner.plan(ctx)
@@ -463,7 +463,7 @@ def test_the_grasp_and_negative_models_are_fitted_when_first_needed_and_equal_an
     learner = ActiveLearner(REGION, seed=4)
     contexts = REGION.sample(5, np.random.default_rng(2))
     for ctx in contexts:
-        learner.add_demonstration(ctx, *object_frame_demo(ctx)[::-1])
+        learner.add_demonstration(*object_frame_demo(ctx), ctx)
     learner.add_infeasible([0.7, 0.2, 0.0])
     learner.add_infeasible([0.75, -0.2, 1.0])
     assert learner._grasp_fit is None and learner._negative_fit is None
@@ -474,7 +474,7 @@ def test_the_grasp_and_negative_models_are_fitted_when_first_needed_and_equal_an
     np.testing.assert_array_equal(learner.negative_model_.means_, negative.means_)
     # the paper's base-frame learner conditions on the grasp GMM: refitted with every demonstration
     base = ActiveLearner(REGION, seed=4, frame="base")
-    base.add_demonstration(contexts[0], *object_frame_demo(contexts[0])[::-1])
+    base.add_demonstration(*object_frame_demo(contexts[0]), contexts[0])
     assert base._grasp_fit is not None
 
 
@@ -483,7 +483,7 @@ def test_a_learner_restored_from_its_binary_state_is_the_same_learner():
 
     learner = ActiveLearner(REGION, seed=2, strategy="feasibility")
     for ctx in REGION.sample(6, np.random.default_rng(3)):
-        learner.add_demonstration(ctx, *object_frame_demo(ctx)[::-1])
+        learner.add_demonstration(*object_frame_demo(ctx), ctx)
     learner.add_infeasible([0.7, 0.2, 0.0])
     skeleton, arrays = pack(learner.to_state())
     clone = ActiveLearner.from_dict(resolve(json.loads(skeleton), {d: to_npy(a) for d, a in arrays.items()}))
@@ -501,12 +501,14 @@ def test_add_demonstration_validates_like_every_other_entry_point():
     mm = p.copy()
     mm[:, :3] *= 1000.0
     cases = [
-        (([0.5, 0.0, 0.0], p + 1e-3j, t), "complex numbers"),
-        (([0.5, 0.0, 0.0], np.zeros((0, 7)), np.zeros(0)), "too few samples: 0"),
-        (([0.5, 0.0, 0.0], np.zeros((0, 7))), "too few samples: 0"),
-        (([60.0, 10.0, 0.3], p, t), "outside the task region"),
-        (([0.5, 0.0, 0.0], mm, t), "more than 100 m from the robot base"),
-        (([0.5, 0.0, 0.0], p, t * 1000.0), "times must be in seconds"),
+        ((t, p + 1e-3j, [0.5, 0.0, 0.0]), "complex numbers"),
+        ((np.zeros(0), np.zeros((0, 7)), [0.5, 0.0, 0.0]), "too few samples: 0"),
+        ((None, np.zeros((0, 7)), [0.5, 0.0, 0.0]), "too few samples: 0"),
+        ((t, p, [60.0, 10.0, 0.3]), "outside the task region"),
+        ((t, mm, [0.5, 0.0, 0.0]), "more than 100 m from the robot base"),
+        ((t * 1000.0, p, [0.5, 0.0, 0.0]), "times must be in seconds"),
+        # the order of earlier versions, (context, poses, times), named as such
+        (([0.5, 0.0, 0.0], p, t), r"takes \(times, poses, context\).*earlier versions"),
     ]
     for args, problem in cases:
         with pytest.raises(ValueError, match=problem):
@@ -516,7 +518,7 @@ def test_add_demonstration_validates_like_every_other_entry_point():
     assert learner.n_demos == 0 and not learner.infeasible_
     # outside the region when meant, as Session.add(allow_outside=True)
     far = [REGION.x[1] + 0.1, 0.0, 0.0]
-    learner.add_demonstration(far, *fake_demo(far)[::-1], allow_outside=True)
+    learner.add_demonstration(*fake_demo(far), far, allow_outside=True)
     learner.add_infeasible([REGION.x[1] + 0.1, 0.1, 0.0], allow_outside=True)
     assert learner.n_demos == 1 and len(learner.infeasible_) == 1
 
@@ -525,7 +527,7 @@ def test_a_context_yaw_in_degrees_is_refused_by_the_learner():
     learner = ActiveLearner(REGION, seed=0)
     t, p = fake_demo([0.5, 0.0, 0.3])
     with pytest.raises(ValueError, match="beyond 2 pi.*degrees"):
-        learner.add_demonstration([0.5, 0.0, 17.2], p, t)
+        learner.add_demonstration(t, p, [0.5, 0.0, 17.2])
     with pytest.raises(ValueError, match="beyond 2 pi.*degrees"):
         learner.add_infeasible([0.5, 0.0, 90.0], allow_outside=True)
     assert learner.n_demos == 0 and not learner.infeasible_
@@ -543,16 +545,16 @@ def test_a_grasp_far_from_the_object_of_its_context_is_refused():
     with pytest.raises(
         GraspDistanceError, match=r"0\.500 m from the object.*0\.250 m allowed.*x and y swapped"
     ):
-        learner.add_demonstration(ctx, far, t)
+        learner.add_demonstration(t, far, ctx)
     assert learner.contexts_ == []  # nothing changed
     with pytest.raises(GraspDistanceError, match="0.400 m allowed"):
-        learner.add_demonstration(ctx, far, t, grasp_distance=0.4)
-    learner.add_demonstration(ctx, far, t, grasp_distance=0.6)
+        learner.add_demonstration(t, far, ctx, grasp_distance=0.4)
+    learner.add_demonstration(t, far, ctx, grasp_distance=0.6)
     t, near = fake_demo(ctx)
-    learner.add_demonstration(ctx, near, t)
+    learner.add_demonstration(t, near, ctx)
     assert len(learner.contexts_) == 2
     with pytest.raises(ValueError, match="grasp_distance must be"):
-        learner.add_demonstration(ctx, near, t, grasp_distance=float("nan"))
+        learner.add_demonstration(t, near, ctx, grasp_distance=float("nan"))
     teacher = Teacher(seed=0)
     for context in ([0.5, 0.1, 0.3], [0.65, -0.2, -2.5]):
         demo = teacher.demonstrate(np.array(context))

@@ -126,7 +126,7 @@ class FakeLearner:
         hi = [region.x[1], region.y[1], region.yaw[1]]
         return self.rng_.uniform(lo, hi, size=(batch_size, 3))
 
-    def add_demonstration(self, context, poses, times):
+    def add_demonstration(self, times, poses, context):
         self._state()
         context = np.asarray(context, float)
         if context[0] > 100:
@@ -262,7 +262,7 @@ def direct_learner(session, events):
             al.propose(batch_size=payload)
         elif kind_ == "demo":
             times, poses = synthetic_demo(payload)
-            al.add_demonstration(F.parse_context(payload), poses, times)
+            al.add_demonstration(times, poses, F.parse_context(payload))
         else:
             al.add_infeasible(F.parse_context(payload))
     return al

@@ -148,7 +148,7 @@ def test_a_model_based_strategy_needs_a_demonstration():
         learner.utilities([[0.5, 0.0, 0.0]])
     assert learner.utilities([[0.5, 0.0, 0.0]], "random").shape == (1,)
     t, p = fake_demo([0.5, 0.0, 0.0])
-    learner.add_demonstration([0.5, 0.0, 0.0], p, t)
+    learner.add_demonstration(t, p, [0.5, 0.0, 0.0])
     assert np.isfinite(learner.utilities([[0.5, 0.0, 0.0]])).all()
 
 

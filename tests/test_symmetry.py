@@ -37,7 +37,7 @@ def teach(learner, n, offset=0.0):
     for _ in range(n):
         ctx = learner.propose()[0]
         t, p, _ = grasp_demo(ctx, offset)
-        learner.add_demonstration(ctx, p, t)
+        learner.add_demonstration(t, p, ctx)
     return learner
 
 
@@ -154,7 +154,7 @@ def test_demonstrations_at_turned_yaws_give_the_same_learner():
     for i, ctx in enumerate(canonical.contexts_):
         t, p, _ = grasp_demo(ctx)
         shifted = ctx + [0.0, 0.0, math.pi if i % 2 else -math.pi]
-        turned.add_demonstration(PlanarContextMap.wrap_yaw(shifted) if i % 3 else shifted, p, t)
+        turned.add_demonstration(t, p, PlanarContextMap.wrap_yaw(shifted) if i % 3 else shifted)
     assert_same_state(canonical.to_dict(), turned.to_dict())
 
 
@@ -165,7 +165,7 @@ def test_the_canonical_object_frame_sees_the_demonstration_from_the_turned_frame
     ctx = np.array([0.55, 0.05, 0.4])
     t, p, _ = grasp_demo(ctx + [0.0, 0.0, math.pi])
     learner = ActiveLearner(REGION, symmetry=2)
-    learner.add_demonstration(ctx + [0.0, 0.0, math.pi], p, t)
+    learner.add_demonstration(t, p, ctx + [0.0, 0.0, math.pi])
     np.testing.assert_allclose(learner.contexts_[0], ctx, atol=1e-12)
     in_turned = G.to_object_frame(p, (ctx + [0.0, 0.0, math.pi])[None])
     seen = np.column_stack(

@@ -89,3 +89,40 @@ def parse_angle(text: str) -> float:
     sign, factor, divisor = m.groups()
     out = (float(factor) if factor else 1.0) * math.pi / float(divisor or 1.0)
     return -out if sign == "-" else out
+
+
+def _shape(x: object) -> tuple[int, ...] | None:
+    try:
+        return np.shape(x)
+    except (TypeError, ValueError):  # ragged nested lists
+        return None
+
+
+def check_trajectory_order(times: object, poses: object, context: object, where: str) -> None:
+    """Refuse one demonstration passed in the order of earlier versions, ``(context, poses,
+    times)``, with a ``ValueError`` naming today's ``(times, poses, context)``: a first argument
+    of shape ``(3,)`` beside poses of another length, and a last argument of one dimension that
+    is not a context. Arguments that cannot be told apart (three samples) pass on to the usual
+    checks."""
+    t, p, c = _shape(times), _shape(poses), _shape(context)
+    other_length = p is not None and len(p) >= 1 and p[0] != 3
+    if t == (3,) and other_length and c is not None and len(c) == 1 and c != (3,):
+        raise ValueError(
+            f"{where} takes (times, poses, context): the first argument has shape (3,) like a "
+            f"context and the last shape {c} like times (the order of earlier versions was "
+            "(context, poses, times))"
+        )
+
+
+def check_trajectories_order(times: object, poses: object, contexts: object, where: str) -> None:
+    """Refuse demonstrations passed in the order of earlier versions, ``(contexts, times,
+    poses)``, with a ``ValueError`` naming today's ``(times, poses, contexts)``: a first
+    argument of shape ``(N, 3)`` and a last that is not (a list of time vectors, or of
+    trajectories)."""
+    t, c = _shape(times), _shape(contexts)
+    looks_old = t is not None and len(t) == 2 and t[1] == 3
+    if looks_old and (c is None or len(c) != 2 or c[1] != 3):
+        raise ValueError(
+            f"{where} takes (times, poses, contexts): the first argument has shape {t} like the "
+            "contexts (the order of earlier versions was (contexts, times, poses))"
+        )

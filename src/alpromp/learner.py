@@ -44,7 +44,7 @@ import numpy as np
 from alpromp import acquisition, planning
 from alpromp._params import Parameters
 from alpromp._state import json_safe
-from alpromp._validation import check_contexts
+from alpromp._validation import check_contexts, check_trajectory_order
 from alpromp.compat import upgrade_learner_params
 from alpromp.context import (
     REGION_TOLERANCE,
@@ -384,14 +384,15 @@ class ActiveLearner(Parameters):
     # ------------------------------------------------------------------ labels
     def add_demonstration(
         self,
-        context: object,
+        times: object | None,
         poses: object,
-        times: object | None = None,
+        context: object,
         *,
         allow_outside: bool = False,
         grasp_distance: float | None = None,
     ) -> AddResult:
-        """Incorporate a demonstration of ``context``: library update (and grasp-GMM refit where
+        """Incorporate a demonstration ``(times, poses, context)`` (the order of
+        :class:`~alpromp.demonstration.Demonstration`): library update (and grasp-GMM refit where
         it is used, see :attr:`grasp_model_`).
 
         The demonstration passes the same validation as at every other entry point
@@ -401,11 +402,13 @@ class ActiveLearner(Parameters):
         ``grasp_distance`` metres of the object (:func:`alpromp.demonstration.check_grasp`; None:
         :data:`~alpromp.demonstration.DEFAULT_GRASP_DISTANCE`, ``math.inf``: unchecked), and
         ``context`` must lie in the task region within :data:`~alpromp.context.REGION_TOLERANCE`
-        unless ``allow_outside``. ``times`` default to one second, evenly spaced. Raises
+        unless ``allow_outside``. ``times`` None: one second, evenly spaced. Raises
         ``ValueError`` (a :class:`~alpromp.demonstration.DemoFormatError` for the demonstration) and
-        changes nothing when a check fails.
+        changes nothing when a check fails; arguments in the order of earlier versions,
+        ``(context, poses, times)``, are refused with a message naming today's.
         """
         self._ensure_state()
+        check_trajectory_order(times, poses, context, "add_demonstration")
         ctx = self._checked_context(context, allow_outside, "add_demonstration")
         if times is None:
             times = np.linspace(0.0, 1.0, np.shape(poses)[0] if np.ndim(poses) else 0)

@@ -20,7 +20,7 @@ simulated KUKA grasping task, so success rates are directly comparable.
     peer library.
 
 Both classes follow scikit-learn conventions: the constructor only stores parameters,
-``fit(contexts, times, poses)`` returns ``self`` and ``plan(context)`` returns
+``fit(times, poses, contexts)`` returns ``self`` and ``plan(context)`` returns
 ``(times, poses)`` (a :class:`~alpromp.planning.Trajectory`): times ``(T,)`` and base-frame
 poses ``(T, 7)`` with unit, sign-continuous scalar-first quaternions. They need the optional
 dependencies of the ``baselines`` extra (``gmr`` and ``movement-primitives``); these are
@@ -31,7 +31,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from alpromp._validation import as_finite_array, check_context, check_contexts, check_times
+from alpromp._validation import (
+    as_finite_array,
+    check_context,
+    check_contexts,
+    check_times,
+    check_trajectories_order,
+)
 from alpromp.context import PlanarContextMap
 from alpromp.planning import PlanCheck, Trajectory, check_max_tries, first_passing
 from alpromp.poses import check_poses, make_continuous
@@ -52,9 +58,10 @@ def context_features(contexts: object) -> np.ndarray:
 
 
 def _check_demonstrations(
-    contexts: object, times: object, poses: object
-) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
-    """Validate demonstrations; returns contexts ``(N, 3)``, times and sign-continuous poses."""
+    times: object, poses: object, contexts: object, where: str
+) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
+    """Validate demonstrations; returns times, sign-continuous poses and contexts ``(N, 3)``."""
+    check_trajectories_order(times, poses, contexts, where)
     ctx = as_finite_array(contexts, "contexts")
     if ctx.ndim != 2 or ctx.shape[1] != 3 or len(ctx) == 0:
         raise ValueError(f"contexts must have shape (N, 3) with N >= 1, got shape {ctx.shape}")
@@ -72,7 +79,7 @@ def _check_demonstrations(
             raise ValueError(f"poses[{i}] must have shape (T, 7) with T >= 2, got shape {p.shape}")
         out_p.append(make_continuous(check_poses(p, f"poses[{i}]")))
         out_t.append(check_times(t, len(p), f"times[{i}]"))
-    return ctx, out_t, out_p
+    return out_t, out_p, ctx
 
 
 def _check_int(value: object, name: str, minimum: int) -> None:
@@ -153,17 +160,17 @@ class NearestDemonstration:
             raise ValueError(f"blend must satisfy 0 <= b0 < b1 <= 1, got {self.blend!r}")
         return b0, b1
 
-    def fit(self, contexts: object, times: list, poses: list) -> NearestDemonstration:
+    def fit(self, times: list, poses: list, contexts: object) -> NearestDemonstration:
         """Store the demonstrations.
 
         Parameters
         ----------
-        contexts : array_like, shape (N, 3)
-            Context ``(x, y, yaw)`` of each demonstration.
         times : list of array_like
             Strictly increasing time vector ``(T_i,)`` of each demonstration.
         poses : list of array_like
             Base-frame pose trajectory ``(T_i, 7)`` of each demonstration.
+        contexts : array_like, shape (N, 3)
+            Context ``(x, y, yaw)`` of each demonstration.
 
         Returns
         -------
@@ -172,10 +179,11 @@ class NearestDemonstration:
         Raises
         ------
         ValueError
-            On bad parameters, shapes, non-finite values or non-unit quaternions.
+            On bad parameters, shapes, non-finite values or non-unit quaternions, and for
+            arguments in the order of earlier versions, ``(contexts, times, poses)``.
         """
         self._check_params()
-        ctx, ts, ps = _check_demonstrations(contexts, times, poses)
+        ts, ps, ctx = _check_demonstrations(times, poses, contexts, "NearestDemonstration.fit")
         self.contexts_ = ctx
         self.times_ = ts
         self.poses_ = ps
@@ -186,7 +194,7 @@ class NearestDemonstration:
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "contexts_"):
-            raise ValueError("NearestDemonstration is not fitted yet: call fit(contexts, times, poses) first")
+            raise ValueError("NearestDemonstration is not fitted yet: call fit(times, poses, contexts) first")
 
     def distances(self, context: object) -> np.ndarray:
         """Distances ``(N,)`` from ``context`` ``(3,)`` to every demonstrated context."""
@@ -361,7 +369,7 @@ class ContextualProMP:
         if not (_is_real(r) and r > 0):
             raise ValueError(f"reg_covar must be a positive number, got {r!r}")
 
-    def fit(self, contexts: object, times: list, poses: list) -> ContextualProMP:
+    def fit(self, times: list, poses: list, contexts: object) -> ContextualProMP:
         """Fit the demonstrations' ProMP weights and the mixture over features and weights.
 
         Takes the demonstrations as :meth:`NearestDemonstration.fit` does and returns ``self``;
@@ -369,7 +377,7 @@ class ContextualProMP:
         quaternions.
         """
         self._check_params()
-        ctx, ts, ps = _check_demonstrations(contexts, times, poses)
+        ts, ps, ctx = _check_demonstrations(times, poses, contexts, "ContextualProMP.fit")
         from gmr import GMM
         from movement_primitives.promp import ProMP
 
@@ -441,7 +449,7 @@ class ContextualProMP:
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "gmm_"):
-            raise ValueError("ContextualProMP is not fitted yet: call fit(contexts, times, poses) first")
+            raise ValueError("ContextualProMP is not fitted yet: call fit(times, poses, contexts) first")
 
     def conditional_weights(self, context: object) -> np.ndarray:
         """Mean ProMP weights ``(7 * n_basis,)`` of the mixture conditioned on ``context`` ``(3,)``."""

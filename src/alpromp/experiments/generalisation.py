@@ -181,7 +181,7 @@ def run_curve(job: dict) -> list[dict]:
             idx = order[:n]
             planner, plan = _baseline(name, job["object_height"], check)
             demos = [pool.demos[i] for i in idx]
-            planner.fit(pool.contexts[idx], [d.times for d in demos], [d.poses for d in demos])
+            planner.fit([d.times for d in demos], [d.poses for d in demos], pool.contexts[idx])
             result = _execute_all(plan, tests, settings.test_seed, world, {})
             out.append({"name": name, "n_demos": n, **result})
         return out
@@ -190,7 +190,7 @@ def run_curve(job: dict) -> list[dict]:
     families = pool.families
     t0 = time.perf_counter()
     for k, i in enumerate(order, start=1):
-        learner.add_demonstration(pool.contexts[i], pool.demos[i].poses, pool.demos[i].times)
+        learner.add_demonstration(pool.demos[i].times, pool.demos[i].poses, pool.contexts[i])
         if k not in checkpoints:
             continue
         learn_s = time.perf_counter() - t0

@@ -157,7 +157,7 @@ def label_from_pool(learner: ActiveLearner, pool: DemoPool, context: np.ndarray)
     i = pool.index_of(context)
     demo = pool.demos[i]
     if demo is not None:
-        learner.add_demonstration(pool.contexts[i], demo.poses, demo.times)
+        learner.add_demonstration(demo.times, demo.poses, pool.contexts[i])
         return True
     learner.add_infeasible(pool.contexts[i])
     return False

@@ -102,7 +102,7 @@ def _replay_event(learner: SessionLearner, ev: Event, check: bool = True) -> Non
                 stacklevel=3,
             )
     elif ev.kind == "demonstration":
-        res = checked_add(learner.add_demonstration, ev.context.copy(), ev.poses.copy(), ev.times.copy())
+        res = checked_add(learner.add_demonstration, ev.times.copy(), ev.poses.copy(), ev.context.copy())
         logged = (ev.data or {}).get("result")
         if (
             check

@@ -925,7 +925,7 @@ class Session:
             meta.update(forced=True, forced_reason=forced)
         meta = check_metadata(meta, source=source or "demonstration")
         with self._updating_learner() as learner:
-            res = checked_add(learner.add_demonstration, ctx.copy(), d.poses.copy(), d.times.copy())
+            res = checked_add(learner.add_demonstration, d.times.copy(), d.poses.copy(), ctx.copy())
             promp_index, is_new, distance = int(res.promp_index), bool(res.is_new), float(res.distance)
             result = {"promp_index": promp_index, "is_new": is_new, "distance": distance}
             seq = self._append(
