@@ -98,7 +98,7 @@ def test_whole_session(tmp_path):
         np.testing.assert_allclose(added["context"], F.parse_context(ctx))
 
     # batch proposals, prose output
-    proc = alpromp("session", "next", sess, "--batch", "2", "--no-png")
+    proc = alpromp("session", "next", sess, "--batch-size", "2", "--no-png")
     assert proc.stdout.count("demonstrate ") == 2
 
     # a bad file: clean message naming file, line and problem; nothing is written (checked by

@@ -181,7 +181,7 @@ def test_map_shows_the_pending_proposal_only(client, session, tmp_path):
     before = client.get("/map.png")
     assert before.status_code == 200 and before.content[:8] == b"\x89PNG\r\n\x1a\n"
     assert orange_pixels(before.content) == 0
-    (ctx,) = client.post("/api/next", data={"batch": "1"}, headers=ACTION).json()["contexts"]
+    (ctx,) = client.post("/api/next", data={"batch_size": "1"}, headers=ACTION).json()["contexts"]
     proposed = client.get("/map.png")
     assert proposed.headers["x-alpromp-version"] == "1"
     assert orange_pixels(proposed.content) > 40
@@ -213,7 +213,7 @@ def test_page_parts_and_headers(client, session):
 
 
 def test_each_action_goes_through_the_session(client, session, tmp_path):
-    res = client.post("/api/next", data={"batch": "2"}, headers=ACTION)
+    res = client.post("/api/next", data={"batch_size": "2"}, headers=ACTION)
     assert res.status_code == 200, res.text
     contexts = np.asarray(res.json()["contexts"])
     assert contexts.shape == (2, 3) and res.json()["message"].startswith("demonstrate 1: ")
@@ -289,7 +289,7 @@ def test_each_action_goes_through_the_session(client, session, tmp_path):
 
 
 def test_bad_files_show_the_cli_message_and_change_nothing(client, session, tmp_path, monkeypatch):
-    (ctx,) = client.post("/api/next", data={"batch": "1"}, headers=ACTION).json()["contexts"]
+    (ctx,) = client.post("/api/next", data={"batch_size": "1"}, headers=ACTION).json()["contexts"]
     good = demo_file(tmp_path / "demo0.csv", ctx)
     bad_copy(good, tmp_path / "bad.csv")
     (tmp_path / "demo.json").write_text("{}")
@@ -341,7 +341,7 @@ def test_bad_files_show_the_cli_message_and_change_nothing(client, session, tmp_
 
 def test_the_upload_context_is_typed_in_degrees(client, session, tmp_path):
     """The upload's pose fields are x, y in metres and yaw in degrees, like the plan form's."""
-    (ctx,) = client.post("/api/next", data={"batch": "1"}, headers=ACTION).json()["contexts"]
+    (ctx,) = client.post("/api/next", data={"batch_size": "1"}, headers=ACTION).json()["contexts"]
     demo = demo_file(tmp_path / "demo0.csv", ctx)
     files = {"file": ("demo0.csv", demo.read_bytes(), "text/csv")}
     typed = {"x": repr(ctx[0]), "y": repr(ctx[1]), "yaw_deg": "pi/2"}
@@ -358,7 +358,7 @@ def test_the_upload_context_is_typed_in_degrees(client, session, tmp_path):
 def test_an_upload_of_several_demonstrations_adds_them_all(client, session, tmp_path):
     """An export (NPZ) with several demonstrations reads back through the page like `session add`:
     all of them, each at its own pose; a typed pose is refused for such a file."""
-    contexts = client.post("/api/next", data={"batch": "3"}, headers=ACTION).json()["contexts"]
+    contexts = client.post("/api/next", data={"batch_size": "3"}, headers=ACTION).json()["contexts"]
     teacher = Teacher(seed=0)
     demos = [teacher.demonstrate(np.asarray(c, dtype=float)) for c in contexts]
     export = F.write_npz(tmp_path / "export.npz", demos)
@@ -375,7 +375,7 @@ def test_an_upload_of_several_demonstrations_adds_them_all(client, session, tmp_
 
 def test_other_refusals(client, session):
     for batch in ("0", "x", "21", "-1"):
-        res = client.post("/api/next", data={"batch": batch}, headers=ACTION)
+        res = client.post("/api/next", data={"batch_size": batch}, headers=ACTION)
         assert res.status_code == 400 and "batch size" in res.json()["error"]
     res = client.post("/api/infeasible", data={"context": "0.5,nope,0"}, headers=ACTION)
     assert res.status_code == 400 and "cannot parse context" in res.json()["error"]
@@ -401,11 +401,11 @@ def test_other_refusals(client, session):
 
 def test_a_session_open_elsewhere_is_refused_with_the_cli_message(client, session):
     with Session.open(session):  # e.g. a long `alpromp session add` in progress
-        res = client.post("/api/next", data={"batch": "1"}, headers=ACTION)
+        res = client.post("/api/next", data={"batch_size": "1"}, headers=ACTION)
         message = cli_error("next", session, "--no-png")
         assert client.get("/api/version").json() == {"version": 0}  # reading still works
     assert res.status_code == 409 and res.json()["error"] == message and "already open" in message
-    assert client.post("/api/next", data={"batch": "1"}, headers=ACTION).status_code == 200
+    assert client.post("/api/next", data={"batch_size": "1"}, headers=ACTION).status_code == 200
 
 
 def test_cli_changes_show_up(client, session):
@@ -469,7 +469,7 @@ def test_a_path_like_file_name_writes_nowhere_else(session, tmp_path, monkeypatc
 
     monkeypatch.setattr(F, "read_demos", spy)
     with client_for(session) as c:
-        (ctx,) = c.post("/api/next", data={"batch": "1"}, headers=ACTION).json()["contexts"]
+        (ctx,) = c.post("/api/next", data={"batch_size": "1"}, headers=ACTION).json()["contexts"]
         demo = demo_file(tmp_path / "demo.csv", ctx)
         res = c.post("/api/add", files={"file": (name, demo.read_bytes())}, headers=ACTION)
     if name.endswith(".csv"):
@@ -492,7 +492,7 @@ def test_a_token_is_required_when_given(session):
         assert page.status_code == 401 and "<p>This page needs its token" in page.text
         assert c.get("/api/version", headers={"Authorization": "Bearer wrong"}).status_code == 401
         assert c.get("/api/version", headers={"Authorization": "Bearer s3cret"}).status_code == 200
-        assert c.post("/api/next", data={"batch": "1"}, headers=ACTION).status_code == 401
+        assert c.post("/api/next", data={"batch_size": "1"}, headers=ACTION).status_code == 401
         res = c.get("/?token=s3cret", follow_redirects=False)
         assert res.status_code == 303 and res.headers["location"] == "/"  # out of the address bar
         assert (
@@ -500,8 +500,8 @@ def test_a_token_is_required_when_given(session):
             and "samesite=lax" in res.headers["set-cookie"].lower()
         )
         assert c.get("/").status_code == 200  # the cookie now
-        assert c.post("/api/next", data={"batch": "1"}).status_code == 403  # no cross-site forms
-        assert c.post("/api/next", data={"batch": "1"}, headers=ACTION).status_code == 200
+        assert c.post("/api/next", data={"batch_size": "1"}).status_code == 403  # no cross-site forms
+        assert c.post("/api/next", data={"batch_size": "1"}, headers=ACTION).status_code == 200
     with TestClient(S.create_app(session, token="s3cret"), base_url="http://192.168.1.20:8000") as c:
         assert c.get("/api/version", headers={"Authorization": "Bearer s3cret"}).status_code == 200
 
@@ -515,7 +515,7 @@ def test_without_a_token_only_loopback_hosts_are_answered(session):
         assert c.get("/api/version").status_code == 400
         assert c.get("/").status_code == 400
     with client_for(session) as c:  # and changes need the page's own header
-        assert c.post("/api/next", data={"batch": "1"}).status_code == 403
+        assert c.post("/api/next", data={"batch_size": "1"}).status_code == 403
     assert n_events(session) == 0
 
 
@@ -914,7 +914,7 @@ def test_a_batch_of_a_symmetric_object_in_a_browser(tmp_path, monkeypatch):
         )
 
         # a batch of three, listed and all in the canonical range
-        page.fill("#propose-form input[name=batch]", "3")
+        page.fill("#propose-form input[name=batch_size]", "3")
         page.click("#propose")
         expect(page.locator("#message")).to_contain_text("3: ")
         items = page.locator("ol.pending li")

@@ -302,7 +302,7 @@ def test_session_loop_and_replay(tmp_path, kind):
     log = []
     with new_session(tmp_path, kind) as s:
         for i in range(6):
-            ctx = s.next(batch=2)
+            ctx = s.next(batch_size=2)
             assert ctx.shape == (2, 3)
             log.append(("propose", 2))
             if i == 3:
@@ -908,7 +908,7 @@ def test_snapshots_store_arrays_by_content_and_are_written_only_when_the_learner
     assert sum(len(data) for _, data in arrays.values()) > 20 * len(skeleton)  # the bulk is binary
     with Session.open(path) as s:
         s.next()
-        s.next(batch=2)
+        s.next(batch_size=2)
     with Session.open(path, read_only=True) as s:
         s.status()
         s.plan(context_of(7))
@@ -1055,7 +1055,7 @@ def test_status_comes_from_the_snapshot_while_the_learner_is_unchanged(tmp_path)
 
     check(cached=True)
     with Session.open(path) as s:
-        s.next(batch=2)  # proposals do not change the learner
+        s.next(batch_size=2)  # proposals do not change the learner
     check(cached=True)
     with Session.open(path) as s:
         s.infeasible(s.pending()[0])

@@ -87,8 +87,8 @@ POLL_SECONDS = 2.0
 MAP_GRID, MAP_N_YAW, MAP_WIDTH = 40, 8, 715
 #: The page's pictures (see :func:`alpromp.picture.session_map`) and their paths.
 MAPS = {"acquisition": "/map.png", "success": "/success.png"}
-#: Largest batch "propose next" asks for.
-MAX_BATCH = 20
+#: Largest batch size "propose next" asks for.
+MAX_BATCH_SIZE = 20
 #: Header that every changing request must carry (a cross-site form cannot send it).
 ACTION_HEADER = "x-alpromp-request"
 
@@ -481,7 +481,7 @@ class _Site:
             ],
             "events": [_event_view(e, retractions) for e in reversed(events)],
             "poll_ms": int(POLL_SECONDS * 1000),
-            "max_batch": MAX_BATCH,
+            "max_batch_size": MAX_BATCH_SIZE,
             "max_upload_mib": MAX_UPLOAD_BYTES // 2**20,
             "outside_boxes": OUTSIDE_BOXES,
             "upload_boxes": UPLOAD_BOXES,
@@ -489,9 +489,9 @@ class _Site:
 
     # ------------------------------------------------------------------------- changing
 
-    def next(self, batch: int) -> dict[str, Any]:
+    def next(self, batch_size: int) -> dict[str, Any]:
         with self.write() as s:
-            contexts = s.next(batch)
+            contexts = s.next(batch_size)
         shown = "; ".join(f"{i + 1}: {_fmt_context(c)}" for i, c in enumerate(contexts))
         return {"message": f"demonstrate {shown}", "contexts": contexts.tolist()}
 
@@ -815,9 +815,11 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
     @_json_errors
     async def api_next(request: Request) -> Response:
         form = await _form(request)
-        text = _text(form, "batch") or "1"
-        if not text.isdigit() or not 1 <= int(text) <= MAX_BATCH:
-            raise RequestError(f"batch size must be a whole number from 1 to {MAX_BATCH}, got {text!r}")
+        text = _text(form, "batch_size") or "1"
+        if not text.isdigit() or not 1 <= int(text) <= MAX_BATCH_SIZE:
+            raise RequestError(
+                f"batch size must be a whole number from 1 to {MAX_BATCH_SIZE}, got {text!r}"
+            )
         return JSONResponse(await run_in_threadpool(site.next, int(text)))
 
     @_json_errors

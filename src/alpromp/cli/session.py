@@ -172,7 +172,7 @@ def new(directory: Path, config_path: Path) -> None:
 
 @group.command(name="next")
 @session_dir
-@_int_option("--batch", "-k", default=1, minimum=1, help="Number of contexts to propose.")
+@_int_option("--batch-size", "-k", default=1, minimum=1, help="Number of contexts to propose.")
 @click.option(
     "--png",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -183,7 +183,7 @@ def new(directory: Path, config_path: Path) -> None:
 @_int_option("--grid", default=40, minimum=2, help="Heatmap resolution (cells per axis).")
 @json_option
 @_fail_cleanly
-def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int, as_json: bool) -> None:
+def next_(directory: Path, batch_size: int, png: Path | None, no_png: bool, grid: int, as_json: bool) -> None:
     """Propose the next object pose(s) to demonstrate.
 
     Prints the contexts (x, y in metres, yaw in radians, base frame) and writes a top-down
@@ -194,7 +194,7 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
     png_path = None if no_png else (png or directory / "next.png")
     warning = None
     with Session.open(directory) as s:
-        contexts = s.next(batch)  # logged: from here on, a failing picture is only a warning
+        contexts = s.next(batch_size)  # logged: from here on, a failing picture is only a warning
         p_success = _predicted_success(s, contexts)
         if not as_json:
             _print_proposals(contexts, p_success)

@@ -795,23 +795,24 @@ class Session:
             self._state_events = seq
         return seq
 
-    def next(self, batch: int = 1) -> np.ndarray:
+    def next(self, batch_size: int = 1) -> np.ndarray:
         """Propose the next context(s) to demonstrate and log the proposal.
 
         Parameters
         ----------
-        batch : int
+        batch_size : int
             Number of contexts.
 
         Returns
         -------
-        ndarray of shape (batch, 3)
+        ndarray of shape (batch_size, 3)
         """
-        if not isinstance(batch, int | np.integer) or batch < 1:
-            raise ValueError(f"batch must be a positive integer, got {batch!r}")
+        if not isinstance(batch_size, int | np.integer) or batch_size < 1:
+            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+        k = int(batch_size)
         with self._updating_learner() as learner:
-            contexts = np.asarray(learner.propose(batch_size=int(batch)), dtype=float).reshape(-1, 3)
-            self._append("proposal", data={"batch_size": int(batch), "contexts": contexts.tolist()})
+            contexts = np.asarray(learner.propose(batch_size=k), dtype=float).reshape(-1, 3)
+            self._append("proposal", data={"batch_size": k, "contexts": contexts.tolist()})
         return contexts
 
     def add(
