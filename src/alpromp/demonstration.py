@@ -137,8 +137,8 @@ class Demonstration:
     """One demonstration in the package convention: the package's one demonstration record.
 
     The readers return it, the writers and :meth:`alpromp.store.Session.add` take it, and the
-    simulated teacher's :meth:`alpromp.sim.Teacher.demonstrate` returns it (``alpromp.sim.Demo``
-    is this class), with the simulator's fields filled in; the experiments' demonstration pool
+    simulated teacher's :meth:`alpromp.sim.Teacher.demonstrate` returns it, with the simulator's
+    fields filled in; the experiments' demonstration pool
     holds it. The simulator's fields (``joint_positions``, ``grasp_family``, ``outcome``) are
     ``None`` for a recorded demonstration.
 
@@ -192,7 +192,7 @@ class Demonstration:
         Parameters
         ----------
         demo : object
-            A :class:`Demonstration`, an ``alpromp.sim.Demo`` or anything duck-typed alike.
+            A :class:`Demonstration` (recorded, read or the simulator's) or anything duck-typed alike.
 
         Returns
         -------

@@ -11,7 +11,6 @@ from alpromp.sim import (
     START_POSE,
     TABLE_HEIGHT,
     TASK_REGION,
-    Demo,
     InfeasibleContextError,
     Teacher,
     World,
@@ -19,6 +18,7 @@ from alpromp.sim import (
     forward_kinematics,
     solve_ik,
 )
+from alpromp.demonstration import Demonstration
 from alpromp.sim.control import min_jerk
 from alpromp.sim.world import HOME_Q
 
@@ -43,9 +43,9 @@ def world() -> World:
 
 
 @pytest.fixture(scope="module")
-def demos() -> list[Demo | None]:
+def demos() -> list[Demonstration | None]:
     teacher = Teacher(seed=0)
-    out: list[Demo | None] = []
+    out: list[Demonstration | None] = []
     for ctx in _grid():
         try:
             out.append(teacher.demonstrate(ctx))
@@ -68,7 +68,7 @@ def test_constants() -> None:
     assert abs(abs(fk[3:] @ START_POSE[3:]) - 1.0) < 1e-6
 
 
-def test_demo_record(demos: list[Demo | None]) -> None:
+def test_demo_record(demos: list[Demonstration | None]) -> None:
     demo = next(d for d in demos if d is not None)
     n = len(demo.times)
     assert demo.poses.shape == (n, 7) and demo.joint_positions.shape == (n, 7)
@@ -81,20 +81,21 @@ def test_demo_record(demos: list[Demo | None]) -> None:
     assert np.allclose(np.linalg.norm(demo.poses[:, 3:], axis=1), 1.0)
 
 
-def test_teacher_demo_is_the_package_record(tmp_path, demos: list[Demo | None]) -> None:
-    """``sim.Demo`` is ``formats.Demonstration``: a teacher's demonstration is written and read
+def test_teacher_demo_is_the_package_record(tmp_path, demos: list[Demonstration | None]) -> None:
+    """A teacher's demonstration is the package's ``Demonstration`` (there is no ``sim.Demo``
+    alias): it is written and read
     back as it is, joint positions and grasp family included (the outcome stays in memory)."""
-    from alpromp import formats
+    from alpromp import formats, sim
 
     demo = next(d for d in demos if d is not None)
-    assert Demo is formats.Demonstration and isinstance(demo, formats.Demonstration)
+    assert type(demo) is formats.Demonstration and not hasattr(sim, "Demo")
     assert demo.metadata == {} and demo.outcome.success
     np.testing.assert_array_equal(demo.joint_positions, demo.outcome.joint_positions)
     back = formats.read_demo(formats.write_demo(tmp_path / "demo.h5", demo))
     assert back.equals(demo) and back.grasp_family == demo.grasp_family and back.outcome is None
 
 
-def test_teacher_replay_success_over_grid(demos: list[Demo | None], world: World) -> None:
+def test_teacher_replay_success_over_grid(demos: list[Demonstration | None], world: World) -> None:
     """The teacher's demonstrations, replayed at the contexts it was asked for with new pose errors
     (neither the teacher's nor the replay's object lies exactly there), mostly succeed: the
     ceiling of any learner. Failures are physical ones, with a mode."""
@@ -114,7 +115,7 @@ def test_teacher_replay_success_over_grid(demos: list[Demo | None], world: World
     assert families == {"top", "side"}
 
 
-def test_grasp_families_depend_on_distance(demos: list[Demo | None]) -> None:
+def test_grasp_families_depend_on_distance(demos: list[Demonstration | None]) -> None:
     grid = _grid()
     near = [d.grasp_family for c, d in zip(grid, demos, strict=True) if d and c[0] < 0.45]
     far = [d.grasp_family for c, d in zip(grid, demos, strict=True) if d and c[0] > 0.75]
@@ -122,7 +123,7 @@ def test_grasp_families_depend_on_distance(demos: list[Demo | None]) -> None:
     assert far.count("side") > len(far) / 2
 
 
-def test_perturbed_grasp_mostly_fails(demos: list[Demo | None], world: World) -> None:
+def test_perturbed_grasp_mostly_fails(demos: list[Demonstration | None], world: World) -> None:
     """Grasps moved by 5 cm are refused by the preview or fail physically, with a mode."""
     rng = np.random.default_rng(3)
     grid = _grid()
@@ -144,7 +145,7 @@ def test_perturbed_grasp_mostly_fails(demos: list[Demo | None], world: World) ->
     assert share >= 0.6
 
 
-def test_drop_during_lift_is_failure(demos: list[Demo | None], world: World) -> None:
+def test_drop_during_lift_is_failure(demos: list[Demonstration | None], world: World) -> None:
     demo = next(d for d in demos if d is not None)
     out = execute(demo.times, demo.poses, demo.context, seed=0, world=world, drop_at=0.5)
     assert out.status == "failure" and out.failure_mode == "slipped", out.reason
@@ -163,7 +164,7 @@ def test_trajectory_into_table_is_infeasible(world: World) -> None:
     assert out.sim_time == 0.0  # not executed
 
 
-def test_ik_reaches_reachable_poses(demos: list[Demo | None], world: World) -> None:
+def test_ik_reaches_reachable_poses(demos: list[Demonstration | None], world: World) -> None:
     demo = next(d for d in demos if d is not None)
     res = solve_ik(world.model, demo.poses, HOME_Q, times=demo.times)
     assert res.success
@@ -200,7 +201,7 @@ def test_ik_reports_unreachable_poses(world: World) -> None:
     assert out.ik_bad > 0
 
 
-def test_same_seed_same_outcome(demos: list[Demo | None]) -> None:
+def test_same_seed_same_outcome(demos: list[Demonstration | None]) -> None:
     demo = next(d for d in demos if d is not None)
     a = execute(demo.times, demo.poses, demo.context, seed=7)
     b = execute(demo.times, demo.poses, demo.context, seed=7)
@@ -214,7 +215,7 @@ def test_same_seed_same_outcome(demos: list[Demo | None]) -> None:
     assert not np.array_equal(d1.poses[-1], d3.poses[-1]) or len(d1.times) != len(d3.times)
 
 
-def test_plan_normalisation_and_validation(demos: list[Demo | None], world: World) -> None:
+def test_plan_normalisation_and_validation(demos: list[Demonstration | None], world: World) -> None:
     demo = next(d for d in demos if d is not None)
     poses = demo.poses[::4].copy()
     poses[1::2, 3:] *= -1.02  # sign flips and slightly non-unit, as from a ProMP mean
@@ -243,7 +244,7 @@ def test_obstacle_scenario() -> None:
     assert demo.outcome is not None and demo.outcome.success
 
 
-def test_render_png(tmp_path, demos: list[Demo | None]) -> None:
+def test_render_png(tmp_path, demos: list[Demonstration | None]) -> None:
     from alpromp.sim import render_context, render_outcome
 
     img = render_context(np.array([0.6, 0.0, 0.5]), tmp_path / "ctx.png", width=160, height=120)
@@ -285,7 +286,7 @@ def test_worlds_are_independent() -> None:
     assert np.allclose(a.tcp_pose()[:3], START_POSE[:3], atol=1e-4)
 
 
-def test_executor_slows_a_fast_plan_down_or_refuses_it(demos: list[Demo | None], world: World) -> None:
+def test_executor_slows_a_fast_plan_down_or_refuses_it(demos: list[Demonstration | None], world: World) -> None:
     """over_speed: a real controller slows a too-fast plan down (up to MAX_SLOWDOWN); the first
     version refused it. A plan needing more than MAX_SLOWDOWN is refused either way."""
     from alpromp.sim.control import VELOCITY_LIMITS
@@ -305,7 +306,7 @@ def test_executor_slows_a_fast_plan_down_or_refuses_it(demos: list[Demo | None],
         execute(demo.times, demo.poses, demo.context, over_speed="ignore")
 
 
-def test_executor_checks_ik_tolerance_on_the_final_approach(demos: list[Demo | None], world: World) -> None:
+def test_executor_checks_ik_tolerance_on_the_final_approach(demos: list[Demonstration | None], world: World) -> None:
     """ik_check="grasp" (the paper's SQP: least squares, no hard tolerance per waypoint) accepts an
     unreachable waypoint early in the plan that "every_waypoint" refuses; the grasp itself must be
     reached under both."""
@@ -327,7 +328,7 @@ def test_executor_checks_ik_tolerance_on_the_final_approach(demos: list[Demo | N
 
 
 def test_check_plan_refuses_what_execute_refuses_before_moving(
-    demos: list[Demo | None], world: World
+    demos: list[Demonstration | None], world: World
 ) -> None:
     """check_plan is execute's kinematic half: the same verdict and reason as an execution with the
     object exactly in place, without running the physics."""
@@ -353,7 +354,7 @@ def test_check_plan_refuses_what_execute_refuses_before_moving(
         check_plan(demo.times, demo.poses, demo.context, ik_check="none")
 
 
-def test_an_execution_after_its_check_equals_one_without(demos: list[Demo | None]) -> None:
+def test_an_execution_after_its_check_equals_one_without(demos: list[Demonstration | None]) -> None:
     """The kinematic plan check_plan leaves on the world is what execute would compute."""
     from alpromp.sim import check_plan
 

@@ -2,18 +2,18 @@
 
 Public API::
 
-    from alpromp.sim import World, Teacher, execute, Demo, Outcome, InfeasibleContextError
+    from alpromp.sim import World, Teacher, execute, Outcome, InfeasibleContextError
     from alpromp.sim import OBJECT_HEIGHT, TASK_REGION, START_POSE, CONTEXT_MAP, get_task
 
-    demo = Teacher(seed=0).demonstrate(context)        # a Demo, or InfeasibleContextError
+    demo = Teacher(seed=0).demonstrate(context)        # a Demonstration, or InfeasibleContextError
     outcome = execute(demo.times, demo.poses, context)  # Outcome(status, reason, failure_mode, ...)
 
 ``context`` is always the perceived object pose; the object truly lies at it plus a seeded pose
 error (``execute(..., pose_error=POSE_ERROR)``), and an executed grasp fails by physics, in one of
 ``FAILURE_MODES``.
 
-``Demo`` is :class:`alpromp.demonstration.Demonstration`, the package's one demonstration record, with
-the simulator's ``joint_positions``, ``grasp_family`` and verifying ``outcome`` filled in.
+A demonstration is :class:`alpromp.demonstration.Demonstration`, the package's one demonstration
+record, with the simulator's ``joint_positions``, ``grasp_family`` and verifying ``outcome`` filled in.
 
 Poses are ``(x, y, z, qw, qx, qy, qz)`` in the robot base frame (see docs/architecture.md).
 The world frame of the MuJoCo model is the robot base frame; the table top is at
@@ -46,7 +46,7 @@ from alpromp.sim.ik import IKResult, forward_kinematics, solve_ik  # noqa: E402
 from alpromp.sim.render import render_context, render_outcome, render_world  # noqa: E402
 from alpromp.sim.tasks import Task, get_task, task_names  # noqa: E402
 from alpromp.sim.tasks.drill import grasp_candidates  # noqa: E402
-from alpromp.sim.teacher import Demo, InfeasibleContextError, Teacher  # noqa: E402
+from alpromp.sim.teacher import InfeasibleContextError, Teacher  # noqa: E402
 from alpromp.sim.world import (  # noqa: E402
     CONTEXT_MAP,
     GRIPPER_OPEN,
@@ -74,7 +74,6 @@ __all__ = [
     "START_POSE",
     "TABLE_HEIGHT",
     "TASK_REGION",
-    "Demo",
     "GraspCandidate",
     "IKResult",
     "InfeasibleContextError",

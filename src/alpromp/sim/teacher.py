@@ -29,7 +29,7 @@ from alpromp.sim.grasp import GraspCandidate
 from alpromp.sim.tasks import Task, get_task
 from alpromp.sim.world import START_POSE, pose_error_offset
 
-__all__ = ["Demo", "InfeasibleContextError", "Teacher"]
+__all__ = ["InfeasibleContextError", "Teacher"]
 
 
 class InfeasibleContextError(RuntimeError):
@@ -46,13 +46,6 @@ class InfeasibleContextError(RuntimeError):
         self.reason = reason
         ctx = ", ".join(f"{v:.3f}" for v in self.context)
         super().__init__(f"context ({ctx}) is infeasible: {reason}")
-
-
-#: A verified demonstration: the package's one demonstration record,
-#: :class:`alpromp.demonstration.Demonstration`, as :meth:`Teacher.demonstrate` fills it (``context``,
-#: ``times`` about 100 Hz from 0, ``poses``, ``joint_positions`` of the IK, ``grasp_family``
-#: ``"top"`` or ``"side"``, the verifying ``outcome``). The name of the public ``alpromp.sim`` API.
-Demo = Demonstration
 
 
 class Teacher:

@@ -831,8 +831,8 @@ class Session:
     ) -> AddRecord:
         """Validate a demonstration, give it to the learner and log it durably.
 
-        Either pass ``demo`` (a :class:`~alpromp.formats.Demonstration`, an
-        ``alpromp.sim.Demo`` or compatible) or ``times`` and ``poses``. When this returns,
+        Either pass ``demo`` (a :class:`~alpromp.formats.Demonstration`, recorded, read or the
+        simulator's, or compatible) or ``times`` and ``poses``. When this returns,
         the demonstration is committed to disk.
 
         Parameters
