@@ -502,10 +502,10 @@ def test_cli_plan_to_bag(tmp_path):
         expected = s.plan(CONTEXT)
     runner = CliRunner()
     ctx = ",".join(repr(float(v)) for v in CONTEXT)
-    out = tmp_path / "plan.bag"  # the .bag suffix picks --format bag; the bag is a ROS 2 folder
+    out = tmp_path / "plan.bag"  # the .bag suffix picks --format rosbag; the bag is a ROS 2 folder
     res = runner.invoke(group, ["plan", str(sess), "--context", ctx, "--out", str(out), "--json"])
     assert res.exit_code == 0, res.output
-    assert out.is_dir() and (out / "metadata.yaml").is_file() and '"format": "bag"' in res.output
+    assert out.is_dir() and (out / "metadata.yaml").is_file() and '"format": "rosbag"' in res.output
     back = F.read_rosbag(out, topic=R.PLAN_TOPIC)
     assert_times(back, expected.times)
     assert np.array_equal(back.poses, expected.poses)
@@ -520,15 +520,15 @@ def test_cli_plan_to_bag(tmp_path):
     with pytest.raises(DemoFormatError, match=r"no topic '/alpromp/plan'"):
         F.read_rosbag(out, topic=R.PLAN_TOPIC)
     assert np.array_equal(F.read_rosbag(out, topic="/p").poses, expected.poses)
-    # explicit --format bag on a folder name without suffix; --topic with CSV is refused
+    # explicit --format rosbag on a folder name without suffix; --topic with CSV is refused
     res = runner.invoke(
-        group, ["plan", str(sess), "--context", ctx, "--out", str(tmp_path / "p2"), "--format", "bag"]
+        group, ["plan", str(sess), "--context", ctx, "--out", str(tmp_path / "p2"), "--format", "rosbag"]
     )
     assert res.exit_code == 0 and R.is_rosbag(tmp_path / "p2")
     res = runner.invoke(
         group, ["plan", str(sess), "--context", ctx, "--out", str(tmp_path / "p.csv"), "--topic", "/p"]
     )
-    assert res.exit_code == 2 and "--format bag only" in res.output
+    assert res.exit_code == 2 and "--format rosbag only" in res.output
 
 
 def test_write_rosbag_mcap_and_refusals(tmp_path):

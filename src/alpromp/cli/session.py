@@ -602,16 +602,16 @@ def config(directory: Path, as_json: bool) -> None:
     type=click.Path(path_type=Path),
     default=None,
     help="Where to write the planned trajectory: a CSV file (format of alpromp.formats) or, "
-    "with --format bag, a ROS 2 bag folder.",
+    "with --format rosbag, a ROS 2 bag folder.",
 )
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["csv", "bag"]),
+    type=click.Choice(["csv", "rosbag"]),
     default=None,
-    help="Format of --out. bag: a ROS 2 bag folder (SQLite storage) of "
+    help="Format of --out. rosbag: a ROS 2 bag folder (SQLite storage) of "
     "geometry_msgs/msg/PoseStamped messages with frame_id --frame-id and header stamps = the "
-    "plan's times (seconds from 0). [default: bag when --out ends in .bag, else csv]",
+    "plan's times (seconds from 0). [default: rosbag when --out ends in .bag, else csv]",
 )
 @click.option(
     "--topic",
@@ -651,17 +651,17 @@ def plan(
 ) -> None:
     """Plan the trajectory to execute for a new object pose, with its confidence."""
     if fmt is None:
-        fmt = "bag" if out is not None and out.suffix.lower() == ".bag" else "csv"
-    if out is None and (topic is not None or frame_id is not None or fmt == "bag"):
-        raise click.UsageError("--format bag, --topic and --frame-id need --out")
-    if (topic is not None or frame_id is not None) and fmt != "bag":
-        raise click.UsageError("--topic and --frame-id apply to --format bag only")
+        fmt = "rosbag" if out is not None and out.suffix.lower() == ".bag" else "csv"
+    if out is None and (topic is not None or frame_id is not None or fmt == "rosbag"):
+        raise click.UsageError("--format rosbag, --topic and --frame-id need --out")
+    if (topic is not None or frame_id is not None) and fmt != "rosbag":
+        raise click.UsageError("--topic and --frame-id apply to --format rosbag only")
     if out is not None:
         _check_output(out, directory, force)
     with Session.open(directory, read_only=True) as s:
         p = s.plan(context, allow_outside=allow_outside, rate_hz=rate)
     meta = plan_metadata(p, "alpromp session plan")
-    if out is not None and fmt == "bag":
+    if out is not None and fmt == "rosbag":
         from alpromp.rosbag import write_rosbag
 
         write_rosbag(
