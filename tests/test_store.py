@@ -287,6 +287,21 @@ def test_create_open_and_config(tmp_path, kind):
         new_session(tmp_path, kind)
 
 
+def test_a_configuration_of_the_earlier_spelling_task_region_reads_as_region():
+    """``task_region`` (the earlier spelling of ``region``), at the top level or under ``hyper``,
+    gives the configuration's ``region``; both spellings in one configuration are refused."""
+    from alpromp.config import learner_kwargs_from_config
+
+    region = {"x": [0.3, 0.7], "y": [-0.3, 0.3], "yaw": ["-pi", "pi"]}
+    today = learner_kwargs_from_config({"region": region, "seed": 1})
+    assert learner_kwargs_from_config({"task_region": region, "seed": 1}) == today
+    assert learner_kwargs_from_config({"hyper": {"task_region": region}, "seed": 1}) == today
+    with pytest.raises(SessionError, match="either 'region' or 'task_region'"):
+        learner_kwargs_from_config({"region": region, "task_region": region})
+    with pytest.raises(SessionError, match="given twice"):
+        learner_kwargs_from_config({"region": region, "hyper": {"task_region": region}})
+
+
 def test_bad_config(tmp_path):
     with pytest.raises(SessionError, match="region"):
         Session.create(tmp_path / "a", {"strategy": "x"}, learner_cls=FakeLearner)

@@ -4,6 +4,7 @@ The writers stay with their formats (:mod:`alpromp.formats`, :mod:`alpromp.store
 only recognises and upgrades what they wrote before:
 
 * learner parameters saved before ``frame`` existed (:func:`upgrade_learner_params`);
+* session configurations in the spellings of earlier versions (:func:`upgrade_config`);
 * the flat one-demonstration ``.npz`` layout (:func:`is_flat_npz`);
 * infeasible contexts kept as an HDF5 file attribute (:func:`old_hdf5_infeasible`);
 * session snapshots of the interim one-BLOB format, or JSON text written before snapshots were
@@ -21,6 +22,8 @@ from collections.abc import Collection, Mapping
 from typing import Any
 
 __all__ = [
+    "OLD_CONFIG_KEYS",
+    "upgrade_config",
     "upgrade_learner_params",
     "is_flat_npz",
     "old_hdf5_infeasible",
@@ -45,6 +48,33 @@ def upgrade_learner_params(params: Mapping[str, Any]) -> dict[str, Any]:
         p["grasp_source"] = "gmm"
         p["library_params"] = {"prior_update": "previous", **(p.get("library_params") or {})}
     return p
+
+
+#: Keys of a session configuration in the spelling of earlier versions, and today's spelling.
+OLD_CONFIG_KEYS = {"task_region": "region"}
+
+
+def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
+    """A session configuration in today's spelling (a copy): the keys of
+    :data:`OLD_CONFIG_KEYS` renamed, at the top level and under ``hyper`` (where the learner's
+    parameters may also stand).
+
+    Raises ``ValueError`` where one mapping gives a key in both spellings.
+    """
+
+    def upgraded(mapping: Mapping[str, Any], where: str) -> dict[str, Any]:
+        out = dict(mapping)
+        for old, new in OLD_CONFIG_KEYS.items():
+            if old in out:
+                if new in out:
+                    raise ValueError(f"{where}give either {new!r} or {old!r} (its earlier spelling), not both")
+                out[new] = out.pop(old)
+        return out
+
+    cfg = upgraded(config, "")
+    if isinstance(cfg.get("hyper"), Mapping):
+        cfg["hyper"] = upgraded(cfg["hyper"], "hyper: ")
+    return cfg
 
 
 def is_flat_npz(names: Collection[str]) -> bool:

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from alpromp._validation import parse_angle
+from alpromp.compat import upgrade_config
 from alpromp.errors import SessionError
 
 __all__ = ["DEFAULT_SNAPSHOT_EVERY", "SESSION_KEYS", "learner_kwargs_from_config", "load_config"]
@@ -147,12 +148,16 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     Returns
     -------
     learner_kwargs : dict
-        Keyword arguments for the learner; ``region`` (also accepted as ``task_region``) is a
-        plain dict of ``(lo, hi)`` tuples.
+        Keyword arguments for the learner; ``region`` is a plain dict of ``(lo, hi)`` tuples.
+        A configuration of an earlier version (``task_region`` for ``region``) is read in
+        today's spelling (:func:`alpromp.compat.upgrade_config`).
     options : dict
         Session options.
     """
-    config = dict(config)
+    try:
+        config = upgrade_config(config)
+    except ValueError as exc:
+        raise SessionError(f"config: {exc}") from None
     options = {k: config.pop(k) for k in SESSION_KEYS if k in config}
     hyper = config.pop("hyper", None) or {}
     if not isinstance(hyper, Mapping):
@@ -163,10 +168,6 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     kwargs = {**config, **hyper}
     if "stop" in kwargs:
         kwargs.update(_stop(kwargs.pop("stop")))
-    if "task_region" in kwargs:
-        if "region" in kwargs:
-            raise SessionError("config: give either 'region' or 'task_region', not both")
-        kwargs["region"] = kwargs.pop("task_region")
     if "region" not in kwargs:
         raise SessionError("config: 'region' (the task region x, y, yaw) is required")
     region = kwargs["region"]
