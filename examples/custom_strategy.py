@@ -30,7 +30,9 @@ class LowestMixtureDensity(Strategy):
 
     def utilities(self, model: AcquisitionModel, contexts: np.ndarray) -> np.ndarray:
         lib = model.library
-        log_lik = acquisition.log_likelihoods(lib, model.via_point_model, contexts, model.via_point_phase, "marginal")
+        log_lik = acquisition.log_likelihoods(
+            lib, model.via_point_model, contexts, model.via_point_phase, "marginal"
+        )
         shares = np.bincount(lib.assignments_, minlength=lib.n_promps) / lib.n_demos
         return -logsumexp(log_lik + np.log(shares), axis=1)
 

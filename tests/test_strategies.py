@@ -217,3 +217,36 @@ def test_coverage_mahalanobis_crowds_the_region_edge_less_than_greatest_mahalano
     # the edge is 40 of the grid's 110 positions; GMD puts most of its picks there
     assert on_edge["greatest_mahalanobis"] > 0.7
     assert on_edge["coverage_mahalanobis"] < 0.5 * on_edge["greatest_mahalanobis"]
+
+
+@pytest.mark.parametrize("likelihood", ["marginal", "conditioned"])
+def test_the_function_api_gives_the_learners_utilities(likelihood):
+    """``strategies.query`` / ``utilities`` given what a learner holds (its library, via-point
+    model and phase, its ``likelihood``, its two-class model, failure chance and region) score
+    as the learner does, for either likelihood (the function API's default is ``conditioned``,
+    the learner's ``marginal``)."""
+    learner = teach(ActiveLearner(REGION, seed=0, n_initial=2, likelihood=likelihood), 3)
+    model, phase = learner._via_point_model()
+    grid = learner.grid_
+    extra = {
+        "feasible_probability": learner.feasible_probability,
+        "teachable_failure": learner.teachable_failure,
+        "region": learner._candidate_region,
+    }
+    for name in BUILT_IN[1:]:  # all but random (the learner seeds it by its labels)
+        idx, u = strategies.query(
+            grid,
+            name,
+            learner.library_,
+            model,
+            batch_size=2,
+            return_utilities=True,
+            via_point_phase=phase,
+            likelihood=likelihood,
+            **extra,
+        )
+        np.testing.assert_array_equal(u, learner.utilities(grid, name))
+        np.testing.assert_array_equal(idx, acquisition.select(u, 2))
+    other = "conditioned" if likelihood == "marginal" else "marginal"
+    u_other = strategies.utilities("max_entropy", learner.library_, model, grid, phase, likelihood=other)
+    assert not np.array_equal(u_other, learner.utilities(grid, "max_entropy"))

@@ -67,7 +67,9 @@ def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
         for old, new in OLD_CONFIG_KEYS.items():
             if old in out:
                 if new in out:
-                    raise ValueError(f"{where}give either {new!r} or {old!r} (its earlier spelling), not both")
+                    raise ValueError(
+                        f"{where}give either {new!r} or {old!r} (its earlier spelling), not both"
+                    )
                 out[new] = out.pop(old)
         return out
 

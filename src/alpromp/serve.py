@@ -817,9 +817,7 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
         form = await _form(request)
         text = _text(form, "batch_size") or "1"
         if not text.isdigit() or not 1 <= int(text) <= MAX_BATCH_SIZE:
-            raise RequestError(
-                f"batch size must be a whole number from 1 to {MAX_BATCH_SIZE}, got {text!r}"
-            )
+            raise RequestError(f"batch size must be a whole number from 1 to {MAX_BATCH_SIZE}, got {text!r}")
         return JSONResponse(await run_in_threadpool(site.next, int(text)))
 
     @_json_errors

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from alpromp.demonstration import Demonstration
 from alpromp.sim import (
     OBJECT_HEIGHT,
     START_POSE,
@@ -18,7 +19,6 @@ from alpromp.sim import (
     forward_kinematics,
     solve_ik,
 )
-from alpromp.demonstration import Demonstration
 from alpromp.sim.control import min_jerk
 from alpromp.sim.world import HOME_Q
 
@@ -286,7 +286,9 @@ def test_worlds_are_independent() -> None:
     assert np.allclose(a.tcp_pose()[:3], START_POSE[:3], atol=1e-4)
 
 
-def test_executor_slows_a_fast_plan_down_or_refuses_it(demos: list[Demonstration | None], world: World) -> None:
+def test_executor_slows_a_fast_plan_down_or_refuses_it(
+    demos: list[Demonstration | None], world: World
+) -> None:
     """over_speed: a real controller slows a too-fast plan down (up to MAX_SLOWDOWN); the first
     version refused it. A plan needing more than MAX_SLOWDOWN is refused either way."""
     from alpromp.sim.control import VELOCITY_LIMITS
@@ -306,7 +308,9 @@ def test_executor_slows_a_fast_plan_down_or_refuses_it(demos: list[Demonstration
         execute(demo.times, demo.poses, demo.context, over_speed="ignore")
 
 
-def test_executor_checks_ik_tolerance_on_the_final_approach(demos: list[Demonstration | None], world: World) -> None:
+def test_executor_checks_ik_tolerance_on_the_final_approach(
+    demos: list[Demonstration | None], world: World
+) -> None:
     """ik_check="grasp" (the paper's SQP: least squares, no hard tolerance per waypoint) accepts an
     unreachable waypoint early in the plan that "every_waypoint" refuses; the grasp itself must be
     reached under both."""
