@@ -155,7 +155,9 @@ class ActiveLearner(Parameters):
         Keyword arguments of :class:`~alpromp.success.SuccessModel` (kernel length scales and
         priors of the predicted chance of success).
     grasp_phase : float
-        Phase of the grasp in a demonstration (default 1: the end).
+        Phase of the grasp in a demonstration (default 1: the end): the via-point phase of the
+        grasp GMM (:attr:`grasp_model_`), the via-point model for ``frame="base"``; for
+        ``frame="object"`` the via-point model is the start-pose model at phase 0.
     library_params : dict, optional
         Keyword arguments of :class:`~alpromp.library.ProMPLibrary`.
     grasp_params : dict, optional
