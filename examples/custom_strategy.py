@@ -30,7 +30,9 @@ class LowestMixtureDensity(Strategy):
 
     def utilities(self, model: AcquisitionModel, contexts: np.ndarray) -> np.ndarray:
         lib = model.library
-        log_lik = acquisition.log_likelihoods(lib, model.condition_model, contexts, model.phase, "marginal")
+        log_lik = acquisition.log_likelihoods(
+            lib, model.via_point_model, contexts, model.via_point_phase, "marginal"
+        )
         shares = np.bincount(lib.assignments_, minlength=lib.n_promps) / lib.n_demos
         return -logsumexp(log_lik + np.log(shares), axis=1)
 
@@ -54,7 +56,7 @@ for strategy in ("greatest_mahalanobis", "lowest_mixture_density"):
         except InfeasibleContextError:
             learner.add_infeasible(context)
             continue
-        learner.add_demonstration(context, demo.poses, demo.times)
+        learner.add_demonstration(demo.times, demo.poses, context)
     panels.append(
         {
             "contexts": grid,

@@ -126,7 +126,7 @@ class FakeLearner:
         hi = [region.x[1], region.y[1], region.yaw[1]]
         return self.rng_.uniform(lo, hi, size=(batch_size, 3))
 
-    def add_demonstration(self, context, poses, times):
+    def add_demonstration(self, times, poses, context):
         self._state()
         context = np.asarray(context, float)
         if context[0] > 100:
@@ -262,7 +262,7 @@ def direct_learner(session, events):
             al.propose(batch_size=payload)
         elif kind_ == "demo":
             times, poses = synthetic_demo(payload)
-            al.add_demonstration(F.parse_context(payload), poses, times)
+            al.add_demonstration(times, poses, F.parse_context(payload))
         else:
             al.add_infeasible(F.parse_context(payload))
     return al
@@ -287,6 +287,21 @@ def test_create_open_and_config(tmp_path, kind):
         new_session(tmp_path, kind)
 
 
+def test_a_configuration_of_the_earlier_spelling_task_region_reads_as_region():
+    """``task_region`` (the earlier spelling of ``region``), at the top level or under ``hyper``,
+    gives the configuration's ``region``; both spellings in one configuration are refused."""
+    from alpromp.config import learner_kwargs_from_config
+
+    region = {"x": [0.3, 0.7], "y": [-0.3, 0.3], "yaw": ["-pi", "pi"]}
+    today = learner_kwargs_from_config({"region": region, "seed": 1})
+    assert learner_kwargs_from_config({"task_region": region, "seed": 1}) == today
+    assert learner_kwargs_from_config({"hyper": {"task_region": region}, "seed": 1}) == today
+    with pytest.raises(SessionError, match="either 'region' or 'task_region'"):
+        learner_kwargs_from_config({"region": region, "task_region": region})
+    with pytest.raises(SessionError, match="given twice"):
+        learner_kwargs_from_config({"region": region, "hyper": {"task_region": region}})
+
+
 def test_bad_config(tmp_path):
     with pytest.raises(SessionError, match="region"):
         Session.create(tmp_path / "a", {"strategy": "x"}, learner_cls=FakeLearner)
@@ -302,7 +317,7 @@ def test_session_loop_and_replay(tmp_path, kind):
     log = []
     with new_session(tmp_path, kind) as s:
         for i in range(6):
-            ctx = s.next(batch=2)
+            ctx = s.next(batch_size=2)
             assert ctx.shape == (2, 3)
             log.append(("propose", 2))
             if i == 3:
@@ -908,7 +923,7 @@ def test_snapshots_store_arrays_by_content_and_are_written_only_when_the_learner
     assert sum(len(data) for _, data in arrays.values()) > 20 * len(skeleton)  # the bulk is binary
     with Session.open(path) as s:
         s.next()
-        s.next(batch=2)
+        s.next(batch_size=2)
     with Session.open(path, read_only=True) as s:
         s.status()
         s.plan(context_of(7))
@@ -1055,7 +1070,7 @@ def test_status_comes_from_the_snapshot_while_the_learner_is_unchanged(tmp_path)
 
     check(cached=True)
     with Session.open(path) as s:
-        s.next(batch=2)  # proposals do not change the learner
+        s.next(batch_size=2)  # proposals do not change the learner
     check(cached=True)
     with Session.open(path) as s:
         s.infeasible(s.pending()[0])

@@ -44,7 +44,7 @@ import numpy as np
 from alpromp import acquisition, planning
 from alpromp._params import Parameters
 from alpromp._state import json_safe
-from alpromp._validation import check_contexts
+from alpromp._validation import check_contexts, check_trajectory_order
 from alpromp.compat import upgrade_learner_params
 from alpromp.context import (
     REGION_TOLERANCE,
@@ -155,7 +155,9 @@ class ActiveLearner(Parameters):
         Keyword arguments of :class:`~alpromp.success.SuccessModel` (kernel length scales and
         priors of the predicted chance of success).
     grasp_phase : float
-        Phase of the grasp in a demonstration (default 1: the end).
+        Phase of the grasp in a demonstration (default 1: the end): the via-point phase of the
+        grasp GMM (:attr:`grasp_model_`), the via-point model for ``frame="base"``; for
+        ``frame="object"`` the via-point model is the start-pose model at phase 0.
     library_params : dict, optional
         Keyword arguments of :class:`~alpromp.library.ProMPLibrary`.
     grasp_params : dict, optional
@@ -348,7 +350,7 @@ class ActiveLearner(Parameters):
     def _start_model(self, start_poses: list[np.ndarray]) -> StartPoseModel:
         return StartPoseModel(object_height=self.object_height).fit(np.array(start_poses))
 
-    def _condition_model(self) -> tuple[GraspPoseGMM | StartPoseModel, float]:
+    def _via_point_model(self) -> tuple[GraspPoseGMM | StartPoseModel, float]:
         """The via-point model of the library's ProMPs and its phase (see the module docstring)."""
         if self.frame == "object":
             return self.start_model_, 0.0
@@ -384,14 +386,15 @@ class ActiveLearner(Parameters):
     # ------------------------------------------------------------------ labels
     def add_demonstration(
         self,
-        context: object,
+        times: object | None,
         poses: object,
-        times: object | None = None,
+        context: object,
         *,
         allow_outside: bool = False,
         grasp_distance: float | None = None,
     ) -> AddResult:
-        """Incorporate a demonstration of ``context``: library update (and grasp-GMM refit where
+        """Incorporate a demonstration ``(times, poses, context)`` (the order of
+        :class:`~alpromp.demonstration.Demonstration`): library update (and grasp-GMM refit where
         it is used, see :attr:`grasp_model_`).
 
         The demonstration passes the same validation as at every other entry point
@@ -401,11 +404,13 @@ class ActiveLearner(Parameters):
         ``grasp_distance`` metres of the object (:func:`alpromp.demonstration.check_grasp`; None:
         :data:`~alpromp.demonstration.DEFAULT_GRASP_DISTANCE`, ``math.inf``: unchecked), and
         ``context`` must lie in the task region within :data:`~alpromp.context.REGION_TOLERANCE`
-        unless ``allow_outside``. ``times`` default to one second, evenly spaced. Raises
+        unless ``allow_outside``. ``times`` None: one second, evenly spaced. Raises
         ``ValueError`` (a :class:`~alpromp.demonstration.DemoFormatError` for the demonstration) and
-        changes nothing when a check fails.
+        changes nothing when a check fails; arguments in the order of earlier versions,
+        ``(context, poses, times)``, are refused with a message naming today's.
         """
         self._ensure_state()
+        check_trajectory_order(times, poses, context, "add_demonstration")
         ctx = self._checked_context(context, allow_outside, "add_demonstration")
         if times is None:
             times = np.linspace(0.0, 1.0, np.shape(poses)[0] if np.ndim(poses) else 0)
@@ -605,7 +610,7 @@ class ActiveLearner(Parameters):
         """What the strategies score with: the library, its via-point model, the random draws'
         generator (seeded by the labels so far), the two-class model of Sec. V-C, the predicted
         chance of success (where this learner has one) and the task region."""
-        model, phase = self._condition_model()
+        model, phase = self._via_point_model()
         return AcquisitionModel(
             self.library_,
             model,
@@ -621,7 +626,7 @@ class ActiveLearner(Parameters):
         """``log p(eta | feasible)``: the ProMP mixture (weights N_j / N) at the grasp pose."""
         from scipy.special import logsumexp  # imported here: a quarter second of start-up
 
-        model, phase = self._condition_model()
+        model, phase = self._via_point_model()
         log_lik = acquisition.log_likelihoods(self.library_, model, ctx, phase, self.likelihood)
         return logsumexp(log_lik + self._log_mixing_weights(), axis=1)
 
@@ -661,7 +666,7 @@ class ActiveLearner(Parameters):
         self._ensure_state()
         if self.n_demos == 0:
             return np.full(len(self.grid_), np.inf)
-        model, phase = self._condition_model()
+        model, phase = self._via_point_model()
         return acquisition.greatest_mahalanobis(self.library_, model, self.grid_, phase)
 
     def max_greatest_mahalanobis(self) -> float:
@@ -815,7 +820,7 @@ class ActiveLearner(Parameters):
         if len(ctx) != 1:
             raise ValueError("plan takes exactly one context")
         ctx = self.canonical(ctx)
-        model, phase = self._condition_model()
+        model, phase = self._via_point_model()
         log_prior = self._log_mixing_weights() if self.plan_selection == "weighted_mahalanobis" else None
         ranked = planning.ranked_matches(self.library_, model, ctx, phase, log_prior)
         plans = (

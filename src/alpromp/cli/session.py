@@ -171,7 +171,7 @@ def new(directory: Path, config_path: Path) -> None:
 
 @group.command(name="next")
 @session_dir
-@_int_option("--batch", "-k", default=1, minimum=1, help="Number of contexts to propose.")
+@_int_option("--batch-size", "-k", default=1, minimum=1, help="Number of contexts to propose.")
 @click.option(
     "--png",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -182,7 +182,7 @@ def new(directory: Path, config_path: Path) -> None:
 @_int_option("--grid", default=40, minimum=2, help="Heatmap resolution (cells per axis).")
 @json_option
 @_fail_cleanly
-def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int, as_json: bool) -> None:
+def next_(directory: Path, batch_size: int, png: Path | None, no_png: bool, grid: int, as_json: bool) -> None:
     """Propose the next object pose(s) to demonstrate.
 
     Prints the contexts (x, y in metres, yaw in radians, base frame) and writes a top-down
@@ -193,7 +193,7 @@ def next_(directory: Path, batch: int, png: Path | None, no_png: bool, grid: int
     png_path = None if no_png else (png or directory / "next.png")
     warning = None
     with Session.open(directory) as s:
-        contexts = s.next(batch)  # logged: from here on, a failing picture is only a warning
+        contexts = s.next(batch_size)  # logged: from here on, a failing picture is only a warning
         p_success = _predicted_success(s, contexts)
         if not as_json:
             _print_proposals(contexts, p_success)
@@ -598,16 +598,16 @@ def config(directory: Path, as_json: bool) -> None:
     type=click.Path(path_type=Path),
     default=None,
     help="Where to write the planned trajectory: a CSV file (format of alpromp.formats) or, "
-    "with --format bag, a ROS 2 bag folder.",
+    "with --format rosbag, a ROS 2 bag folder.",
 )
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["csv", "bag"]),
+    type=click.Choice(["csv", "rosbag"]),
     default=None,
-    help="Format of --out. bag: a ROS 2 bag folder (SQLite storage) of "
+    help="Format of --out. rosbag: a ROS 2 bag folder (SQLite storage) of "
     "geometry_msgs/msg/PoseStamped messages with frame_id --frame-id and header stamps = the "
-    "plan's times (seconds from 0). [default: bag when --out ends in .bag, else csv]",
+    "plan's times (seconds from 0). [default: rosbag when --out ends in .bag, else csv]",
 )
 @click.option(
     "--topic",
@@ -647,17 +647,17 @@ def plan(
 ) -> None:
     """Plan the trajectory to execute for a new object pose, with its confidence."""
     if fmt is None:
-        fmt = "bag" if out is not None and out.suffix.lower() == ".bag" else "csv"
-    if out is None and (topic is not None or frame_id is not None or fmt == "bag"):
-        raise click.UsageError("--format bag, --topic and --frame-id need --out")
-    if (topic is not None or frame_id is not None) and fmt != "bag":
-        raise click.UsageError("--topic and --frame-id apply to --format bag only")
+        fmt = "rosbag" if out is not None and out.suffix.lower() == ".bag" else "csv"
+    if out is None and (topic is not None or frame_id is not None or fmt == "rosbag"):
+        raise click.UsageError("--format rosbag, --topic and --frame-id need --out")
+    if (topic is not None or frame_id is not None) and fmt != "rosbag":
+        raise click.UsageError("--topic and --frame-id apply to --format rosbag only")
     if out is not None:
         _check_output(out, directory, force)
     with Session.open(directory, read_only=True) as s:
         p = s.plan(context, allow_outside=allow_outside, rate_hz=rate)
     meta = plan_metadata(p, "alpromp session plan")
-    if out is not None and fmt == "bag":
+    if out is not None and fmt == "rosbag":
         from alpromp.rosbag import write_rosbag
 
         write_rosbag(

@@ -795,23 +795,24 @@ class Session:
             self._state_events = seq
         return seq
 
-    def next(self, batch: int = 1) -> np.ndarray:
+    def next(self, batch_size: int = 1) -> np.ndarray:
         """Propose the next context(s) to demonstrate and log the proposal.
 
         Parameters
         ----------
-        batch : int
+        batch_size : int
             Number of contexts.
 
         Returns
         -------
-        ndarray of shape (batch, 3)
+        ndarray of shape (batch_size, 3)
         """
-        if not isinstance(batch, int | np.integer) or batch < 1:
-            raise ValueError(f"batch must be a positive integer, got {batch!r}")
+        if not isinstance(batch_size, int | np.integer) or batch_size < 1:
+            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+        k = int(batch_size)
         with self._updating_learner() as learner:
-            contexts = np.asarray(learner.propose(batch_size=int(batch)), dtype=float).reshape(-1, 3)
-            self._append("proposal", data={"batch_size": int(batch), "contexts": contexts.tolist()})
+            contexts = np.asarray(learner.propose(batch_size=k), dtype=float).reshape(-1, 3)
+            self._append("proposal", data={"batch_size": k, "contexts": contexts.tolist()})
         return contexts
 
     def add(
@@ -830,8 +831,8 @@ class Session:
     ) -> AddRecord:
         """Validate a demonstration, give it to the learner and log it durably.
 
-        Either pass ``demo`` (a :class:`~alpromp.formats.Demonstration`, an
-        ``alpromp.sim.Demo`` or compatible) or ``times`` and ``poses``. When this returns,
+        Either pass ``demo`` (a :class:`~alpromp.formats.Demonstration`, recorded, read or the
+        simulator's, or compatible) or ``times`` and ``poses``. When this returns,
         the demonstration is committed to disk.
 
         Parameters
@@ -925,7 +926,7 @@ class Session:
             meta.update(forced=True, forced_reason=forced)
         meta = check_metadata(meta, source=source or "demonstration")
         with self._updating_learner() as learner:
-            res = checked_add(learner.add_demonstration, ctx.copy(), d.poses.copy(), d.times.copy())
+            res = checked_add(learner.add_demonstration, d.times.copy(), d.poses.copy(), ctx.copy())
             promp_index, is_new, distance = int(res.promp_index), bool(res.is_new), float(res.distance)
             result = {"promp_index": promp_index, "is_new": is_new, "distance": distance}
             seq = self._append(
