@@ -234,9 +234,10 @@ def generalisation_summary() -> dict:
         "source_digest": "fedcba987654",
         "settings": {
             "pool_seed": 1, "test_seed": 2, "n_test": 100, "n_orders": 3,
-            "ablation_at": [25, 0], "gmd_demos": 25,
+            "ablation_at": [25, 0], "gmd_demos": 25, "grid_step": 0.075, "n_yaw": 4,
         },
-        "pool": {"feasible": 160},
+        "pool": {"feasible": 160, "families": {"top": 80, "side": 80}, "grasp_modes": 7},
+        "teacher": {"success_rate": 1.0},
         "ablation": {"paper": {"25": rate(0.05, 0.02, 0.14), "160": rate(0.05, 0.05, 0.05)}},
         "baselines": {},
         "curves": {"default": {"5": rate(0.9, 0.8, 0.95), "25": rate(0.99, 0.99, 0.99)}},
@@ -247,6 +248,7 @@ def generalisation_summary() -> dict:
 def test_generalisation_blocks_show_the_studys_cells(generalisation_summary):
     source = "results/generalisation/generalisation.json"
     ablation = render_block(GENERALISATION, "ablation", generalisation_summary, source)
+    assert "160 demonstrations on a 0.075 m x 4-yaw grid" in ablation and "7 grasp modes" in ablation
     assert "| `paper`: " in ablation and "0.05 (0.02-0.14)" in ablation and "success, all demos" in ablation
     assert "fedcba987654" in ablation.splitlines()[0] and GENERALISATION in ablation.splitlines()[0]
     curves = render_block(GENERALISATION, "curves", generalisation_summary, source)

@@ -410,15 +410,10 @@ def _cell(entry: dict, key: str, fmt: str = "{:.2f}") -> str:
 def markdown_report(summary: dict) -> str:
     """The study's tables as Markdown (median and range over demonstration orders)."""
     s = summary["settings"]
-    n_all = summary["pool"]["feasible"]
     lines = [
         "# Generalisation to new object poses",
         "",
-        f"Pool seed {s['pool_seed']}: {n_all} demonstrations on a {s['grid_step']} m x {s['n_yaw']}-yaw grid "
-        f"(families {summary['pool']['families']}, {summary['pool']['grasp_modes']} grasp modes). "
-        f"{s['n_test']} random continuous test poses (test seed {s['test_seed']}), executed in the "
-        f"simulator. Cells: median (range) over {s['n_orders']} random demonstration orders. The "
-        f"teacher's own success on the test poses (the ceiling): {summary['teacher']['success_rate']:.2f}.",
+        study_description(summary),
         "",
         "## Ablation: from the paper's method to the default, one change at a time",
         "",
@@ -436,6 +431,18 @@ def markdown_report(summary: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def study_description(summary: dict) -> str:
+    """One paragraph on the study's pool, test poses and ceiling (Markdown)."""
+    s = summary["settings"]
+    return (
+        f"Pool seed {s['pool_seed']}: {summary['pool']['feasible']} demonstrations on a {s['grid_step']} m x "
+        f"{s['n_yaw']}-yaw grid (families {summary['pool']['families']}, {summary['pool']['grasp_modes']} "
+        f"grasp modes). {s['n_test']} random continuous test poses (test seed {s['test_seed']}), executed "
+        f"in the simulator. Cells: median (range) over {s['n_orders']} random demonstration orders. The "
+        f"teacher's own success on the test poses (the ceiling): {summary['teacher']['success_rate']:.2f}."
+    )
 
 
 def ablation_table(summary: dict) -> list[str]:

@@ -210,7 +210,7 @@ def _figure_sections(summary: dict) -> list[str]:
     return [
         *lines,
         "",
-        "## Feasible and infeasible regions (Fig. sampling(b))",
+        "## Feasible and infeasible regions (the paper's Fig. 3(b))",
         "",
         "An obstacle stands in the centre of the table; proposals whose object would overlap it are "
         "labelled infeasible (red crosses). High two-class entropy should lie on the boundary between "

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from alpromp.experiments.generalisation import ablation_table, active_table, curve_table
+from alpromp.experiments.generalisation import ablation_table, active_table, curve_table, study_description
 from alpromp.experiments.suite_report import _median, _number, _numbers_table, _success_table, _table
 from alpromp.experiments.suite_statistics import format_n_demos
 from alpromp.plotting import _label
@@ -217,9 +217,17 @@ def _suite_stop(summary: Mapping) -> list[str]:
     return _table(header, rows)
 
 
+def _generalisation_ablation(summary: Mapping) -> list[str]:
+    return [study_description(summary), "", *ablation_table(summary)]
+
+
 #: Blocks that can be rendered, by the experiment command (``alpromp experiment NAME``) and name.
 BLOCKS: dict[tuple[str, str], Callable[[Mapping], list[str]]] = {
-    ("generalisation", "ablation"): ablation_table,
+    ("generalisation", "ablation"): lambda summary: [
+        study_description(summary),
+        "",
+        *ablation_table(summary),
+    ],
     ("generalisation", "curves"): curve_table,
     ("generalisation", "active"): active_table,
     ("reproduce", "success"): _reproduce_success,
