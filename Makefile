@@ -44,8 +44,10 @@ browser:
 demo: $(STAMP)
 	$(BIN)/alpromp experiment reproduce --quick --seed 0 --out results/demo
 
-# docs/results.md's generated blocks, rendered from the summary.json that `make demo` writes
+# docs/results.md's generated blocks, rendered from the summaries that `make demo` and the
+# generalisation study (about 10 min on 2 cores) write
 results: demo
+	$(BIN)/alpromp experiment generalisation --pool-seed 1 --test-seed 2 --out results/generalisation
 	$(BIN)/alpromp experiment docs docs/results.md
 
 test: $(STAMP) browser
