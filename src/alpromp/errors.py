@@ -2,7 +2,7 @@
 
 The refusals a caller can override (:class:`DuplicateDemonstrationError`,
 :class:`ContextOutsideRegionError`, :class:`MissingContextError`, and
-:class:`~alpromp.formats.GraspDistanceError` of a grasp far from the object) carry the facts and
+:class:`~alpromp.demonstration.GraspDistanceError` of a grasp far from the object) carry the facts and
 a ``problem`` in words without the way around it; their message adds the keyword of
 :class:`~alpromp.store.Session` that overrides them. The command line and the web page catch
 them and name their own flag or control instead. They are ``ValueError`` as well as

@@ -126,7 +126,7 @@ class RequestError(Exception):
 def error_message(exc: BaseException) -> str:
     """The message ``alpromp session`` prints for ``exc`` (without its ``Error:`` prefix).
 
-    Library errors (:class:`~alpromp.formats.DemoFormatError`,
+    Library errors (:class:`~alpromp.demonstration.DemoFormatError`,
     :class:`~alpromp.store.SessionError`, ``ValueError``, ``OSError``) are shown as they are;
     anything else with its type's name, as ``alpromp.cli.session`` does.
     """

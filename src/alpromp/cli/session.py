@@ -396,7 +396,7 @@ def add(
 
 
 def _trim_rest(demo: Demonstration, *, source: str) -> tuple[Demonstration, list[float]]:
-    """:func:`alpromp.formats.trim_rest`, the seconds cut as a list (for the JSON output)."""
+    """:func:`alpromp.demonstration.trim_rest`, the seconds cut as a list (for the JSON output)."""
     demo, (head, tail) = trim_rest(demo, source=source)
     return demo, [head, tail]
 

@@ -109,7 +109,7 @@ class DemoPool:
         ------
         ValueError
             If the file is not a pool of format :data:`POOL_FORMAT`, or not a demonstration
-            file at all (:class:`~alpromp.formats.DemoFormatError`).
+            file at all (:class:`~alpromp.demonstration.DemoFormatError`).
         """
         with h5py.File(path, "r") as f:
             info = json.loads(f.attrs["pool"]) if "pool" in f.attrs else {}

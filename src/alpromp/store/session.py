@@ -831,7 +831,7 @@ class Session:
     ) -> AddRecord:
         """Validate a demonstration, give it to the learner and log it durably.
 
-        Either pass ``demo`` (a :class:`~alpromp.formats.Demonstration`, recorded, read or the
+        Either pass ``demo`` (a :class:`~alpromp.demonstration.Demonstration`, recorded, read or the
         simulator's, or compatible) or ``times`` and ``poses``. When this returns,
         the demonstration is committed to disk.
 
@@ -858,7 +858,7 @@ class Session:
             second ``add`` of the same file is refused: a retry must not count it twice).
         force : bool
             Accept a demonstration whose grasp lies farther from the object than
-            :meth:`grasp_distance` (:func:`alpromp.formats.check_grasp`); its metadata then
+            :meth:`grasp_distance` (:func:`alpromp.demonstration.check_grasp`); its metadata then
             records ``forced: true`` and ``forced_reason``, the message it would have been
             refused with.
 
@@ -870,7 +870,7 @@ class Session:
         ------
         DemoFormatError
             If the demonstration fails validation, or its grasp lies too far from the object
-            (a :class:`~alpromp.formats.GraspDistanceError`) without ``force`` (nothing is
+            (a :class:`~alpromp.demonstration.GraspDistanceError`) without ``force`` (nothing is
             logged).
         MissingContextError
             If no context is known.
@@ -967,7 +967,7 @@ class Session:
             See :meth:`add`.
         bag_options : mapping or None
             For a ROS bag: ``topic``, ``parent``, ``child``, ``start``, ``end`` of
-            :func:`alpromp.formats.read_rosbag`.
+            :func:`alpromp.rosbag.read_rosbag`.
         source : str or None
             Where the file came from, stored with the event; default ``path`` (the web page
             gives the uploaded file's name, not the temporary file it was saved to).
@@ -1238,7 +1238,7 @@ class Session:
         ------
         SessionError
             If the context lies outside the task region, or the plan's motion is beyond the
-            plausibility limits of :func:`alpromp.formats.check_motion` (a robot must never be
+            plausibility limits of :func:`alpromp.demonstration.check_motion` (a robot must never be
             sent it; the CLI and the page write no file then).
         """
         ctx = parse_context(context)
