@@ -387,3 +387,23 @@ def test_batched_chain_kinematics_equal_mujoco(world: World) -> None:
         np.testing.assert_allclose(rot[i], r, atol=1e-12)
         jac = np.concatenate([np.cross(axes[i], pos[i] - anchors[i]), axes[i]], axis=1).T
         np.testing.assert_allclose(jac, kin.jac(p), atol=1e-12)
+
+
+def test_each_tasks_world_marks_its_own_region():
+    """The region marker lies over the task's region: the scene's own for the drill, moved and
+    resized for the mug (whose region reaches farther)."""
+    from alpromp.sim.tasks import get_task
+    from alpromp.sim.world import TASK_REGION, World, load_model
+
+    scene = load_model()
+    gid = scene.geom("region").id
+    drill = get_task("drill").world(0)
+    np.testing.assert_allclose(drill.model.geom_pos[gid], scene.geom_pos[gid], atol=1e-12)
+    np.testing.assert_allclose(drill.model.geom_size[gid], scene.geom_size[gid], atol=1e-12)
+    mug = get_task("mug")
+    world = mug.world(0)
+    (x0, x1), (y0, y1) = mug.region["x"], mug.region["y"]
+    np.testing.assert_allclose(world.model.geom_pos[gid, :2], [(x0 + x1) / 2, (y0 + y1) / 2])
+    np.testing.assert_allclose(world.model.geom_size[gid, :2], [(x1 - x0) / 2, (y1 - y0) / 2])
+    assert tuple(mug.region["x"]) != tuple(TASK_REGION["x"])
+    assert World(0).model.geom_pos[gid, 2] == scene.geom_pos[gid, 2]  # on the table, as drawn

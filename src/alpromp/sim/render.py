@@ -64,9 +64,13 @@ def render_context(
     return render_world(world, path, **kwargs)
 
 
-def render_outcome(outcome: Outcome, path: str | Path, **kwargs: float) -> np.ndarray:
-    """Render the final state of an executed outcome (or its context if not executed)."""
-    world = World(0, obstacle=outcome.obstacle)
+def render_outcome(
+    outcome: Outcome, path: str | Path, *, task: str | None = None, **kwargs: float
+) -> np.ndarray:
+    """Render the final state of an executed outcome (or its context if not executed), in the
+    world of ``task`` (:mod:`alpromp.sim.tasks`: its object and region) or, for None, the drill's
+    (with the obstacle if the outcome had it)."""
+    world = get_task(task).world(0) if task is not None else World(0, obstacle=outcome.obstacle)
     world.reset(outcome.placed_context, HOME_Q, GRIPPER_OPEN)
     if outcome.final_qpos is not None:
         world.data.qpos[:] = outcome.final_qpos

@@ -11,6 +11,7 @@ handle; resting upright on the table it sits at ``z = OBJECT_HEIGHT = -0.10`` an
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping
 from importlib import resources
 
 import mujoco
@@ -184,6 +185,14 @@ class World:
             m.geom_contype[self.obstacle_geom] = 0
             m.geom_conaffinity[self.obstacle_geom] = 0
             m.geom_rgba[self.obstacle_geom, 3] = 0.0
+
+    def show_region(self, region: Mapping[str, tuple[float, float]]) -> None:
+        """Draw the task-region marker (a visual-only box on the table, geom group 2) over
+        ``region``'s ``x`` and ``y`` bounds (m); the scene's own marker is the drill's region."""
+        gid = self.model.geom("region").id
+        (x0, x1), (y0, y1) = region["x"], region["y"]
+        self.model.geom_pos[gid, :2] = ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
+        self.model.geom_size[gid, :2] = ((x1 - x0) / 2.0, (y1 - y0) / 2.0)
 
     # ------------------------------------------------------------------ state
     def reset(

@@ -79,10 +79,13 @@ class Task:
         return TaskRegion(**{k: tuple(v) for k, v in self.region.items()})
 
     def world(self, seed: int = 0) -> World:
-        """A fresh simulation of this task (own model, data and generator)."""
-        return World(
+        """A fresh simulation of this task (own model, data and generator), its region marked on
+        the table (:meth:`World.show_region <alpromp.sim.world.World.show_region>`)."""
+        world = World(
             seed, obstacle=self.obstacle, object_asset=self.object_asset, object_height=self.object_height
         )
+        world.show_region(self.region)
+        return world
 
     def infeasible_reason(self, context: np.ndarray) -> str | None:
         """Why no grasp can exist at ``context`` before anyone tries (the object would stand in
