@@ -172,3 +172,19 @@ def test_the_check_sees_a_circle_and_an_upward_import():
     assert layer_of("alpromp.acquisition") < layer_of("alpromp.strategies")
     assert layer_of("alpromp.demonstration") < layer_of("alpromp.rosbag") < layer_of("alpromp.formats")
     assert layer_of("alpromp.sim.tasks.drill") == layer_of("alpromp.sim")
+
+
+def test_no_module_imports_another_modules_private_names():
+    """A name with a leading underscore is its module's own: other modules import public names
+    (the private modules ``_validation``, ``_linalg``, ... are shared by design and export public
+    names)."""
+    private = []
+    for name, (path, _) in _modules().items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("alpromp"):
+                private += [
+                    f"{name} imports {node.module}.{alias.name}, line {node.lineno}"
+                    for alias in node.names
+                    if alias.name.startswith("_") and not alias.name.startswith("__")
+                ]
+    assert private == []

@@ -61,8 +61,8 @@ def test_panel_without_values_shows_the_region_and_marks_only(tmp_path):
 
 
 def test_a_practising_strategy_is_labelled_by_its_strategy():
-    from alpromp.plotting import _label
+    from alpromp.plotting import series_label
 
-    assert _label("greatest_mahalanobis+practice") == "Greatest Mahalanobis + practice"
-    assert _label("greatest_mahalanobis") == "Greatest Mahalanobis"
-    assert _label("nobody+practice") == "nobody+practice"
+    assert series_label("greatest_mahalanobis+practice") == "Greatest Mahalanobis + practice"
+    assert series_label("greatest_mahalanobis") == "Greatest Mahalanobis"
+    assert series_label("nobody+practice") == "nobody+practice"

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from matplotlib.image import AxesImage
 
 
-def _label(name: str) -> str:
+def series_label(name: str) -> str:
     """A series' name in a figure: the strategy's label (``NAME+practice``: its label and
     "+ practice"), or ``name`` itself."""
     from alpromp.strategies import find_strategy  # imported when a figure is labelled
@@ -35,7 +35,7 @@ def _label(name: str) -> str:
     return name if strategy is None else strategy.label + (f" + {extra}" if plus else "")
 
 
-def _subplots(nrows: int = 1, ncols: int = 1, **kwargs) -> tuple[Figure, object]:
+def new_figure(nrows: int = 1, ncols: int = 1, **kwargs) -> tuple[Figure, object]:
     """A figure and its axes, like ``pyplot.subplots`` but not registered with pyplot."""
     from matplotlib.figure import Figure  # imported when a figure is drawn: 0.3 s of start-up
 
@@ -44,7 +44,7 @@ def _subplots(nrows: int = 1, ncols: int = 1, **kwargs) -> tuple[Figure, object]
     return fig, fig.subplots(nrows, ncols, squeeze=squeeze)
 
 
-def _save(fig: Figure, path: str | Path | BinaryIO) -> Path | BinaryIO:
+def save_figure(fig: Figure, path: str | Path | BinaryIO) -> Path | BinaryIO:
     """Write ``fig``, in a tight layout, as PNG to a file name (its folder created) or a binary
     file object."""
     fig.tight_layout()
@@ -210,7 +210,9 @@ def heatmap_figure(
     n = len(panels)
     ncols = ncols or n
     nrows = int(np.ceil(n / ncols))
-    fig, axes = _subplots(nrows, ncols, figsize=(panel_size * ncols, 1.1 * panel_size * nrows), squeeze=False)
+    fig, axes = new_figure(
+        nrows, ncols, figsize=(panel_size * ncols, 1.1 * panel_size * nrows), squeeze=False
+    )
     vmin = vmax = None
     if shared_scale:
         drawn = [np.asarray(p["values"], dtype=float) for p in panels if p["values"] is not None]
@@ -224,14 +226,14 @@ def heatmap_figure(
         ax.axis("off")
     if suptitle:
         fig.suptitle(suptitle)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def learning_curves(path: str | Path, curves: Mapping[str, Mapping], ylabel: str, title: str = "") -> Path:
     """Line plot per strategy; ``curves[name]`` has lists ``x``, ``median``, optional ``low``/``high``."""
-    fig, ax = _subplots(figsize=(6, 4))
+    fig, ax = new_figure(figsize=(6, 4))
     for name, c in curves.items():
-        ax.plot(c["x"], c["median"], marker="o", label=_label(name))
+        ax.plot(c["x"], c["median"], marker="o", label=series_label(name))
         if "low" in c:
             ax.fill_between(c["x"], c["low"], c["high"], alpha=0.15)
     ax.set_xlabel("number of demonstrations")
@@ -239,23 +241,23 @@ def learning_curves(path: str | Path, curves: Mapping[str, Mapping], ylabel: str
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def outcome_bars(path: str | Path, counts: Mapping[str, Mapping[str, int]], title: str = "") -> Path:
     """Stacked bars of success / failure / infeasible counts per strategy."""
     names = list(counts)
-    fig, ax = _subplots(figsize=(1.4 * len(names) + 2, 4))
+    fig, ax = new_figure(figsize=(1.4 * len(names) + 2, 4))
     bottom = np.zeros(len(names))
     for status, color in (("success", "tab:green"), ("failure", "tab:orange"), ("infeasible", "tab:red")):
         vals = np.array([counts[n].get(status, 0) for n in names], dtype=float)
         ax.bar(range(len(names)), vals, bottom=bottom, color=color, label=status)
         bottom += vals
-    ax.set_xticks(range(len(names)), [_label(n) for n in names], rotation=20, fontsize=8)
+    ax.set_xticks(range(len(names)), [series_label(n) for n in names], rotation=20, fontsize=8)
     ax.set_ylabel("test episodes")
     ax.set_title(title)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def spread_plot(
@@ -263,14 +265,14 @@ def spread_plot(
 ) -> Path:
     """Box plot with the individual trials overlaid (trial-to-trial spread per strategy)."""
     names = list(values)
-    fig, ax = _subplots(figsize=(1.4 * len(names) + 2, 4))
+    fig, ax = new_figure(figsize=(1.4 * len(names) + 2, 4))
     data = [np.asarray(values[n], dtype=float) for n in names]
     ax.boxplot(data, positions=range(len(names)), widths=0.5)
     rng = np.random.default_rng(0)
     for i, d in enumerate(data):
         ax.scatter(i + rng.uniform(-0.12, 0.12, len(d)), d, s=14, alpha=0.7)
-    ax.set_xticks(range(len(names)), [_label(n) for n in names], rotation=20, fontsize=8)
+    ax.set_xticks(range(len(names)), [series_label(n) for n in names], rotation=20, fontsize=8)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3, axis="y")
-    return _save(fig, path)
+    return save_figure(fig, path)

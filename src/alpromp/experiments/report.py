@@ -11,13 +11,13 @@ PAPER = {"random": (2, 3, 5), "greatest_mahalanobis": (6, 3, 1)}
 PAPER_TEST_POSES = 10
 
 
-def _row(cells: list) -> str:
+def markdown_row(cells: list) -> str:
     return "| " + " | ".join(str(c) for c in cells) + " |"
 
 
 def _success_table(s: dict) -> list[str]:
     lines = [
-        _row(
+        markdown_row(
             [
                 "strategy",
                 "success rate",
@@ -29,7 +29,7 @@ def _success_table(s: dict) -> list[str]:
                 "demos on region edge",
             ]
         ),
-        _row(["---"] * 8),
+        markdown_row(["---"] * 8),
     ]
     for name, v in s.items():
         lo, hi = v["success_rate_ci95"]
@@ -40,7 +40,7 @@ def _success_table(s: dict) -> list[str]:
         )
         n_promps = sorted(v["n_promps"])[(len(v["n_promps"]) - 1) // 2]
         lines.append(
-            _row(
+            markdown_row(
                 [
                     get_strategy(name).label,
                     f"{v['success_rate']:.2f}",
@@ -101,14 +101,16 @@ def _paper_budget_section(summary: dict) -> list[str]:
         f"{PAPER_TEST_POSES} test poses (real robot in the paper: random 2/3/5, "
         "Greatest Mahalanobis 6/3/1 success/failure/infeasible).",
         "",
-        _row(["strategy", "median library: success / failure / infeasible", "paper (real robot)"]),
-        _row(["---"] * 3),
+        markdown_row(["strategy", "median library: success / failure / infeasible", "paper (real robot)"]),
+        markdown_row(["---"] * 3),
     ]
     for name, v in summary["strategies"].items():
         m = v["median_library"][f"test{PAPER_TEST_POSES}"]
         paper = "/".join(map(str, PAPER[name])) if name in PAPER else ""
         lines.append(
-            _row([get_strategy(name).label, f"{m['success']} / {m['failure']} / {m['infeasible']}", paper])
+            markdown_row(
+                [get_strategy(name).label, f"{m['success']} / {m['failure']} / {m['infeasible']}", paper]
+            )
         )
     return lines
 
@@ -165,10 +167,10 @@ def _failure_section(summary: dict) -> list[str]:
     """The four most frequent reasons per strategy, and the outcome figures."""
     figs = summary["figures"]
     lines = ["", "Why episodes did not succeed (all libraries, all test poses):", ""]
-    lines += [_row(["strategy", "reason", "episodes"]), _row(["---"] * 3)]
+    lines += [markdown_row(["strategy", "reason", "episodes"]), markdown_row(["---"] * 3)]
     for name, v in summary["strategies"].items():
         for reason, n in list(v["reasons"].items())[:4]:
-            lines.append(_row([get_strategy(name).label, reason, n]))
+            lines.append(markdown_row([get_strategy(name).label, reason, n]))
     return [
         *lines,
         "",

@@ -14,16 +14,16 @@ from pathlib import Path
 
 import numpy as np
 
-from alpromp.experiments.report import _row
+from alpromp.experiments.report import markdown_row
 from alpromp.experiments.suite_statistics import STATUSES, format_n_demos, summary_line
-from alpromp.plotting import _label, _save, _subplots
+from alpromp.plotting import new_figure, save_figure, series_label
 
 #: Line styles of the configurations in the order of the summary's list, the headline one first.
 _LINESTYLES = ("-", "--", ":", "-.")
 
 
-def _table(header: Sequence[str], rows: Sequence[Sequence]) -> list[str]:
-    return [_row(header), _row(["---"] * len(header)), *(_row(r) for r in rows)]
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence]) -> list[str]:
+    return [markdown_row(header), markdown_row(["---"] * len(header)), *(markdown_row(r) for r in rows)]
 
 
 def _configurations(summary: Mapping) -> list[str]:
@@ -60,7 +60,7 @@ def learning_curve_figure(path: str | Path, summary: Mapping, curves: Mapping, t
     sizes = summary["sizes"]
     colours = {s: f"C{i % 10}" for i, s in enumerate(summary["strategies"])}
     styles = dict(zip(_configurations(summary), _LINESTYLES * len(summary["configurations"]), strict=False))
-    fig, ax = _subplots(figsize=(6.5, 4.2))
+    fig, ax = new_figure(figsize=(6.5, 4.2))
     for configuration, strategy, curve in _series(summary, curves):
         low, high = np.array(curve["ci95"], dtype=float).T
         colour = colours[strategy]
@@ -71,7 +71,7 @@ def learning_curve_figure(path: str | Path, summary: Mapping, curves: Mapping, t
             linestyle=styles[configuration],
             marker="o",
             markersize=3,
-            label=f"{_label(strategy)} ({configuration})",
+            label=f"{series_label(strategy)} ({configuration})",
         )
         ax.fill_between(sizes, low, high, color=colour, alpha=0.12, linewidth=0)
     ax.set_xticks(sizes)
@@ -81,7 +81,7 @@ def learning_curve_figure(path: str | Path, summary: Mapping, curves: Mapping, t
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _interval(entry: Mapping, signed: bool = False) -> str:
@@ -103,15 +103,18 @@ def _shares(outcomes: Mapping) -> str:
     return " / ".join(f"{outcomes[s] / total:.2f}" for s in STATUSES)
 
 
-def _success_table(summary: Mapping, curves: Mapping) -> list[str]:
-    return _table(
+def success_table(summary: Mapping, curves: Mapping) -> list[str]:
+    return markdown_table(
         ["strategy", "configuration", *map(str, summary["sizes"])],
-        [[_label(s), c, *(f"{m:.2f}" for m in curve["mean"])] for c, s, curve in _series(summary, curves)],
+        [
+            [series_label(s), c, *(f"{m:.2f}" for m in curve["mean"])]
+            for c, s, curve in _series(summary, curves)
+        ],
     )
 
 
-def _numbers_table(summary: Mapping, curves: Mapping, difference_sizes: Sequence[int]) -> list[str]:
-    sizes, baseline = summary["sizes"], _label(summary["baseline"])
+def numbers_table(summary: Mapping, curves: Mapping, difference_sizes: Sequence[int]) -> list[str]:
+    sizes, baseline = summary["sizes"], series_label(summary["baseline"])
     at = [(n, sizes.index(n)) for n in difference_sizes if n in sizes]
     never = f">{sizes[-1]}"
     rows = []
@@ -126,7 +129,7 @@ def _numbers_table(summary: Mapping, curves: Mapping, difference_sizes: Sequence
             paired.append(_interval(diff["aulc"], signed=True))
         rows.append(
             [
-                _label(s),
+                series_label(s),
                 c,
                 _interval(curve["aulc"]),
                 *(_reach(curve["reach"][k], never) for k in summary["thresholds"]),
@@ -134,7 +137,7 @@ def _numbers_table(summary: Mapping, curves: Mapping, difference_sizes: Sequence
                 _shares(curve["outcomes"]),
             ]
         )
-    return _table(
+    return markdown_table(
         [
             "strategy",
             "configuration",
@@ -158,9 +161,9 @@ def _section(
         "",
         "Success rate (mean over trials) by number of demonstrations:",
         "",
-        *_success_table(summary, curves),
+        *success_table(summary, curves),
         "",
-        *_numbers_table(summary, curves, difference_sizes),
+        *numbers_table(summary, curves, difference_sizes),
         "",
     ]
 
@@ -186,7 +189,7 @@ def _introduction(summary: Mapping) -> list[str]:
     if best["strategy"] is not None:
         lines.append(
             f"Best strategy (configuration `{summary['configuration']}`, pooled over tasks): "
-            f"**{_label(best['strategy'])}**, median n90 {format_n_demos(best['n90'], never)}, "
+            f"**{series_label(best['strategy'])}**, median n90 {format_n_demos(best['n90'], never)}, "
             f"AULC {best['aulc']:.3f}."
         )
     return [
@@ -226,7 +229,7 @@ def _tasks(summary: Mapping) -> list[str]:
     return [
         "## Tasks",
         "",
-        *_table(header, rows),
+        *markdown_table(header, rows),
         "",
         "Test poses feasible: share of the random poses drawn that the teacher could demonstrate (only "
         "those are test poses). Ceiling: share of test poses at which the teacher's own demonstration, "
@@ -241,7 +244,12 @@ def _reasons(summary: Mapping) -> list[str]:
     if not reasons:
         return []
     rows = [[f"`{conf}`", reason, n] for conf, counts in reasons.items() for reason, n in counts.items()]
-    return ["## Why episodes failed", "", *_table(["configuration", "outcome: reason", "episodes"], rows), ""]
+    return [
+        "## Why episodes failed",
+        "",
+        *markdown_table(["configuration", "outcome: reason", "episodes"], rows),
+        "",
+    ]
 
 
 def reliability_figure(path: str | Path, calibration: Mapping) -> Path:
@@ -249,7 +257,7 @@ def reliability_figure(path: str | Path, calibration: Mapping) -> Path:
     observed success rate of each bin against its mean prediction, the diagonal for reference, and
     the bins' episode counts as the markers' labels."""
     per_size = {int(n): v for n, v in calibration["per_size"].items()}
-    fig, axes = _subplots(1, len(per_size), figsize=(2.6 * len(per_size), 2.9), squeeze=False)
+    fig, axes = new_figure(1, len(per_size), figsize=(2.6 * len(per_size), 2.9), squeeze=False)
     for ax, (n, entry) in zip(axes[0], sorted(per_size.items()), strict=True):
         r = entry["reliability"]
         full = [i for i, c in enumerate(r["count"]) if c]
@@ -267,7 +275,7 @@ def reliability_figure(path: str | Path, calibration: Mapping) -> Path:
         ax.set_ylim(-0.02, 1.02)
         ax.set_xlabel("predicted", fontsize=7)
     axes[0][0].set_ylabel("observed success", fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _success_model(summary: Mapping, figure: str) -> list[str]:
@@ -277,7 +285,7 @@ def _success_model(summary: Mapping, figure: str) -> list[str]:
         return []
     cal, stop = model["calibration"], model["stop"]
     rows = [
-        [n, entry["n_episodes"], _number(entry["ece"]), _number(entry["auc"])]
+        [n, entry["n_episodes"], format_number(entry["ece"]), format_number(entry["auc"])]
         for n, entry in sorted(cal["per_size"].items(), key=lambda kv: int(kv[0]))
     ]
     by_task: dict[str, list] = {}
@@ -287,10 +295,10 @@ def _success_model(summary: Mapping, figure: str) -> list[str]:
         [
             f"`{task}`",
             len(ts),
-            format_n_demos(_median([t["stop"] for t in ts]), "never"),
-            format_n_demos(_median([t["crossing"] for t in ts]), "never"),
-            _number(float(np.median([t["error"] for t in ts]))),
-            _number(max(t["shortfall"] for t in ts)),
+            format_n_demos(median_size([t["stop"] for t in ts]), "never"),
+            format_n_demos(median_size([t["crossing"] for t in ts]), "never"),
+            format_number(float(np.median([t["error"] for t in ts]))),
+            format_number(max(t["shortfall"] for t in ts)),
         ]
         for task, ts in by_task.items()
     ]
@@ -299,27 +307,28 @@ def _success_model(summary: Mapping, figure: str) -> list[str]:
         "",
         f"Calibration of every test plan's `p_success` (`{summary['configuration']}`, pooled over tasks, "
         f"strategies and trials; {cal['n_bins']} bins). Headline: the worst ECE "
-        f"({_number(cal['ece'])}) and AUC ({_number(cal['auc'])}) from {cal['min_demos']} demonstrations on.",
+        f"({format_number(cal['ece'])}) and AUC ({format_number(cal['auc'])}) from {cal['min_demos']} "
+        "demonstrations on.",
         "",
-        *_table(["demos", "episodes", "ECE", "AUC"], rows),
+        *markdown_table(["demos", "episodes", "ECE", "AUC"], rows),
         "",
         f"![reliability]({figure})",
         "",
         f"Stop rule (target {stop['target']}): the first size at which the mean predicted chance over the "
         "test poses reaches the target, against the first at which the measured success does "
-        f"(median over trials). Median error {_number(stop['median_error'])} demonstrations; "
-        f"{_number(stop['share_short'])} of the trials stopped more than 0.03 below the target.",
+        f"(median over trials). Median error {format_number(stop['median_error'])} demonstrations; "
+        f"{format_number(stop['share_short'])} of the trials stopped more than 0.03 below the target.",
         "",
-        *_table(["task", "trials", "stop", "crossing", "median error", "worst shortfall"], stop_rows),
+        *markdown_table(["task", "trials", "stop", "crossing", "median error", "worst shortfall"], stop_rows),
         "",
     ]
 
 
-def _number(value: float | None) -> str:
+def format_number(value: float | None) -> str:
     return "nan" if value is None or not np.isfinite(value) else f"{value:.3f}"
 
 
-def _median(values: Sequence[int | None]) -> float:
+def median_size(values: Sequence[int | None]) -> float:
     """Median of sizes, a None (never within the sizes) counting as infinitely late."""
     return float(np.median([math.inf if v is None else v for v in values]))
 
