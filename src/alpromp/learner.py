@@ -828,12 +828,10 @@ class ActiveLearner(Parameters):
             for rank, pair in enumerate(ranked)
         )
         chosen = planning.first_passing(plans, ctx[0], check, max_tries)
-        if check is None:
-            return replace(chosen.plan, p_success=float(self.plan_success(ctx)[0]))
-        if chosen.passed:
-            p = float(self.plan_success(ctx, [True])[0])
-            return replace(chosen.plan, refusals=chosen.refusals, p_success=p)
-        return replace(chosen.plan, refusals=chosen.refusals, passed=False, p_success=0.0)
+        p_success = self.plan_success(ctx, None if check is None else [chosen.passed])[0]
+        return replace(
+            chosen.plan, refusals=chosen.refusals, passed=chosen.passed, p_success=float(p_success)
+        )
 
     def _shortest_turn_plan(
         self,

@@ -67,9 +67,10 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from alpromp import formats, picture
 from alpromp._isolation import IsolatedCallError, call_isolated
 from alpromp.context import OutsideRegionError, PlanarContextMap, TaskRegion, exact_context, format_context
+from alpromp.demonstration import QUAT_ORDERS, DemoFormatError, Demonstration, GraspDistanceError
 from alpromp.display import format_success, plan_metadata, plan_summary, status_words
 from alpromp.errors import DuplicateDemonstrationError, MissingContextError
-from alpromp.formats import QUAT_ORDERS, DemoFormatError, Demonstration, GraspDistanceError, write_csv
+from alpromp.formats import write_csv
 from alpromp.store import Event, Session, SessionError, SessionLockedError, symmetry_of
 
 __all__ = ["MAX_UPLOAD_BYTES", "POLL_SECONDS", "create_app", "serve", "is_loopback", "error_message"]

@@ -29,17 +29,10 @@ from typing import Any
 import click
 
 from alpromp.context import OutsideRegionError, PlanarContextMap, exact_context, format_context
+from alpromp.demonstration import QUAT_ORDERS, DemoFormatError, Demonstration, GraspDistanceError, trim_rest
 from alpromp.display import format_success, plan_metadata, plan_summary, status_words
 from alpromp.errors import DuplicateDemonstrationError, MissingContextError
-from alpromp.formats import (
-    QUAT_ORDERS,
-    DemoFormatError,
-    Demonstration,
-    GraspDistanceError,
-    read_demos,
-    trim_rest,
-    write_csv,
-)
+from alpromp.formats import read_demos, write_csv
 from alpromp.rosbag import PLAN_FRAME, PLAN_TOPIC
 from alpromp.store import Session, SessionError, jsonable, load_config
 

@@ -20,9 +20,10 @@ import h5py
 import numpy as np
 
 from alpromp.context import PlanarContextMap, TaskRegion
+from alpromp.demonstration import Demonstration
 from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
-from alpromp.formats import Demonstration, read_hdf5, write_hdf5
+from alpromp.formats import read_hdf5, write_hdf5
 
 #: Version of the pool's own file attribute (``pool``); 1 was a private layout, before the
 #: pool was written with :func:`alpromp.formats.write_hdf5`.

@@ -26,6 +26,17 @@ from alpromp import __version__
 from alpromp.config import DEFAULT_SNAPSHOT_EVERY, SESSION_KEYS, learner_kwargs_from_config
 from alpromp.configurations import learner_configuration
 from alpromp.context import REGION_TOLERANCE, OutsideRegionError, PlanarContextMap, TaskRegion, yaw_period
+from alpromp.demonstration import (
+    DemoFormatError,
+    Demonstration,
+    GraspDistanceError,
+    check_grasp,
+    check_metadata,
+    check_motion,
+    grasp_distance_limit,
+    parse_context,
+    validate_demonstration,
+)
 from alpromp.errors import (
     ContextOutsideRegionError,
     DuplicateDemonstrationError,
@@ -35,19 +46,7 @@ from alpromp.errors import (
     SchemaVersionError,
     SessionError,
 )
-from alpromp.formats import (
-    DemoFormatError,
-    Demonstration,
-    GraspDistanceError,
-    check_grasp,
-    check_metadata,
-    check_motion,
-    grasp_distance_limit,
-    parse_context,
-    read_demo,
-    validate_demonstration,
-    write_demos,
-)
+from alpromp.formats import read_demo, write_demos
 from alpromp.store.database import (
     APPLICATION_ID,
     DB_NAME,
