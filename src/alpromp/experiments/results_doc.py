@@ -35,6 +35,7 @@ from alpromp.experiments.suite_report import (
     success_table,
 )
 from alpromp.experiments.suite_statistics import format_n_demos
+from alpromp.experiments.suite_success import SHORT_TOLERANCE
 from alpromp.plotting import series_label
 
 #: Start of a generated block: the command that wrote the summary and the block's name.
@@ -172,14 +173,20 @@ def _suite_tasks(summary: Mapping) -> list[str]:
     return lines[:-1]
 
 
-def _suite_calibration(summary: Mapping) -> list[str]:
-    """ECE and AUC of the predicted chance of success per size, without and with practice."""
+def _success_models(summary: Mapping) -> list[tuple[str, Mapping]]:
+    """The suite's success-model results, named by their learners: without practice trials, and
+    with them where the suite ran practising learners."""
     models = [("no practice", summary["success_model"])]
     if summary.get("success_model_practice"):
         models.append(("with practice", summary["success_model_practice"]))
+    return models
+
+
+def _suite_calibration(summary: Mapping) -> list[str]:
+    """ECE and AUC of the predicted chance of success per size, without and with practice."""
     sizes = sorted(summary["success_model"]["calibration"]["per_size"], key=int)
     rows = []
-    for learners, model in models:
+    for learners, model in _success_models(summary):
         per_size = model["calibration"]["per_size"]
         for key, fmt in (("ece", format_number), ("auc", format_number), ("n_episodes", str)):
             cells = [fmt(per_size[n][key]) if n in per_size else "" for n in sizes]
@@ -190,10 +197,7 @@ def _suite_calibration(summary: Mapping) -> list[str]:
 def _suite_stop(summary: Mapping) -> list[str]:
     """The stop rule against the crossing of the target, per task, without and with practice."""
     rows = []
-    models = [("no practice", summary["success_model"])]
-    if summary.get("success_model_practice"):
-        models.append(("with practice", summary["success_model_practice"]))
-    for learners, model in models:
+    for learners, model in _success_models(summary):
         stop = model["stop"]
         by_task: dict[str, list] = {}
         for t in stop["trials"]:
@@ -206,7 +210,7 @@ def _suite_stop(summary: Mapping) -> list[str]:
                     format_n_demos(median_size([t["stop"] for t in ts]), "never"),
                     format_n_demos(median_size([t["crossing"] for t in ts]), "never"),
                     format_n_demos(float(np.median([t["error"] for t in ts]))),
-                    f"{sum(t['shortfall'] > 0.03 for t in ts)} of {len(ts)}",
+                    f"{sum(t['shortfall'] > SHORT_TOLERANCE for t in ts)} of {len(ts)}",
                     f"{max(t['shortfall'] for t in ts):.2f}",
                 ]
             )
@@ -217,7 +221,7 @@ def _suite_stop(summary: Mapping) -> list[str]:
         "stop (median)",
         "crossing (median)",
         "median error",
-        f"trials stopped > 0.03 below {target}",
+        f"trials stopped > {SHORT_TOLERANCE:g} below {target}",
         "worst shortfall",
     ]
     return markdown_table(header, rows)

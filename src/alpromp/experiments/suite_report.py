@@ -16,6 +16,7 @@ import numpy as np
 
 from alpromp.experiments.report import markdown_row
 from alpromp.experiments.suite_statistics import STATUSES, format_n_demos, summary_line
+from alpromp.experiments.suite_success import SHORT_TOLERANCE
 from alpromp.plotting import new_figure, save_figure, series_label
 
 #: Line styles of the configurations in the order of the summary's list, the headline one first.
@@ -317,7 +318,8 @@ def _success_model(summary: Mapping, figure: str) -> list[str]:
         f"Stop rule (target {stop['target']}): the first size at which the mean predicted chance over the "
         "test poses reaches the target, against the first at which the measured success does "
         f"(median over trials). Median error {format_number(stop['median_error'])} demonstrations; "
-        f"{format_number(stop['share_short'])} of the trials stopped more than 0.03 below the target.",
+        f"{format_number(stop['share_short'])} of the trials stopped more than {SHORT_TOLERANCE:g} "
+        "below the target.",
         "",
         *markdown_table(["task", "trials", "stop", "crossing", "median error", "worst shortfall"], stop_rows),
         "",

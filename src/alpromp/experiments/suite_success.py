@@ -30,6 +30,9 @@ __all__ = ["STOP_TARGET", "calibration_by_size", "stop_rule_errors"]
 
 #: The success the stop rule aims at (``stop: {success: 0.95}``).
 STOP_TARGET = 0.95
+#: How far below the target the measured success at a stop may be before the stop is short
+#: (the stop rule's target: never stopped more than this below a target not reached).
+SHORT_TOLERANCE = 0.03
 
 
 def _auc(y: np.ndarray, p: np.ndarray) -> float:
@@ -107,7 +110,7 @@ def stop_rule_errors(
         ``trials``: per trial ``{"task", "strategy", "trial", "stop", "crossing", "error",
         "shortfall"}`` (``stop``/``crossing`` None when not within the sizes); ``median_error``
         (the suite's ``stop_error``), ``max_shortfall``, ``share_short`` (trials whose measured
-        success at the stop is more than 0.03 below the target), ``target``.
+        success at the stop is more than :data:`SHORT_TOLERANCE` below the target), ``target``.
     """
     trials = []
     for r in _chosen(records, configuration, practice):
@@ -137,6 +140,6 @@ def stop_rule_errors(
         "trials": trials,
         "median_error": float(np.median(errors)) if trials else None,
         "max_shortfall": max(shortfalls) if trials else None,
-        "share_short": float(np.mean([s > 0.03 for s in shortfalls])) if trials else None,
+        "share_short": float(np.mean([s > SHORT_TOLERANCE for s in shortfalls])) if trials else None,
         "target": target,
     }
