@@ -33,8 +33,8 @@ from scipy.special import logsumexp  # noqa: E402
 from scipy.stats import multivariate_normal  # noqa: E402
 
 from alpromp import acquisition, strategies  # noqa: E402
-from alpromp.context import GraspPoseGMM, StartPoseModel  # noqa: E402
 from alpromp.library import ProMPLibrary  # noqa: E402
+from alpromp.via_points import GraspPoseGMM, StartPoseModel  # noqa: E402
 
 N_PROMPS = 10
 N_COMPONENTS = 3

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
-from alpromp.context import GraspPoseGMM
 from alpromp.library import ProMPLibrary
+from alpromp.via_points import GraspPoseGMM
 
 
 def random_spd(rng: np.random.Generator, n: int, scale: float = 1.0, cond: float = 10.0) -> np.ndarray:

@@ -216,7 +216,9 @@ def test_methods_that_do_not_apply_are_refused(case):
     lib, gmm, ctx, _, _ = case
     with pytest.raises(ValueError, match="method must be one of"):
         acq.log_likelihoods(lib, gmm, ctx, method="fast")
-    with pytest.raises(ValueError, match="needs a GraspPoseGMM and likelihood='conditioned'"):
+    with pytest.raises(
+        ValueError, match="needs a GraspPoseGMM of planar contexts and likelihood='conditioned'"
+    ):
         acq.log_likelihoods(lib, gmm, ctx, likelihood="marginal", method="per_yaw")
     with pytest.raises(ValueError, match="method must be"):
         acq.greatest_mahalanobis(lib, gmm, ctx, method="per_yaw")
@@ -380,7 +382,7 @@ def ref_start_scores(lib, model, contexts):
 
 def test_object_frame_via_points_match_the_reference(rng):
     """Acquisition with the start-pose model (object-frame ProMPs, phase 0) against the reference."""
-    from alpromp.context import StartPoseModel
+    from alpromp.via_points import StartPoseModel
 
     lib = build_library(rng, 4, per_cluster=3)
     starts = np.tile([0.45, 0.0, 0.25, 0.0, 0.0, 1.0, 0.0], (6, 1))
@@ -430,7 +432,7 @@ def test_marginal_likelihood_matches_the_reference_and_the_conditioned_one_degen
     """likelihood="marginal": sum_r beta_r N(y_r | m_j, S_j + Sigma_r + Sigma_y) (reference with
     scipy). For an exact via-point (the start pose of object-frame ProMPs) the paper's conditioned
     density is nearly the same for every ProMP, while the marginal one separates them."""
-    from alpromp.context import StartPoseModel
+    from alpromp.via_points import StartPoseModel
 
     lib = build_library(rng, 4, per_cluster=3)
     gmm = build_gmm(rng, 2)

@@ -31,7 +31,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     # the numeric core
     ("alpromp.poses", "alpromp.basis"),
     ("alpromp.context", "alpromp.promp"),
-    ("alpromp.library",),
+    ("alpromp.context_types",),
+    ("alpromp.via_points", "alpromp.library"),
     # the demonstration record
     ("alpromp.demonstration",),
     # learning: strategies build on acquisition, planning and the learner on both

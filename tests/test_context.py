@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from alpromp.context import GraspPoseGMM, PlanarContextMap, TaskRegion
+from alpromp.context import PlanarContextMap, TaskRegion
+from alpromp.via_points import GraspPoseGMM
 from conftest import build_gmm, random_contexts, random_spd
 
 
@@ -288,8 +289,8 @@ def test_context_bad_input():
 
 def test_start_pose_model_is_the_start_seen_from_each_object(rng):
     """Means: the exact pose composition; covariances: a Monte-Carlo estimate of the mapped spread."""
-    from alpromp.context import StartPoseModel
     from alpromp.poses import compose, invert
+    from alpromp.via_points import StartPoseModel
 
     start = np.array([0.45, 0.02, 0.25, 0.0, 0.0, 1.0, 0.0])
     noisy = np.tile(start, (400, 1))

@@ -458,7 +458,7 @@ def test_the_grasp_and_negative_models_are_fitted_when_first_needed_and_equal_an
     """An object-frame learner with its own grasps does not refit the grasp GMM on every
     demonstration (nor the negative GMM on every infeasible label); fitted on demand they are
     the models a fit after every label gives."""
-    from alpromp.context import GraspPoseGMM, fit_gmm
+    from alpromp.via_points import GraspPoseGMM, fit_gmm
 
     learner = ActiveLearner(REGION, seed=4)
     contexts = REGION.sample(5, np.random.default_rng(2))

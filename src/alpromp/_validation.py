@@ -40,13 +40,21 @@ def check_times(times: object, n_samples: int, name: str = "times") -> np.ndarra
     return t
 
 
-def check_contexts(contexts: object, name: str = "contexts") -> np.ndarray:
-    """Validate planar contexts; returns an array of shape ``(C, 3)`` (a single context is promoted)."""
+def check_contexts(contexts: object, name: str = "contexts", dim: int | None = 3) -> np.ndarray:
+    """Validate contexts; returns an array of shape ``(C, dim)`` (a single context is promoted).
+
+    ``dim`` 3 (default): planar ``(x, y, yaw)``; None: contexts of any one dimension ``D``
+    (the code that maps them, a context type's, checks ``D``).
+    """
     c = as_finite_array(contexts, name)
     if c.ndim == 1:
         c = c[None, :]
-    if c.ndim != 2 or c.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (C, 3) for (x, y, yaw), got {np.shape(contexts)}")
+    if dim is None:
+        if c.ndim != 2 or c.shape[1] < 1:
+            raise ValueError(f"{name} must have shape (C, D), got {np.shape(contexts)}")
+    elif c.ndim != 2 or c.shape[1] != dim:
+        what = " for (x, y, yaw)" if dim == 3 else ""
+        raise ValueError(f"{name} must have shape (C, {dim}){what}, got {np.shape(contexts)}")
     return c
 
 

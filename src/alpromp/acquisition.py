@@ -57,6 +57,7 @@ plain batched evaluation of the same formulas (:func:`_batched_log_likelihoods`)
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,8 +69,10 @@ from alpromp._linalg import (
     symmetrize,
 )
 from alpromp._validation import check_contexts
-from alpromp.context import GraspPoseGMM, PlanarContextMap, StartPoseModel, TaskRegion
+from alpromp.context import PlanarContextMap, TaskRegion
+from alpromp.context_types import BoxRegion
 from alpromp.library import ProMPLibrary
+from alpromp.via_points import GraspPoseGMM, StartPoseModel
 
 ViaPointModel = GraspPoseGMM | StartPoseModel
 
@@ -246,7 +249,7 @@ def mahalanobis_distances(
 ) -> np.ndarray:
     """Distances ``(C, J, R)`` of the via-point model's components (mapped to the base frame by
     each context) to the ProMP marginals at ``via_point_phase``."""
-    ctx = check_contexts(contexts)
+    ctx = check_contexts(contexts, dim=None)
     marg = ViaPointMarginals.of(library, via_point_phase)
     via_point_model._check_fitted()
     terms = _SignedTerms.of(marg)
@@ -500,6 +503,15 @@ def _log_lik_per_yaw(marg, terms, gmm, ctx, centre, log_beta) -> np.ndarray:
     return out
 
 
+def _planar_gmm(via_point_model: ViaPointModel) -> bool:
+    """Whether the fast paths apply: a grasp GMM mapped by the planar map
+    (:class:`~alpromp.context.PlanarContextMap`); every other model and context type takes the
+    exact path, which holds for any map ``g`` (:mod:`alpromp.context_types`)."""
+    return isinstance(via_point_model, GraspPoseGMM) and isinstance(
+        via_point_model.context_map, PlanarContextMap
+    )
+
+
 def _centre(ctx: np.ndarray) -> np.ndarray:
     return 0.5 * (ctx[:, :2].min(axis=0) + ctx[:, :2].max(axis=0))
 
@@ -554,12 +566,14 @@ def log_likelihoods(
         raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {likelihood!r}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    ctx = check_contexts(contexts)
+    ctx = check_contexts(contexts, dim=None)
     marg = ViaPointMarginals.of(library, via_point_phase)
     via_point_model._check_fitted()
-    fast = likelihood == "conditioned" and isinstance(via_point_model, GraspPoseGMM)
+    fast = likelihood == "conditioned" and _planar_gmm(via_point_model)
     if method in ("per_yaw", "polynomial") and not fast:
-        raise ValueError(f"method {method!r} needs a GraspPoseGMM and likelihood='conditioned'")
+        raise ValueError(
+            f"method {method!r} needs a GraspPoseGMM of planar contexts and likelihood='conditioned'"
+        )
     if method == "exact" or not fast:
         return _batched_log_likelihoods(marg, via_point_model, ctx, conditioned=likelihood == "conditioned")
     terms = _SignedTerms.of(marg)
@@ -664,10 +678,10 @@ def greatest_mahalanobis(
     """
     if method not in ("auto", "exact", "polynomial"):
         raise ValueError(f"method must be 'auto', 'exact' or 'polynomial', got {method!r}")
-    ctx = check_contexts(contexts)
-    is_gmm = isinstance(via_point_model, GraspPoseGMM)
+    ctx = check_contexts(contexts, dim=None)
+    is_gmm = _planar_gmm(via_point_model)
     if method == "polynomial" and not is_gmm:
-        raise ValueError("method 'polynomial' needs a GraspPoseGMM")
+        raise ValueError("method 'polynomial' needs a GraspPoseGMM of planar contexts")
     if method == "exact" or not is_gmm or (method == "auto" and len(ctx) < _POLY_MIN_CANDIDATES):
         d = mahalanobis_distances(library, via_point_model, ctx, via_point_phase)
         return d.reshape(d.shape[0], -1).min(axis=1)
@@ -716,38 +730,54 @@ BATCH_SELECTIONS = ("spread", "top_k")
 SPREAD_FRACTION = 0.25
 
 
-def context_length_scales(region: TaskRegion, fraction: float = SPREAD_FRACTION) -> np.ndarray:
-    """Length scales ``(3,)`` of ``(x, y, yaw)``: ``fraction`` of the region's extent in each.
-
-    The yaw extent is :math:`2\\pi` for a region of all orientations, else its yaw range.
-    """
+def context_length_scales(region: TaskRegion | BoxRegion, fraction: float = SPREAD_FRACTION) -> np.ndarray:
+    """Length scales ``(D,)`` of the context's dimensions: ``fraction`` of the region's extent
+    in each (:attr:`TaskRegion.extents`: an angle that wraps around, its period; so for the
+    planar ``(x, y, yaw)`` the yaw extent is :math:`2\\pi` for a region of all orientations,
+    else its yaw range)."""
     if not (isinstance(fraction, (int, float)) and fraction > 0):
         raise ValueError(f"fraction must be a positive number, got {fraction!r}")
-    yaw = 2.0 * np.pi if region.full_yaw else region.yaw[1] - region.yaw[0]
-    return fraction * np.array([region.x[1] - region.x[0], region.y[1] - region.y[0], yaw])
+    return fraction * region.extents
+
+
+def _periods(periods: bool | float | Sequence[float | None], dim: int) -> tuple[float | None, ...]:
+    """Per-dimension periods from :func:`scaled_sq_distances`' ``periods`` argument."""
+    if isinstance(periods, bool | int | float | np.floating | np.integer):
+        if dim != 3:
+            raise ValueError(f"periods must give each of the {dim} dimensions a period or None")
+        yaw = (2.0 * np.pi if periods is True else float(periods)) if periods else None
+        return (None, None, yaw)
+    out = tuple(None if p is None else float(p) for p in periods)
+    if len(out) != dim:
+        raise ValueError(f"periods must give each of the {dim} dimensions a period or None, got {periods!r}")
+    return out
 
 
 def scaled_sq_distances(
-    a: np.ndarray, b: np.ndarray, length_scales: np.ndarray, periodic_yaw: bool | float = True
+    a: np.ndarray,
+    b: np.ndarray,
+    length_scales: np.ndarray,
+    periods: bool | float | Sequence[float | None] = True,
 ) -> np.ndarray:
-    """Squared scaled distances ``(A, B)`` between contexts ``a (A, 3)`` and ``b (B, 3)``.
+    """Squared scaled distances ``(A, B)`` between contexts ``a (A, D)`` and ``b (B, D)``.
 
     .. math::
-        d^2(\\eta, \\eta') = \\Big(\\frac{x - x'}{\\ell_x}\\Big)^2
-        + \\Big(\\frac{y - y'}{\\ell_y}\\Big)^2 + \\Big(\\frac{w(\\psi - \\psi')}{\\ell_\\psi}\\Big)^2
+        d^2(\\eta, \\eta') = \\sum_k \\Big(\\frac{w_k(\\eta_k - \\eta'_k)}{\\ell_k}\\Big)^2
 
-    with :math:`w` the wrap to :math:`[-\\pi, \\pi)` (:meth:`PlanarContextMap.wrap_yaw`) when
-    ``periodic_yaw`` is True (a region of all orientations), the wrap to :math:`[-P/2, P/2)` when
-    it is a period :math:`P` (the canonical yaws of a symmetric object,
-    :meth:`TaskRegion.canonical_period`), else (False) the identity.
+    with :math:`w_k` the wrap to :math:`[-P_k/2, P_k/2)` for a dimension of period :math:`P_k`
+    (``periods``, one per dimension, None where it does not wrap: e.g.
+    :meth:`TaskRegion.canonical_periods`), else the identity. For planar contexts ``periods``
+    may also be the yaw's alone: True (a region of all orientations, :math:`2\\pi`), a period
+    :math:`P` (the canonical yaws of a symmetric object), or False (no wrap).
     """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     ell = np.asarray(length_scales, dtype=float)
-    if ell.shape != (3,) or not np.all(np.isfinite(ell) & (ell > 0)):
-        raise ValueError(f"length_scales must be three positive numbers, got {length_scales!r}")
-    diff = np.asarray(a, dtype=float)[:, None, :] - np.asarray(b, dtype=float)[None, :, :]
-    if periodic_yaw:
-        period = 2.0 * np.pi if periodic_yaw is True else float(periodic_yaw)
-        diff[..., 2] = PlanarContextMap.wrap_yaw(diff[..., 2], period)
+    if ell.shape != (a.shape[-1],) or not np.all(np.isfinite(ell) & (ell > 0)):
+        raise ValueError(f"length_scales must be {a.shape[-1]} positive numbers, got {length_scales!r}")
+    diff = a[:, None, :] - b[None, :, :]
+    for k, period in enumerate(_periods(periods, a.shape[-1])):
+        if period is not None:
+            diff[..., k] = PlanarContextMap.wrap_yaw(diff[..., k], period)
     return np.einsum("abk,abk->ab", diff, diff / ell**2)
 
 
@@ -758,7 +788,7 @@ def select_spread(
     length_scales: np.ndarray,
     avoid: object | None = None,
     tie_breaking: np.random.Generator | None = None,
-    periodic_yaw: bool | float = True,
+    periods: bool | float | Sequence[float | None] = True,
 ) -> np.ndarray:
     """Indices of a batch of ``k`` candidates that spread out, best first (local penalisation).
 
@@ -779,22 +809,23 @@ def select_spread(
     ----------
     utilities : array_like, shape (C,)
         Finite utilities, higher = more informative.
-    contexts : array_like, shape (C, 3)
+    contexts : array_like, shape (C, D)
         The candidates.
     k : int
         Batch size, ``1 <= k <= C``.
-    length_scales : array_like, shape (3,)
-        :math:`(\\ell_x, \\ell_y, \\ell_\\psi)`, e.g. :func:`context_length_scales`.
-    avoid : array_like, shape (A, 3), optional
+    length_scales : array_like, shape (D,)
+        One per dimension (planar: :math:`(\\ell_x, \\ell_y, \\ell_\\psi)`), e.g.
+        :func:`context_length_scales`.
+    avoid : array_like, shape (A, D), optional
         Contexts later picks keep away from.
     tie_breaking : Generator, optional
         Ties go to the earlier candidate, or with a generator to a random one (see :func:`select`).
-    periodic_yaw : bool or float
-        Whether yaw wraps around (True: a region of all orientations), or its period (see
-        :func:`scaled_sq_distances`).
+    periods : bool, float or sequence of (float or None)
+        The period of each dimension, None where it does not wrap (for planar contexts also the
+        yaw's alone; see :func:`scaled_sq_distances`).
     """
     u = np.asarray(utilities, dtype=float)
-    ctx = check_contexts(contexts, "contexts")
+    ctx = check_contexts(contexts, "contexts", dim=None)
     if u.shape != (len(ctx),) or not np.all(np.isfinite(u)):
         raise ValueError(f"utilities must be {len(ctx)} finite numbers, one per context, got shape {u.shape}")
     if not isinstance(k, (int, np.integer)) or not 1 <= k <= len(ctx):
@@ -806,10 +837,10 @@ def select_spread(
     pick = int(order[np.argmax(u[order])])
     picks, blockers = [pick], ctx[[pick]]
     if k > 1 and avoid is not None and np.size(avoid):
-        blockers = np.concatenate([check_contexts(avoid, "avoid"), blockers])
+        blockers = np.concatenate([check_contexts(avoid, "avoid", dim=ctx.shape[1]), blockers])
     while len(picks) < k:
         taken[pick] = True
-        d2 = scaled_sq_distances(ctx, blockers, length_scales, periodic_yaw)
+        d2 = scaled_sq_distances(ctx, blockers, length_scales, periods)
         score = score * np.prod(-np.expm1(-0.5 * d2), axis=1)  # prod of 1 - exp(-d^2 / 2)
         near |= np.any(d2 < 1.0, axis=1)
         free = ~taken & ~near

@@ -1,40 +1,27 @@
-"""Planar object contexts: the context map ``g`` (Eq. (15)), the task region, and the models of
-the via-points that depend on the context (Sec. III-D).
+"""Planar object contexts: the context map ``g`` (Eq. (15)) and the task region of the paper's
+context type, ``planar``.
 
-:class:`PlanarContextMap` is the one owner of ``g``: a context :math:`\\eta = (x, y, \\psi)`
+:class:`PlanarContextMap` is the one owner of the planar ``g``: a context :math:`\\eta = (x, y, \\psi)`
 places the object frame at ``(x, y, object_height)`` in the robot base frame, rotated by the yaw
 :math:`\\psi` about the base z axis. It maps poses between the object and the base frame, gives
 the map's affine form (below), wraps yaws and parses contexts typed by a person.
-:class:`TaskRegion` is the box :math:`C_d` of contexts (grid, sampling, membership);
-``alpromp.learner.TaskRegion`` is the same class. :class:`GraspPoseGMM` (Eq. (16)) and
-:class:`StartPoseModel` are the via-point models the acquisition functions condition on; both map
-through a :class:`PlanarContextMap`.
+:class:`TaskRegion` is the box :math:`C_d` of planar contexts (grid, sampling, membership);
+``alpromp.learner.TaskRegion`` is the same class. Other kinds of contexts (an object on shelves, a
+full pose, a user's own) are context types (:mod:`alpromp.context_types`), which registers this
+one as ``planar``; the via-point models that map through a context type are in
+:mod:`alpromp.via_points`.
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
-from alpromp._state import json_safe
 from alpromp._validation import check_contexts, parse_angle, parse_number
-from alpromp.poses import (
-    align_hemisphere,
-    align_to_clusters,
-    check_poses,
-    compose,
-    invert,
-    quat_left_matrix,
-    yaw_quaternion,
-)
-
-if TYPE_CHECKING:
-    from sklearn.mixture import GaussianMixture
-
+from alpromp.poses import check_poses, compose, invert, quat_left_matrix, yaw_quaternion
 
 _YAW_GENERATOR = quat_left_matrix(np.array([0.0, 0.0, 0.0, 1.0]))
 _YAW_GENERATOR.flags.writeable = False
@@ -286,13 +273,14 @@ REGION_TOLERANCE = (0.02, 0.05)
 
 
 class OutsideRegionError(ValueError):
-    """A context lies outside the task region by more than the tolerance (:meth:`TaskRegion.check`).
+    """A context lies outside its region by more than the tolerance (:meth:`TaskRegion.check`,
+    :meth:`alpromp.context_types.BoxRegion.check`).
 
     Attributes
     ----------
-    context : ndarray of shape (3,)
-        The context ``(x, y, yaw)``.
-    region : TaskRegion
+    context : ndarray of shape (D,)
+        The context (``(x, y, yaw)`` for the planar type).
+    region : TaskRegion or BoxRegion
         The region it lies outside.
     tolerance : tuple of float
         How far outside is accepted, ``(metres, radians)``.
@@ -301,16 +289,10 @@ class OutsideRegionError(ValueError):
         its own: a keyword, a CLI flag, a control of the page).
     """
 
-    def __init__(self, context: Any, region: TaskRegion, tolerance: tuple[float, float]) -> None:
+    def __init__(self, context: Any, region: Any, tolerance: tuple[float, float]) -> None:
         self.context = np.array(context, dtype=float)
         self.region, self.tolerance = region, tolerance
-        x, y, yaw = (float(v) for v in self.context)
-        (x0, x1), (y0, y1), (yaw0, yaw1) = region.x, region.y, region.yaw
-        self.problem = (
-            f"context ({x:.4g}, {y:.4g}, {yaw:.4g}) lies outside the task region x [{x0:g}, {x1:g}], "
-            f"y [{y0:g}, {y1:g}] m, yaw [{yaw0:.4g}, {yaw1:.4g}] rad (tolerance {tolerance[0]:g} m, "
-            f"{tolerance[1]:g} rad); units are metres and radians"
-        )
+        self.problem = region.outside_problem(self.context, tolerance)
         super().__init__(f"{self.problem}. Pass allow_outside=True if it is meant")
 
 
@@ -325,6 +307,11 @@ class TaskRegion:
     x: tuple[float, float]
     y: tuple[float, float]
     yaw: tuple[float, float] = (-np.pi, np.pi)
+
+    #: The registered name of its contexts' type (:mod:`alpromp.context_types`).
+    context_type: ClassVar[str] = "planar"
+    #: The number of dimensions of a context.
+    dim: ClassVar[int] = 3
 
     def __post_init__(self) -> None:
         for name in ("x", "y", "yaw"):
@@ -344,6 +331,44 @@ class TaskRegion:
     def full_yaw(self) -> bool:
         """Whether all orientations are included."""
         return self.yaw[1] - self.yaw[0] >= 2 * np.pi - 1e-9
+
+    @property
+    def low(self) -> tuple[float, float, float]:
+        """The lower bounds of ``(x, y, yaw)`` (as :attr:`BoxRegion.low
+        <alpromp.context_types.BoxRegion.low>`)."""
+        return (self.x[0], self.y[0], self.yaw[0])
+
+    @property
+    def high(self) -> tuple[float, float, float]:
+        """The upper bounds of ``(x, y, yaw)``."""
+        return (self.x[1], self.y[1], self.yaw[1])
+
+    @property
+    def extents(self) -> np.ndarray:
+        """The widths ``(3,)`` of x, y and yaw (:math:`2\\pi` for all orientations)."""
+        yaw = 2.0 * np.pi if self.full_yaw else self.yaw[1] - self.yaw[0]
+        return np.array([self.x[1] - self.x[0], self.y[1] - self.y[0], yaw])
+
+    @property
+    def periods(self) -> tuple[float | None, float | None, float | None]:
+        """The period of each dimension, None where it does not wrap: :math:`2\\pi` for a yaw of
+        all orientations."""
+        return (None, None, 2.0 * np.pi if self.full_yaw else None)
+
+    def canonical_periods(self, symmetry: int = 1) -> tuple[float | None, ...]:
+        """The period of each dimension of the canonical contexts (:meth:`canonical_period` for
+        the yaw), None where it does not wrap."""
+        return (None, None, self.canonical_period(symmetry))
+
+    def outside_problem(self, context: np.ndarray, tolerance: tuple[float, float]) -> str:
+        """The words of :class:`OutsideRegionError` for ``context``."""
+        x, y, yaw = (float(v) for v in context)
+        (x0, x1), (y0, y1), (yaw0, yaw1) = self.x, self.y, self.yaw
+        return (
+            f"context ({x:.4g}, {y:.4g}, {yaw:.4g}) lies outside the task region x [{x0:g}, {x1:g}], "
+            f"y [{y0:g}, {y1:g}] m, yaw [{yaw0:.4g}, {yaw1:.4g}] rad (tolerance {tolerance[0]:g} m, "
+            f"{tolerance[1]:g} rad); units are metres and radians"
+        )
 
     def contains(self, contexts: object, tolerance: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
         """Boolean mask ``(C,)``: which contexts lie in the region (yaw taken modulo 2 pi).
@@ -498,262 +523,3 @@ def _product(xs: np.ndarray, ys: np.ndarray, yaws: np.ndarray) -> np.ndarray:
     (x slowest, yaw fastest)."""
     gx, gy, gyaw = np.meshgrid(xs, ys, yaws, indexing="ij")
     return np.column_stack([gx.ravel(), gy.ravel(), gyaw.ravel()])
-
-
-def fit_gmm(
-    x: np.ndarray, max_components: int, reg_covar: float, seed: int = 0, criterion: str = "bic"
-) -> GaussianMixture:
-    """Full-covariance :class:`~sklearn.mixture.GaussianMixture` with the number of components
-    chosen by BIC (or AIC) among ``1 .. min(max_components, n_samples)``.
-
-    A single sample gives one component with covariance ``reg_covar * I``.
-    """
-    from sklearn.exceptions import ConvergenceWarning  # imported here: a second of start-up
-    from sklearn.mixture import GaussianMixture
-
-    if criterion not in ("bic", "aic"):
-        raise ValueError(f"criterion must be 'bic' or 'aic', got {criterion!r}")
-    if len(x) == 1:
-        gmm = GaussianMixture(1, reg_covar=reg_covar, random_state=seed)
-        gmm.weights_ = np.ones(1)
-        gmm.means_ = x.copy()
-        gmm.covariances_ = reg_covar * np.eye(x.shape[1])[None]
-        gmm.precisions_cholesky_ = np.eye(x.shape[1])[None] / np.sqrt(reg_covar)
-        gmm.converged_, gmm.n_iter_, gmm.lower_bound_ = True, 0, 0.0
-        return gmm
-    best, best_score = None, np.inf
-    for r in range(1, min(int(max_components), len(x)) + 1):
-        gmm = GaussianMixture(r, covariance_type="full", reg_covar=reg_covar, n_init=2, random_state=seed)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            gmm.fit(x)
-        score = gmm.bic(x) if criterion == "bic" else gmm.aic(x)
-        if score < best_score:
-            best, best_score = gmm, score
-    return best
-
-
-class GraspPoseGMM:
-    """Gaussian mixture over grasp poses in the object frame (Eq. (16)).
-
-    Fitted with :class:`sklearn.mixture.GaussianMixture` on the final end-effector poses of the
-    demonstrations, expressed in each demonstration's object frame, with quaternion signs
-    aligned to one hemisphere. The number of components ``R`` is chosen by BIC (or AIC) among
-    ``1 .. min(max_components, n_samples)``.
-
-    Parameters
-    ----------
-    max_components : int
-        Largest number of components tried (default 8).
-    reg_covar : float
-        Added to each component covariance's diagonal (default 1e-4, i.e. 1 cm in position).
-    criterion : {"bic", "aic"}
-        Model-selection criterion.
-    object_height : float
-        Height of the object frame origin in the base frame: the parameter of the context map
-        (:attr:`context_map`).
-    seed : int
-        Seed of the mixture's initialisation.
-
-    Attributes
-    ----------
-    weights_ : ndarray (R,)
-    means_ : ndarray (R, 7)
-    covariances_ : ndarray (R, 7, 7)
-    n_components_ : int
-    """
-
-    def __init__(
-        self,
-        max_components: int = 8,
-        reg_covar: float = 1e-4,
-        criterion: str = "bic",
-        object_height: float = 0.0,
-        seed: int = 0,
-    ) -> None:
-        self.max_components = max_components
-        self.reg_covar = reg_covar
-        self.criterion = criterion
-        self.object_height = object_height
-        self.seed = seed
-
-    @property
-    def context_map(self) -> PlanarContextMap:
-        """The map ``g`` between the object frame and the base frame (Eq. (15))."""
-        return PlanarContextMap(self.object_height)
-
-    def _check_params(self) -> None:
-        if not isinstance(self.max_components, (int, np.integer)) or self.max_components < 1:
-            raise ValueError(f"max_components must be an integer >= 1, got {self.max_components!r}")
-        if not (isinstance(self.reg_covar, (int, float)) and self.reg_covar > 0):
-            raise ValueError(f"reg_covar must be a positive number, got {self.reg_covar!r}")
-        if self.criterion not in ("bic", "aic"):
-            raise ValueError(f"criterion must be 'bic' or 'aic', got {self.criterion!r}")
-
-    def fit(self, grasp_poses: object, contexts: object) -> GraspPoseGMM:
-        """Fit from base-frame grasp poses ``(N, 7)`` and their contexts ``(N, 3)``."""
-        poses = check_poses(np.atleast_2d(grasp_poses), "grasp_poses")
-        ctx = check_contexts(contexts)
-        if len(ctx) != len(poses):
-            raise ValueError(f"{len(poses)} grasp poses but {len(ctx)} contexts")
-        return self.fit_object_frame(self.context_map.to_object_frame(poses, ctx))
-
-    def fit_object_frame(self, poses: object) -> GraspPoseGMM:
-        """Fit from grasp poses ``(N, 7)`` already expressed in the object frame."""
-        self._check_params()
-        x = check_poses(np.atleast_2d(poses), "grasp poses")
-        if len(x) < 1:
-            raise ValueError("the grasp GMM needs at least one grasp pose")
-        x = align_to_clusters(x)
-        best = fit_gmm(x, self.max_components, self.reg_covar, self.seed, self.criterion)
-        self.weights_ = best.weights_.copy()
-        self.means_ = best.means_.copy()
-        self.covariances_ = best.covariances_.copy()
-        self.n_components_ = int(best.n_components)
-        return self
-
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "means_"):
-            raise ValueError("the grasp GMM is not fitted yet")
-
-    def in_base_frame(self, contexts: object) -> tuple[np.ndarray, np.ndarray]:
-        """Components mapped to the base frame for each context.
-
-        Returns
-        -------
-        means : ndarray, shape (C, R, 7)
-            :math:`\\tilde\\mu^r = A_\\eta \\mu^r + b_\\eta`.
-        covs : ndarray, shape (C, R, 7, 7)
-            :math:`\\tilde\\Sigma^r = A_\\eta \\Sigma^r A_\\eta^T`.
-        """
-        self._check_fitted()
-        a, b = self.context_map.affine(contexts)
-        means = np.einsum("cij,rj->cri", a, self.means_) + b[:, None, :]
-        covs = a[:, None] @ self.covariances_[None] @ np.swapaxes(a, 1, 2)[:, None]
-        return means, covs
-
-    def condition_poses(self, contexts: object) -> tuple[np.ndarray, np.ndarray]:
-        """The via-points of the base-frame ProMPs for each context: :meth:`in_base_frame`."""
-        return self.in_base_frame(contexts)
-
-    def condition_means(self, contexts: object) -> np.ndarray:
-        """The via-points' means alone, ``(C, R, 7)``: :meth:`base_frame_means`."""
-        return self.base_frame_means(contexts)
-
-    def base_frame_means(self, contexts: object) -> np.ndarray:
-        """Component means mapped to the base frame, ``(C, R, 7)`` (no covariances).
-
-        Equal to the first output of :meth:`in_base_frame`, at a fraction of its cost
-        (:meth:`PlanarContextMap.apply_affine`).
-        """
-        self._check_fitted()
-        return self.context_map.apply_affine(self.means_, contexts)
-
-    def to_dict(self) -> dict:
-        """JSON-safe dictionary of parameters and fitted state."""
-        return json_safe(self.to_state())
-
-    def to_state(self) -> dict:
-        """Parameters and fitted state, arrays as arrays (see :mod:`alpromp._state`)."""
-        out = {
-            "params": {
-                "max_components": self.max_components,
-                "reg_covar": self.reg_covar,
-                "criterion": self.criterion,
-                "object_height": self.object_height,
-                "seed": self.seed,
-            }
-        }
-        if hasattr(self, "means_"):
-            out.update(weights=self.weights_, means=self.means_, covariances=self.covariances_)
-        return out
-
-    @classmethod
-    def from_dict(cls, data: dict) -> GraspPoseGMM:
-        """Inverse of :meth:`to_dict`."""
-        gmm = cls(**data["params"])
-        if "means" in data:
-            gmm.weights_ = np.asarray(data["weights"], dtype=float)
-            gmm.means_ = np.asarray(data["means"], dtype=float)
-            gmm.covariances_ = np.asarray(data["covariances"], dtype=float)
-            gmm.n_components_ = len(gmm.weights_)
-        return gmm
-
-
-class StartPoseModel:
-    """The robot's start pose seen from the object frame: the context map of object-frame ProMPs.
-
-    When a library holds trajectories expressed in the object frame (``ActiveLearner(frame=
-    "object")``), the part of the state that depends on the context is not the grasp (the same
-    in every object frame) but the start: the robot starts from a fixed pose :math:`s` in the base
-    frame, which the object at context :math:`\\eta` sees as
-
-    .. math::
-        g_\\eta(s) = {}^0T_{obj}(\\eta)^{-1} \\cdot s = A'_\\eta s + b'_\\eta, \\quad
-        A'_\\eta = \\begin{pmatrix} R_z(\\psi)^T & 0 \\\\ 0 & L(q_\\psi^*) \\end{pmatrix}, \\quad
-        b'_\\eta = (-R_z(\\psi)^T (x, y, h), 0, 0, 0, 0),
-
-    the inverse of the map ``g`` of :class:`PlanarContextMap` (Eq. (15)), again affine in the pose, so
-    that a Gaussian :math:`N(\\mu_s, \\Sigma_s)` over start poses maps exactly to
-    :math:`N(A'\\mu_s + b', A'\\Sigma_s A'^T)`. This is the via-point at phase 0 of an
-    object-frame ProMP, in the role the grasp GMM's components play at the grasp phase for
-    base-frame ProMPs (a mixture of one component).
-
-    Parameters
-    ----------
-    reg_covar : float
-        Added to the diagonal of the start poses' sample covariance (default 1e-6: 1 mm).
-    object_height : float
-        Height of the object frame origin in the base frame: the parameter of the context map
-        (:attr:`context_map`).
-
-    Attributes
-    ----------
-    mean_ : ndarray (7,)
-        Mean start pose in the base frame (quaternions averaged in one hemisphere).
-    covariance_ : ndarray (7, 7)
-    weights_ : ndarray (1,)
-    n_components_ : int
-        Always 1.
-    """
-
-    def __init__(self, reg_covar: float = 1e-6, object_height: float = 0.0) -> None:
-        self.reg_covar = reg_covar
-        self.object_height = object_height
-
-    @property
-    def context_map(self) -> PlanarContextMap:
-        """The map ``g`` between the object frame and the base frame (Eq. (15))."""
-        return PlanarContextMap(self.object_height)
-
-    def fit(self, start_poses: object) -> StartPoseModel:
-        """Fit from the demonstrations' first poses ``(N, 7)`` in the base frame."""
-        if not (isinstance(self.reg_covar, (int, float)) and self.reg_covar > 0):
-            raise ValueError(f"reg_covar must be a positive number, got {self.reg_covar!r}")
-        x = check_poses(np.atleast_2d(start_poses), "start poses")
-        x = align_hemisphere(x, x[0, 3:])
-        mean = x.mean(axis=0)
-        mean[3:] /= np.linalg.norm(mean[3:])
-        centred = x - mean
-        self.mean_ = mean
-        self.covariance_ = centred.T @ centred / len(x) + self.reg_covar * np.eye(7)
-        self.weights_ = np.ones(1)
-        self.n_components_ = 1
-        return self
-
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "mean_"):
-            raise ValueError("the start-pose model is not fitted yet")
-
-    def condition_poses(self, contexts: object) -> tuple[np.ndarray, np.ndarray]:
-        """Start pose in the object frame of each context: means ``(C, 1, 7)``, covs ``(C, 1, 7, 7)``."""
-        self._check_fitted()
-        a, b = self.context_map.affine(contexts)
-        a_inv = np.swapaxes(a, 1, 2)  # both blocks are orthogonal
-        means = np.einsum("cij,cj->ci", a_inv, self.mean_[None] - b)
-        covs = a_inv @ self.covariance_ @ a
-        return means[:, None], covs[:, None]
-
-    def condition_means(self, contexts: object) -> np.ndarray:
-        """The via-points' means alone, ``(C, 1, 7)``."""
-        return self.condition_poses(contexts)[0]

@@ -28,7 +28,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from alpromp.context import PlanarContextMap, format_context
+from alpromp.context_types import get_context_type
 from alpromp.poses import xyzw_to_wxyz
 
 __all__ = [
@@ -255,9 +255,13 @@ def _to_wxyz(poses: np.ndarray, quat_order: str) -> np.ndarray:
     return np.concatenate([poses[:, :3], xyzw_to_wxyz(poses[:, 3:])], axis=1)
 
 
-def parse_context(value: Any, *, source: str = "context", echo: bool = True) -> np.ndarray:
-    """Parse and validate a planar context ``(x, y, yaw)``: :meth:`PlanarContextMap.parse
-    <alpromp.context.PlanarContextMap.parse>` with its errors raised as :class:`DemoFormatError`.
+def parse_context(
+    value: Any, *, source: str = "context", echo: bool = True, context_type: str = "planar"
+) -> np.ndarray:
+    """Parse and validate a context of ``context_type`` (default the planar ``(x, y, yaw)``):
+    :meth:`ContextType.parse <alpromp.context_types.ContextType.parse>` (for the planar type
+    :meth:`PlanarContextMap.parse <alpromp.context.PlanarContextMap.parse>`) with its errors
+    raised as :class:`DemoFormatError`.
 
     Raises
     ------
@@ -266,7 +270,7 @@ def parse_context(value: Any, *, source: str = "context", echo: bool = True) -> 
         ``echo=False`` (for what a file holds) keeps the value out of the message.
     """
     try:
-        return PlanarContextMap.parse(value, source=source, echo=echo)
+        return get_context_type(context_type).parse(value, source=source, echo=echo)
     except ValueError as exc:
         raise DemoFormatError(str(exc)) from None
 
@@ -284,6 +288,7 @@ def validate_demonstration(
     row_name: Callable[[int], str] | None = None,
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
+    context_type: str = "planar",
 ) -> Demonstration:
     """Validate raw arrays and return a :class:`Demonstration` in the package convention.
 
@@ -293,8 +298,8 @@ def validate_demonstration(
         Time stamps in seconds; must be finite and strictly increasing.
     poses : array-like of shape (T, 7)
         Positions and quaternions, quaternion in ``quat_order``.
-    context : array-like of shape (3,), str or None
-        Object context ``(x, y, yaw)``.
+    context : array-like of shape (D,), str or None
+        Object context (planar: ``(x, y, yaw)``), of ``context_type``.
     metadata : mapping or None
         JSON-safe metadata.
     joint_positions : array-like of shape (T, n_joints) or None
@@ -313,6 +318,8 @@ def validate_demonstration(
     quat_tol : float
         Quaternions with ``| ||q|| - 1 | <= quat_tol`` are renormalised; larger deviations
         (and zero quaternions) are rejected.
+    context_type : str
+        The registered type of ``context`` (:mod:`alpromp.context_types`; default ``planar``).
 
     Returns
     -------
@@ -390,7 +397,7 @@ def validate_demonstration(
     fix = drift > 1e-12
     poses[fix, 3:] /= norms[fix, None]
     if context is not None:
-        context = parse_context(context, source=f"{source}: context", echo=False)
+        context = parse_context(context, source=f"{source}: context", echo=False, context_type=context_type)
     meta = check_metadata(metadata, source=source)
     if joint_positions is not None:
         joint_positions = _checked_joint_positions(joint_positions, n, source)
@@ -551,21 +558,24 @@ def check_grasp(
     override: str,
     source: str = "demonstration",
     echo: bool = True,
+    context_type: str = "planar",
 ) -> float:
     """Refuse a grasp farther than ``limit`` from the object of its context.
 
     The grasp is the demonstration's pose at the grasp phase, its last pose (the package's
     convention, see ``docs/architecture.md``); its distance is the horizontal one, in the base
     frame, from the object frame origin that the map ``g`` gives the context
-    (:meth:`~alpromp.context.PlanarContextMap.origins`). The object's height is not checked: the
-    configuration says where the object frame's origin is, not where the table is.
+    (the ``(x, y)`` of :meth:`FrameMap.object_poses <alpromp.context_types.FrameMap.object_poses>`;
+    :meth:`~alpromp.context.PlanarContextMap.origins` for the planar type). The object's height
+    is not checked: the configuration says where the object frame's origin is, not where the
+    table is.
 
     Parameters
     ----------
     grasp : array-like
         The grasp pose (or position): its first three values are x, y, z in metres.
-    context : array-like of shape (3,)
-        The demonstration's context ``(x, y, yaw)``.
+    context : array-like of shape (D,)
+        The demonstration's context (planar: ``(x, y, yaw)``).
     limit : float
         The largest distance allowed (metres); ``inf`` accepts any.
     override : str
@@ -575,6 +585,8 @@ def check_grasp(
     echo : bool
         Whether the message shows the context (one typed by the teacher); the distance found and
         the limit are shown always, nothing else read from a file.
+    context_type : str
+        The registered type of ``context`` (:mod:`alpromp.context_types`).
 
     Returns
     -------
@@ -594,10 +606,11 @@ def check_grasp(
         or not limit >= 0
     ):
         raise ValueError(f"grasp_distance must be a number of metres >= 0 (inf: unchecked), got {limit!r}")
-    origin = PlanarContextMap().origins(context)[0, :2]
+    kind = get_context_type(context_type)
+    origin = kind.context_map().object_poses(context)[0, :2]
     distance = float(np.hypot(*(np.asarray(grasp, dtype=float)[:2] - origin)))
     if distance > limit:
-        at = f" at {format_context(context)}" if echo else ""
+        at = f" at {kind.format(context)}" if echo else ""
         raise GraspDistanceError(
             f"{source}: its grasp (the last pose) lies {distance:.3f} m from the object{at} "
             f"(horizontally), farther than the {limit:.3f} m allowed (grasp_distance); are the "

@@ -37,25 +37,17 @@ frame, and maps the mean back to the base frame.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from alpromp import acquisition, planning
 from alpromp._params import Parameters
 from alpromp._state import json_safe
-from alpromp._validation import check_contexts, check_trajectory_order
+from alpromp._validation import check_trajectory_order
 from alpromp.compat import upgrade_learner_params
-from alpromp.context import (
-    REGION_TOLERANCE,
-    GraspPoseGMM,
-    PlanarContextMap,
-    StartPoseModel,
-    TaskRegion,
-    check_symmetry,
-    fit_gmm,
-    yaw_period,
-)
+from alpromp.context import REGION_TOLERANCE, TaskRegion, check_symmetry, yaw_period
+from alpromp.context_types import BoxRegion, ContextType, region_from_dict, type_of, wrap
 from alpromp.demonstration import DEFAULT_GRASP_DISTANCE, check_grasp, validate_demonstration
 from alpromp.library import AddResult, ProMPLibrary
 from alpromp.planning import PlanCheck
@@ -63,6 +55,7 @@ from alpromp.poses import check_poses, make_continuous, rotation_angle
 from alpromp.promp import ProMP
 from alpromp.strategies import AcquisitionModel, get_strategy
 from alpromp.success import SuccessEstimate, SuccessModel
+from alpromp.via_points import GraspPoseGMM, StartPoseModel, fit_gmm
 
 if TYPE_CHECKING:
     from sklearn.mixture import GaussianMixture
@@ -276,11 +269,11 @@ class ActiveLearner(Parameters):
         """
         p = upgrade_learner_params(params)
         region = p.pop("task_region")
-        return cls(region if isinstance(region, TaskRegion) else TaskRegion.from_dict(region), **p)
+        return cls(region if isinstance(region, TaskRegion | BoxRegion) else region_from_dict(region), **p)
 
     def _validate(self) -> None:
-        if not isinstance(self.task_region, TaskRegion):
-            raise ValueError("task_region must be a TaskRegion")
+        if not isinstance(self.task_region, TaskRegion | BoxRegion):
+            raise ValueError("task_region must be a TaskRegion or a BoxRegion (alpromp.context_types)")
         get_strategy(self.strategy)  # a clear error for an unknown name
         if self.frame not in FRAMES:
             raise ValueError(f"frame must be one of {FRAMES}, got {self.frame!r}")
@@ -298,8 +291,8 @@ class ActiveLearner(Parameters):
             raise ValueError(f"candidates must be 'grid' or 'continuous', got {self.candidates!r}")
         if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        PlanarContextMap(self.object_height)  # a clear error for a bad object_height
-        check_symmetry(self.symmetry)
+        self.context_type.context_map(self.object_height)  # a clear error for a bad object_height
+        self.task_region.canonical_region(check_symmetry(self.symmetry))  # symmetry needs a heading
         for name, low in (("n_initial", 1), ("n_yaw", 1), ("n_dense", 1), ("n_refine", 1)):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < low:
@@ -338,7 +331,7 @@ class ActiveLearner(Parameters):
         self.grasp_poses_: list[np.ndarray] = []
         self.durations_: list[float] = []
         self.infeasible_: list[np.ndarray] = []
-        self.outcomes_: list[np.ndarray] = []  # practice trials: x, y, yaw, passed, success
+        self.outcomes_: list[np.ndarray] = []  # practice trials: the context, passed, success
         self._negative_fit: GaussianMixture | None = None  # see negative_model_
         self.grid_ = self.task_region.grid(self.grid_step, self.n_yaw, self.symmetry)
         self.available_ = np.ones(len(self.grid_), dtype=bool)
@@ -347,8 +340,15 @@ class ActiveLearner(Parameters):
         anchor = {"quaternion_anchor": "end"} if self.frame == "object" else {}
         return ProMPLibrary(**{"seed": self.seed, **anchor, **(self.library_params or {})})
 
+    def _type_params(self) -> dict:
+        """The via-point models' ``context_type`` (left out for the paper's planar one)."""
+        name = self.context_type.name
+        return {} if name == "planar" else {"context_type": name}
+
     def _start_model(self, start_poses: list[np.ndarray]) -> StartPoseModel:
-        return StartPoseModel(object_height=self.object_height).fit(np.array(start_poses))
+        return StartPoseModel(object_height=self.object_height, **self._type_params()).fit(
+            np.array(start_poses)
+        )
 
     def _via_point_model(self) -> tuple[GraspPoseGMM | StartPoseModel, float]:
         """The via-point model of the library's ProMPs and its phase (see the module docstring)."""
@@ -362,13 +362,24 @@ class ActiveLearner(Parameters):
         return make_continuous(self.context_map.to_object_frame(poses, context[None]))
 
     def _grasp_model(self) -> GraspPoseGMM:
-        params = {"seed": self.seed, **(self.grasp_params or {}), "object_height": self.object_height}
+        params = {
+            "seed": self.seed,
+            **(self.grasp_params or {}),
+            "object_height": self.object_height,
+            **self._type_params(),
+        }
         return GraspPoseGMM(**params)
 
     @property
-    def context_map(self) -> PlanarContextMap:
-        """The map ``g`` of the object frames (Eq. (15)) at this learner's ``object_height``."""
-        return PlanarContextMap(self.object_height)
+    def context_type(self) -> ContextType:
+        """The :class:`~alpromp.context_types.ContextType` of the task region's contexts."""
+        return type_of(self.task_region)
+
+    @property
+    def context_map(self) -> Any:
+        """The map ``g`` of the object frames (Eq. (15)) at this learner's ``object_height``
+        (:class:`~alpromp.context.PlanarContextMap` for the planar type)."""
+        return self.context_type.context_map(self.object_height)
 
     @property
     def n_demos(self) -> int:
@@ -417,7 +428,13 @@ class ActiveLearner(Parameters):
         demo = validate_demonstration(times, poses, source="demonstration")
         poses, t = check_poses(demo.poses), demo.times  # unit quaternions, as ever (same bits)
         limit = DEFAULT_GRASP_DISTANCE if grasp_distance is None else grasp_distance
-        check_grasp(poses[-1], ctx[0], limit, override="pass grasp_distance=math.inf to add it anyway")
+        check_grasp(
+            poses[-1],
+            ctx[0],
+            limit,
+            override="pass grasp_distance=math.inf to add it anyway",
+            context_type=self.context_type.name,
+        )
         # fit everything that can fail before changing any state; the grasp GMM only where a
         # plan or a strategy needs it, else when first asked for (see grasp_model_)
         grasp_model = None
@@ -470,16 +487,21 @@ class ActiveLearner(Parameters):
         infeasible labels (feasible or not), demonstrations and the check's verdicts on practice
         plans (the check passes or not), and the outcomes of practice plans that passed."""
         self._ensure_state()
-        outcomes = np.array(self.outcomes_, dtype=float).reshape(-1, 5)
+        d = self.task_region.dim
+        outcomes = np.array(self.outcomes_, dtype=float).reshape(-1, d + 2)
         demos, infeasible = (
-            np.array(c, dtype=float).reshape(-1, 3) for c in (self.contexts_, self.infeasible_)
+            np.array(c, dtype=float).reshape(-1, d) for c in (self.contexts_, self.infeasible_)
         )
-        executed = outcomes[:, 3] == 1.0
-        params = {"yaw_period": yaw_period(self.symmetry), **(self.success_params or {})}
+        executed = outcomes[:, d] == 1.0
+        params = {
+            "yaw_period": yaw_period(self.symmetry),
+            **self._type_params(),
+            **(self.success_params or {}),
+        }
         return SuccessModel(**params).fit(
             (np.vstack([demos, infeasible]), np.r_[np.ones(len(demos)), np.zeros(len(infeasible))]),
-            (np.vstack([demos, outcomes[:, :3]]), np.r_[np.ones(len(demos)), outcomes[:, 3]]),
-            (outcomes[executed, :3], outcomes[executed, 4]),
+            (np.vstack([demos, outcomes[:, :d]]), np.r_[np.ones(len(demos)), outcomes[:, d]]),
+            (outcomes[executed, :d], outcomes[executed, d + 1]),
         )
 
     def teachable_failure(self, contexts: object) -> np.ndarray:
@@ -534,14 +556,25 @@ class ActiveLearner(Parameters):
         """One finite context ``(1, 3)``, canonical (:meth:`canonical`; for ``symmetry=1`` its yaw
         as given: the region and the grid take yaw modulo 2 pi), in the task region unless
         ``allow_outside``."""
-        ctx = check_contexts(context, "context")
+        ctx = self.context_type.check(context, "context")
         if len(ctx) != 1:
             raise ValueError(f"{method} takes exactly one context")
-        PlanarContextMap.check_radians(float(ctx[0, 2]))
+        self._check_radians(ctx[0])
         ctx = self.canonical(ctx)
         if not allow_outside:
             self.task_region.check(ctx, REGION_TOLERANCE)
         return ctx
+
+    def _check_radians(self, context: np.ndarray) -> None:
+        """Refuse an angle beyond 2 pi (almost surely degrees), naming its dimension."""
+        kind = self.context_type
+        for name, unit, value in zip(kind.dimensions, kind.units, context, strict=True):
+            if unit == "rad" and abs(value) > 2 * np.pi + 1e-9:
+                word = "the yaw" if name == "yaw" else name
+                raise ValueError(
+                    f"context: {word} is beyond 2 pi; {name} is in radians: is it in degrees? "
+                    f"({value:g} degrees are {np.radians(value):.4g} rad)"
+                )
 
     @property
     def _uses_grasp_model(self) -> bool:
@@ -580,14 +613,20 @@ class ActiveLearner(Parameters):
         typed back from a printed proposal, or placed by hand, still counts), yaw compared modulo
         the symmetry's period :math:`2\\pi / n`."""
         diff = np.abs(self.grid_ - context)
-        period = yaw_period(self.symmetry)
-        diff[:, 2] = np.abs(PlanarContextMap.wrap_yaw(self.grid_[:, 2] - context[2], period))
-        yaw_cell = np.ptp(self.task_region.canonical_yaw_range(self.symmetry)) / self.n_yaw
-        near = (
-            (diff[:, 0] <= self.grid_step / 4)
-            & (diff[:, 1] <= self.grid_step / 4)
-            & (diff[:, 2] <= yaw_cell / 4)
-        )
+        region = self._candidate_region
+        near = np.ones(len(diff), dtype=bool)
+        for i, (unit, period) in enumerate(
+            zip(self.context_type.units, self.task_region.canonical_periods(self.symmetry), strict=True)
+        ):
+            if unit == "m":
+                near &= diff[:, i] <= self.grid_step / 4
+                continue
+            if i == self.context_type.heading:
+                period = yaw_period(self.symmetry)
+            if period is not None:
+                diff[:, i] = np.abs(wrap(self.grid_[:, i] - context[i], period))
+            angle_cell = (region.high[i] - region.low[i]) / self.n_yaw
+            near &= diff[:, i] <= angle_cell / 4
         self.available_ &= ~near
 
     # ------------------------------------------------------------------ utilities
@@ -707,22 +746,17 @@ class ActiveLearner(Parameters):
         top = acquisition.select(u, n_best)
         best, best_u = dense[top], u[top]
         region = self._candidate_region
-        scale = np.array(
-            [
-                0.25 * (region.x[1] - region.x[0]),
-                0.25 * (region.y[1] - region.y[0]),
-                0.25 * (region.yaw[1] - region.yaw[0]),
-            ]
-        )
+        d = region.dim
+        scale = 0.25 * (np.array(region.high) - np.array(region.low))
         n_moves = 16
         for _ in range(6):
             scale = scale / 2.0
-            moves = best[:, None, :] + rng.normal(size=(n_best, n_moves, 3)) * scale
-            moves = self.canonical(region.project(moves.reshape(-1, 3)))
+            moves = best[:, None, :] + rng.normal(size=(n_best, n_moves, d)) * scale
+            moves = self.canonical(region.project(moves.reshape(-1, d)))
             mu = self.utilities(moves).reshape(n_best, n_moves)
             top = np.argmax(mu, axis=1)
             better = mu[np.arange(n_best), top] > best_u
-            best[better] = moves.reshape(n_best, n_moves, 3)[better, top[better]]
+            best[better] = moves.reshape(n_best, n_moves, d)[better, top[better]]
             best_u[better] = mu[better, top[better]]
         if self.batch_selection == "top_k":
             return best[acquisition.select(best_u, k)]
@@ -735,14 +769,14 @@ class ActiveLearner(Parameters):
     ) -> np.ndarray:
         """:func:`~alpromp.acquisition.select_spread` of ``k`` of ``pool``, away from the
         infeasible labels (ties: ``rng``)."""
-        avoid = np.array(self.infeasible_, dtype=float).reshape(-1, 3)
+        avoid = np.array(self.infeasible_, dtype=float).reshape(-1, self.task_region.dim)
         region = self._candidate_region
         scales = acquisition.context_length_scales(region)
-        periodic = self.task_region.canonical_period(self.symmetry) or False
-        return acquisition.select_spread(u, pool, k, scales, avoid, rng, periodic)
+        periods = self.task_region.canonical_periods(self.symmetry)
+        return acquisition.select_spread(u, pool, k, scales, avoid, rng, periods)
 
     @property
-    def _candidate_region(self) -> TaskRegion:
+    def _candidate_region(self) -> TaskRegion | BoxRegion:
         """Where proposals lie: the task region's canonical contexts (:meth:`canonical`)."""
         return self.task_region.canonical_region(self.symmetry)
 
@@ -816,7 +850,7 @@ class ActiveLearner(Parameters):
         if self.n_demos == 0:
             raise ValueError("no demonstrations yet: nothing to plan with")
         planning.check_max_tries(max_tries)
-        ctx = check_contexts(context, "context")
+        ctx = self.context_type.check(context, "context")
         if len(ctx) != 1:
             raise ValueError("plan takes exactly one context")
         ctx = self.canonical(ctx)
@@ -846,7 +880,9 @@ class ActiveLearner(Parameters):
         least among the ``symmetry`` equivalent object frames (see :meth:`plan`)."""
         plans = []
         for k in range(self.symmetry):
-            turned = ctx + [0.0, 0.0, k * yaw_period(self.symmetry)]
+            turned = ctx.copy()
+            if k:
+                turned[:, self.context_type.heading] += k * yaw_period(self.symmetry)
             match = planning.condition_match(self.library_, model, turned, pair, phase)
             plans.append(self._plan_from(match, turned, rate_hz, rank))
         turns = [float(rotation_angle(p.poses[0, 3:], p.poses[-1, 3:])) for p in plans]
@@ -883,12 +919,12 @@ class ActiveLearner(Parameters):
         return {
             "params": self.get_params(),
             "library": self.library_.to_state(),
-            "contexts": np.array(self.contexts_, dtype=float).reshape(-1, 3),
+            "contexts": np.array(self.contexts_, dtype=float).reshape(-1, self.task_region.dim),
             "grasp_poses": np.array(self.grasp_poses_, dtype=float).reshape(-1, 7),
             "start_poses": np.array(self.start_poses_, dtype=float).reshape(-1, 7),
             "durations": [float(d) for d in self.durations_],
-            "infeasible": np.array(self.infeasible_, dtype=float).reshape(-1, 3),
-            "outcomes": np.array(self.outcomes_, dtype=float).reshape(-1, 5),
+            "infeasible": np.array(self.infeasible_, dtype=float).reshape(-1, self.task_region.dim),
+            "outcomes": np.array(self.outcomes_, dtype=float).reshape(-1, self.task_region.dim + 2),
             "grasp_model": None if self._grasp_fit is None else self._grasp_fit.to_state(),
             "available": self.available_,
         }

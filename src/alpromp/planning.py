@@ -155,7 +155,7 @@ def ranked_matches(
     the classes' Gaussian normalisers are taken as equal, so that a ProMP with one
     demonstration needs a clearly smaller distance to win over a well-supported one.
     """
-    ctx = check_contexts(context, "context")
+    ctx = check_contexts(context, "context", dim=None)
     if len(ctx) != 1:
         raise ValueError("ranked_matches takes exactly one context")
     d = mahalanobis_distances(library, via_point_model, ctx, via_point_phase)[0]
@@ -179,7 +179,7 @@ def condition_match(
     """ProMP ``j`` of a ranked ``(j, r, distance)`` pair conditioned on component ``r``."""
     from scipy.special import chdtrc  # the chi-square tail (as scipy.stats computes it), imported late
 
-    ctx = check_contexts(context, "context")
+    ctx = check_contexts(context, "context", dim=None)
     j, r, dist = pair
     marg_mean = library.promps_[j].marginal_at(via_point_phase)[0]
     means, covs = via_point_model.condition_poses(ctx)

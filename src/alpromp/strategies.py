@@ -59,6 +59,7 @@ import numpy as np
 from alpromp import acquisition
 from alpromp._validation import check_contexts
 from alpromp.context import TaskRegion
+from alpromp.context_types import type_of
 from alpromp.library import ProMPLibrary
 
 __all__ = [
@@ -256,10 +257,13 @@ class _CoverageMahalanobis(Strategy):
     def utilities(self, model: AcquisitionModel, contexts: np.ndarray) -> np.ndarray:
         region = _learner_part(self, model, "region", "task region")
         ell = acquisition.context_length_scales(region, COVERAGE_FRACTION)
-        n_yaw = int(np.ceil(1.0 / COVERAGE_FRACTION - 1e-9)) + (0 if region.full_yaw else 1)
-        reference = region.grid(min(ell[0], ell[1]), n_yaw)
+        kind = type_of(region)
+        angles = [i for i, u in enumerate(kind.units) if u == "rad"]
+        wraps = all(region.periods[i] is not None for i in angles)
+        n_yaw = int(np.ceil(1.0 / COVERAGE_FRACTION - 1e-9)) + (0 if wraps else 1)
+        reference = region.grid(min(ell[i] for i, u in enumerate(kind.units) if u == "m"), n_yaw)
         uncovered = np.maximum(model.greatest_mahalanobis(reference) - acquisition.COVERAGE_RADIUS, 0.0)
-        kernel = np.exp(-0.5 * acquisition.scaled_sq_distances(contexts, reference, ell, region.full_yaw))
+        kernel = np.exp(-0.5 * acquisition.scaled_sq_distances(contexts, reference, ell, region.periods))
         return kernel @ uncovered / len(reference)
 
 
@@ -328,7 +332,7 @@ def utilities(
     (:meth:`~alpromp.learner.ActiveLearner.utilities`) at canonical contexts.
     """
     chosen = get_strategy(strategy)
-    ctx = check_contexts(contexts)
+    ctx = check_contexts(contexts, dim=None)
     model = AcquisitionModel(
         library,
         via_point_model,
@@ -364,7 +368,7 @@ def query(
     Ties are broken by candidate order. With ``return_utilities`` the utilities of all
     candidates are returned as well.
     """
-    ctx = check_contexts(candidates, "candidates")
+    ctx = check_contexts(candidates, "candidates", dim=None)
     if not 1 <= int(batch_size) <= len(ctx):
         raise ValueError(f"batch_size must be between 1 and {len(ctx)}, got {batch_size}")
     u = utilities(

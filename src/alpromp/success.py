@@ -58,6 +58,7 @@ from statistics import NormalDist
 import numpy as np
 
 from alpromp.context import PlanarContextMap
+from alpromp.context_types import get_context_type
 
 __all__ = ["SuccessEstimate", "SuccessModel", "calibration_error", "reliability"]
 
@@ -115,6 +116,10 @@ class SuccessModel:
     yaw_period : float
         Period (rad) of yaw differences in the kernel: :math:`2\\pi`, or :math:`2\\pi / n` for an
         object of symmetry ``n`` (:func:`~alpromp.context.yaw_period`).
+    context_type : str
+        The registered type of the contexts (:mod:`alpromp.context_types`; default the paper's
+        ``planar``): positions take ``length_xy``, angles ``length_yaw``; the heading wraps with
+        ``yaw_period``, any other angle with its type's period, if it has one.
 
     Attributes
     ----------
@@ -135,6 +140,7 @@ class SuccessModel:
         physical_prior: float = 0.95,
         prior_strength: float = 2.0,
         yaw_period: float = 2.0 * np.pi,
+        context_type: str = "planar",
     ) -> None:
         self.length_xy = length_xy
         self.length_yaw = length_yaw
@@ -143,6 +149,7 @@ class SuccessModel:
         self.physical_prior = physical_prior
         self.prior_strength = prior_strength
         self.yaw_period = yaw_period
+        self.context_type = context_type
 
     def _validate(self) -> None:
         for name in ("length_xy", "length_yaw", "prior_strength", "yaw_period"):
@@ -153,6 +160,11 @@ class SuccessModel:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and 0.0 < value < 1.0):
                 raise ValueError(f"{name} must lie strictly between 0 and 1, got {value!r}")
+        get_context_type(self.context_type)  # a clear error for an unknown type
+
+    @property
+    def _dim(self) -> int:
+        return get_context_type(self.context_type).dim
 
     def fit(
         self,
@@ -170,7 +182,7 @@ class SuccessModel:
         self._validate()
         pairs = {"feasible": feasible, "check": check, "outcome": outcome}
         for name, (contexts, labels) in pairs.items():
-            c = np.asarray(contexts, dtype=float).reshape(-1, 3)
+            c = np.asarray(contexts, dtype=float).reshape(-1, self._dim)
             y = np.asarray(labels, dtype=float).reshape(-1)
             if len(c) != len(y):
                 raise ValueError(f"{name}: {len(c)} contexts but {len(y)} labels")
@@ -182,9 +194,16 @@ class SuccessModel:
 
     def _kernel(self, contexts: np.ndarray, evidence: np.ndarray) -> np.ndarray:
         """``k(eta, eta_i)`` ``(C, n)``, see the module docstring."""
-        d_xy = contexts[:, None, :2] - evidence[None, :, :2]
-        d_yaw = PlanarContextMap.wrap_yaw(contexts[:, None, 2] - evidence[None, :, 2], self.yaw_period)
-        z2 = np.einsum("cni,cni->cn", d_xy, d_xy) / self.length_xy**2 + d_yaw**2 / self.length_yaw**2
+        kind = get_context_type(self.context_type)
+        positions = [i for i, unit in enumerate(kind.units) if unit == "m"]
+        d_xy = contexts[:, None, positions] - evidence[None, :, positions]
+        z2 = np.einsum("cni,cni->cn", d_xy, d_xy) / self.length_xy**2
+        for i, unit in enumerate(kind.units):
+            if unit == "rad":
+                period = self.yaw_period if i == kind.heading else kind.periods[i]
+                d = contexts[:, None, i] - evidence[None, :, i]
+                d = d if period is None else PlanarContextMap.wrap_yaw(d, period)
+                z2 = z2 + d**2 / self.length_yaw**2
         return np.exp(-0.5 * z2)
 
     def _beta(self, contexts: np.ndarray, factor: str) -> tuple[np.ndarray, np.ndarray]:
@@ -206,7 +225,7 @@ class SuccessModel:
         return a, b
 
     def _mean(self, contexts: np.ndarray, factor: str) -> np.ndarray:
-        a, b = self._beta(np.asarray(contexts, dtype=float).reshape(-1, 3), factor)
+        a, b = self._beta(np.asarray(contexts, dtype=float).reshape(-1, self._dim), factor)
         return a / (a + b)
 
     def feasible(self, contexts: np.ndarray) -> np.ndarray:
@@ -224,13 +243,13 @@ class SuccessModel:
     def teachable_failure(self, contexts: np.ndarray) -> np.ndarray:
         """``f (1 - r)``: the chance that the pose is feasible and the check refuses the plan there,
         ``(C,)``."""
-        c = np.asarray(contexts, dtype=float).reshape(-1, 3)
+        c = np.asarray(contexts, dtype=float).reshape(-1, self._dim)
         return self.feasible(c) * (1.0 - self.passes_check(c))
 
     def predict(self, contexts: np.ndarray, passed: np.ndarray | None = None) -> np.ndarray:
         """``p(success | eta)`` ``(C,)``; ``passed`` (``(C,)`` bools): the check's known verdicts
         on the plans at ``contexts``, which then replace ``f r``."""
-        return self._predict(np.asarray(contexts, dtype=float).reshape(-1, 3), passed)[0]
+        return self._predict(np.asarray(contexts, dtype=float).reshape(-1, self._dim), passed)[0]
 
     def _predict(self, c: np.ndarray, passed: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`predict` and the fewest effective observations (``a + b``) of its factors."""
@@ -257,7 +276,7 @@ class SuccessModel:
         """
         if not 0.0 < level < 1.0:
             raise ValueError(f"level must lie strictly between 0 and 1, got {level!r}")
-        c = np.asarray(contexts, dtype=float).reshape(-1, 3)
+        c = np.asarray(contexts, dtype=float).reshape(-1, self._dim)
         if len(c) == 0:
             raise ValueError("no contexts to estimate the success over")
         p, n_eff = self._predict(c, passed)
