@@ -21,6 +21,7 @@ from typing import Any
 
 from alpromp._validation import parse_angle
 from alpromp.compat import upgrade_config
+from alpromp.context_types import context_type_names, get_context_type
 from alpromp.errors import SessionError
 
 __all__ = ["DEFAULT_SNAPSHOT_EVERY", "SESSION_KEYS", "learner_kwargs_from_config", "load_config"]
@@ -132,7 +133,10 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     ----------
     config : mapping
         ``region`` (mapping with ``x``, ``y`` and optionally ``yaw``, each ``[lo, hi]``;
-        numbers or expressions like ``-pi``), ``strategy`` (a name of :mod:`alpromp.strategies`),
+        numbers or expressions like ``-pi``; for another context type a bound per dimension,
+        a periodic one optional), ``context`` (``{type: NAME, region: {...}}``: the registered
+        context type of :mod:`alpromp.context_types`, default ``planar``, and optionally its
+        region there instead of at the top level), ``strategy`` (a name of :mod:`alpromp.strategies`),
         ``seed``, ``object_height``, ``n_initial`` and any other learner parameter at the top
         level or under ``hyper``;
         session options ``name``, ``description``, ``snapshot_every``, ``footprint`` (the
@@ -148,7 +152,8 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     Returns
     -------
     learner_kwargs : dict
-        Keyword arguments for the learner; ``region`` is a plain dict of ``(lo, hi)`` tuples.
+        Keyword arguments for the learner; ``region`` is a plain dict of ``(lo, hi)`` tuples
+        (planar), or ``{"type": NAME, "bounds": {...}}`` for another context type.
         A configuration of an earlier version (``task_region`` for ``region``) is read in
         today's spelling (:func:`alpromp.compat.upgrade_config`).
     options : dict
@@ -168,30 +173,15 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     kwargs = {**config, **hyper}
     if "stop" in kwargs:
         kwargs.update(_stop(kwargs.pop("stop")))
+    kind = _context_type(kwargs)
     if "region" not in kwargs:
-        raise SessionError("config: 'region' (the task region x, y, yaw) is required")
+        what = "x, y, yaw" if kind.name == "planar" else ", ".join(kind.dimensions)
+        raise SessionError(f"config: 'region' (the task region {what}) is required")
     region = kwargs["region"]
-    if not isinstance(region, Mapping):
-        raise SessionError("config: 'region' must be a mapping with keys x, y and yaw")
-    clean = {}
-    for key in region:
-        if key not in ("x", "y", "yaw"):
-            close = difflib.get_close_matches(str(key), ["x", "y", "yaw"], n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise SessionError(f"config: unknown region key {key!r} (the keys are x, y and yaw){hint}")
-    for key, bounds in region.items():
-        try:
-            lo, hi = (_number(b, f"config: region.{key}") for b in bounds)
-        except (TypeError, ValueError) as exc:
-            msg = str(exc) if "region" in str(exc) else f"config: region.{key} must be [lo, hi]"
-            raise SessionError(msg) from None
-        if not lo < hi:
-            raise SessionError(f"config: region.{key} must have lo < hi, got [{lo}, {hi}]")
-        clean[str(key)] = (lo, hi)
-    for key in ("x", "y"):
-        if key not in clean:
-            raise SessionError(f"config: region.{key} is required")
-    kwargs["region"] = clean
+    if kind.name == "planar":
+        kwargs["region"] = _planar_region(region)
+    else:
+        kwargs["region"] = {"type": kind.name, "bounds": _bounds(region, kind)}
     snapshot_every = options.get("snapshot_every", DEFAULT_SNAPSHOT_EVERY)
     if not isinstance(snapshot_every, int) or isinstance(snapshot_every, bool) or (snapshot_every < 0):
         raise SessionError("config: snapshot_every must be a non-negative integer (0: off)")
@@ -205,6 +195,81 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
     if options.get("grasp_distance") is not None:
         options["grasp_distance"] = _grasp_distance(options["grasp_distance"])
     return kwargs, options
+
+
+def _context_type(kwargs: dict[str, Any]) -> Any:
+    """The ``context`` option (``{type: planar-height, region: {...}}``) taken out of ``kwargs``:
+    its context type (planar without one); its region, if given there, becomes ``region``."""
+    context = kwargs.pop("context", None)
+    if context is None:
+        return get_context_type("planar")
+    msg = "config: context must be a mapping such as {type: planar-height, region: {x: [..], ...}}"
+    if not isinstance(context, Mapping):
+        raise SessionError(msg)
+    unknown = sorted(set(context) - {"type", "region"})
+    if unknown:
+        raise SessionError(f"config: unknown context key(s) {unknown} (the keys are type and region)")
+    name = context.get("type", "planar")
+    if name not in context_type_names():
+        close = difflib.get_close_matches(str(name), list(context_type_names()), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise SessionError(
+            f"config: unknown context type {name!r}{hint} (registered: {', '.join(context_type_names())}; "
+            "a type of your own must be registered, with alpromp.context_types.register_context_type, "
+            "in the program that opens the session)"
+        )
+    if "region" in context:
+        if "region" in kwargs:
+            raise SessionError("config: the region is given twice (region and context.region)")
+        kwargs["region"] = context["region"]
+    return get_context_type(name)
+
+
+def _bound(key: str, bounds: Any) -> tuple[float, float]:
+    """One region bound ``[lo, hi]`` checked."""
+    try:
+        lo, hi = (_number(b, f"config: region.{key}") for b in bounds)
+    except (TypeError, ValueError) as exc:
+        msg = str(exc) if "region" in str(exc) else f"config: region.{key} must be [lo, hi]"
+        raise SessionError(msg) from None
+    if not lo < hi:
+        raise SessionError(f"config: region.{key} must have lo < hi, got [{lo}, {hi}]")
+    return (lo, hi)
+
+
+def _unknown_keys(region: Mapping, keys: tuple[str, ...]) -> None:
+    words = f"{', '.join(keys[:-1])} and {keys[-1]}"
+    for key in region:
+        if key not in keys:
+            close = difflib.get_close_matches(str(key), list(keys), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise SessionError(f"config: unknown region key {key!r} (the keys are {words}){hint}")
+
+
+def _planar_region(region: Any) -> dict[str, tuple[float, float]]:
+    """The planar region ``{x, y[, yaw]}`` checked, as given."""
+    if not isinstance(region, Mapping):
+        raise SessionError("config: 'region' must be a mapping with keys x, y and yaw")
+    _unknown_keys(region, ("x", "y", "yaw"))
+    clean = {str(key): _bound(key, bounds) for key, bounds in region.items()}
+    for key in ("x", "y"):
+        if key not in clean:
+            raise SessionError(f"config: region.{key} is required")
+    return clean
+
+
+def _bounds(region: Any, kind: Any) -> dict[str, tuple[float, float]]:
+    """The region of a context type ``kind`` checked: a bound per dimension (a periodic one may
+    be left out: all of its values)."""
+    if not isinstance(region, Mapping):
+        raise SessionError(f"config: 'region' must be a mapping with keys {', '.join(kind.dimensions)}")
+    _unknown_keys(region, kind.dimensions)
+    clean = {str(key): _bound(key, bounds) for key, bounds in region.items()}
+    try:
+        kind.region(clean)
+    except ValueError as exc:
+        raise SessionError(f"config: region: {exc}") from None
+    return clean
 
 
 #: The keys of ``stop:`` and the learner parameters they set.

@@ -11,7 +11,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from alpromp.context import format_context
+from alpromp.context_types import ContextType, get_context_type
 
 __all__ = [
     "format_region_success",
@@ -64,12 +64,13 @@ def stop_rules(learner_params: Mapping[str, Any]) -> str:
     )
 
 
-def plan_summary(plan: Any, context: Any) -> str:
+def plan_summary(plan: Any, context: Any, context_type: ContextType | str = "planar") -> str:
     """One line on a plan (``times``, ``confidence``, ``promp_index``, ``component`` and, where
-    it has one, ``p_success``) for ``context``, as ``session plan`` and the page print it."""
+    it has one, ``p_success``) for ``context`` (of ``context_type``), as ``session plan`` and the
+    page print it."""
     duration = float(plan.times[-1] - plan.times[0])
     return (
-        f"plan for {format_context(context)}: ProMP {int(plan.promp_index)} "
+        f"plan for {get_context_type(context_type).format(context)}: ProMP {int(plan.promp_index)} "
         f"(component {int(plan.component)}), confidence {float(plan.confidence):.3g}, "
         f"predicted success {format_success(getattr(plan, 'p_success', None))}, "
         f"{len(plan.times)} samples over {duration:.3g} s"

@@ -109,6 +109,7 @@ from alpromp import rosbag
 from alpromp._state import read_npy_header
 from alpromp._validation import parse_number
 from alpromp.compat import is_flat_npz, old_hdf5_infeasible
+from alpromp.context_types import get_context_type
 from alpromp.demonstration import (
     COLUMNS,
     DEFAULT_GRASP_DISTANCE,
@@ -223,10 +224,11 @@ def _atomic_output(path: Path, suffix: str = "") -> Iterator[Path]:
 
 
 def _infeasible_array(contexts: Any) -> np.ndarray | None:
-    """Infeasible contexts as an ``(n, 3)`` array, or ``None`` when there are none."""
+    """Infeasible contexts as an ``(n, D)`` array (one context: a row), or ``None`` when there are
+    none."""
     if contexts is None or not len(contexts):
         return None
-    return np.asarray(contexts, dtype=float).reshape(-1, 3)
+    return np.atleast_2d(np.asarray(contexts, dtype=float))
 
 
 def check_regular_file(path: Path) -> None:
@@ -290,6 +292,7 @@ def read_csv(
     quat_order: str | None = None,
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
+    context_type: str = "planar",
 ) -> Demonstration:
     """Read one demonstration from a CSV file (format in the module docstring).
 
@@ -304,6 +307,9 @@ def read_csv(
         Minimum number of samples.
     quat_tol : float
         Renormalisation tolerance, see :func:`validate_demonstration`.
+    context_type : str
+        The registered type of the file's contexts (:mod:`alpromp.context_types`; default the
+        paper's ``planar``): how a context is parsed and checked.
 
     Returns
     -------
@@ -318,7 +324,8 @@ def read_csv(
     path, quat_order, source = _reader_setup(path, quat_order)
     try:
         with open(path, encoding="utf-8-sig") as f:  # line by line: memory bounded by the limits
-            return _parse_csv(_bounded_lines(f, source), source, quat_order, min_length, quat_tol)
+            lines = _bounded_lines(f, source)
+            return _parse_csv(lines, source, quat_order, min_length, quat_tol, context_type)
     except FileNotFoundError:
         raise DemoFormatError(f"{source}: no such file") from None
     except UnicodeDecodeError:
@@ -337,7 +344,12 @@ def _bounded_lines(f: Any, source: str) -> Iterator[str]:
 
 
 def _parse_csv(
-    lines: Iterable[str], source: str, quat_order: str | None, min_length: int, quat_tol: float
+    lines: Iterable[str],
+    source: str,
+    quat_order: str | None,
+    min_length: int,
+    quat_tol: float,
+    context_type: str = "planar",
 ) -> Demonstration:
     context = None
     metadata: dict[str, Any] = {}
@@ -356,7 +368,9 @@ def _parse_csv(
             if not sep:
                 continue
             if key == "context":
-                context = parse_context(value.strip(), source=f"{source}, line {lineno}", echo=False)
+                context = parse_context(
+                    value.strip(), source=f"{source}, line {lineno}", echo=False, context_type=context_type
+                )
             elif key == "metadata":
                 metadata = parse_metadata(value, source=f"{source}, line {lineno}")
             continue
@@ -402,6 +416,7 @@ def _parse_csv(
         row_name=lambda i: f"line {linenos[i]}",
         min_length=min_length,
         quat_tol=quat_tol,
+        context_type=context_type,
     )
 
 
@@ -474,6 +489,7 @@ def _demo_from_mapping(
     quat_order: str | None,
     min_length: int,
     quat_tol: float,
+    context_type: str = "planar",
 ) -> Demonstration:
     tkey = "times" if has("times") else ("time" if has("time") else None)
     if tkey is None or not has("poses"):
@@ -506,6 +522,7 @@ def _demo_from_mapping(
         source=source,
         min_length=min_length,
         quat_tol=quat_tol,
+        context_type=context_type,
     )
 
 
@@ -561,14 +578,15 @@ def read_npz(
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
     max_demos: int | None = None,
+    context_type: str = "planar",
 ) -> list[Demonstration]:
     """Read the demonstrations of a ``.npz`` archive (layout in the module docstring).
 
     Reads the layout :func:`write_npz` writes and the flat one-demonstration layout that
     earlier versions wrote for a single demonstration (``times``, ``poses``, ... at the top
     level). ``quat_order`` is needed only when the file does not record its quaternion order;
-    ``min_length`` and ``quat_tol`` are those of :func:`validate_demonstration`. Returns a list
-    of :class:`Demonstration`; raises :class:`DemoFormatError` if the file is not a valid
+    ``min_length``, ``quat_tol`` and ``context_type`` are those of :func:`validate_demonstration`.
+    Returns a list of :class:`Demonstration`; raises :class:`DemoFormatError` if the file is not a valid
     archive or a demonstration fails validation. Before any array is read, every member's
     declared size and ``.npy`` header (shape and type) are checked against the limits, and a
     file with more than ``max_demos`` demonstrations is refused.
@@ -582,7 +600,7 @@ def read_npz(
         archive = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError, zipfile.BadZipFile):
         raise DemoFormatError(f"{source}: not a readable .npz archive, truncated or corrupt") from None
-    opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
+    opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol, context_type=context_type)
     with archive:
         keys = set(archive.files)
 
@@ -784,12 +802,13 @@ def read_hdf5(
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
     max_demos: int | None = None,
+    context_type: str = "planar",
 ) -> list[Demonstration]:
     """Read demonstrations from an HDF5 file (layout in the module docstring).
 
     ``quat_order`` is needed only when a ``poses`` dataset has no ``quat_order`` attribute;
-    ``min_length`` and ``quat_tol`` are those of :func:`validate_demonstration`; a file with
-    more than ``max_demos`` groups is refused before any is read. Returns a list of
+    ``min_length``, ``quat_tol`` and ``context_type`` are those of :func:`validate_demonstration`;
+    a file with more than ``max_demos`` groups is refused before any is read. Returns a list of
     :class:`Demonstration` ordered by group name; raises :class:`DemoFormatError` if the file
     is not HDF5, has no demonstration groups, or a demonstration fails validation.
 
@@ -803,7 +822,7 @@ def read_hdf5(
     path, quat_order, source = _reader_setup(path, quat_order)
     f = _open_hdf5(path, source)
     file_size = path.stat().st_size
-    opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
+    opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol, context_type=context_type)
     with f, _damaged_hdf5(source):
         data = f.get("data", getlink=True)
         root = _hdf5_member(f, "data", source) if data is not None else f
@@ -968,6 +987,7 @@ def read_demos(
     quat_tol: float = QUAT_TOL,
     bag_options: Mapping[str, Any] | None = None,
     max_demos: int | None = None,
+    context_type: str = "planar",
 ) -> list[Demonstration]:
     """Read all demonstrations from a file (or a directory of ``demo_*.csv`` files).
 
@@ -985,6 +1005,9 @@ def read_demos(
         ``start``, ``end``) for a ROS bag; refused for other formats.
     max_demos : int or None
         Refuse a file holding more demonstrations, before reading their arrays.
+    context_type : str
+        The registered type of the file's contexts (:mod:`alpromp.context_types`; default the
+        paper's ``planar``): how a context is parsed and checked.
 
     Returns
     -------
@@ -1001,7 +1024,7 @@ def read_demos(
     if fmt not in (None, *_READERS):
         raise ValueError(f"unknown format {fmt!r}; expected one of {', '.join(map(repr, _READERS))}")
     try:
-        return _read_demos(path, fmt, quat_order, min_length, quat_tol, bag_options, max_demos)
+        return _read_demos(path, fmt, quat_order, min_length, quat_tol, bag_options, max_demos, context_type)
     except DemoFormatError:
         raise
     except Exception as exc:  # input no check foresaw: still the file's problem, named as such
@@ -1016,6 +1039,7 @@ def _read_demos(
     quat_tol: float,
     bag_options: Mapping[str, Any] | None,
     max_demos: int | None,
+    context_type: str = "planar",
 ) -> list[Demonstration]:
     fmt = fmt or guess_format(path)
     bag_options = {k: v for k, v in (bag_options or {}).items() if v is not None}
@@ -1027,13 +1051,14 @@ def _read_demos(
         for part in [path, *(sorted(path.iterdir()) if path.is_dir() else [])]:
             if not part.is_dir():
                 check_regular_file(part)
+        bag_options["context_type"] = context_type
         return [rosbag.read_rosbag(path, min_length=min_length, quat_tol=quat_tol, **bag_options)]
     if bag_options:
         raise DemoFormatError(
             f"{path}: {', '.join(sorted(bag_options))} apply to ROS bags only "
             "(.bag, .mcap, .db3 or a folder with metadata.yaml)"
         )
-    opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
+    opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol, context_type=context_type)
     if fmt == "npz":
         return read_npz(path, max_demos=max_demos, **opts)
     if fmt == "hdf5":
@@ -1069,6 +1094,7 @@ def write_demos(
     fmt: str | None = None,
     quat_order: str = "wxyz",
     infeasible_contexts: Any = None,
+    context_type: str = "planar",
 ) -> list[Path]:
     """Write demonstrations in the given format.
 
@@ -1083,8 +1109,10 @@ def write_demos(
         Format; guessed from the extension when ``None`` (no extension means ``csv``).
     quat_order : {"wxyz", "xyzw"}
         Quaternion order in the written files.
-    infeasible_contexts : array-like of shape (n, 3) or None
+    infeasible_contexts : array-like of shape (n, D) or None
         Contexts labelled infeasible.
+    context_type : str
+        The registered type of the contexts: the columns of ``infeasible.csv``.
 
     Returns
     -------
@@ -1101,14 +1129,21 @@ def write_demos(
     out = [write_csv(path / f"{name}.csv", d, quat_order=quat_order) for name, d in _named_demos(demos)]
     infeasible = _infeasible_array(infeasible_contexts)
     if infeasible is not None:
-        text = "x,y,yaw\n" + "".join(",".join(_fmt(v) for v in c) + "\n" for c in infeasible)
+        text = (
+            ",".join(get_context_type(context_type).dimensions)
+            + "\n"
+            + "".join(",".join(_fmt(v) for v in c) + "\n" for c in infeasible)
+        )
         _atomic_write_text(path / "infeasible.csv", text)
         out.append(path / "infeasible.csv")
     return out
 
 
-def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.ndarray:
-    """The contexts labelled infeasible in a file written by :func:`write_demos`, ``(n, 3)``.
+def read_infeasible_contexts(
+    path: str | Path, *, fmt: str | None = None, context_type: str = "planar"
+) -> np.ndarray:
+    """The contexts labelled infeasible in a file written by :func:`write_demos`, ``(n, D)``
+    (``D`` the dimensions of ``context_type``; planar ``(x, y, yaw)``).
 
     ``.npz``: the array ``infeasible_contexts``; HDF5: the root dataset of that name (in earlier
     files, the file attribute); a CSV directory: its ``infeasible.csv`` (columns ``x,y,yaw``).
@@ -1121,6 +1156,7 @@ def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.
         If the stored contexts are malformed (each is checked like a demonstration's context).
     """
     path = Path(path)
+    kind = get_context_type(context_type)
     if not path.is_dir():
         check_regular_file(path)
     fmt = fmt or guess_format(path)
@@ -1143,22 +1179,26 @@ def read_infeasible_contexts(path: str | Path, *, fmt: str | None = None) -> np.
         table = path / "infeasible.csv" if path.is_dir() else None
         if table is not None and table.is_file():
             lines = [ln.strip() for ln in table.read_text(encoding="utf-8").splitlines() if ln.strip()]
-            if lines and lines[0].replace(" ", "") == "x,y,yaw":
+            if lines and lines[0].replace(" ", "") == ",".join(kind.dimensions):
                 lines = lines[1:]
             rows = [
-                parse_context(ln, source=f"{table}, row {i + 1}", echo=False) for i, ln in enumerate(lines)
+                parse_context(ln, source=f"{table}, row {i + 1}", echo=False, context_type=kind.name)
+                for i, ln in enumerate(lines)
             ]
-            return np.array(rows, dtype=float).reshape(-1, 3)
+            return np.array(rows, dtype=float).reshape(-1, kind.dim)
     else:
         raise ValueError(f"unknown format {fmt!r}; expected 'csv', 'npz' or 'hdf5'")
     if raw is None or not len(raw):
-        return np.zeros((0, 3))
+        return np.zeros((0, kind.dim))
     try:
-        rows = np.asarray(raw, dtype=float).reshape(-1, 3)
+        rows = np.asarray(raw, dtype=float).reshape(-1, kind.dim)
     except ValueError:
-        raise DemoFormatError(f"{source}: infeasible_contexts must be an (n, 3) array") from None
+        raise DemoFormatError(f"{source}: infeasible_contexts must be an (n, {kind.dim}) array") from None
     return np.array(
-        [parse_context(c, source=f"{source}: infeasible context {i}", echo=False) for i, c in enumerate(rows)]
+        [
+            parse_context(c, source=f"{source}: infeasible context {i}", echo=False, context_type=kind.name)
+            for i, c in enumerate(rows)
+        ]
     )
 
 

@@ -28,7 +28,7 @@ from typing import Any, BinaryIO
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from alpromp.context import TaskRegion
+from alpromp.context_types import ContextType, region_from_dict
 from alpromp.plotting import footprint_polygon, xy_aggregate
 
 __all__ = [
@@ -583,7 +583,7 @@ def session_panel(
     else:
         try:
             values = np.asarray(session.learner.utilities(cand), dtype=float)
-            title += f"heatmap: {strategy} utility, the maximum over yaw"
+            title += f"heatmap: {strategy} utility, the maximum over {_hidden(session.context_type)}"
         except Exception as exc:  # the picture is a convenience; never fail the proposal on it
             warning = f"no acquisition heatmap ({type(exc).__name__}: {exc})"
             title += "(no heatmap)"
@@ -593,24 +593,44 @@ def session_panel(
 def _panel(session: Any, cand: np.ndarray, values: np.ndarray | None, demos: np.ndarray,
            proposals: np.ndarray, title: str, **drawing: Any) -> dict:  # fmt: skip
     """A session picture's panel: its raster and values, the session's marks, ``drawing``'s
-    further keyword arguments of :func:`alpromp.plotting.draw_heatmap`."""
+    further keyword arguments of :func:`alpromp.plotting.draw_heatmap`; every context seen from
+    above (:func:`top_down`)."""
+    kind = session.context_type
     return {
-        "contexts": cand,
+        "contexts": top_down(kind, cand),
         "values": values,
         **drawing,
-        "demos": demos,
-        "infeasible": session.contexts("infeasible"),
-        "proposals": proposals,
+        "demos": top_down(kind, demos),
+        "infeasible": top_down(kind, session.contexts("infeasible")),
+        "proposals": top_down(kind, proposals),
         "title": title,
         "footprint": session.config.get("footprint"),
     }
 
 
+def top_down(kind: ContextType, contexts: Any) -> np.ndarray:
+    """Contexts ``(n, D)`` of ``kind`` as a top-down picture draws them, ``(n, 3)``: the two
+    dimensions of its ``plane`` and its heading (0 for a type without one); the planar
+    ``(x, y, yaw)`` as they are. A picture of more than two dimensions is a projection: its cells
+    aggregate over the other dimensions (:func:`_hidden` names them in the title)."""
+    c = np.asarray(contexts, dtype=float).reshape(-1, kind.dim)
+    i, j = kind.plane
+    heading = c[:, kind.heading] if kind.heading is not None else np.zeros(len(c))
+    return np.column_stack([c[:, i], c[:, j], heading])
+
+
+def _hidden(kind: ContextType) -> str:
+    """The dimensions a top-down picture aggregates over (``yaw`` for the planar type)."""
+    hidden = [d for k, d in enumerate(kind.dimensions) if k not in kind.plane]
+    return ", ".join(hidden) if hidden else "nothing"
+
+
 def _region_grid(session: Any, grid: int, n_yaw: int) -> np.ndarray:
-    """The contexts ``(grid * grid * n_yaw, 3)`` of a picture's raster of the session's task
-    region (:meth:`TaskRegion.raster <alpromp.context.TaskRegion.raster>`), its yaws in the
+    """The contexts ``(grid * grid * n_yaw, D)`` of a picture's raster of the session's task
+    region (:meth:`TaskRegion.raster <alpromp.context.TaskRegion.raster>`,
+    :meth:`BoxRegion.raster <alpromp.context_types.BoxRegion.raster>`), its yaws in the
     canonical range of the object's symmetry (all of them without symmetry)."""
-    return TaskRegion.from_dict(session.region).raster(grid, n_yaw, session.symmetry)
+    return region_from_dict(session.region).raster(grid, n_yaw, session.symmetry)
 
 
 def success_panel(
@@ -649,7 +669,7 @@ def success_panel(
     else:
         try:
             values = np.asarray(session.learner.success_probability(cand), dtype=float)
-            title += "the minimum over yaw"
+            title += f"the minimum over {_hidden(session.context_type)}"
         except Exception as exc:  # the picture is a convenience; never fail the page on it
             warning = f"no map of the chance of success ({type(exc).__name__}: {exc})"
             title += "(not available)"

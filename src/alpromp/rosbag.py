@@ -330,6 +330,7 @@ def read_rosbag(
     context: Any = None,
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
+    context_type: str = "planar",
 ) -> Demonstration:
     """Read one demonstration from a ROS 1 or ROS 2 bag (conventions in the module docstring).
 
@@ -438,6 +439,7 @@ def read_rosbag(
         row_name=lambda i: f"{row} {i} (stamp {int(stamps[i])} ns)",
         min_length=min_length,
         quat_tol=quat_tol,
+        context_type=context_type,
     )
 
 

@@ -66,7 +66,8 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from alpromp import formats, picture
 from alpromp._isolation import IsolatedCallError, call_isolated
-from alpromp.context import OutsideRegionError, PlanarContextMap, TaskRegion, exact_context, format_context
+from alpromp.context import OutsideRegionError
+from alpromp.context_types import ContextType, region_from_dict, type_of
 from alpromp.demonstration import QUAT_ORDERS, DemoFormatError, Demonstration, GraspDistanceError
 from alpromp.display import format_success, plan_metadata, plan_summary, status_words
 from alpromp.errors import DuplicateDemonstrationError, MissingContextError
@@ -258,23 +259,48 @@ def _flag(form: FormData, key: str) -> bool:
     return _text(form, key).lower() in ("1", "true", "on", "yes")
 
 
-def _context_from(form: FormData) -> np.ndarray:
-    """The context given as ``context`` (``x,y,yaw``, yaw in radians, as ``--context`` and the
-    proposals' buttons give it) or typed in the fields ``x``, ``y`` (metres) and ``yaw_deg``
-    (degrees, as the page shows yaws; converted here)."""
+def _field(dimension: str, unit: str) -> str:
+    """The form field of a context's dimension: its name for a position (metres), ``NAME_deg``
+    for an angle (degrees, as the page shows angles)."""
+    return dimension if unit == "m" else f"{dimension}_deg"
+
+
+def _pose_fields(kind: ContextType) -> list[dict[str, str]]:
+    """The page's pose fields of a context type (``x [m]``, ``y [m]``, ``yaw [°]`` for the planar
+    one): ``name`` (the form field), ``id`` (suffix of the element id), ``label``."""
+    return [
+        {"name": _field(d, u), "id": d, "label": f"{d} [{'m' if u == 'm' else '°'}]"}
+        for d, u in zip(kind.dimensions, kind.units, strict=True)
+    ]
+
+
+def _context_from(form: FormData, kind: ContextType) -> np.ndarray:
+    """The context given as ``context`` (comma-separated, angles in radians, as ``--context`` and
+    the proposals' buttons give it: ``x,y,yaw`` for the planar type) or typed in the pose fields
+    (:func:`_pose_fields`: positions in metres, angles in degrees, converted here)."""
     text = _text(form, "context")
     if text:
-        return PlanarContextMap.parse(text, source="context")
-    parts = [_text(form, k) for k in ("x", "y", "yaw_deg")]
+        return kind.parse(text, source="context")
+    fields = [_field(d, u) for d, u in zip(kind.dimensions, kind.units, strict=True)]
+    parts = [_text(form, k) for k in fields]
     if not all(parts):
-        raise RequestError("give the object pose: x, y (metres) and yaw (degrees)")
-    try:
-        yaw_deg = float(parts[2])
-    except ValueError:
-        raise RequestError(f"yaw: give it in degrees, e.g. 45 or -90, got {parts[2]!r}") from None
-    if not math.isfinite(yaw_deg):
-        raise RequestError(f"yaw: give it in degrees, e.g. 45 or -90, got {parts[2]!r}")
-    return PlanarContextMap.parse(f"{parts[0]},{parts[1]},{math.radians(yaw_deg)!r}", source="context")
+        metres = [d for d, u in zip(kind.dimensions, kind.units, strict=True) if u == "m"]
+        angles = [d for d, u in zip(kind.dimensions, kind.units, strict=True) if u == "rad"]
+        words = f"{', '.join(metres)} (metres)" + (f" and {', '.join(angles)} (degrees)" if angles else "")
+        raise RequestError(f"give the object pose: {words}")
+    values = []
+    for d, u, part in zip(kind.dimensions, kind.units, parts, strict=True):
+        if u == "m":
+            values.append(part)
+            continue
+        try:
+            degrees = float(part)
+        except ValueError:
+            raise RequestError(f"{d}: give it in degrees, e.g. 45 or -90, got {part!r}") from None
+        if not math.isfinite(degrees):
+            raise RequestError(f"{d}: give it in degrees, e.g. 45 or -90, got {part!r}")
+        values.append(repr(math.radians(degrees)))
+    return kind.parse(",".join(values), source="context")
 
 
 def _quat_order(value: str, *, allow_none: bool) -> str | None:
@@ -297,14 +323,20 @@ def _display_name(filename: str | None) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-def _fmt_context(c: Any) -> str:
-    x, y, yaw = (float(v) for v in c)
-    return f"x {x:.3f} m, y {y:.3f} m, yaw {math.degrees(yaw):.1f}° ({yaw:.3f} rad)"
+def _fmt_context(c: Any, kind: ContextType) -> str:
+    """A context in words: ``x 0.500 m, y 0.000 m, yaw 45.0° (0.785 rad)``."""
+    return ", ".join(
+        f"{d} {v:.3f} m" if u == "m" else f"{d} {math.degrees(v):.1f}° ({v:.3f} rad)"
+        for d, u, v in zip(kind.dimensions, kind.units, map(float, c), strict=True)
+    )
 
 
-def _fmt_context_short(c: Any) -> str:
-    x, y, yaw = (float(v) for v in c)
-    return f"{x:.3f}, {y:.3f} m; {math.degrees(yaw):.1f}°"
+def _fmt_context_short(c: Any, kind: ContextType) -> str:
+    """A context in few words: positions in metres, then angles in degrees (``0.500, 0.000 m; 45.0°``)."""
+    values = [float(v) for v in c]
+    metres = [f"{v:.3f}" for v, u in zip(values, kind.units, strict=True) if u == "m"]
+    angles = [f"{math.degrees(v):.1f}°" for v, u in zip(values, kind.units, strict=True) if u == "rad"]
+    return f"{', '.join(metres)} m" + (f"; {', '.join(angles)}" if angles else "")
 
 
 def _status_view(st: dict[str, Any], config: dict[str, Any]) -> list[dict[str, str]]:
@@ -314,6 +346,7 @@ def _status_view(st: dict[str, Any], config: dict[str, Any]) -> list[dict[str, s
     rows = [
         ("Configuration", str(st.get("configuration")), "alpromp session config shows every parameter"),
         ("Object yaw", *_yaw_range_view(config.get("learner_params", {}))),
+        ("Context", *_context_view(config.get("learner_params", {}))),
         ("Demonstrations", str(st.get("n_demos")), ""),
         ("ProMPs", str(st.get("n_promps")), ""),
         ("Infeasible", str(st.get("n_infeasible")), ""),
@@ -329,17 +362,33 @@ def _status_view(st: dict[str, Any], config: dict[str, Any]) -> list[dict[str, s
     return view
 
 
+def _context_view(params: dict[str, Any]) -> tuple[str, str]:
+    """The status row of the context type: its name and dimensions."""
+    kind = type_of_params(params)
+    return kind.name, f"({', '.join(kind.dimensions)})" + (f": {kind.label}" if kind.label else "")
+
+
+def type_of_params(params: dict[str, Any]) -> ContextType:
+    """The context type of stored learner parameters (their task region's)."""
+    return type_of(region_from_dict(params["task_region"]))
+
+
 def _yaw_range_view(params: dict[str, Any]) -> tuple[str, str]:
     """The status row of the yaws proposals lie in (degrees), and the object's symmetry."""
     n = symmetry_of(params)
-    low, high = (math.degrees(v) for v in TaskRegion.from_dict(params["task_region"]).canonical_yaw_range(n))
+    region = region_from_dict(params["task_region"])
+    heading = type_of_params(params).heading
+    if heading is None:
+        return "no yaw", ""
+    canonical = region.canonical_region(n)
+    low, high = (math.degrees(v) for v in (canonical.low[heading], canonical.high[heading]))
     turned = (
         f"symmetry {n}: the object is the same turned by {360 / n:.4g}\u00b0; poses are taken into this range"
     )
     return f"{low:.4g}\u00b0 to {high:.4g}\u00b0", "" if n == 1 else turned
 
 
-def _event_view(e: Event, retractions: dict[int, int]) -> dict[str, Any]:
+def _event_view(e: Event, retractions: dict[int, int], kind: ContextType) -> dict[str, Any]:
     """One history row (``retractions``: :meth:`Session.retractions`); ``retractable`` where its
     row offers the undo button."""
     date, _, time = e.created_at[:19].partition("T")
@@ -351,13 +400,13 @@ def _event_view(e: Event, retractions: dict[int, int]) -> dict[str, Any]:
         "retractable": e.kind in ("demonstration", "infeasible", "practice") and by is None,
     }
     if e.kind == "proposal":
-        contexts = np.asarray(e.data.get("contexts", []), dtype=float).reshape(-1, 3)
+        contexts = np.asarray(e.data.get("contexts", []), dtype=float).reshape(-1, kind.dim)
         return {
             "seq": e.seq,
             **when,
             "kind": "proposal",
             "label": "proposed",
-            "poses": [_fmt_context_short(c) for c in contexts],
+            "poses": [_fmt_context_short(c, kind) for c in contexts],
             "detail": f"batch of {len(contexts)}",
         }
     if e.kind == "demonstration":
@@ -373,7 +422,7 @@ def _event_view(e: Event, retractions: dict[int, int]) -> dict[str, Any]:
             **when,
             "kind": "demonstration",
             "label": "demonstrated",
-            "poses": [_fmt_context_short(e.context)],
+            "poses": [_fmt_context_short(e.context, kind)],
             "detail": what + (f"; file {source}" if source else ""),
         }
     if e.kind == "practice":
@@ -383,7 +432,7 @@ def _event_view(e: Event, retractions: dict[int, int]) -> dict[str, Any]:
             **when,
             "kind": "practice",
             "label": "practised",
-            "poses": [_fmt_context_short(e.context)],
+            "poses": [_fmt_context_short(e.context, kind)],
             "detail": (
                 f"{'succeeded' if e.data.get('success') else 'failed'}: the plan of ProMP "
                 f"{plan.get('promp_index')} (predicted success {format_success(plan.get('p_success'))})"
@@ -403,7 +452,7 @@ def _event_view(e: Event, retractions: dict[int, int]) -> dict[str, Any]:
         **when,
         "kind": e.kind,
         "label": "infeasible" if e.kind == "infeasible" else e.kind,
-        "poses": [] if e.context is None else [_fmt_context_short(e.context)],
+        "poses": [] if e.context is None else [_fmt_context_short(e.context, kind)],
         "detail": "cannot be demonstrated" if e.kind == "infeasible" else "",
     }
 
@@ -421,6 +470,15 @@ class _Site:
         self._writing = threading.Lock()  # the page's own changes wait for each other
         self._drawing = threading.Lock()  # one picture at a time, drawn once per version
         self._maps: dict[str, tuple[int, bytes, str | None]] = {}
+        self._kind: ContextType | None = None
+
+    @property
+    def kind(self) -> ContextType:
+        """The session's context type (fixed at its creation: read once)."""
+        if self._kind is None:
+            with self.read() as s:
+                self._kind = s.context_type
+        return self._kind
 
     def read(self) -> Session:
         return Session.open(self.dir, read_only=True)
@@ -459,7 +517,8 @@ class _Site:
             events = s.events()
             retractions = s.retractions()
             config = s.config
-        pending = np.asarray(st["pending"], dtype=float).reshape(-1, 3)
+        kind = self.kind
+        pending = np.asarray(st["pending"], dtype=float).reshape(-1, kind.dim)
         return {
             "version": st["n_events"],
             "name": config.get("name") or self.dir.name,
@@ -470,13 +529,15 @@ class _Site:
             "pending": [
                 {
                     "number": i + 1,
-                    "text": _fmt_context(c),
-                    "exact": exact_context(c),
-                    "cli": format_context(c),
+                    "text": _fmt_context(c, kind),
+                    "exact": kind.exact(c),
+                    "cli": kind.format(c),
                 }
                 for i, c in enumerate(pending)
             ],
-            "events": [_event_view(e, retractions) for e in reversed(events)],
+            "events": [_event_view(e, retractions, kind) for e in reversed(events)],
+            "pose_inputs": _pose_fields(kind),
+            "context_type": kind.name,
             "poll_ms": int(POLL_SECONDS * 1000),
             "max_batch_size": MAX_BATCH_SIZE,
             "max_upload_mib": MAX_UPLOAD_BYTES // 2**20,
@@ -489,7 +550,7 @@ class _Site:
     def next(self, batch_size: int) -> dict[str, Any]:
         with self.write() as s:
             contexts = s.next(batch_size)
-        shown = "; ".join(f"{i + 1}: {_fmt_context(c)}" for i, c in enumerate(contexts))
+        shown = "; ".join(f"{i + 1}: {_fmt_context(c, self.kind)}" for i, c in enumerate(contexts))
         return {"message": f"demonstrate {shown}", "contexts": contexts.tolist()}
 
     def add_upload(
@@ -529,7 +590,9 @@ class _Site:
         rec = added[-1]
         forced = "" if rec.forced is None else " (forced past the grasp check; logged with the event)"
         if len(added) == 1:
-            message = f"added demonstration {n_demos} ({format_context(rec.context)}): {rec.outcome}{forced}"
+            message = (
+                f"added demonstration {n_demos} ({self.kind.format(rec.context)}): {rec.outcome}{forced}"
+            )
         else:
             message = f"added the {len(added)} demonstrations of {name} (now {n_demos})"
         return {
@@ -546,7 +609,7 @@ class _Site:
             seq = s.infeasible(context)
             n = s.learner.status().get("n_infeasible")
         return {
-            "message": f"labelled {format_context(context)} infeasible ({n} infeasible so far)",
+            "message": f"labelled {self.kind.format(context)} infeasible ({n} infeasible so far)",
             "event": seq,
         }
 
@@ -557,7 +620,7 @@ class _Site:
         outcome = "succeeded" if rec.success else "failed"
         return {
             "message": (
-                f"recorded practice trial {n} at {format_context(rec.context)}: the plan of ProMP "
+                f"recorded practice trial {n} at {self.kind.format(rec.context)}: the plan of ProMP "
                 f"{int(rec.plan.promp_index)} {outcome}; predicted success there "
                 f"{format_success(rec.plan.p_success)} before, {format_success(rec.p_success)} now"
             ),
@@ -825,14 +888,15 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
             raise RequestError("choose a demonstration file to upload")
         data = await upload.read()
         # the pose, if given, as x, y and yaw in degrees (or a proposal's exact text): else the file's
-        given = any(_text(form, k) for k in ("context", "x", "y", "yaw_deg"))
+        given = any(_text(form, k) for k in ("context", *(f["name"] for f in _pose_fields(site.kind))))
         reading = {
+            "context_type": site.kind.name,
             "quat_order": _quat_order(_text(form, "quat_order"), allow_none=True),
             # a ROS bag (.bag, .mcap, .db3): which poses to read, as `session add --topic ...`
             "bag_options": {k: _text(form, k) for k in ("topic", "parent", "child") if _text(form, k)},
         }
         adding = {
-            "context": _context_from(form) if given else None,
+            "context": _context_from(form, site.kind) if given else None,
             "allow_outside": _flag(form, "allow_outside"),
             "allow_duplicate": _flag(form, "allow_duplicate"),
             "force": _flag(form, "force"),
@@ -842,7 +906,7 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
 
     @_json_errors
     async def api_infeasible(request: Request) -> Response:
-        context = _context_from(await _form(request))
+        context = _context_from(await _form(request), site.kind)
         return JSONResponse(await run_in_threadpool(site.infeasible, context))
 
     @_json_errors
@@ -853,7 +917,7 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
             raise RequestError(
                 "press \u201cSucceeded\u201d or \u201cFailed\u201d to record the practice trial's outcome"
             )
-        context = _context_from(form)
+        context = _context_from(form, site.kind)
         practised = (context, outcome == "success", _flag(form, "allow_outside"))
         return JSONResponse(await run_in_threadpool(site.practice, *practised))
 
@@ -867,19 +931,19 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
     @_json_errors
     async def api_plan(request: Request) -> Response:
         form = await _form(request)
-        context = _context_from(form)
+        context = _context_from(form, site.kind)
         allow_outside = _flag(form, "allow_outside")
         quat_order = _quat_order(_text(form, "quat_order") or "wxyz", allow_none=False)
         p = await run_in_threadpool(site.plan, context, allow_outside)
         query = {
-            "context": exact_context(context),
+            "context": site.kind.exact(context),
             "quat_order": quat_order,
             "allow_outside": int(allow_outside),
         }
         duration = float(p.times[-1] - p.times[0])
         return JSONResponse(
             {
-                "message": plan_summary(p, context),
+                "message": plan_summary(p, context, site.kind),
                 "context": context.tolist(),
                 "confidence": float(p.confidence),
                 "p_success": getattr(p, "p_success", None),
@@ -893,7 +957,7 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
     @_json_errors
     async def api_plan_csv(request: Request) -> Response:
         q = request.query_params
-        context = PlanarContextMap.parse(q.get("context", ""), source="context")
+        context = site.kind.parse(q.get("context", ""), source="context")
         quat_order = _quat_order(q.get("quat_order", "wxyz"), allow_none=False)
         allow_outside = q.get("allow_outside", "0") == "1"
         data = await run_in_threadpool(site.plan_csv, context, allow_outside, quat_order)

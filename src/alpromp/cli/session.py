@@ -18,6 +18,7 @@ A typical loop::
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -28,7 +29,8 @@ from typing import Any
 
 import click
 
-from alpromp.context import OutsideRegionError, PlanarContextMap, exact_context, format_context
+from alpromp.context import OutsideRegionError
+from alpromp.context_types import ContextType, get_context_type
 from alpromp.demonstration import QUAT_ORDERS, DemoFormatError, Demonstration, GraspDistanceError, trim_rest
 from alpromp.display import format_success, plan_metadata, plan_summary, status_words
 from alpromp.errors import DuplicateDemonstrationError, MissingContextError
@@ -78,11 +80,25 @@ def _fail_cleanly(fn: Callable) -> Callable:
     return wrapper
 
 
+def _session_context_type(directory: Path | None) -> ContextType:
+    """The context type of the session at ``directory``; the paper's planar one where there is no
+    session to read (the command then says what is wrong with the folder)."""
+    if directory is not None:
+        with (
+            contextlib.suppress(SessionError, OSError, ValueError),
+            Session.open(directory, read_only=True) as s,
+        ):
+            return s.context_type
+    return get_context_type("planar")
+
+
 def _context_arg(ctx: click.Context, param: click.Parameter, value: str | None) -> Any:
+    """``--context`` parsed as the session's context type parses one (the session folder is an
+    eager argument: read first)."""
     if value is None:
         return None
     try:
-        return PlanarContextMap.parse(value, source=f"--{param.name}")
+        return _session_context_type(ctx.params.get("directory")).parse(value, source=f"--{param.name}")
     except ValueError as exc:
         raise click.BadParameter(str(exc)) from None
 
@@ -91,7 +107,7 @@ def _emit(obj: dict[str, Any]) -> None:
     click.echo(json.dumps(jsonable(obj), allow_nan=False))
 
 
-session_dir = click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
+session_dir = click.argument("directory", type=click.Path(file_okay=False, path_type=Path), is_eager=True)
 force_option = click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 outside_option = click.option(
     "--allow-outside",
@@ -189,7 +205,7 @@ def next_(directory: Path, batch_size: int, png: Path | None, no_png: bool, grid
         contexts = s.next(batch_size)  # logged: from here on, a failing picture is only a warning
         p_success = _predicted_success(s, contexts)
         if not as_json:
-            _print_proposals(contexts, p_success)
+            _print_proposals(contexts, p_success, s.context_type)
         if png_path is not None:
             from alpromp import picture  # Pillow: no matplotlib, drawn in milliseconds
 
@@ -225,12 +241,12 @@ def _predicted_success(session: Session, contexts: Any) -> list[float] | None:
     return [float(p) for p in learner.success_probability(contexts)]
 
 
-def _print_proposals(contexts: Any, p_success: list[float] | None) -> None:
+def _print_proposals(contexts: Any, p_success: list[float] | None, kind: ContextType) -> None:
     """One line per proposed context (with the predicted chance of success of the plan there,
     where known), flushed: the teacher reads it while the picture is drawn."""
     for i, c in enumerate(contexts):
         chance = "" if p_success is None else f", predicted success {format_success(p_success[i])}"
-        where = f"{format_context(c)}   (--context {exact_context(c)})"
+        where = f"{kind.format(c)}   (--context {kind.exact(c)})"
         click.echo(f"demonstrate {i + 1}/{len(contexts)}: {where}{chance}")
     sys.stdout.flush()
 
@@ -332,10 +348,12 @@ def add(
         quat_order=quat_order,
         min_length=min_length,
         bag_options={k: v for k, v in bag.items() if v is not None} or None,
+        context_type=_session_context_type(directory).name,
     )
     chosen = _chosen_demos(demo_file, demos, indices, context)
     added = []
     with Session.open(directory) as s:
+        kind = s.context_type
         trim = s.config.get("trim_rest", False) if trim_rest is None else trim_rest
         for k, demo in chosen:
             source = str(demo_file) if len(demos) == 1 else f"{demo_file}[{k}]"
@@ -381,9 +399,7 @@ def add(
             if trimmed is None
             else f"; trimmed {trimmed[0]:.2f} s of rest at the start, {trimmed[1]:.2f} s at the end"
         )
-        click.echo(
-            f"added demonstration {n_demos}{which} ({format_context(rec.context)}): {rec.outcome}{cut}"
-        )
+        click.echo(f"added demonstration {n_demos}{which} ({kind.format(rec.context)}): {rec.outcome}{cut}")
         if rec.forced is not None:
             click.echo(f"forced (logged with the event): {rec.forced}")
 
@@ -434,8 +450,8 @@ def infeasible(directory: Path, context: Any, allow_outside: bool) -> None:
     """Label a context infeasible (it cannot be demonstrated)."""
     with Session.open(directory) as s:
         s.infeasible(context, allow_outside=allow_outside)
-        n = s.count("infeasible")
-    click.echo(f"labelled {format_context(context)} infeasible ({n} infeasible so far)")
+        n, kind = s.count("infeasible"), s.context_type
+    click.echo(f"labelled {kind.format(context)} infeasible ({n} infeasible so far)")
 
 
 @group.command()
@@ -460,7 +476,7 @@ def practice(
         raise click.UsageError("give exactly one of --success and --failure (the trial's outcome)")
     with Session.open(directory) as s:
         rec = s.practice(context, succeeded, allow_outside=allow_outside)
-        n = s.count("practice")
+        n, kind = s.count("practice"), s.context_type
     if as_json:
         _emit(
             {
@@ -475,7 +491,7 @@ def practice(
         )
         return
     click.echo(
-        f"recorded practice trial {n} (event {rec.event}) at {format_context(rec.context)}: "
+        f"recorded practice trial {n} (event {rec.event}) at {kind.format(rec.context)}: "
         f"{'success' if rec.success else 'failure'} of the plan of ProMP {int(rec.plan.promp_index)}; "
         f"predicted success there {format_success(rec.plan.p_success)} before, "
         f"{format_success(rec.p_success)} now"
@@ -497,8 +513,9 @@ def retract(directory: Path, event: int) -> None:
         seq = s.retract(event)
         (target,) = s.events(after=event - 1, until=event)
         n_demos, n_infeasible = s.count("demonstration"), s.count("infeasible")
+        kind = s.context_type
     click.echo(
-        f"retracted event {event} ({target.kind} at {format_context(target.context)}) with event {seq}; "
+        f"retracted event {event} ({target.kind} at {kind.format(target.context)}) with event {seq}; "
         f"{n_demos} demonstrations and {n_infeasible} infeasible labels remain"
     )
 
@@ -649,6 +666,7 @@ def plan(
         _check_output(out, directory, force)
     with Session.open(directory, read_only=True) as s:
         p = s.plan(context, allow_outside=allow_outside, rate_hz=rate)
+        kind = s.context_type
     meta = plan_metadata(p, "alpromp session plan")
     if out is not None and fmt == "rosbag":
         from alpromp.rosbag import write_rosbag
@@ -675,7 +693,7 @@ def plan(
             }
         )
         return
-    click.echo(plan_summary(p, context))
+    click.echo(plan_summary(p, context, kind))
     if out is not None:
         click.echo(f"trajectory written to {out}")
 

@@ -93,7 +93,8 @@ def _replay_event(learner: SessionLearner, ev: Event, check: bool = True) -> Non
     where the learner's answer differs from the logged one."""
     if ev.kind == "proposal":
         got = np.asarray(learner.propose(batch_size=int(ev.data["batch_size"])), dtype=float)
-        got, logged = got.reshape(-1, 3), np.asarray(ev.data["contexts"], dtype=float).reshape(-1, 3)
+        logged = np.asarray(ev.data["contexts"], dtype=float)
+        got, logged = got.reshape(len(got), -1), logged.reshape(len(logged), -1)
         if check and (got.shape != logged.shape or not np.allclose(got, logged, atol=1e-9, rtol=0)):
             warnings.warn(
                 f"replaying proposal event {ev.seq} gave different contexts than logged "

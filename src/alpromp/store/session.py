@@ -25,7 +25,8 @@ import numpy as np
 from alpromp import __version__
 from alpromp.config import DEFAULT_SNAPSHOT_EVERY, SESSION_KEYS, learner_kwargs_from_config
 from alpromp.configurations import learner_configuration
-from alpromp.context import REGION_TOLERANCE, OutsideRegionError, PlanarContextMap, TaskRegion, yaw_period
+from alpromp.context import REGION_TOLERANCE, OutsideRegionError, yaw_period
+from alpromp.context_types import ContextType, region_from_dict, type_of, wrap
 from alpromp.demonstration import (
     DemoFormatError,
     Demonstration,
@@ -224,7 +225,11 @@ class Session:
         else:  # a class handed over by the calling program: trusted, registered for this process
             class_path, lcls = register_learner(learner_cls), learner_cls
         kwargs, options = learner_kwargs_from_config(config)
-        kwargs["task_region"] = {k: list(v) for k, v in kwargs.pop("region").items()}
+        region = kwargs.pop("region")
+        planar = "type" not in region
+        kwargs["task_region"] = (
+            {k: list(v) for k, v in region.items()} if planar else region_from_dict(region).to_dict()
+        )
         try:
             signature = inspect.signature(lcls).parameters
         except (TypeError, ValueError):  # pragma: no cover - builtins
@@ -518,7 +523,8 @@ class Session:
         rows = self.conn.execute(
             f"SELECT context FROM events WHERE kind = ? AND seq NOT IN ({RETRACTED}) ORDER BY seq", (kind,)
         )
-        return np.array([json.loads(c) for (c,) in rows if c is not None], dtype=float).reshape(-1, 3)
+        dim = self.context_type.dim
+        return np.array([json.loads(c) for (c,) in rows if c is not None], dtype=float).reshape(-1, dim)
 
     def _damaged(self, event: str, problem: str) -> SessionError:
         return SessionError(
@@ -572,8 +578,21 @@ class Session:
 
     @property
     def region(self) -> dict[str, Any]:
-        """The task region as a dict ``{"x": [lo, hi], "y": [lo, hi], "yaw": [lo, hi]}``."""
+        """The task region as a dict: ``{"x": [lo, hi], "y": [lo, hi], "yaw": [lo, hi]}`` for
+        planar contexts, ``{"type": NAME, "bounds": {dimension: [lo, hi], ...}}`` for any other
+        context type (:func:`alpromp.context_types.region_from_dict` reads both)."""
         return region_of(self.config["learner_params"])
+
+    @property
+    def context_type(self) -> ContextType:
+        """The :class:`~alpromp.context_types.ContextType` of the session's contexts (``planar``
+        unless the configuration names another)."""
+        return type_of(region_from_dict(self.region))
+
+    def parse_context(self, context: Any) -> np.ndarray:
+        """A context typed or given for this session, parsed as its context type parses one
+        (:func:`alpromp.demonstration.parse_context`)."""
+        return parse_context(context, context_type=self.context_type.name)
 
     @property
     def symmetry(self) -> int:
@@ -582,11 +601,15 @@ class Session:
         return symmetry_of(self.config["learner_params"])
 
     @property
-    def canonical_yaw_range(self) -> tuple[float, float]:
-        """The yaws of one representative of every task instance
+    def canonical_yaw_range(self) -> tuple[float, float] | None:
+        """The yaws (the context type's heading) of one representative of every task instance
         (:meth:`TaskRegion.canonical_yaw_range <alpromp.context.TaskRegion.canonical_yaw_range>`):
-        where proposals lie."""
-        return TaskRegion.from_dict(self.region).canonical_yaw_range(self.symmetry)
+        where proposals lie; None for a context type without a heading."""
+        heading = self.context_type.heading
+        if heading is None:
+            return None
+        region = region_from_dict(self.region).canonical_region(self.symmetry)
+        return (region.low[heading], region.high[heading])
 
     @property
     def configuration_name(self) -> str:
@@ -810,7 +833,7 @@ class Session:
             raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
         k = int(batch_size)
         with self._updating_learner() as learner:
-            contexts = np.asarray(learner.propose(batch_size=k), dtype=float).reshape(-1, 3)
+            contexts = np.asarray(learner.propose(batch_size=k), dtype=float).reshape(k, -1)
             self._append("proposal", data={"batch_size": k, "contexts": contexts.tolist()})
         return contexts
 
@@ -894,7 +917,7 @@ class Session:
             )
         ctx = d.context
         if context is not None:
-            ctx = parse_context(context)
+            ctx = self.parse_context(context)
         if ctx is None:
             raise MissingContextError(source or "the demonstration")
         self.check_context(ctx, allow_outside)
@@ -1010,7 +1033,7 @@ class Session:
         if allow_outside:
             return
         try:
-            TaskRegion.from_dict(self.region).check(context, REGION_TOLERANCE)
+            region_from_dict(self.region).check(context, REGION_TOLERANCE)
         except OutsideRegionError as exc:
             raise ContextOutsideRegionError(exc.context, exc.region, exc.tolerance) from None
 
@@ -1029,7 +1052,7 @@ class Session:
         int
             Sequence number of the logged event.
         """
-        ctx = parse_context(context)
+        ctx = self.parse_context(context)
         self.check_context(ctx, allow_outside)
         with self._updating_learner() as learner:
             checked_add(learner.add_infeasible, ctx.copy())
@@ -1071,7 +1094,7 @@ class Session:
         """
         if not isinstance(success, bool | np.bool_):
             raise ValueError(f"success must be True or False, got {success!r}")
-        ctx = parse_context(context)
+        ctx = self.parse_context(context)
         if not hasattr(self.learner, "add_outcome"):
             raise SessionError(
                 f"the session's learner ({self.config['learner_class']}) records no practice trials "
@@ -1156,23 +1179,27 @@ class Session:
         where the object really stands still answers the proposal; that proposal proposed again
         meanwhile (an identical repeat) is answered with it. Returns an array of shape ``(n, 3)``.
         """
+        kind = self.context_type
         tol = np.array(self.config.get("answer_tolerance") or REGION_TOLERANCE, dtype=float)
-        tol = np.maximum(tol[[0, 0, 1]], 1e-9)  # x, y, yaw; a zero tolerance: only the same pose
-        period = yaw_period(self.symmetry)
-        open_ = np.zeros((0, 3))
+        # metres for positions, radians for angles; a zero tolerance: only the same pose
+        tol = np.maximum(tol[[0 if unit == "m" else 1 for unit in kind.units]], 1e-9)
+        periods = [yaw_period(self.symmetry) if i == kind.heading else p for i, p in enumerate(kind.periods)]
+        open_ = np.zeros((0, kind.dim))
         retracted = self.retractions()  # a retracted demonstration or label answers nothing
         # contexts only: the demonstrations' arrays are not read (status stays cheap)
-        for seq, kind, ctx, data in self.conn.execute(
+        for seq, event, ctx, data in self.conn.execute(
             "SELECT seq, kind, context, data FROM events ORDER BY seq"
         ):
             if seq in retracted:
                 continue
-            if kind == "proposal":
-                proposed = np.asarray(json.loads(data)["contexts"], dtype=float).reshape(-1, 3)
+            if event == "proposal":
+                proposed = np.asarray(json.loads(data)["contexts"], dtype=float).reshape(-1, kind.dim)
                 open_ = np.concatenate([open_, proposed])
-            elif kind in LABEL_KINDS and ctx is not None and len(open_):
+            elif event in LABEL_KINDS and ctx is not None and len(open_):
                 offset = open_ - np.array(json.loads(ctx), dtype=float)
-                offset[:, 2] = PlanarContextMap.wrap_yaw(offset[:, 2], period)
+                for i, period in enumerate(periods):
+                    if period is not None:
+                        offset[:, i] = wrap(offset[:, i], period)
                 scaled = np.abs(offset) / tol
                 within = np.flatnonzero(np.max(scaled, axis=1) <= 1.0)
                 if within.size:
@@ -1240,7 +1267,7 @@ class Session:
             plausibility limits of :func:`alpromp.demonstration.check_motion` (a robot must never be
             sent it; the CLI and the page write no file then).
         """
-        ctx = parse_context(context)
+        ctx = self.parse_context(context)
         self.check_context(ctx, allow_outside)
         if rate_hz is None:
             plan = self.learner.plan(ctx)

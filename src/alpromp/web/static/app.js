@@ -110,7 +110,10 @@
 
   onSubmit("upload-form", async (form, button) => {
     const data = await act("/api/add", new FormData(form), button);
-    if (data) for (const id of ["file", "upload-x", "upload-y", "upload-yaw"]) $(id).value = "";
+    if (data) {
+      $("file").value = "";
+      for (const input of form.querySelectorAll("[data-dim]")) input.value = "";
+    }
   });
 
   onSubmit("practice-form", (form, button) => {
@@ -134,12 +137,15 @@
     if (!button) return;
     const context = button.dataset.context;
     if (button.classList.contains("use-context")) {
-      // the exact pose "x,y,yaw" (radians) into the form's fields, the yaw in degrees
-      const [x, y, yaw] = context.split(",").map(Number);
-      $("upload-x").value = String(x);
-      $("upload-y").value = String(y);
-      $("upload-yaw").value = String(parseFloat((yaw * 180 / Math.PI).toFixed(9)));
-      $("upload-x").closest("details").open = true;
+      // the exact pose ("x,y,yaw" for the planar type; angles in radians) into the upload
+      // form's fields, one per dimension, the angles in degrees
+      const values = context.split(",").map(Number);
+      const inputs = $("upload-form").querySelectorAll("[data-dim]");
+      inputs.forEach((input, i) => {
+        const v = values[i];
+        input.value = input.dataset.unit === "deg" ? String(parseFloat((v * 180 / Math.PI).toFixed(9))) : String(v);
+      });
+      inputs[0].closest("details").open = true;
       $("file").focus();
     } else if (button.classList.contains("mark-infeasible")) {
       if (!window.confirm(`Mark ${button.dataset.label} infeasible? This is logged; the history's Retract button takes it back.`)) return;
