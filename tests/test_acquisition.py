@@ -30,23 +30,35 @@ def hamilton(q: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.concatenate([[a * b - u @ v], a * v + b * u + np.cross(u, v)])
 
 
-def ref_map(context: np.ndarray, pose: np.ndarray, height: float) -> np.ndarray:
+def ref_frame(context: np.ndarray, height: float, kind: str = "planar") -> tuple[Rotation, np.ndarray]:
+    """The object frame of a context of each built-in type, built with scipy's Euler angles:
+    rotation and origin."""
+    if kind == "planar":
+        x, y, yaw = context
+        return Rotation.from_euler("z", yaw), np.array([x, y, height])
+    if kind == "planar-height":
+        x, y, z, yaw = context
+        return Rotation.from_euler("z", yaw), np.array([x, y, z + height])
+    assert kind == "pose"  # roll, pitch, yaw about the fixed x, y, z axes
+    return Rotation.from_euler("xyz", context[3:6]), context[:3] + np.array([0.0, 0.0, height])
+
+
+def ref_map(context: np.ndarray, pose: np.ndarray, height: float, kind: str = "planar") -> np.ndarray:
     """g(eta) applied to a (not necessarily unit) object-frame pose."""
-    x, y, yaw = context
-    rot = Rotation.from_euler("z", yaw)
-    qz = rot.as_quat()  # scalar-last
-    pos = rot.apply(pose[:3]) + np.array([x, y, height])
-    return np.concatenate([pos, hamilton(np.r_[qz[3], qz[:3]], pose[3:])])
+    rot, origin = ref_frame(context, height, kind)
+    q = rot.as_quat()  # scalar-last
+    pos = rot.apply(pose[:3]) + origin
+    return np.concatenate([pos, hamilton(np.r_[q[3], q[:3]], pose[3:])])
 
 
 def ref_components(gmm, context):
     """Base-frame means and covariances of every GMM component for one context."""
-    h = gmm.object_height
+    h, kind = gmm.object_height, gmm.context_type
     out = []
     for mu, cov in zip(gmm.means_, gmm.covariances_, strict=True):
-        origin = ref_map(context, np.zeros(7), h)
-        jac = np.column_stack([ref_map(context, e, h) - origin for e in np.eye(7)])
-        out.append((ref_map(context, mu, h), jac @ cov @ jac.T))
+        origin = ref_map(context, np.zeros(7), h, kind)
+        jac = np.column_stack([ref_map(context, e, h, kind) - origin for e in np.eye(7)])
+        out.append((ref_map(context, mu, h, kind), jac @ cov @ jac.T))
     return out
 
 
@@ -575,3 +587,43 @@ def test_select_spread_refuses_bad_input(kwargs, match):
     args = {"utilities": np.arange(4.0), "contexts": np.zeros((4, 3)), "k": 2, "length_scales": np.ones(3)}
     with pytest.raises(ValueError, match=match):
         acq.select_spread(**{**args, **kwargs})
+
+
+# the context types' contexts: the exact path of Eq. (17) for any map g
+TYPE_CONTEXTS = {
+    "planar-height": lambda rng, n: np.column_stack(
+        [rng.uniform(0.35, 0.8, n), rng.uniform(-0.25, 0.25, n), rng.uniform(0.0, 0.3, n), rng.uniform(-3, 3, n)]
+    ),
+    "pose": lambda rng, n: np.column_stack(
+        [
+            rng.uniform(0.35, 0.8, n),
+            rng.uniform(-0.25, 0.25, n),
+            rng.uniform(0.0, 0.3, n),
+            rng.uniform(-0.5, 0.5, (n, 2)),
+            rng.uniform(-3, 3, n),
+        ]
+    ),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(TYPE_CONTEXTS))
+def test_every_context_type_matches_the_reference(kind):
+    """Eq. (17), the posteriors, the uncertainty measures and Greatest Mahalanobis for contexts of
+    every built-in type other than the planar one, against the per-candidate reference with the
+    object frame built from scipy's Euler angles."""
+    rng = np.random.default_rng(7)
+    lib = build_library(rng, 4, per_cluster=1, gamma=0.05)
+    gmm = build_gmm(rng, 2)
+    gmm.context_type = kind
+    gmm.covariances_ = gmm.covariances_ * 20.0
+    ctx = TYPE_CONTEXTS[kind](rng, 9)
+    loglik, dist = ref_scores(lib, gmm, ctx)
+    np.testing.assert_allclose(acq.log_likelihoods(lib, gmm, ctx), loglik, rtol=1e-7, atol=1e-7)
+    np.testing.assert_allclose(acq.mahalanobis_distances(lib, gmm, ctx), dist, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(acq.greatest_mahalanobis(lib, gmm, ctx), dist.reshape(9, -1).min(axis=1), rtol=1e-8)
+    ref = ref_utilities(loglik)
+    post = acq.class_posteriors(acq.log_likelihoods(lib, gmm, ctx))
+    for name in ("least_confident", "min_margin", "max_entropy"):
+        np.testing.assert_allclose(getattr(acq, name)(post), ref[name], atol=1e-7)
+    with pytest.raises(ValueError, match="of planar contexts"):
+        acq.log_likelihoods(lib, gmm, ctx, method="polynomial")

@@ -907,7 +907,12 @@ class Session:
                 raise TypeError("pass either demo or times/poses, not both")
             d = Demonstration.from_any(demo)
             d = validate_demonstration(
-                d.times, d.poses, d.context, d.metadata, source=source or "demonstration"
+                d.times,
+                d.poses,
+                d.context,
+                d.metadata,
+                source=source or "demonstration",
+                context_type=self.context_type.name,
             )
         else:
             if times is None or poses is None:
@@ -930,6 +935,7 @@ class Session:
                 override="pass force=True to add it anyway",
                 source=source or "demonstration",
                 echo=context is not None,
+                context_type=self.context_type.name,
             )
         except GraspDistanceError as exc:
             if not force:
