@@ -592,7 +592,12 @@ def test_select_spread_refuses_bad_input(kwargs, match):
 # the context types' contexts: the exact path of Eq. (17) for any map g
 TYPE_CONTEXTS = {
     "planar-height": lambda rng, n: np.column_stack(
-        [rng.uniform(0.35, 0.8, n), rng.uniform(-0.25, 0.25, n), rng.uniform(0.0, 0.3, n), rng.uniform(-3, 3, n)]
+        [
+            rng.uniform(0.35, 0.8, n),
+            rng.uniform(-0.25, 0.25, n),
+            rng.uniform(0.0, 0.3, n),
+            rng.uniform(-3, 3, n),
+        ]
     ),
     "pose": lambda rng, n: np.column_stack(
         [
@@ -620,7 +625,9 @@ def test_every_context_type_matches_the_reference(kind):
     loglik, dist = ref_scores(lib, gmm, ctx)
     np.testing.assert_allclose(acq.log_likelihoods(lib, gmm, ctx), loglik, rtol=1e-7, atol=1e-7)
     np.testing.assert_allclose(acq.mahalanobis_distances(lib, gmm, ctx), dist, rtol=1e-8, atol=1e-9)
-    np.testing.assert_allclose(acq.greatest_mahalanobis(lib, gmm, ctx), dist.reshape(9, -1).min(axis=1), rtol=1e-8)
+    np.testing.assert_allclose(
+        acq.greatest_mahalanobis(lib, gmm, ctx), dist.reshape(9, -1).min(axis=1), rtol=1e-8
+    )
     ref = ref_utilities(loglik)
     post = acq.class_posteriors(acq.log_likelihoods(lib, gmm, ctx))
     for name in ("least_confident", "min_margin", "max_entropy"):

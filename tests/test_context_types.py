@@ -19,8 +19,8 @@ from alpromp.context_types import (
     FrameMap,
     context_type_names,
     get_context_type,
-    register_context_type,
     region_from_dict,
+    register_context_type,
     type_of,
 )
 from alpromp.learner import ActiveLearner

@@ -189,7 +189,8 @@ class ContextType:
             parts = [p for p in value.replace(",", " ").split() if p]
             if len(parts) != self.dim:
                 raise ValueError(
-                    f"{source}: context must have {self.dim} values ({', '.join(self.dimensions)}), got {len(parts)}"
+                    f"{source}: context must have {self.dim} values ({', '.join(self.dimensions)}), "
+                    f"got {len(parts)}"
                 )
             try:
                 arr = np.array(
@@ -208,7 +209,10 @@ class ContextType:
             except (TypeError, ValueError):
                 raise ValueError(f"{source}: context must be {self.dim} numbers {expected}") from None
         if arr.shape != (self.dim,):
-            raise ValueError(f"{source}: context must have {self.dim} values ({', '.join(self.dimensions)}), got {arr.size}")
+            raise ValueError(
+                f"{source}: context must have {self.dim} values ({', '.join(self.dimensions)}), "
+                f"got {arr.size}"
+            )
         if not np.all(np.isfinite(arr)):
             shown = f" {arr.tolist()}" if echo else ""
             raise ValueError(f"{source}: context has non-finite values{shown}")
