@@ -44,7 +44,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("alpromp.formats",),
     # sessions and their pictures and words
     ("alpromp.errors",),
-    ("alpromp.config", "alpromp.display", "alpromp.plotting"),
+    ("alpromp.config", "alpromp.display", "alpromp.plotting", "alpromp.robot"),
     ("alpromp.picture", "alpromp.store"),
     # applications: the simulator, the experiments, the page, the command
     ("alpromp.sim",),

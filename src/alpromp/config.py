@@ -4,7 +4,7 @@
 expand it beyond :data:`MAX_CONFIG_VALUES` values); :func:`learner_kwargs_from_config`
 splits it into the learner's keyword arguments and the session's own options (``name``,
 ``description``, ``snapshot_every``, ``footprint``, ``answer_tolerance``, ``trim_rest``,
-``grasp_distance``), checking the task
+``grasp_distance``, ``robot``), checking the task
 region (numbers or expressions like ``-pi`` and ``pi/2``, ``lo < hi``, no unknown keys, with a
 "did you mean") and the options. ``examples/task.yaml`` documents every key. :class:`alpromp.store.Session`
 validates the learner parameters themselves when it creates a session.
@@ -23,7 +23,14 @@ from alpromp._validation import parse_angle
 from alpromp.compat import upgrade_config
 from alpromp.errors import SessionError
 
-__all__ = ["DEFAULT_SNAPSHOT_EVERY", "SESSION_KEYS", "learner_kwargs_from_config", "load_config"]
+__all__ = [
+    "DEFAULT_SNAPSHOT_EVERY",
+    "ROBOT_KEYS",
+    "SESSION_KEYS",
+    "learner_kwargs_from_config",
+    "load_config",
+    "robot_options",
+]
 
 #: The session's own options in a configuration (everything else is the learner's).
 SESSION_KEYS = (
@@ -34,6 +41,22 @@ SESSION_KEYS = (
     "answer_tolerance",
     "trim_rest",
     "grasp_distance",
+    "robot",
+)
+#: The keys of the ``robot:`` section (:func:`robot_options`).
+ROBOT_KEYS = (
+    "model",
+    "end_effector",
+    "base",
+    "tool_offset",
+    "home",
+    "max_joint_velocity",
+    "max_slowdown",
+    "table_height",
+    "object",
+    "grasp_segment",
+    "position_tolerance",
+    "orientation_tolerance",
 )
 #: Events between two snapshots, unless the configuration says otherwise.
 DEFAULT_SNAPSHOT_EVERY = 20
@@ -122,6 +145,11 @@ def load_config(path: str | Path) -> dict[str, Any]:
         cfg = {}
     if not isinstance(cfg, dict):
         raise SessionError(f"{path}: the configuration must be a mapping")
+    robot = cfg.get("robot")
+    if isinstance(robot, dict) and isinstance(robot.get("model"), str):
+        model = Path(robot["model"]).expanduser()
+        if not model.is_absolute():  # relative to the configuration file
+            cfg["robot"] = {**robot, "model": str(path.resolve().parent / model)}
     return cfg
 
 
@@ -140,7 +168,8 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
         metres; drawn on the pictures) and ``answer_tolerance`` (``[metres, radians]``: how
         near a demonstration or infeasible label must be to a proposal to answer it),
         ``trim_rest`` and ``grasp_distance`` (metres, > 0: how far a demonstration's grasp may
-        lie from the object, see :meth:`alpromp.store.Session.add`); ``stop`` (``{success:
+        lie from the object, see :meth:`alpromp.store.Session.add`), ``robot`` (the robot's
+        check of a plan, :func:`robot_options`); ``stop`` (``{success:
         0.95}``: stop once the predicted success over the region reaches 0.95; ``{max_greatest_
         mahalanobis: 3.0}``: the paper's rule) sets the learner's ``stop_success`` /
         ``stop_threshold``.
@@ -204,6 +233,8 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
         options["answer_tolerance"] = _answer_tolerance(options["answer_tolerance"])
     if options.get("grasp_distance") is not None:
         options["grasp_distance"] = _grasp_distance(options["grasp_distance"])
+    if options.get("robot") is not None:
+        options["robot"] = robot_options(options["robot"])
     return kwargs, options
 
 
@@ -270,3 +301,134 @@ def _footprint(value: Any) -> list[float]:
     if not (box[0] < box[1] and box[2] < box[3]):
         raise SessionError(f"{msg}, with x_min < x_max and y_min < y_max; got {value!r}")
     return box
+
+
+def _positive(value: Any, what: str, minimum: float = 0.0, maximum: float = math.inf) -> float:
+    """A finite number in ``(minimum, maximum]`` (``[1, ...)`` for ``minimum=1``), or ``SessionError``."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    low_ok = ok and (value >= minimum if minimum == 1.0 else value > minimum)
+    if not (low_ok and value <= maximum):
+        bound = (
+            ">= 1"
+            if minimum == 1.0
+            else f"> {minimum:g}" + ("" if maximum == math.inf else f" and <= {maximum:g}")
+        )
+        raise SessionError(f"config: robot.{what} must be a number {bound}; got {value!r}")
+    return float(value)
+
+
+def robot_options(value: Any) -> dict[str, Any]:
+    """The ``robot:`` section checked: your robot's model and the scene of its plan check
+    (:class:`alpromp.robot.RobotCheck`).
+
+    Keys: ``model`` (required: an MJCF ``.xml`` or URDF ``.urdf`` file; a relative path is
+    relative to the configuration file when read by :func:`load_config`, else to the current
+    directory; stored absolute), ``end_effector`` (required: a site or body / URDF link),
+    ``base`` (a body; default the model's world frame), ``tool_offset`` (a pose
+    ``[x, y, z, qw, qx, qy, qz]`` in the end-effector frame), ``home`` (joint positions, rad or
+    m, where IK starts), ``max_joint_velocity`` (a number or one per joint, rad/s or m/s, > 0),
+    ``max_slowdown`` (>= 1), ``table_height`` (z of the table top in the base frame, m),
+    ``object`` (``{size: [size_x, size_y, size_z], center: [x, y, z]}``: the object's box, full
+    extents, centred at ``center`` in the object frame, m), ``grasp_segment`` (share of the plan's
+    duration, at its end, where the hand may touch the object, in ``[0, 1]``),
+    ``position_tolerance`` (m) and ``orientation_tolerance`` (rad, or e.g. ``pi/60``).
+    Whether the model loads and names the end effector is checked when the check is built.
+    """
+    if not isinstance(value, Mapping):
+        raise SessionError("config: robot must be a mapping with at least model and end_effector")
+    for key in value:
+        if key not in ROBOT_KEYS:
+            close = difflib.get_close_matches(str(key), ROBOT_KEYS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise SessionError(
+                f"config: unknown robot key {key!r}{hint} (the keys are {', '.join(ROBOT_KEYS)})"
+            )
+    out: dict[str, Any] = {}
+    for key in ("model", "end_effector"):
+        if not isinstance(value.get(key), str) or not value[key].strip():
+            raise SessionError(f"config: robot.{key} is required (a {'file' if key == 'model' else 'name'})")
+    model = Path(value["model"]).expanduser()
+    model = model if model.is_absolute() else Path.cwd() / model
+    if not model.is_file():
+        raise SessionError(f"config: robot.model {model}: no such file")
+    out["model"] = str(model)
+    out["end_effector"] = value["end_effector"]
+    if value.get("base") is not None:
+        if not isinstance(value["base"], str) or not value["base"]:
+            raise SessionError(f"config: robot.base must be a body's name, got {value['base']!r}")
+        out["base"] = value["base"]
+    if value.get("tool_offset") is not None:
+        out["tool_offset"] = _numbers(
+            value["tool_offset"],
+            7,
+            "config: robot.tool_offset must be a pose [x, y, z, qw, qx, qy, qz]",
+            "config: robot.tool_offset",
+        )
+    if value.get("home") is not None:
+        home = value["home"]
+        if not isinstance(home, list | tuple) or not home:
+            raise SessionError("config: robot.home must be a list of joint positions")
+        out["home"] = _numbers(
+            home, len(home), "config: robot.home must be a list of joint positions", "config: robot.home"
+        )
+    speed = value.get("max_joint_velocity")
+    if speed is not None:
+        if isinstance(speed, list | tuple):
+            msg = "config: robot.max_joint_velocity must be a number or a list of numbers > 0 (rad/s)"
+            if not speed:
+                raise SessionError(msg)
+            out["max_joint_velocity"] = [
+                _positive(v, "max_joint_velocity") for v in _numbers(speed, len(speed), msg, msg)
+            ]
+        else:
+            out["max_joint_velocity"] = _positive(
+                _number_or_fail(speed, "max_joint_velocity"), "max_joint_velocity"
+            )
+    if value.get("max_slowdown") is not None:
+        out["max_slowdown"] = _positive(value["max_slowdown"], "max_slowdown", minimum=1.0)
+    if value.get("table_height") is not None:
+        out["table_height"] = _numbers(
+            [value["table_height"]],
+            1,
+            "config: robot.table_height must be a number (m)",
+            "config: robot.table_height",
+        )[0]
+    if value.get("grasp_segment") is not None:
+        g = value["grasp_segment"]
+        if isinstance(g, bool) or not isinstance(g, int | float) or not 0.0 <= g <= 1.0:
+            raise SessionError(
+                f"config: robot.grasp_segment must be a share of the duration in [0, 1]; got {g!r}"
+            )
+        out["grasp_segment"] = float(g)
+    if value.get("position_tolerance") is not None:
+        out["position_tolerance"] = _positive(value["position_tolerance"], "position_tolerance")
+    if value.get("orientation_tolerance") is not None:
+        angle = _number_or_fail(value["orientation_tolerance"], "orientation_tolerance")
+        out["orientation_tolerance"] = _positive(angle, "orientation_tolerance", maximum=math.pi)
+    if value.get("object") is not None:
+        out["object"] = _robot_object(value["object"])
+    return out
+
+
+def _number_or_fail(value: Any, what: str) -> float:
+    try:
+        return _number(value, f"config: robot.{what}")
+    except ValueError as exc:
+        raise SessionError(str(exc)) from None
+
+
+def _robot_object(value: Any) -> dict[str, list[float]]:
+    """``robot.object`` checked: ``{size: [sx, sy, sz] (> 0), center: [x, y, z]}`` (m)."""
+    msg = (
+        "config: robot.object must be {size: [size_x, size_y, size_z], center: [x, y, z]} "
+        "(metres, object frame)"
+    )
+    if not isinstance(value, Mapping) or "size" not in value or set(value) - {"size", "center"}:
+        raise SessionError(msg)
+    size = _numbers(value["size"], 3, msg, "config: robot.object.size")
+    if min(size) <= 0:
+        raise SessionError(f"{msg}, sizes > 0; got {value['size']!r}")
+    out = {"size": size}
+    if value.get("center") is not None:
+        out["center"] = _numbers(value["center"], 3, msg, "config: robot.object.center")
+    return out

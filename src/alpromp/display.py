@@ -14,6 +14,7 @@ from typing import Any
 from alpromp.context import format_context
 
 __all__ = [
+    "check_words",
     "format_region_success",
     "format_success",
     "plan_metadata",
@@ -32,6 +33,20 @@ def plan_metadata(plan: Any, planned_by: str) -> dict[str, Any]:
         "component": int(plan.component),
         "planned_by": planned_by,
     }
+
+
+def check_words(plan: Any) -> str:
+    """The robot's check of a plan in words, as ``session plan`` and the page say it: whether
+    it passed (a plan's ``passed``, True where it has none), after refusing which better-ranked
+    plans, or why every plan tried was refused (its ``refusals``)."""
+    refusals = [str(r) for r in getattr(plan, "refusals", ()) or ()]
+    listed = "; ".join(f"{k + 1}. {r}" for k, r in enumerate(refusals))
+    if not getattr(plan, "passed", True):
+        return f"the robot's check refused every plan tried: {listed}"
+    if refusals:
+        which = f"ProMP {int(plan.promp_index)}'s plan"
+        return f"the robot's check passed {which} after refusing {len(refusals)} better-ranked: {listed}"
+    return "the robot's check passed the plan"
 
 
 def format_success(probability: float | None) -> str:

@@ -238,7 +238,9 @@ class RobotModel:
         offset = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]) if tool_offset is None else tool_offset
         self.tool_offset = check_poses(np.asarray(offset, dtype=float).reshape(-1), "tool_offset")
         if self.tool_offset.shape != (7,):
-            raise ValueError(f"tool_offset must be one pose (x, y, z, qw, qx, qy, qz), got {np.shape(offset)}")
+            raise ValueError(
+                f"tool_offset must be one pose (x, y, z, qw, qx, qy, qz), got {np.shape(offset)}"
+            )
         #: the tool frame in the end-effector body's frame
         self.local = compose(local, self.tool_offset)
         chain = self._chain(self.ee_body)
@@ -252,10 +254,14 @@ class RobotModel:
                     + ", ".join(m.body(i).name for i in range(1, m.nbody))
                 )
             if self.base_body not in chain and self.base_body != 0:
-                raise ValueError(f"robot model {self.path}: the base {base!r} is not an ancestor of {end_effector!r}")
+                raise ValueError(
+                    f"robot model {self.path}: the base {base!r} is not an ancestor of {end_effector!r}"
+                )
         self.base = base
         below = chain[: chain.index(self.base_body)]
-        joints = [j for b in reversed(below) for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])]
+        joints = [
+            j for b in reversed(below) for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])
+        ]
         bad = [m.joint(j).name for j in joints if int(m.jnt_type[j]) not in _JOINT_TYPES]
         if bad:
             raise ValueError(
@@ -270,8 +276,7 @@ class RobotModel:
         ]
         if above:
             raise ValueError(
-                f"robot model {self.path}: joint(s) {above} move the base {base!r}; name a base "
-                "below them"
+                f"robot model {self.path}: joint(s) {above} move the base {base!r}; name a base below them"
             )
         if not joints:
             raise ValueError(f"robot model {self.path}: no joint moves {end_effector!r} relative to the base")
@@ -331,7 +336,8 @@ class RobotModel:
         return len(self.joints)
 
     def __repr__(self) -> str:
-        return f"RobotModel({str(self.path)!r}, end_effector={self.end_effector!r}, joints={list(self.joint_names)})"
+        joints = list(self.joint_names)
+        return f"RobotModel({str(self.path)!r}, end_effector={self.end_effector!r}, joints={joints})"
 
     # ---------------------------------------------------------------- kinematics
 
@@ -446,7 +452,9 @@ class RobotModel:
                     if ep <= position_tolerance and er <= orientation_tolerance:
                         break
                     best = (q, ep, er)
-                    q, ep, er = self._solve(targets[0], rng.uniform(lo, hi), tolerances, eye, first_iterations)
+                    q, ep, er = self._solve(
+                        targets[0], rng.uniform(lo, hi), tolerances, eye, first_iterations
+                    )
                     if ep + 0.1 * er > best[1] + 0.1 * best[2]:
                         q, ep, er = best
             else:
@@ -459,9 +467,13 @@ class RobotModel:
                     break
         return IKResult(qs, pos_err, rot_err, failed_at)
 
-
     def _solve(
-        self, target: np.ndarray, q: np.ndarray, tolerances: tuple[float, float], eye: np.ndarray, iterations: int
+        self,
+        target: np.ndarray,
+        q: np.ndarray,
+        tolerances: tuple[float, float],
+        eye: np.ndarray,
+        iterations: int,
     ) -> tuple[np.ndarray, float, float]:
         """DLS iterations towards one world-frame ``target`` pose from ``q``: the joints and the
         remaining position and orientation errors."""
@@ -470,7 +482,9 @@ class RobotModel:
         for it in range(iterations + 1):
             self._set(q)
             p, quat = self._tool_world()
-            e = np.concatenate([target_p - p, _rotation_vectors(quat_multiply(target_q, quat_conjugate(quat)))])
+            e = np.concatenate(
+                [target_p - p, _rotation_vectors(quat_multiply(target_q, quat_conjugate(quat)))]
+            )
             ep, er = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
             if (ep <= 0.05 * tolerances[0] and er <= 0.05 * tolerances[1]) or it == iterations:
                 break
@@ -524,7 +538,9 @@ def _box_size(value: object | None) -> np.ndarray | None:
         return None
     size = as_finite_array(value, "object size", ndim=1)
     if size.shape != (3,) or np.any(size <= 0):
-        raise ValueError(f"the object's box must be [size_x, size_y, size_z] in metres, all > 0; got {value!r}")
+        raise ValueError(
+            f"the object's box must be [size_x, size_y, size_z] in metres, all > 0; got {value!r}"
+        )
     return size
 
 
@@ -588,13 +604,17 @@ class RobotCheck:
         self.robot = robot
         self.context_map = context_map
         self.object_size = _box_size(object_size)
-        center = np.zeros(3) if object_center is None else as_finite_array(object_center, "object_center", ndim=1)
+        center = (
+            np.zeros(3) if object_center is None else as_finite_array(object_center, "object_center", ndim=1)
+        )
         if center.shape != (3,):
             raise ValueError(f"object_center must be [x, y, z] in the object frame, got {object_center!r}")
         self.object_center = center
         if self.object_size is not None and not callable(getattr(context_map, "object_poses", None)):
             raise ValueError("an object in the robot's scene needs a context_map with object_poses(contexts)")
-        self.table_height = None if table_height is None else float(as_finite_array(table_height, "table_height", 0))
+        self.table_height = (
+            None if table_height is None else float(as_finite_array(table_height, "table_height", 0))
+        )
         for name, value, lo, hi in (
             ("max_slowdown", max_slowdown, 1.0, math.inf),
             ("grasp_segment", grasp_segment, 0.0, 1.0),
@@ -659,12 +679,19 @@ class RobotCheck:
         if self.table_height is not None:
             where = compose(base, np.array([0.0, 0.0, self.table_height, 1.0, 0.0, 0.0, 0.0]))
             world.add_geom(
-                name="alpromp_table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1], pos=where[:3], quat=where[3:]
+                name="alpromp_table",
+                type=mujoco.mjtGeom.mjGEOM_PLANE,
+                size=[0, 0, 1],
+                pos=where[:3],
+                quat=where[3:],
             )
         if self.object_size is not None:
             body = world.add_body(name="alpromp_object", mocap=True)
             body.add_geom(
-                name="alpromp_object", type=mujoco.mjtGeom.mjGEOM_BOX, size=self.object_size / 2, pos=self.object_center
+                name="alpromp_object",
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=self.object_size / 2,
+                pos=self.object_center,
             )
         m = spec.compile()
         moving = self._moving_bodies(m)
@@ -747,7 +774,9 @@ class RobotCheck:
     def _evaluate(self, times: np.ndarray, poses: np.ndarray, context: object) -> PlanReport:
         robot = self.robot
         ik = robot.inverse(
-            poses, position_tolerance=self.position_tolerance, orientation_tolerance=self.orientation_tolerance
+            poses,
+            position_tolerance=self.position_tolerance,
+            orientation_tolerance=self.orientation_tolerance,
         )
         n = len(times)
         if ik.failed_at is not None:

@@ -45,12 +45,14 @@ Reading (:func:`read_rosbag`)
     images, ...): only the chosen topic's messages (and ``/tf_static``) are read, so the size
     limit of demonstration files does not apply, but :data:`~alpromp.demonstration.MAX_SAMPLES` does.
 
-Writing (:func:`write_rosbag`)
+Writing (:func:`write_rosbag`, :func:`write_joint_rosbag`)
     A ROS 2 bag folder (SQLite storage by default, or MCAP; rosbag2 format version 8) with one
     ``geometry_msgs/msg/PoseStamped`` message per sample on :data:`PLAN_TOPIC` and
     ``header.frame_id`` :data:`PLAN_FRAME`; header stamps and record times are the
     trajectory's times (seconds from ``t = 0``, offset by ``start_ns``). The context and the
-    metadata are stored as JSON in the bag's ``custom_data`` under ``alpromp``.
+    metadata are stored as JSON in the bag's ``custom_data`` under ``alpromp``. A joint-space
+    plan (:func:`write_joint_rosbag`) is one ``trajectory_msgs/msg/JointTrajectory`` message
+    with every point, on :data:`JOINT_PLAN_TOPIC`.
 
 Every problem raises :class:`~alpromp.demonstration.DemoFormatError` naming the bag: unreadable or
 truncated bags, a topic that is missing (the message lists the topics and their types), of
@@ -91,12 +93,15 @@ __all__ = [
     "TF_STATIC_TOPIC",
     "PLAN_TOPIC",
     "PLAN_FRAME",
+    "JOINT_PLAN_TOPIC",
+    "JOINT_TRAJECTORY",
     "BAG_SUFFIXES",
     "REPEAT_TOL",
     "MAX_CHUNK_BYTES",
     "is_rosbag",
     "read_rosbag",
     "write_rosbag",
+    "write_joint_rosbag",
 ]
 
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
@@ -106,6 +111,10 @@ TF_STATIC_TOPIC = "/tf_static"
 #: Topic and frame of a plan written by :func:`write_rosbag` (and ``alpromp session plan``).
 PLAN_TOPIC = "/alpromp/plan"
 PLAN_FRAME = "base"
+#: Topic of a joint-space plan written by :func:`write_joint_rosbag` (``session plan --space joint``).
+JOINT_PLAN_TOPIC = "/alpromp/joint_plan"
+JOINT_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
+JOINT_TRAJECTORY_POINT = "trajectory_msgs/msg/JointTrajectoryPoint"
 #: Largest compressed chunk of a bag unpacked (bytes); ROS 1 and MCAP writers make chunks of
 #: about 1 MiB by default.
 MAX_CHUNK_BYTES = 64 * 2**20
@@ -818,13 +827,47 @@ def write_rosbag(
     if np.any(np.diff(stamps) <= 0):
         raise DemoFormatError(f"{path}: samples closer than 1 ns cannot have distinct stamps")
     _check_replaceable(path, overwrite)
+    xyzw = wxyz_to_xyzw(d.poses[:, 3:])
+    custom = {"context": None if d.context is None else d.context.tolist(), "metadata": d.metadata}
+
+    def messages(T: Any) -> Iterator[tuple[int, Any]]:
+        for ns, pose, q in zip(stamps.tolist(), d.poses, xyzw, strict=True):
+            yield (
+                ns,
+                T[POSE_STAMPED](
+                    header=_header(T, ns, frame_id),
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=T["geometry_msgs/msg/Point"](x=pose[0], y=pose[1], z=pose[2]),
+                        orientation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+                    ),
+                ),
+            )
+
+    _write_bag(path, storage, custom, topic, POSE_STAMPED, messages)
+    return path
+
+
+def _header(T: Any, ns: int, frame_id: str) -> Any:
+    return T["std_msgs/msg/Header"](
+        stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9), frame_id=frame_id
+    )
+
+
+def _write_bag(
+    path: Path,
+    storage: str,
+    custom: dict[str, Any],
+    topic: str,
+    msgtype: str,
+    messages: Callable[[Any], Iterator[tuple[int, Any]]],
+) -> None:
+    """Write one topic's ``messages(types)`` (``(record time ns, message)``) as a ROS 2 bag
+    folder at ``path``, built beside it and renamed into place (``path`` checked replaceable)."""
     _rosbags()
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE)
-    T = store.types
-    xyzw = wxyz_to_xyzw(d.poses[:, 3:])
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp_parent = path.parent / f".{path.name}.tmp"
@@ -833,26 +876,10 @@ def write_rosbag(
     tmp = tmp_parent / path.name  # the storage file is named after the folder
     try:
         with Writer(tmp, version=_ROSBAG2_VERSION, storage_plugin=plugin) as w:
-            w.set_custom_data(
-                "alpromp",
-                json.dumps(
-                    {"context": None if d.context is None else d.context.tolist(), "metadata": d.metadata},
-                    sort_keys=True,
-                ),
-            )
-            conn = w.add_connection(topic, POSE_STAMPED, typestore=store)
-            for ns, pose, q in zip(stamps.tolist(), d.poses, xyzw, strict=True):
-                msg = T[POSE_STAMPED](
-                    header=T["std_msgs/msg/Header"](
-                        stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
-                        frame_id=frame_id,
-                    ),
-                    pose=T["geometry_msgs/msg/Pose"](
-                        position=T["geometry_msgs/msg/Point"](x=pose[0], y=pose[1], z=pose[2]),
-                        orientation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
-                    ),
-                )
-                w.write(conn, ns, store.serialize_cdr(msg, POSE_STAMPED))
+            w.set_custom_data("alpromp", json.dumps(custom, sort_keys=True))
+            conn = w.add_connection(topic, msgtype, typestore=store)
+            for ns, msg in messages(store.types):
+                w.write(conn, ns, store.serialize_cdr(msg, msgtype))
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
         elif path.exists() or path.is_symlink():
@@ -860,6 +887,104 @@ def write_rosbag(
         tmp.rename(path)
     finally:
         shutil.rmtree(tmp_parent, ignore_errors=True)
+
+
+def write_joint_rosbag(
+    path: str | Path,
+    trajectory: Any,
+    *,
+    topic: str = JOINT_PLAN_TOPIC,
+    frame_id: str = PLAN_FRAME,
+    storage: str = "sqlite3",
+    start_ns: int = 0,
+    metadata: dict[str, Any] | None = None,
+    context: Any = None,
+    overwrite: bool = False,
+) -> Path:
+    """Write a joint-space plan as a ROS 2 bag folder: one ``trajectory_msgs/msg/JointTrajectory``
+    message holding every point (what a ``joint_trajectory_controller`` takes as one goal).
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag folder to create.
+    trajectory : JointTrajectory or compatible
+        ``times`` ``(T,)``, ``positions`` ``(T, n)``, ``joint_names`` (n) and optionally
+        ``velocities`` ``(T, n)`` (:class:`alpromp.robot.JointTrajectory`).
+    topic, frame_id : str
+        The message's topic and ``header.frame_id``.
+    storage : {"sqlite3", "mcap"}
+    start_ns : int
+        The header stamp and record time (nanoseconds); each point's ``time_from_start`` is its
+        time minus the first (seconds from the plan's start).
+    metadata, context : optional
+        Stored as JSON in the bag's ``custom_data`` under ``alpromp``.
+    overwrite : bool
+        Replace an existing ROS 2 bag folder, empty folder or file at ``path``.
+
+    Raises
+    ------
+    ValueError
+        On shapes that do not match, non-finite values, times not increasing, no joint names,
+        an unknown ``storage`` or a bad ``frame_id``.
+    FileExistsError, ImportError
+        As :func:`write_rosbag`.
+    """
+    path = Path(path)
+    times = np.asarray(trajectory.times, dtype=float)
+    positions = np.asarray(trajectory.positions, dtype=float)
+    names = [str(n) for n in trajectory.joint_names]
+    velocities = getattr(trajectory, "velocities", None)
+    velocities = None if velocities is None else np.asarray(velocities, dtype=float)
+    if times.ndim != 1 or len(times) < 1 or positions.shape != (len(times), len(names)) or not names:
+        raise ValueError(
+            f"a joint trajectory needs times (T,) and positions (T, n_joints) with n_joints names; got "
+            f"times {times.shape}, positions {positions.shape} and {len(names)} names"
+        )
+    if velocities is not None and velocities.shape != positions.shape:
+        raise ValueError(
+            f"velocities must have the shape of positions {positions.shape}, got {velocities.shape}"
+        )
+    for what, arr in (("times", times), ("positions", positions), ("velocities", velocities)):
+        if arr is not None and not np.all(np.isfinite(arr)):
+            raise ValueError(f"the joint trajectory's {what} hold NaN or inf")
+    offsets = np.round((times - times[0]) * 1e9).astype(np.int64)
+    if np.any(np.diff(offsets) <= 0):
+        raise ValueError("the joint trajectory's times must increase by at least 1 ns")
+    if storage not in ("sqlite3", "mcap"):
+        raise ValueError(f"storage must be 'sqlite3' or 'mcap', got {storage!r}")
+    if (
+        not isinstance(frame_id, str)
+        or not frame_id
+        or not all(ch.isprintable() and not ch.isspace() for ch in frame_id)
+    ):
+        raise ValueError(
+            f"the frame id must be a frame's name (no spaces), e.g. 'base_link'; got {frame_id!r}"
+        )
+    if int(start_ns) < 0:
+        raise ValueError(f"start_ns must be >= 0, got {start_ns!r}")
+    _check_replaceable(path, overwrite)
+    ctx = None if context is None else np.asarray(context, dtype=float).tolist()
+    custom = {"context": ctx, "metadata": metadata or {}}
+
+    def messages(T: Any) -> Iterator[tuple[int, Any]]:
+        points = []
+        for k, ns in enumerate(offsets.tolist()):
+            points.append(
+                T[JOINT_TRAJECTORY_POINT](
+                    positions=positions[k].copy(),
+                    velocities=np.empty(0) if velocities is None else velocities[k].copy(),
+                    accelerations=np.empty(0),
+                    effort=np.empty(0),
+                    time_from_start=T["builtin_interfaces/msg/Duration"](sec=ns // 10**9, nanosec=ns % 10**9),
+                )
+            )
+        msg = T[JOINT_TRAJECTORY](
+            header=_header(T, int(start_ns), frame_id), joint_names=names, points=points
+        )
+        yield int(start_ns), msg
+
+    _write_bag(path, storage, custom, topic, JOINT_TRAJECTORY, messages)
     return path
 
 

@@ -13,6 +13,8 @@ A typical loop::
     alpromp session config my-task          # every parameter, and the named configuration
     alpromp session plan my-task --context 0.5,0.0,1.2 --out traj.csv
     alpromp session plan my-task --context 0.5,0.0,1.2 --out plan.bag   # a ROS 2 bag folder
+    alpromp session plan my-task --context 0.5,0.0,1.2 --robot iiwa14.xml --end-effector tcp \
+        --space joint --out joints.csv      # checked by your robot's model, in joint space
     alpromp session export my-task --format hdf5 demos.h5
 """
 
@@ -30,10 +32,10 @@ import click
 
 from alpromp.context import OutsideRegionError, PlanarContextMap, exact_context, format_context
 from alpromp.demonstration import QUAT_ORDERS, DemoFormatError, Demonstration, GraspDistanceError, trim_rest
-from alpromp.display import format_success, plan_metadata, plan_summary, status_words
+from alpromp.display import check_words, format_success, plan_metadata, plan_summary, status_words
 from alpromp.errors import DuplicateDemonstrationError, MissingContextError
 from alpromp.formats import read_demos, write_csv
-from alpromp.rosbag import PLAN_FRAME, PLAN_TOPIC
+from alpromp.rosbag import JOINT_PLAN_TOPIC, PLAN_FRAME, PLAN_TOPIC
 from alpromp.store import Session, SessionError, jsonable, load_config
 
 __all__ = ["group"]
@@ -572,6 +574,7 @@ def config(directory: Path, as_json: bool) -> None:
             "created_at": s.config.get("created_at"),
             "created_by": f"alpromp {s.config.get('alpromp_version')}",
             **{k: s.config.get(k) for k in ("snapshot_every", "footprint", "answer_tolerance", "trim_rest")},
+            **({"robot": s.config["robot"]} if s.config.get("robot") else {}),
             "grasp_distance": s.grasp_distance,
             "learner_params": s.config["learner_params"],
         }
@@ -621,6 +624,33 @@ def config(directory: Path, as_json: bool) -> None:
     help="Samples per second of the planned trajectory [default: the learner's, 100].",
 )
 @_quat_order_option("Quaternion order in the written CSV (a bag is always ROS's xyzw).")
+@click.option(
+    "--robot",
+    "robot_model",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    metavar="MODEL",
+    help="Your robot's MJCF (.xml) or URDF (.urdf) file: check the plan with it (IK at every "
+    "waypoint, joint limits, velocity limits with retiming, table and object collisions) and fall "
+    "back to the next-ranked ProMP's plan if refused. Overrides robot.model of the session's "
+    "configuration; without --robot, a session configured with a robot: section checks with it.",
+)
+@click.option(
+    "--end-effector",
+    default=None,
+    metavar="NAME",
+    help="The site or body (URDF link) of the model the plan's poses are for "
+    "[default: robot.end_effector of the session's configuration].",
+)
+@click.option(
+    "--space",
+    type=click.Choice(["pose", "joint"]),
+    default="pose",
+    show_default=True,
+    help="What --out holds: the end-effector poses, or (needs a robot) the retimed joint "
+    "trajectory: CSV columns t and one per joint of the model, or a ROS 2 bag of one "
+    "trajectory_msgs/msg/JointTrajectory message.",
+)
 @force_option
 @outside_option
 @json_option
@@ -634,11 +664,19 @@ def plan(
     frame_id: str | None,
     rate: float | None,
     quat_order: str,
+    robot_model: Path | None,
+    end_effector: str | None,
+    space: str,
     force: bool,
     allow_outside: bool,
     as_json: bool,
 ) -> None:
-    """Plan the trajectory to execute for a new object pose, with its confidence."""
+    """Plan the trajectory to execute for a new object pose, with its confidence.
+
+    With a robot (--robot, or the session configuration's robot: section) the plan is checked
+    by the robot's model first; if every plan tried is refused, the command says why, writes no
+    file and exits with status 1.
+    """
     if fmt is None:
         fmt = "rosbag" if out is not None and out.suffix.lower() == ".bag" else "csv"
     if out is None and (topic is not None or frame_id is not None or fmt == "rosbag"):
@@ -648,9 +686,44 @@ def plan(
     if out is not None:
         _check_output(out, directory, force)
     with Session.open(directory, read_only=True) as s:
-        p = s.plan(context, allow_outside=allow_outside, rate_hz=rate)
+        check = _robot_check(s, robot_model, end_effector)
+        if space == "joint" and check is None:
+            raise click.UsageError(
+                "--space joint needs a robot: --robot MODEL (or a robot: section in the session's "
+                "configuration)"
+            )
+        p = s.plan(context, allow_outside=allow_outside, rate_hz=rate, check=check)
     meta = plan_metadata(p, "alpromp session plan")
-    if out is not None and fmt == "rosbag":
+    passed = check is None or bool(getattr(p, "passed", True))
+    words = None if check is None else check_words(p)
+    if not passed:
+        if as_json:
+            _emit({"context": context.tolist(), "passed": False, "refusals": list(p.refusals), "out": None})
+        raise click.ClickException(f"{words}; no file written")
+    joints = None
+    if check is not None:
+        meta["robot"] = {"model": str(check.robot.path), "end_effector": check.robot.end_effector}
+        if space == "joint":
+            joints = check.joint_trajectory(p.times, p.poses, context)
+            meta["robot"]["slowdown"] = joints.slowdown
+    if out is not None and joints is not None:
+        from alpromp.robot import write_joint_csv
+
+        if fmt == "rosbag":
+            from alpromp.rosbag import write_joint_rosbag
+
+            write_joint_rosbag(
+                out,
+                joints,
+                topic=topic or JOINT_PLAN_TOPIC,
+                frame_id=frame_id or PLAN_FRAME,
+                metadata=meta,
+                context=context,
+                overwrite=force,
+            )
+        else:
+            write_joint_csv(out, joints)
+    elif out is not None and fmt == "rosbag":
         from alpromp.rosbag import write_rosbag
 
         write_rosbag(
@@ -672,12 +745,50 @@ def plan(
                 "duration": float(p.times[-1] - p.times[0]),
                 **{k: meta[k] for k in ("confidence", "promp_index", "component")},
                 "p_success": getattr(p, "p_success", None),
+                "space": space,
+                **(
+                    {}
+                    if check is None
+                    else {
+                        "passed": True,
+                        "refusals": list(getattr(p, "refusals", ())),
+                        "robot": meta["robot"],
+                    }
+                ),
+                **({} if joints is None else {"joint_names": list(joints.joint_names)}),
             }
         )
         return
     click.echo(plan_summary(p, context))
+    if words is not None:
+        click.echo(words)
+    if joints is not None:
+        slow = "no slow-down" if joints.slowdown == 1.0 else f"slowed down {joints.slowdown:.3g}x"
+        click.echo(
+            f"joint trajectory: {len(joints.joint_names)} joints ({', '.join(joints.joint_names)}), "
+            f"{slow}, {float(joints.times[-1] - joints.times[0]):.3g} s"
+        )
     if out is not None:
-        click.echo(f"trajectory written to {out}")
+        click.echo(f"{'joint ' if joints is not None else ''}trajectory written to {out}")
+
+
+def _robot_check(session: Session, model: Path | None, end_effector: str | None) -> Any:
+    """The robot's check of the session's plans: the configuration's ``robot:`` section with
+    ``--robot`` and ``--end-effector`` over it; None without either."""
+    section = dict(session.config.get("robot") or {})
+    if model is None and not section:
+        if end_effector is not None:
+            raise click.UsageError("--end-effector needs --robot MODEL")
+        return None
+    if model is not None:
+        section["model"] = str(model.expanduser().resolve())
+    if end_effector is not None:
+        section["end_effector"] = end_effector
+    if not section.get("end_effector"):
+        raise click.UsageError("--robot needs --end-effector NAME (the model's site or body at the tool)")
+    from alpromp.robot import RobotCheck
+
+    return RobotCheck.from_config(section, getattr(session.learner, "context_map", None))
 
 
 @group.command()

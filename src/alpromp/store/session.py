@@ -47,6 +47,7 @@ from alpromp.errors import (
     SessionError,
 )
 from alpromp.formats import read_demo, write_demos
+from alpromp.planning import PlanCheck, check_max_tries
 from alpromp.store.database import (
     APPLICATION_ID,
     DB_NAME,
@@ -261,6 +262,7 @@ class Session:
             "answer_tolerance": options.get("answer_tolerance"),
             "trim_rest": options["trim_rest"],
             "grasp_distance": options.get("grasp_distance"),
+            "robot": options.get("robot"),
             "user_config": json.loads(dumps(dict(config))),
         }
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -1215,7 +1217,15 @@ class Session:
         )
         return st
 
-    def plan(self, context: Any, allow_outside: bool = False, *, rate_hz: float | None = None) -> Any:
+    def plan(
+        self,
+        context: Any,
+        allow_outside: bool = False,
+        *,
+        rate_hz: float | None = None,
+        check: PlanCheck | None = None,
+        max_tries: int = 5,
+    ) -> Any:
         """The trajectory to execute for a new object pose (not logged).
 
         Parameters
@@ -1227,11 +1237,19 @@ class Session:
         rate_hz : float or None
             Samples per second of the plan (the learner's ``plan(rate_hz=...)``); None: the
             learner's default (100 Hz for ``ActiveLearner``).
+        check : PlanCheck or None
+            The robot's check of a plan (:data:`alpromp.planning.PlanCheck`, e.g. an
+            :class:`alpromp.robot.RobotCheck`), passed to the learner's ``plan(check=...,
+            max_tries=...)``: the first of the ranked plans that passes is returned, else the
+            best-ranked one with ``passed`` False and the ``refusals``. None: no check.
+        max_tries : int
+            Most plans checked (with ``check``).
 
         Returns
         -------
         Plan
-            ``times``, ``poses``, ``confidence``, ``promp_index``, ``component``.
+            ``times``, ``poses``, ``confidence``, ``promp_index``, ``component`` (and from an
+            ``ActiveLearner`` ``passed``, ``refusals``, ``p_success``).
 
         Raises
         ------
@@ -1242,12 +1260,19 @@ class Session:
         """
         ctx = parse_context(context)
         self.check_context(ctx, allow_outside)
+        kwargs: dict[str, Any] = {}
+        if check is not None:
+            if not callable(check):
+                raise ValueError(
+                    f"check must be a callable check(times, poses, context) or None, got {check!r}"
+                )
+            kwargs.update(check=check, max_tries=check_max_tries(max_tries))
         if rate_hz is None:
-            plan = self.learner.plan(ctx)
+            plan = self.learner.plan(ctx, **kwargs)
         elif not (isinstance(rate_hz, int | float) and math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz must be a positive number of samples per second, got {rate_hz!r}")
         else:
-            plan = self.learner.plan(ctx, rate_hz=float(rate_hz))
+            plan = self.learner.plan(ctx, rate_hz=float(rate_hz), **kwargs)
         try:
             check_motion(plan.times, plan.poses[:, :3], source="plan", what="plan")
         except DemoFormatError as exc:
