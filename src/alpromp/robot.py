@@ -294,7 +294,7 @@ class RobotModel:
             if m.nkey:
                 home_q = m.key_qpos[0][self.qadr]
             else:
-                home_q = np.where(limited, 0.5 * (self.lower + self.upper), 0.0)
+                home_q = np.where(limited, 0.5 * (rng[:, 0] + rng[:, 1]), 0.0)
         else:
             home_q = as_finite_array(home, "home", ndim=1)
             if home_q.shape != (self.n_joints,):

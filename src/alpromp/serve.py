@@ -68,7 +68,7 @@ from alpromp import formats, picture
 from alpromp._isolation import IsolatedCallError, call_isolated
 from alpromp.context import OutsideRegionError, PlanarContextMap, TaskRegion, exact_context, format_context
 from alpromp.demonstration import QUAT_ORDERS, DemoFormatError, Demonstration, GraspDistanceError
-from alpromp.display import format_success, plan_metadata, plan_summary, status_words
+from alpromp.display import check_words, format_success, plan_metadata, plan_summary, status_words
 from alpromp.errors import DuplicateDemonstrationError, MissingContextError
 from alpromp.formats import write_csv
 from alpromp.store import Event, Session, SessionError, SessionLockedError, symmetry_of
@@ -421,6 +421,8 @@ class _Site:
         self._writing = threading.Lock()  # the page's own changes wait for each other
         self._drawing = threading.Lock()  # one picture at a time, drawn once per version
         self._maps: dict[str, tuple[int, bytes, str | None]] = {}
+        self._planning = threading.Lock()  # one robot check at a time (it keeps MuJoCo data)
+        self._check: Any = None
 
     def read(self) -> Session:
         return Session.open(self.dir, read_only=True)
@@ -580,13 +582,27 @@ class _Site:
 
     # ------------------------------------------------------------------------- planning
 
-    def plan(self, context: np.ndarray, allow_outside: bool) -> Any:
-        with _page_controls("plan"), self.read() as s:
-            return s.plan(context, allow_outside=allow_outside)
+    def plan(self, context: np.ndarray, allow_outside: bool) -> tuple[Any, str | None]:
+        """The plan for ``context`` and, where the session's configuration has a ``robot:``
+        section, the robot's check of it in words (:func:`alpromp.display.check_words`; a plan
+        every try of which the check refuses is refused, as ``session plan`` refuses it)."""
+        with _page_controls("plan"), self._planning, self.read() as s:
+            section = s.config.get("robot")
+            if section and self._check is None:
+                from alpromp.robot import RobotCheck
+
+                self._check = RobotCheck.from_config(section, getattr(s.learner, "context_map", None))
+            check = self._check if section else None
+            p = s.plan(context, allow_outside=allow_outside, check=check)
+        if check is None:
+            return p, None
+        if not getattr(p, "passed", True):
+            raise RequestError(check_words(p))
+        return p, check_words(p)
 
     def plan_csv(self, context: np.ndarray, allow_outside: bool, quat_order: str) -> bytes:
         """The planned trajectory as ``session plan --out`` writes it (CSV)."""
-        p = self.plan(context, allow_outside)
+        p, _ = self.plan(context, allow_outside)
         meta = plan_metadata(p, "alpromp session serve")
         with tempfile.TemporaryDirectory(prefix="alpromp-plan-") as tmp:
             demo = Demonstration(p.times, p.poses, context, meta)
@@ -870,7 +886,7 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
         context = _context_from(form)
         allow_outside = _flag(form, "allow_outside")
         quat_order = _quat_order(_text(form, "quat_order") or "wxyz", allow_none=False)
-        p = await run_in_threadpool(site.plan, context, allow_outside)
+        p, checked = await run_in_threadpool(site.plan, context, allow_outside)
         query = {
             "context": exact_context(context),
             "quat_order": quat_order,
@@ -879,7 +895,8 @@ def create_app(session_dir: str | Path, token: str | None = None) -> Starlette:
         duration = float(p.times[-1] - p.times[0])
         return JSONResponse(
             {
-                "message": plan_summary(p, context),
+                "message": plan_summary(p, context) + ("" if checked is None else f"; {checked}"),
+                "robot_check": checked,
                 "context": context.tolist(),
                 "confidence": float(p.confidence),
                 "p_success": getattr(p, "p_success", None),
