@@ -387,3 +387,26 @@ def test_write_joint_csv_round_trip(tmp_path, iiwa):
     np.testing.assert_array_equal(data[:, 1:], traj.positions)
     with pytest.raises(ValueError, match="the robot refuses the plan: IK failed"):
         check.joint_trajectory(*reach([1.6, 0.0, 0.2], n=6), np.zeros(3))
+
+
+def test_the_page_plans_with_the_sessions_robot(tmp_path):
+    """A session with a robot: section: the page's plan is checked as `session plan` checks it."""
+    pytest.importorskip("starlette")
+    from starlette.testclient import TestClient
+
+    from alpromp import serve
+
+    robot = {"model": str(IIWA), "end_effector": "tcp", "home": HOME, "table_height": -0.2}
+    form, action = {"x": "0.6", "y": "0", "yaw_deg": "11.459"}, {"X-Alpromp-Request": "1"}
+    for name, table, ok in (("low", -0.2, True), ("high", 0.6, False)):
+        sess = small_session(tmp_path / name, robot={**robot, "table_height": table})
+        with TestClient(serve.create_app(sess), base_url="http://127.0.0.1:8000") as client:
+            res = client.post("/api/plan", data=form, headers=action)
+        cli = CliRunner().invoke(group, ["plan", str(sess), "--context", "0.6,0,0.2"])
+        if ok:
+            assert res.status_code == 200, res.text
+            assert res.json()["robot_check"] == "the robot's check passed the plan"
+            assert "the robot's check passed the plan" in res.json()["message"] and cli.exit_code == 0
+        else:
+            assert res.status_code == 400 and "refused every plan tried" in res.json()["error"]
+            assert "hits the table" in res.json()["error"] and cli.exit_code == 1
