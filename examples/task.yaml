@@ -70,3 +70,16 @@ trim_rest: false
 # from the object of its context before `add` refuses it unless --force (default: 0.25, or the
 # footprint's farthest corner plus 0.10 where that is larger).
 # grasp_distance: 0.25
+
+# Your robot's check of every plan (docs/your-robot.md): its MJCF or URDF model (relative to this
+# file), the end effector (a site or a body / URDF link), joint velocity limits (rad/s), the table
+# and the object's box. `session plan` and the page then fall back to the next-ranked plan when
+# the robot refuses one, and `session plan --space joint` writes joint trajectories.
+# robot:
+#   model: ../src/alpromp/sim/assets/iiwa14.xml
+#   end_effector: tcp
+#   home: [0, 0.385, 0, -1.937, 0, 0.819, 0]
+#   max_joint_velocity: [1.484, 1.484, 1.745, 1.309, 2.269, 2.356, 2.356]
+#   max_slowdown: 3
+#   table_height: -0.20
+#   object: {size: [0.265, 0.08, 0.20], center: [0.08, 0, 0]}
