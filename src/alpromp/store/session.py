@@ -15,7 +15,7 @@ import shutil
 import sqlite3
 import tempfile
 import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -47,7 +47,6 @@ from alpromp.errors import (
     SessionError,
 )
 from alpromp.formats import read_demo, write_demos
-from alpromp.planning import PlanCheck, check_max_tries
 from alpromp.store.database import (
     APPLICATION_ID,
     DB_NAME,
@@ -1223,7 +1222,7 @@ class Session:
         allow_outside: bool = False,
         *,
         rate_hz: float | None = None,
-        check: PlanCheck | None = None,
+        check: Callable[[np.ndarray, np.ndarray, np.ndarray], str | None] | None = None,
         max_tries: int = 5,
     ) -> Any:
         """The trajectory to execute for a new object pose (not logged).
@@ -1262,6 +1261,8 @@ class Session:
         self.check_context(ctx, allow_outside)
         kwargs: dict[str, Any] = {}
         if check is not None:
+            from alpromp.planning import check_max_tries  # late: `status` needs no learning modules
+
             if not callable(check):
                 raise ValueError(
                     f"check must be a callable check(times, poses, context) or None, got {check!r}"
