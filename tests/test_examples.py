@@ -93,6 +93,12 @@ def check_custom_strategy(stdout: str, out: Path) -> None:
         assert 0 < numbers(pattern.format(name), stdout)[0] < 20  # before any demonstration: inf
 
 
+def check_custom_context_type(stdout: str, out: Path) -> None:
+    first, last = numbers(r"first=(\S+) last=(\S+)", stdout)
+    assert 0 < first < last <= 1  # the side placements of the high shelves are learned
+    assert "a session of type place-target (x, y, z): taught at x=" in stdout, stdout
+
+
 #: example file name -> (figures it writes, check of its printed result)
 CHECKS: dict[str, tuple[tuple[str, ...], Callable[[str, Path], None]]] = {
     "plot_promp_conditioning.py": (("promp_conditioning.png",), check_conditioning),
@@ -101,6 +107,7 @@ CHECKS: dict[str, tuple[tuple[str, ...], Callable[[str, Path], None]]] = {
     "teach_with_your_robot.py": (("teach_next.png",), check_teaching),
     "read_rosbag.py": (("rosbag.png",), check_rosbag),
     "custom_strategy.py": (("custom_strategy.png",), check_custom_strategy),
+    "custom_context_type.py": (("custom_context_type.png",), check_custom_context_type),
 }
 
 
