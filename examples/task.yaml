@@ -17,6 +17,10 @@ region:
   x: [0.40, 0.80]              # distance in front of the robot base
   y: [-0.225, 0.225]           # left/right
   yaw: [-pi, pi]               # object orientation about z; a 2*pi range wraps around
+# Another kind of task instance is a context type (docs/your-task.md), e.g. shelves:
+# context:
+#   type: planar-height          # (x, y, z, yaw); also: pose (x, y, z, roll, pitch, yaw)
+#   region: {x: [0.40, 0.80], y: [-0.225, 0.225], z: [0.0, 0.30]}
 
 # The object's outline seen from above, as a box [x_min, x_max, y_min, y_max] in its own frame
 # (metres; +x is where its head points). Only drawn: `session next` and `session serve` show a
