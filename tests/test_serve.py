@@ -943,3 +943,41 @@ def test_a_batch_of_a_symmetric_object_in_a_browser(tmp_path, monkeypatch):
         expect(page.locator("#message")).to_contain_text("took back event")
         expect(items).to_have_count(2)
         np.testing.assert_allclose(listed(), [batch[0], batch[2]])
+
+
+def test_the_page_of_a_session_of_another_context_type(tmp_path):
+    """A planar-height session (x, y, z, yaw) on the page: one pose field per dimension (angles
+    in degrees), proposals and plans of four values, the map a projection that says so."""
+    from test_context_types import SHELVES_CONFIG, _demo_csv
+
+    cfg = tmp_path / "shelves.yaml"
+    cfg.write_text(SHELVES_CONFIG)
+    session = tmp_path / "shelves"
+    Session.create(session, load_config(cfg)).close()
+    client = client_for(session)
+    page = client.get("/").text
+    for field in ('name="x"', 'name="y"', 'name="z"', 'name="yaw_deg"', 'id="plan-z"'):
+        assert field in page
+    assert "planar-height" in client.get("/api/parts").json()["status"]
+    res = client.post("/api/next", data={"batch_size": "1"}, headers=ACTION)
+    contexts = np.asarray(res.json()["contexts"])
+    assert contexts.shape == (1, 4) and " z " in res.json()["message"]
+    demo = _demo_csv(tmp_path / "d.csv", contexts[0])
+    exact = ",".join(repr(float(v)) for v in contexts[0])
+    res = client.post(
+        "/api/add", files={"file": ("d.csv", demo.read_bytes())}, data={"context": exact}, headers=ACTION
+    )
+    assert res.status_code == 200, res.text
+    assert "z=" in res.json()["message"]
+    res = client.post("/api/plan", data={"x": "0.55", "y": "0", "z": "0.15", "yaw_deg": "30"}, headers=ACTION)
+    assert res.status_code == 200, res.text
+    assert res.json()["context"] == pytest.approx([0.55, 0.0, 0.15, math.radians(30)], abs=1e-12)
+    assert client.get(res.json()["download"]).status_code == 200
+    res = client.post("/api/plan", data={"x": "0.55", "y": "0", "yaw_deg": "30"}, headers=ACTION)
+    assert res.status_code == 400 and "x, y, z (metres) and yaw (degrees)" in res.json()["error"]
+    with Session.open(session, read_only=True) as s:
+        from alpromp import picture
+
+        panel, _ = picture.success_panel(s, s.pending(), grid=6, n_yaw=2)
+    assert panel["title"].endswith("the minimum over z, yaw")
+    assert client.get("/map.png").status_code == 200
