@@ -318,3 +318,33 @@ def test_box_region_of_the_planar_map_equals_the_task_region():
     np.testing.assert_array_equal(box.contains(ctx, (0.02, 0.05)), task.contains(ctx, (0.02, 0.05)))
     np.testing.assert_allclose(box.project(ctx), task.project(ctx))
     np.testing.assert_allclose(box.extents, task.extents)
+
+
+PLUGIN = """\
+import numpy as np
+from alpromp.context_types import ContextType, register_context_type
+
+register_context_type(ContextType(
+    "test-plugin-target", ("x", "y", "z"), ("m", "m", "m"),
+    lambda c: np.column_stack([c, np.ones(len(c)), np.zeros((len(c), 3))]),
+))
+"""
+
+
+def test_a_users_type_reaches_the_command_through_a_plugin(tmp_path):
+    """`alpromp --plugin my_types.py session ...` registers the user's type first; without it the
+    session's type is unknown, with a message that says how to register it."""
+    plugin = tmp_path / "my_types.py"
+    plugin.write_text(PLUGIN)
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(
+        "context: {type: test-plugin-target, region: {x: [0.4, 0.7], y: [-0.2, 0.2], z: [0.0, 0.3]}}\n"
+    )
+    run = CliRunner().invoke
+    session = str(tmp_path / "s")
+    out = run(main, ["--plugin", str(plugin), "session", "new", session, "--config", str(cfg)])
+    assert out.exit_code == 0, out.output
+    out = run(main, ["--plugin", str(plugin), "session", "infeasible", session, "--context", "0.5,0,0.2"])
+    assert out.exit_code == 0 and "x=0.5000 y=0.0000 z=0.2000" in out.output, out.output
+    out = run(main, ["--plugin", str(tmp_path / "missing.py"), "session", "status", session])
+    assert out.exit_code != 0 and "no such file" in out.output
