@@ -263,7 +263,11 @@ def get_context_type(name: str | ContextType) -> ContextType:
     if isinstance(name, ContextType):
         return name
     if not isinstance(name, str) or name not in _REGISTRY:
-        raise ValueError(f"unknown context type {name!r}; choose one of {', '.join(context_type_names())}")
+        raise ValueError(
+            f"unknown context type {name!r}; choose one of {', '.join(context_type_names())} (a type of "
+            "your own is registered with alpromp.context_types.register_context_type, for the "
+            "command by `alpromp --plugin FILE.py`)"
+        )
     return _REGISTRY[name]
 
 
