@@ -37,6 +37,7 @@ from alpromp.context import PlanarContextMap
 from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import DemoPool, build_pool, pool_key
+from alpromp.experiments.report import markdown_table
 from alpromp.experiments.trials import TrialConfig, label_from_pool, plan_check, resolve_pool, run_episodes
 from alpromp.learner import ActiveLearner
 from alpromp.planning import PlanCheck
@@ -451,14 +452,13 @@ def ablation_table(summary: dict) -> list[str]:
     n_all = summary["pool"]["feasible"]
     at = [str(n_all if n == 0 else min(n, n_all)) for n in s["ablation_at"]]
     heads = [f"{'all' if n == str(n_all) else n} demos" for n in at]
-    lines = [
-        "| configuration | "
-        + " | ".join(f"success, {h}" for h in heads)
-        + " | "
-        + " | ".join(f"ProMPs, {h}" for h in heads)
-        + f" | mode purity, {heads[-1]} |",
-        "| --- |" + " --- |" * (2 * len(at) + 1),
+    header = [
+        "configuration",
+        *(f"success, {h}" for h in heads),
+        *(f"ProMPs, {h}" for h in heads),
+        f"mode purity, {heads[-1]}",
     ]
+    rows = []
     for name, per_n in {**summary["ablation"], **summary["baselines"]}.items():
         label = (
             get_configuration(name).description
@@ -468,27 +468,21 @@ def ablation_table(summary: dict) -> list[str]:
         cells = [_cell(per_n.get(n, {}), "success_rate") for n in at]
         cells += [_cell(per_n.get(n, {}), "n_promps", "{:.0f}") for n in at]
         cells.append(_cell(per_n.get(at[-1], {}), "mode_purity"))
-        lines.append(f"| `{name}`: {label} | " + " | ".join(cells) + " |")
-    return lines
+        rows.append([f"`{name}`: {label}", *cells])
+    return markdown_table(header, rows)
 
 
 def curve_table(summary: dict) -> list[str]:
     """Success against the number of random demonstrations, per configuration (Markdown lines)."""
-    lines = [
-        "| demonstrations | " + " | ".join(f"`{n}`" for n in summary["curves"]) + " |",
-        "| --- |" + " --- |" * len(summary["curves"]),
-    ]
     first = next(iter(summary["curves"].values()))
-    for n in first:
-        lines.append(
-            f"| {n} | " + " | ".join(_cell(c[n], "success_rate") for c in summary["curves"].values()) + " |"
-        )
-    return lines
+    rows = [[n, *(_cell(c[n], "success_rate") for c in summary["curves"].values())] for n in first]
+    return markdown_table(["demonstrations", *(f"`{n}`" for n in summary["curves"])], rows)
 
 
 def active_table(summary: dict) -> list[str]:
     """Success of the libraries of demonstrations chosen by Greatest Mahalanobis (Markdown lines)."""
-    lines = ["| configuration | mean success | per trial |", "| --- | --- | --- |"]
-    for name, v in summary["active"].items():
-        lines.append(f"| `{name}` | {v['mean']:.2f} | {', '.join(f'{x:.2f}' for x in v['values'])} |")
-    return lines
+    rows = [
+        [f"`{name}`", f"{v['mean']:.2f}", ", ".join(f"{x:.2f}" for x in v["values"])]
+        for name, v in summary["active"].items()
+    ]
+    return markdown_table(["configuration", "mean success", "per trial"], rows)

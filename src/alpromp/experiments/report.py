@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from alpromp.strategies import get_strategy
@@ -13,6 +14,11 @@ PAPER_TEST_POSES = 10
 
 def markdown_row(cells: list) -> str:
     return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence]) -> list[str]:
+    """A Markdown table's lines: the header, its rule, one line per row."""
+    return [markdown_row(header), markdown_row(["---"] * len(header)), *(markdown_row(r) for r in rows)]
 
 
 def _success_table(s: dict) -> list[str]:

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from alpromp.experiments.generalisation import ablation_table, active_table, curve_table, study_description
+from alpromp.experiments.report import markdown_table
 from alpromp.experiments.suite_report import (
     format_number,
-    markdown_table,
     median_size,
     numbers_table,
     success_table,

@@ -14,17 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from alpromp.experiments.report import markdown_row
+from alpromp.experiments.report import markdown_table
 from alpromp.experiments.suite_statistics import STATUSES, format_n_demos, summary_line
 from alpromp.experiments.suite_success import SHORT_TOLERANCE
 from alpromp.plotting import new_figure, save_figure, series_label
 
 #: Line styles of the configurations in the order of the summary's list, the headline one first.
 _LINESTYLES = ("-", "--", ":", "-.")
-
-
-def markdown_table(header: Sequence[str], rows: Sequence[Sequence]) -> list[str]:
-    return [markdown_row(header), markdown_row(["---"] * len(header)), *(markdown_row(r) for r in rows)]
 
 
 def _configurations(summary: Mapping) -> list[str]:
