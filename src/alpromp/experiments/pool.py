@@ -20,6 +20,7 @@ import h5py
 import numpy as np
 
 from alpromp.context import PlanarContextMap, TaskRegion
+from alpromp.context_types import BoxRegion, get_context_type, type_of
 from alpromp.demonstration import Demonstration
 from alpromp.experiments.cache import source_digest
 from alpromp.experiments.parallel import parallel_map
@@ -36,18 +37,21 @@ class DemoPool:
 
     Attributes
     ----------
-    contexts : ndarray (N, 3)
-        The grid contexts.
+    contexts : ndarray (N, D)
+        The grid contexts (``D = 3`` for ``(x, y, yaw)``).
     demos : list of Demonstration or None
         The teacher's verified demonstration per context (its ``context`` is the grid
         context, ``grasp_family`` set), ``None`` where the context is infeasible.
     reasons : list of str
         Why a context is infeasible (``""`` where feasible).
+    context_type : str
+        The contexts' registered type (:mod:`alpromp.context_types`).
     """
 
     contexts: np.ndarray
     demos: list[Demonstration | None]
     reasons: list[str]
+    context_type: str = "planar"
 
     @property
     def feasible(self) -> np.ndarray:
@@ -70,9 +74,12 @@ class DemoPool:
         return ["" if d is None or d.grasp_family is None else d.grasp_family for d in self.demos]
 
     def index_of(self, context: np.ndarray) -> int:
-        """Index of the pool context equal to ``context`` (yaw modulo 2 pi)."""
+        """Index of the pool context equal to ``context`` (periodic dimensions, the yaw, modulo
+        their period)."""
         diff = self.contexts - np.asarray(context, dtype=float)
-        diff[:, 2] = PlanarContextMap.wrap_yaw(diff[:, 2])
+        for i, period in enumerate(get_context_type(self.context_type).periods):
+            if period is not None:
+                diff[:, i] = PlanarContextMap.wrap_yaw(diff[:, i], period)
         i = int(np.argmin(np.abs(diff).sum(axis=1)))
         if np.abs(diff[i]).max() > 1e-6:
             raise KeyError(f"context {np.round(context, 4).tolist()} is not in the pool")
@@ -94,6 +101,7 @@ class DemoPool:
             "contexts": self.contexts.tolist(),
             "feasible": feasible.tolist(),
             "reasons": self.reasons,
+            "context_type": self.context_type,
         }
         write_hdf5(
             path,
@@ -122,11 +130,13 @@ class DemoPool:
             raise ValueError(f"{path}: {len(recorded)} demonstrations for {sum(feasible)} feasible contexts")
         demo = iter(recorded)
         demos = [next(demo) if ok else None for ok in feasible]
-        return cls(np.array(info["contexts"], dtype=float).reshape(-1, 3), demos, list(info["reasons"]))
+        kind = get_context_type(info.get("context_type", "planar"))
+        contexts = np.array(info["contexts"], dtype=float).reshape(-1, kind.dim)
+        return cls(contexts, demos, list(info["reasons"]), kind.name)
 
 
 def pool_key(
-    region: TaskRegion, grid_step: float, n_yaw: int, seed: int, task: str = "drill"
+    region: TaskRegion | BoxRegion, grid_step: float, n_yaw: int, seed: int, task: str = "drill"
 ) -> tuple[str, dict]:
     """Cache key and metadata of a pool of ``task`` (:mod:`alpromp.sim.tasks`)."""
     meta = {
@@ -157,7 +167,7 @@ def _demonstrate(args: tuple[int, np.ndarray, int, str]) -> tuple[Demonstration 
 
 
 def build_pool(
-    region: TaskRegion,
+    region: TaskRegion | BoxRegion,
     grid_step: float = 0.05,
     n_yaw: int = 8,
     seed: int = 0,
@@ -186,7 +196,7 @@ def build_pool(
         progress=progress,
     )
     demos, reasons = (list(x) for x in zip(*results, strict=True))
-    pool = DemoPool(contexts, demos, reasons)
+    pool = DemoPool(contexts, demos, reasons, type_of(region).name)
     if path is not None:
         pool.save(path, meta)
     return pool

@@ -156,8 +156,8 @@ class SuiteTrial:
         Path of the task's demonstration pool.
     config : TrialConfig
     sizes : tuple of int
-    tests : ndarray, shape (n, 3)
-        The task's test poses (as the robot perceives them).
+    tests : ndarray, shape (n, D)
+        The task's test poses (as the robot perceives them; ``D = 3`` for planar contexts).
     exec_seed : int
         Seed of the test episodes' pose errors.
     practice : int
@@ -336,13 +336,13 @@ def teacher_test_poses(
     Returns
     -------
     dict
-        ``contexts`` (n, 3) as lists, ``drawn`` (poses tried), ``feasible_share`` and ``ceiling``.
+        ``contexts`` (n, D) as lists, ``drawn`` (poses tried), ``feasible_share`` and ``ceiling``.
     """
     from alpromp.sim.tasks import get_task
 
     region = get_task(task).task_region()
     rng = np.random.default_rng([seed, 7, int.from_bytes(task.encode()[:8], "little")])
-    candidates, results = np.zeros((0, 3)), []
+    candidates, results = np.zeros((0, region.dim)), []
     while sum(ok for ok, _ in results) < n:  # draw in rounds until n feasible poses (or give up)
         if len(candidates) >= 20 * n:
             raise ValueError(
@@ -403,7 +403,7 @@ def _jobs(p: SuitePreset, seed: int, pools: dict, tests: dict, records: Path) ->
     for t, name in enumerate(p.tasks):
         task = get_task(name)
         base = TrialConfig(
-            region={k: list(v) for k, v in task.region.items()},
+            region=task.task_region().to_dict(),
             grid_step=p.grid_step,
             n_yaw=p.n_yaw,
             n_demos=max(p.sizes),

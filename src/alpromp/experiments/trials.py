@@ -22,7 +22,8 @@ import numpy as np
 from alpromp.configurations import get_configuration
 from alpromp.experiments.cache import cached_record
 from alpromp.experiments.pool import DemoPool
-from alpromp.learner import ActiveLearner, TaskRegion
+from alpromp.context_types import region_from_dict
+from alpromp.learner import ActiveLearner
 from alpromp.planning import PlanCheck
 from alpromp.strategies import get_strategy
 
@@ -52,7 +53,7 @@ class TrialConfig:
         """A fresh learner of the named configuration (:mod:`alpromp.configurations`)."""
         conf = get_configuration(self.configuration)
         return ActiveLearner(
-            TaskRegion.from_dict(self.region),
+            region_from_dict(self.region),
             strategy=strategy,
             seed=seed,
             object_height=self.object_height,

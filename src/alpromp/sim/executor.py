@@ -169,9 +169,12 @@ class Outcome:
 
 
 def validate_plan(
-    times: np.ndarray, poses: np.ndarray, context: np.ndarray
+    times: np.ndarray, poses: np.ndarray, context: np.ndarray, dim: int = 3
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Check shapes and values of a plan; return float copies with normalised quaternions.
+
+    ``dim``: the context's length (3 for ``(x, y, yaw)``, 4 for a world of ``planar-height``
+    contexts, :attr:`World.context_type <alpromp.sim.world.World.context_type>`).
 
     Raises
     ------
@@ -189,8 +192,8 @@ def validate_plan(
         raise ValueError(f"times ({len(times)}) and poses ({len(poses)}) differ in length")
     if len(times) < 2:
         raise ValueError("a plan needs at least 2 samples")
-    if context.shape != (3,):
-        raise ValueError(f"context must have shape (3,), got {context.shape}")
+    if context.shape != (dim,):
+        raise ValueError(f"context must have shape ({dim},), got {context.shape}")
     for name, arr in (("times", times), ("poses", poses), ("context", context)):
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} contains NaN or infinite values")
@@ -243,7 +246,7 @@ def _robot_contacts(world: World, traj: JointTrajectory, object_qpos: np.ndarray
     d.qpos[world.obj_qadr : world.obj_qadr + 7] = object_qpos
     idx = np.unique(np.append(np.arange(0, len(traj), every), len(traj) - 1))
     env = np.zeros(m.ngeom, dtype=bool)
-    env[[world.table_geom, world.obstacle_geom]] = True
+    env[list(world.env_geoms)] = True
     env |= world.is_object_geom
     tcp = np.empty((len(idx), 3))
     hits: dict[int, tuple[float, int, int]] = {}
@@ -300,7 +303,10 @@ def preview_collisions(
 
 
 def _env_names(world: World) -> dict[int, str]:
-    return {world.table_geom: "table", world.obstacle_geom: "obstacle"}
+    names = {world.table_geom: "table", world.obstacle_geom: "obstacle"}
+    if world.shelf_geom is not None:
+        names[world.shelf_geom] = "shelf"
+    return names
 
 
 @dataclass
@@ -418,7 +424,7 @@ def check_plan(
         The reason :func:`execute` would give for refusing the plan, or None if it passes. The
         object's pose error in :func:`execute` can still make a plan that passes here fail there.
     """
-    times, poses, context = validate_plan(times, poses, context)
+    times, poses, context = validate_plan(times, poses, context, 3 if world is None else world.context_type.dim)
     world = world if world is not None else World(0)
     world.reset(context, HOME_Q, GRIPPER_OPEN, (0.0, 0.0))
     return _kinematic_plan(world, times, poses, ik_check, over_speed, ik_max_points).refusal
@@ -455,7 +461,8 @@ def execute(
         sign-continuous). The last pose is the grasp pose.
     context : array_like, shape (3,)
         The perceived object context ``(x, y, yaw)``: the IK is solved and the collision
-        preview run against it.
+        preview run against it (shape (4,), ``(x, y, z, yaw)``, in a world of ``planar-height``
+        contexts).
     seed : int
         Seed of the object's pose error. Same seed, same outcome.
     world : World, optional
@@ -489,7 +496,7 @@ def execute(
         On malformed input (shapes, NaN, non-increasing times).
     """
     t_start = time.perf_counter()
-    times, poses, context = validate_plan(times, poses, context)
+    times, poses, context = validate_plan(times, poses, context, 3 if world is None else world.context_type.dim)
     if world is None:
         world = World(seed, obstacle=obstacle)
     world.rng = np.random.default_rng(seed)

@@ -37,7 +37,7 @@ class InfeasibleContextError(RuntimeError):
 
     Attributes
     ----------
-    context : ndarray, shape (3,)
+    context : ndarray, shape (3,) or (4,)
     reason : str
     """
 
@@ -148,14 +148,16 @@ class Teacher:
         InfeasibleContextError
             If the object would overlap the obstacle, or no attempt succeeds.
         ValueError
-            If ``context`` is not a finite 3-vector.
+            If ``context`` is not a finite vector of the task's context type (3 numbers
+            ``(x, y, yaw)``, 4 ``(x, y, z, yaw)`` for ``planar-height``).
         """
-        ctx = check_context(context)
-        ctx[2] = PlanarContextMap.wrap_yaw(ctx[2])
+        kind = self.task.kind
+        ctx = check_context(context) if kind.dim == 3 else kind.check(context, "context")[0].copy()
+        ctx[kind.heading] = PlanarContextMap.wrap_yaw(ctx[kind.heading])
         reason = self.task.infeasible_reason(ctx)
         if reason is not None:
             raise InfeasibleContextError(ctx, reason)
-        true = ctx + pose_error_offset(self.rng, self.pose_error)
+        true = ctx + pose_error_offset(self.rng, self.pose_error, kind.dim)
         reasons = []
         for k, grasp in enumerate(self.task.attempts(true)[: self.max_tries]):
             times, poses = self.trajectory(grasp, self.rng, slowdown=1.0 + 0.25 * k)

@@ -6,6 +6,10 @@ Frames follow ``docs/architecture.md``: the MuJoCo world frame *is* the robot ba
 handle; resting upright on the table it sits at ``z = OBJECT_HEIGHT = -0.10`` and the context
 ``(x, y, yaw)`` places it at ``(x, y, OBJECT_HEIGHT)`` rotated by ``yaw`` about z: the context map
 :data:`CONTEXT_MAP`. The drill's head (with the chuck) points along the object frame's +x axis.
+
+A world of another context type (:mod:`alpromp.context_types`) maps its contexts with that type's
+map g; a world with a shelf (the ``shelves`` task's ``planar-height`` contexts ``(x, y, z, yaw)``)
+stands the object on a box whose top lies ``z`` above the table (:meth:`World.reset`).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import mujoco
 import numpy as np
 
 from alpromp.context import PlanarContextMap
+from alpromp.context_types import get_context_type
 
 __all__ = [
     "ARM_JOINTS",
@@ -28,6 +33,7 @@ __all__ = [
     "OBJECT_HEIGHT",
     "OBSTACLE_CENTER",
     "OBSTACLE_HALF_SIZE",
+    "SHELF_HALF_SIZE",
     "START_POSE",
     "TABLE_HEIGHT",
     "TASK_REGION",
@@ -76,33 +82,49 @@ OBSTACLE_CENTER: np.ndarray = _frozen(
     ]
 )
 
+#: Half extents (m) of the shelf box (``assets/shelf.xml``): 20 x 20 cm, axis-aligned with the
+#: base frame (its front faces the robot), deep enough to reach below the table top for a top up
+#: to 0.30 m above it.
+SHELF_HALF_SIZE: np.ndarray = _frozen([0.10, 0.10, 0.16])
+
 ARM_JOINTS = ("j1", "j2", "j3", "j4", "j5", "j6", "j7")
 _SCENE = "iiwa14.xml"
 _OBJECT_MARKER = "<!--OBJECT-->"
 
 
 @functools.lru_cache(maxsize=8)
-def _scene_xml(object_asset: str) -> str:
+def _scene_xml(object_asset: str, shelf: bool = False) -> str:
     assets = resources.files("alpromp.sim").joinpath("assets")
     scene = assets.joinpath(_SCENE).read_text()
     body = assets.joinpath("objects").joinpath(f"{object_asset}.xml").read_text()
+    if shelf:
+        body = assets.joinpath("shelf.xml").read_text() + body
     return scene.replace(_OBJECT_MARKER, body)
 
 
-def load_model(object_asset: str = "drill") -> mujoco.MjModel:
+def load_model(object_asset: str = "drill", shelf: bool = False) -> mujoco.MjModel:
     """A fresh copy of the shipped MJCF scene (``alpromp/sim/assets/iiwa14.xml``) with the object
-    ``assets/objects/<object_asset>.xml`` (one body named ``object`` with a free joint ``object``)."""
-    return mujoco.MjModel.from_xml_string(_scene_xml(object_asset))
+    ``assets/objects/<object_asset>.xml`` (one body named ``object`` with a free joint ``object``)
+    and, with ``shelf``, the shelf box (``assets/shelf.xml``, a geom named ``shelf``)."""
+    return mujoco.MjModel.from_xml_string(_scene_xml(object_asset, shelf))
 
 
-def pose_error_offset(rng: np.random.Generator, pose_error: tuple[float, float]) -> np.ndarray:
+def pose_error_offset(rng: np.random.Generator, pose_error: tuple[float, float], dim: int = 3) -> np.ndarray:
     """A draw ``(dx, dy, dyaw)`` of the error between a perceived and the true object pose: normal,
     standard deviations ``pose_error = (sd_xy, sd_yaw)`` (m per axis, rad); zeros, drawing nothing,
-    when both are 0."""
+    when both are 0.
+
+    ``dim=4``: the error ``(dx, dy, 0, dyaw)`` of a ``planar-height`` context ``(x, y, z, yaw)``,
+    the same draw with no error in z: the object stands on a shelf whose height the robot knows.
+    """
     sd_xy, sd_yaw = pose_error
+    if dim not in (3, 4):
+        raise ValueError(f"pose errors are drawn for contexts of 3 or 4 dimensions, not {dim}")
     if sd_xy > 0.0 or sd_yaw > 0.0:
-        return rng.normal(0.0, 1.0, 3) * np.array([sd_xy, sd_xy, sd_yaw])
-    return np.zeros(3)
+        offset = rng.normal(0.0, 1.0, 3) * np.array([sd_xy, sd_xy, sd_yaw])
+    else:
+        offset = np.zeros(3)
+    return offset if dim == 3 else np.insert(offset, 2, 0.0)
 
 
 def object_pose_from_context(context: np.ndarray) -> np.ndarray:
@@ -126,6 +148,12 @@ class World:
     object_height : float
         z of the object frame's origin when the object rests on the table (the map g of its
         contexts, :attr:`context_map`).
+    context_type : str
+        The contexts' type (:mod:`alpromp.context_types`): ``"planar"`` ``(x, y, yaw)`` or
+        ``"planar-height"`` ``(x, y, z, yaw)`` (the pose error of :func:`pose_error_offset`).
+    shelf : bool
+        Stand the object on the shelf box (:data:`SHELF_HALF_SIZE`), its top at the
+        ``planar-height`` context's ``z`` above the table (:meth:`reset`).
 
     Attributes
     ----------
@@ -146,10 +174,17 @@ class World:
         obstacle: bool = False,
         object_asset: str = "drill",
         object_height: float = OBJECT_HEIGHT,
+        context_type: str = "planar",
+        shelf: bool = False,
     ) -> None:
-        self.model = load_model(object_asset)
+        self.context_type = get_context_type(context_type)
+        if self.context_type.dim not in (3, 4) or (shelf and self.context_type.dim != 4):
+            raise ValueError(
+                f"a world takes planar or planar-height contexts (a shelf needs z), not {context_type!r}"
+            )
+        self.model = load_model(object_asset, shelf)
         self.object_asset = object_asset
-        self.context_map = PlanarContextMap(object_height=object_height)
+        self.context_map = self.context_type.context_map(object_height)
         self.data = mujoco.MjData(self.model)
         self.rng = np.random.default_rng(seed)
         self.obstacle = bool(obstacle)
@@ -169,6 +204,12 @@ class World:
         self.table_geom = gid["table"]
         self.obstacle_geom = gid["obstacle"]
         self.pad_geoms = (gid["pad_l"], gid["pad_r"])
+        self.shelf_geom = m.geom("shelf").id if shelf else None
+        #: The geoms the object rests on (the table, and the shelf), and the scene's geoms that the
+        #: robot must not hit (those and the obstacle).
+        self.support_geoms = (self.table_geom,) if self.shelf_geom is None else (self.table_geom, self.shelf_geom)
+        self.env_geoms = (*self.support_geoms, self.obstacle_geom)
+        self.is_support_geom = np.isin(np.arange(m.ngeom), self.support_geoms)
         self.finger_geoms = tuple(m.geom_bodyid == m.body(f).id for f in ("finger_l", "finger_r"))
         self.ik_cache: dict[tuple, object] = {}
         self.object_geoms = np.flatnonzero(m.geom_bodyid == self.obj_body)
@@ -206,8 +247,9 @@ class World:
 
         Parameters
         ----------
-        context : array_like, shape (3,)
-            ``(x, y, yaw)`` of the object frame as perceived.
+        context : array_like, shape (3,) or (4,)
+            ``(x, y, yaw)`` of the object frame as perceived (``(x, y, z, yaw)`` for
+            ``planar-height`` contexts; a shelf, if any, is placed under the true object).
         q_arm : array_like, shape (7,), optional
             Arm joint positions.
         opening : float
@@ -215,23 +257,34 @@ class World:
         pose_error : (float, float)
             Standard deviations of the error of the perceived pose: planar offset (m, per
             axis) and yaw (rad), drawn from the world's generator. The object truly lies at
-            ``context`` plus the error.
+            ``context`` plus the error (none in z, :func:`pose_error_offset`).
 
         Returns
         -------
-        ndarray, shape (3,)
+        ndarray, shape (3,) or (4,)
             The object's true context.
         """
-        ctx = np.asarray(context, dtype=float) + pose_error_offset(self.rng, pose_error)
+        ctx = np.asarray(context, dtype=float) + pose_error_offset(self.rng, pose_error, self.context_type.dim)
         mujoco.mj_resetData(self.model, self.data)
         d = self.data
         d.qpos[self.arm_qadr] = HOME_Q if q_arm is None else q_arm
         d.qpos[self.finger_qadr] = opening
-        d.qpos[self.obj_qadr : self.obj_qadr + 7] = self.context_map.object_poses(ctx.reshape(1, 3))[0]
+        d.qpos[self.obj_qadr : self.obj_qadr + 7] = self.context_map.object_poses(ctx.reshape(1, -1))[0]
+        if self.shelf_geom is not None:
+            self.place_shelf(ctx)
         self.command_arm(d.qpos[self.arm_qadr])
         self.command_gripper(opening)
         mujoco.mj_forward(self.model, d)
         return ctx
+
+    def place_shelf(self, context: np.ndarray) -> None:
+        """Move the shelf under the object of the ``planar-height`` context ``(x, y, z, yaw)``: its
+        top ``z`` above the table, centred on ``(x, y)``. Set in the model too, so that a fresh
+        ``MjData`` (the executor's collision preview) has it there."""
+        x, y, z = (float(v) for v in context[:3])
+        body = self.model.geom_bodyid[self.shelf_geom]
+        self.model.body_pos[body] = (x, y, TABLE_HEIGHT + z - SHELF_HALF_SIZE[2])
+        self.data.mocap_pos[self.model.body_mocapid[body]] = self.model.body_pos[body]
 
     def command_arm(self, q_des: np.ndarray, qd_des: np.ndarray | None = None) -> None:
         """Set the PD set-point (desired joint positions and optional velocities)."""
@@ -286,7 +339,8 @@ class World:
         return self.data.qpos[self.obj_qadr : self.obj_qadr + 7].copy()
 
     def contact_summary(self) -> dict[str, bool]:
-        """Which contacts are active: each finger (pad or link) with the object, object/table."""
+        """Which contacts are active: each finger (pad or link) with the object, the object with
+        what it rests on (``object_table``: the table, or the shelf)."""
         d = self.data
         n = d.ncon
         g1 = d.contact.geom1[:n]
@@ -296,5 +350,6 @@ class World:
         dr2 = self.is_object_geom[g2]
         left = np.any((fl[g1] & dr2) | (fl[g2] & dr1))
         right = np.any((fr[g1] & dr2) | (fr[g2] & dr1))
-        table = np.any(((g1 == self.table_geom) & dr2) | ((g2 == self.table_geom) & dr1))
+        support = self.is_support_geom
+        table = np.any((support[g1] & dr2) | (support[g2] & dr1))
         return {"left": bool(left), "right": bool(right), "object_table": bool(table)}

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from alpromp.context import PlanarContextMap, TaskRegion
+from alpromp.context_types import BoxRegion, ContextType, get_context_type
 from alpromp.sim.grasp import GraspCandidate
 from alpromp.sim.world import OBSTACLE_CENTER, OBSTACLE_HALF_SIZE, World
 
@@ -50,7 +51,8 @@ class Task:
     object_height : float
         z (base frame) of the object frame's origin when the object rests on the table.
     region : mapping of str to (float, float)
-        The task region: ``(low, high)`` of ``x``, ``y`` (m) and ``yaw`` (rad).
+        The task region: ``(low, high)`` of each dimension of the context type (``x``, ``y``
+        (m) and ``yaw`` (rad) for ``planar``; also ``z`` (m) for ``planar-height``).
     footprint : (float, float, float, float)
         ``(x_min, x_max, y_min, y_max)`` of the object in its own frame (m).
     attempts : callable
@@ -58,6 +60,12 @@ class Task:
         order it tries them.
     obstacle : bool
         Whether the feasibility scenario's box obstacle stands in the region's centre.
+    context_type : str
+        The registered context type of the task's instances (:mod:`alpromp.context_types`):
+        ``"planar"`` (default) or ``"planar-height"``.
+    shelf : bool
+        Whether the object stands on the shelf box, its top at the context's ``z`` above the
+        table (:class:`~alpromp.sim.world.World`; ``planar-height`` only).
     """
 
     name: str
@@ -68,21 +76,33 @@ class Task:
     footprint: tuple[float, float, float, float]
     attempts: Callable[[np.ndarray], list[GraspCandidate]]
     obstacle: bool = False
+    context_type: str = "planar"
+    shelf: bool = False
+
+    @property
+    def kind(self) -> ContextType:
+        """The task's :class:`~alpromp.context_types.ContextType`."""
+        return get_context_type(self.context_type)
 
     @property
     def context_map(self) -> PlanarContextMap:
-        """The map g of the task's contexts (Eq. (15))."""
-        return PlanarContextMap(object_height=self.object_height)
+        """The map g of the task's contexts (Eq. (15)): the context type's."""
+        return self.kind.context_map(self.object_height)
 
-    def task_region(self) -> TaskRegion:
-        """The task region as the learner takes it."""
-        return TaskRegion(**{k: tuple(v) for k, v in self.region.items()})
+    def task_region(self) -> TaskRegion | BoxRegion:
+        """The task region as the learner takes it: the context type's region class."""
+        return self.kind.region({k: tuple(v) for k, v in self.region.items()})
 
     def world(self, seed: int = 0) -> World:
         """A fresh simulation of this task (own model, data and generator), its region marked on
         the table (:meth:`World.show_region <alpromp.sim.world.World.show_region>`)."""
         world = World(
-            seed, obstacle=self.obstacle, object_asset=self.object_asset, object_height=self.object_height
+            seed,
+            obstacle=self.obstacle,
+            object_asset=self.object_asset,
+            object_height=self.object_height,
+            context_type=self.context_type,
+            shelf=self.shelf,
         )
         world.show_region(self.region)
         return world
