@@ -474,6 +474,7 @@ def _demo_from_mapping(
     quat_order: str | None,
     min_length: int,
     quat_tol: float,
+    context_type: str = "planar",
 ) -> Demonstration:
     tkey = "times" if has("times") else ("time" if has("time") else None)
     if tkey is None or not has("poses"):
@@ -506,6 +507,7 @@ def _demo_from_mapping(
         source=source,
         min_length=min_length,
         quat_tol=quat_tol,
+        context_type=context_type,
     )
 
 
@@ -784,8 +786,12 @@ def read_hdf5(
     min_length: int = 2,
     quat_tol: float = QUAT_TOL,
     max_demos: int | None = None,
+    context_type: str = "planar",
 ) -> list[Demonstration]:
     """Read demonstrations from an HDF5 file (layout in the module docstring).
+
+    ``context_type``: the registered type (:mod:`alpromp.context_types`) of the groups'
+    ``context`` attributes (the planar ``(x, y, yaw)`` by default).
 
     ``quat_order`` is needed only when a ``poses`` dataset has no ``quat_order`` attribute;
     ``min_length`` and ``quat_tol`` are those of :func:`validate_demonstration`; a file with
@@ -803,7 +809,7 @@ def read_hdf5(
     path, quat_order, source = _reader_setup(path, quat_order)
     f = _open_hdf5(path, source)
     file_size = path.stat().st_size
-    opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol)
+    opts = dict(quat_order=quat_order, min_length=min_length, quat_tol=quat_tol, context_type=context_type)
     with f, _damaged_hdf5(source):
         data = f.get("data", getlink=True)
         root = _hdf5_member(f, "data", source) if data is not None else f

@@ -89,12 +89,14 @@ class DemoPool:
         """Write the pool as a demonstration file of :func:`alpromp.formats.write_hdf5`.
 
         The feasible contexts' demonstrations are the file's demonstration groups (in grid
-        order), the infeasible contexts its ``infeasible_contexts``, so that the package's
-        readers read it as any demonstration file. The file attribute ``pool`` (JSON) holds
-        what only the pool has: :data:`POOL_FORMAT`, ``meta``, the grid contexts (exactly),
-        which of them are feasible and the reasons. Written atomically.
+        order), the infeasible contexts its ``infeasible_contexts`` (of a planar pool: the file
+        formats' infeasible contexts are planar), so that the package's readers read it as any
+        demonstration file. The file attribute ``pool`` (JSON) holds what only the pool has:
+        :data:`POOL_FORMAT`, ``meta``, the grid contexts (exactly), which of them are feasible,
+        the reasons and the context type. Written atomically.
         """
         feasible = self.feasible
+        planar = get_context_type(self.context_type).dim == 3
         info = {
             "format": POOL_FORMAT,
             "meta": meta,
@@ -106,7 +108,7 @@ class DemoPool:
         write_hdf5(
             path,
             [d for d in self.demos if d is not None],
-            infeasible_contexts=self.contexts[~feasible],
+            infeasible_contexts=self.contexts[~feasible] if planar else None,
             attrs={"pool": json.dumps(info)},
         )
 
@@ -125,12 +127,12 @@ class DemoPool:
         if info.get("format") != POOL_FORMAT:
             raise ValueError(f"{path}: not a demonstration pool of format {POOL_FORMAT}")
         feasible = info["feasible"]
-        recorded = read_hdf5(path) if any(feasible) else []
+        kind = get_context_type(info.get("context_type", "planar"))
+        recorded = read_hdf5(path, context_type=kind.name) if any(feasible) else []
         if len(recorded) != sum(feasible):
             raise ValueError(f"{path}: {len(recorded)} demonstrations for {sum(feasible)} feasible contexts")
         demo = iter(recorded)
         demos = [next(demo) if ok else None for ok in feasible]
-        kind = get_context_type(info.get("context_type", "planar"))
         contexts = np.array(info["contexts"], dtype=float).reshape(-1, kind.dim)
         return cls(contexts, demos, list(info["reasons"]), kind.name)
 
