@@ -133,3 +133,29 @@ def test_bad_settings_are_clear_errors(tmp_path):
         suite.run_suite(tmp_path, tasks=("drill",), n_trials=0)
     result = CliRunner().invoke(main, ["experiment", "suite", "--quick", "--full"])
     assert result.exit_code != 0 and "exclude each other" in result.output
+
+
+def test_a_task_of_planar_height_contexts_runs_through_pool_and_suite(tmp_path):
+    """The shelves task (x, y, z, yaw) on a 3 x 2 x 2 x 2 grid, 1 trial, 2 test poses."""
+    from alpromp.experiments.pool import DemoPool, build_pool
+    from alpromp.sim.tasks import get_task
+
+    region = get_task("shelves").task_region()
+    pool = build_pool(region, 0.2, 2, 0, tmp_path, n_jobs=1, progress=False, task="shelves")
+    assert pool.context_type == "planar-height" and pool.contexts.shape == (24, 4)
+    (path,) = tmp_path.glob("pool-*.h5")
+    loaded = DemoPool.load(path)
+    assert loaded.context_type == "planar-height" and np.array_equal(loaded.contexts, pool.contexts)
+    assert loaded.feasible.tolist() == pool.feasible.tolist() and 0 < pool.feasible.sum() < 24
+    shifted = pool.contexts[5] + [0.0, 0.0, 0.0, 2 * np.pi]
+    assert loaded.index_of(shifted) == 5
+    summary = suite.run_suite(
+        tmp_path / "suite", tasks=("shelves",), n_trials=1, n_test=2, sizes=(1, 2), grid_step=0.2, n_yaw=2,
+        paper_strategies=(), practice_strategies=(), n_jobs=1, progress=False, cache_dir=tmp_path,
+    )  # fmt: skip
+    assert summary["line"].startswith("suite: tasks=1 seed=0 trials=1 ")
+    assert summary["task_info"]["shelves"]["pool"] == {"contexts": 24, "feasible": int(pool.feasible.sum())}
+    episodes = json.loads((tmp_path / "suite" / "episodes.json").read_text())
+    assert np.shape(episodes["tests"]["shelves"]["contexts"]) == (2, 4)
+    assert all(len(s["context"]) == 4 for r in episodes["trials"] for s in r["selected"])
+    assert "## Task `shelves`" in (tmp_path / "suite" / "suite.md").read_text()
