@@ -20,9 +20,9 @@ from typing import Any, TypedDict
 import numpy as np
 
 from alpromp.configurations import get_configuration
+from alpromp.context_types import region_from_dict
 from alpromp.experiments.cache import cached_record
 from alpromp.experiments.pool import DemoPool
-from alpromp.context_types import region_from_dict
 from alpromp.learner import ActiveLearner
 from alpromp.planning import PlanCheck
 from alpromp.strategies import get_strategy

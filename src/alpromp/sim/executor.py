@@ -424,8 +424,8 @@ def check_plan(
         The reason :func:`execute` would give for refusing the plan, or None if it passes. The
         object's pose error in :func:`execute` can still make a plan that passes here fail there.
     """
-    times, poses, context = validate_plan(times, poses, context, 3 if world is None else world.context_type.dim)
     world = world if world is not None else World(0)
+    times, poses, context = validate_plan(times, poses, context, world.context_type.dim)
     world.reset(context, HOME_Q, GRIPPER_OPEN, (0.0, 0.0))
     return _kinematic_plan(world, times, poses, ik_check, over_speed, ik_max_points).refusal
 
@@ -496,9 +496,9 @@ def execute(
         On malformed input (shapes, NaN, non-increasing times).
     """
     t_start = time.perf_counter()
-    times, poses, context = validate_plan(times, poses, context, 3 if world is None else world.context_type.dim)
     if world is None:
         world = World(seed, obstacle=obstacle)
+    times, poses, context = validate_plan(times, poses, context, world.context_type.dim)
     world.rng = np.random.default_rng(seed)
     world.reset(context, HOME_Q, GRIPPER_OPEN, (0.0, 0.0))
     base = {"context": context, "obstacle": world.obstacle}

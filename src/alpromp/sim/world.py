@@ -153,7 +153,8 @@ class World:
         ``"planar-height"`` ``(x, y, z, yaw)`` (the pose error of :func:`pose_error_offset`).
     shelf : bool
         Stand the object on the shelf box (:data:`SHELF_HALF_SIZE`), its top at the
-        ``planar-height`` context's ``z`` above the table (:meth:`reset`).
+        ``planar-height`` context's ``z`` above the table (:meth:`reset`): True exactly for
+        ``planar-height`` contexts.
 
     Attributes
     ----------
@@ -178,9 +179,10 @@ class World:
         shelf: bool = False,
     ) -> None:
         self.context_type = get_context_type(context_type)
-        if self.context_type.dim not in (3, 4) or (shelf and self.context_type.dim != 4):
+        if (self.context_type.name, bool(shelf)) not in (("planar", False), ("planar-height", True)):
             raise ValueError(
-                f"a world takes planar or planar-height contexts (a shelf needs z), not {context_type!r}"
+                f"a world takes planar contexts on the table or planar-height contexts on the shelf, "
+                f"not {context_type!r} with shelf={shelf!r}"
             )
         self.model = load_model(object_asset, shelf)
         self.object_asset = object_asset
@@ -207,7 +209,7 @@ class World:
         self.shelf_geom = m.geom("shelf").id if shelf else None
         #: The geoms the object rests on (the table, and the shelf), and the scene's geoms that the
         #: robot must not hit (those and the obstacle).
-        self.support_geoms = (self.table_geom,) if self.shelf_geom is None else (self.table_geom, self.shelf_geom)
+        self.support_geoms = tuple(g for g in (self.table_geom, self.shelf_geom) if g is not None)
         self.env_geoms = (*self.support_geoms, self.obstacle_geom)
         self.is_support_geom = np.isin(np.arange(m.ngeom), self.support_geoms)
         self.finger_geoms = tuple(m.geom_bodyid == m.body(f).id for f in ("finger_l", "finger_r"))
@@ -264,7 +266,8 @@ class World:
         ndarray, shape (3,) or (4,)
             The object's true context.
         """
-        ctx = np.asarray(context, dtype=float) + pose_error_offset(self.rng, pose_error, self.context_type.dim)
+        offset = pose_error_offset(self.rng, pose_error, self.context_type.dim)
+        ctx = np.asarray(context, dtype=float) + offset
         mujoco.mj_resetData(self.model, self.data)
         d = self.data
         d.qpos[self.arm_qadr] = HOME_Q if q_arm is None else q_arm

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from alpromp.context import PlanarContextMap, TaskRegion
-from alpromp.context_types import BoxRegion, ContextType, get_context_type
+from alpromp.context_types import BoxRegion, ContextType, FrameMap, get_context_type
 from alpromp.sim.grasp import GraspCandidate
 from alpromp.sim.world import OBSTACLE_CENTER, OBSTACLE_HALF_SIZE, World
 
@@ -85,7 +85,7 @@ class Task:
         return get_context_type(self.context_type)
 
     @property
-    def context_map(self) -> PlanarContextMap:
+    def context_map(self) -> PlanarContextMap | FrameMap:
         """The map g of the task's contexts (Eq. (15)): the context type's."""
         return self.kind.context_map(self.object_height)
 

@@ -47,7 +47,7 @@ def shelves_attempts(context: np.ndarray) -> list[GraspCandidate]:
 SHELVES = register_task(
     Task(
         "shelves",
-        "the mug on shelves 0-30 cm high (planar-height contexts); by the handle or the rim, out to the arm's reach",
+        "the mug on shelves 0-30 cm high (planar-height contexts): by the handle or the rim, to full reach",
         object_asset="mug",
         object_height=MUG_HEIGHT,
         region=SHELVES_REGION,
