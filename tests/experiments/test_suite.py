@@ -159,3 +159,34 @@ def test_a_task_of_planar_height_contexts_runs_through_pool_and_suite(tmp_path):
     assert np.shape(episodes["tests"]["shelves"]["contexts"]) == (2, 4)
     assert all(len(s["context"]) == 4 for r in episodes["trials"] for s in r["selected"])
     assert "## Task `shelves`" in (tmp_path / "suite" / "suite.md").read_text()
+
+
+def test_the_failure_analysis_counts_executed_plans_and_what_predicts_them():
+    """`alpromp experiment failures`: executed plans only (check passed, an outcome), their
+    failure share, an AUC of 1 for a score that separates them, and per-pose failure rates."""
+    from alpromp.experiments.suite_failures import failure_predictability, failure_table
+
+    tests = [[0.5, 0.0, 0.0], [0.6, 0.1, 1.0], [0.7, -0.1, 2.0], [0.55, 0.05, -1.0]]
+    size = {
+        "n_demos": 4,
+        "status": ["success", "failure", "success", "infeasible"],
+        "check_passed": [True, True, True, False],
+        "confidence": [0.9, 0.1, 0.8, 0.0],
+        "p_success": [0.9, 0.2, 0.95, 0.0],
+    }
+    trial = {
+        "task": "drill",
+        "configuration": "default",
+        "practice": False,
+        "selected": [{"context": c, "demonstrated": True} for c in tests],
+        "sizes": [size, {**size, "n_demos": 12}],
+    }
+    practised = {**trial, "practice": True}
+    rows = failure_predictability({"trials": [trial, practised], "tests": {"drill": {"contexts": tests}}})
+    band = next(r for r in rows if r["task"] == "drill" and r["demos"] == "4-8")
+    assert band["executed"] == 3 and band["failure_share"] == pytest.approx(1 / 3)
+    assert band["auc_confidence"] == band["auc_p_success"] == 1.0
+    assert band["auc_distance"] == 0.5  # every test pose is a demonstrated one: distance 0
+    assert band["pose_rate_max"] == 1.0 and band["worst10_share"] == 1.0
+    assert [r["demos"] for r in rows if r["task"] == "all"] == ["4-8", "10-20"]
+    assert failure_table(rows)[0].startswith("| task | demos | executed | physical failures |")

@@ -258,6 +258,28 @@ def suite(
 
 
 @group.command()
+@click.argument("out", type=click.Path(exists=True, file_okay=False))
+@click.option("--configuration", default="default", show_default=True, help="Whose learners to analyse.")
+@click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON.")
+def failures(out: str, configuration: str, as_json: bool) -> None:
+    """What could predict the physical failures of a suite's executed plans (OUT: a suite's
+    output folder, with its episodes.json): per task and band of demonstrations, the failure
+    share, the AUC of the plan's confidence, of the distance to the nearest demonstration and of
+    the predicted chance of success, and how much the failures concentrate on test poses."""
+    from pathlib import Path
+
+    from alpromp.experiments.suite_failures import failure_predictability, failure_table
+
+    path = Path(out) / "episodes.json"
+    if not path.is_file():
+        raise click.ClickException(f"{out}: no episodes.json (the records of `alpromp experiment suite`)")
+    rows = failure_predictability(json.loads(path.read_text(encoding="utf-8")), configuration)
+    if not rows:
+        raise click.ClickException(f"{out}: no executed plans of configuration {configuration!r}")
+    click.echo(json.dumps(rows) if as_json else "\n".join(failure_table(rows)))
+
+
+@group.command()
 @click.argument("pages", nargs=-1, required=True, type=click.Path(dir_okay=False, exists=True))
 @click.option(
     "--from",
