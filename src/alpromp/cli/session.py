@@ -177,7 +177,7 @@ def new(directory: Path, config_path: Path) -> None:
     cfg = load_config(config_path)
     with Session.create(directory, cfg) as s:
         params = s.config["learner_params"]
-        click.echo(f"created session {directory} (strategy {params.get('strategy')}, region {s.region})")
+        click.echo(f"created session {directory} (strategy {params.get('strategy')}, {_region_words(s)})")
 
 
 @group.command(name="next")
@@ -231,6 +231,16 @@ def next_(directory: Path, batch_size: int, png: Path | None, no_png: bool, grid
         )
     elif png_path is not None:
         click.echo(f"picture: {png_path}")
+
+
+def _region_words(session: Session) -> str:
+    """The session's region in words: ``region {x: ..., ...}`` of the planar type as before, its
+    type and bounds for another."""
+    kind = session.context_type
+    if kind.name == "planar":
+        return f"region {session.region}"
+    bounds = ", ".join(f"{d} {list(session.region['bounds'][d])}" for d in kind.dimensions)
+    return f"context {kind.name}, region {bounds}"
 
 
 def _predicted_success(session: Session, contexts: Any) -> list[float] | None:
@@ -554,6 +564,7 @@ def status(directory: Path, as_json: bool) -> None:
     with Session.open(directory, read_only=True) as s:
         st = s.status()
         words = status_words(st, s.config["learner_params"])
+        kind = s.context_type
     if as_json:
         _emit(st)
         return
@@ -561,6 +572,7 @@ def status(directory: Path, as_json: bool) -> None:
         f"session:        {st['path']} ({st.get('name')})",
         f"configuration:  {st.get('configuration')} (`alpromp session config` shows it all)",
         f"strategy:       {st.get('strategy')}",
+        f"context:        {kind.name} ({', '.join(kind.dimensions)})",
         f"demonstrations: {st.get('n_demos')}",
         f"ProMPs:         {st.get('n_promps')}",
         f"infeasible:     {st.get('n_infeasible')}",

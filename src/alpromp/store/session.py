@@ -1223,8 +1223,9 @@ class Session:
             The learner's ``status()`` (``n_demos``, ``n_promps``, ``n_infeasible``,
             ``max_greatest_mahalanobis``, ``coverage``, ``success``, ``stop``) and ``path``,
             ``name``, ``configuration`` (:attr:`configuration_name`), ``strategy``,
-            ``n_events``, ``n_proposals``, ``n_practice`` (practice trials not retracted),
-            ``n_retracted``, ``pending``, ``created_at``, ``last_event_at``.
+            ``context_type`` (the name of :attr:`context_type`), ``n_events``, ``n_proposals``,
+            ``n_practice`` (practice trials not retracted), ``n_retracted``, ``pending``,
+            ``created_at``, ``last_event_at``.
         """
         damaged = self.verify()  # hashes every event's bytes; parses none of the arrays
         if damaged:
@@ -1239,6 +1240,7 @@ class Session:
             name=self.config.get("name"),
             configuration=self.configuration_name,
             strategy=params.get("strategy"),
+            context_type=self.context_type.name,
             n_events=sum(counts.values()),
             n_proposals=counts.get("proposal", 0),
             n_practice=self.count("practice"),
