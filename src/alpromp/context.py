@@ -23,6 +23,96 @@ import numpy as np
 from alpromp._validation import check_contexts, parse_angle, parse_number
 from alpromp.poses import check_poses, compose, invert, quat_left_matrix, yaw_quaternion
 
+_COUNTS = ("one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
+
+
+def check_angle(value: float, name: str = "yaw", source: str = "context", *, echo: bool = True) -> None:
+    """Refuse an angle ``name`` beyond 2 pi in magnitude: almost surely degrees (34 is 34 degrees,
+    not 34 rad wrapped to 2.58 rad); ``echo``: whether the message may show the value.
+
+    Raises
+    ------
+    ValueError
+        Naming ``source`` and, with ``echo``, what the value is in radians.
+    """
+    if abs(value) > 2 * math.pi + 1e-9:
+        hint = f" ({value:g} degrees are {math.radians(value):.4g} rad)" if echo else ""
+        raise ValueError(
+            f"{source}: the {name} is beyond 2 pi; {name} is in radians: is it in degrees?{hint}"
+        )
+
+
+def parse_values(
+    value: Any,
+    dimensions: tuple[str, ...],
+    units: tuple[str, ...],
+    periods: tuple[float | None, ...],
+    source: str = "context",
+    echo: bool = True,
+) -> np.ndarray:
+    """One context of the given dimensions, typed by a person or read from a file, checked.
+
+    The one parser of contexts (:meth:`PlanarContextMap.parse`,
+    :meth:`alpromp.context_types.ContextType.parse`).
+
+    Parameters
+    ----------
+    value : str or array-like
+        Comma- and/or space-separated text (an angle, ``units`` ``"rad"``, may be a multiple of
+        pi such as ``pi/2``: :func:`alpromp._validation.parse_angle`) or ``D`` numbers.
+    dimensions, units, periods : tuple
+        Names, units (``"m"`` or ``"rad"``) and periods (None: no wrap) of the ``D`` dimensions.
+    source : str
+        Where the value came from, for error messages.
+    echo : bool
+        Whether messages may quote the value: yes for what a person typed, no for what a file holds.
+
+    Returns
+    -------
+    ndarray of shape (D,)
+        The context, each periodic dimension wrapped into ``[-period / 2, period / 2)`` (a value
+        already there is kept exactly).
+
+    Raises
+    ------
+    ValueError
+        Unless it is ``D`` finite numbers with no angle beyond 2 pi (:func:`check_angle`), naming
+        ``source``.
+    """
+    n, names = len(dimensions), ",".join(dimensions)
+    if isinstance(value, str):
+        parts = [p for p in value.replace(",", " ").split() if p]
+        try:  # a part beyond the last dimension is read in its unit, then counted
+            arr = np.array(
+                [
+                    parse_angle(p) if units[min(i, n - 1)] == "rad" else parse_number(p)
+                    for i, p in enumerate(parts)
+                ],
+                dtype=float,
+            )
+        except ValueError:
+            shown = f" {value!r}" if echo else ""
+            raise ValueError(f"{source}: cannot parse context{shown}; expected '{names}'") from None
+    else:
+        try:
+            arr = np.asarray(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            count = _COUNTS[n - 1] if n <= len(_COUNTS) else str(n)
+            raise ValueError(f"{source}: context must be {count} numbers {names}") from None
+    if arr.shape != (n,):
+        raise ValueError(f"{source}: context must have {n} values ({', '.join(dimensions)}), got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        shown = f" {arr.tolist()}" if echo else ""
+        raise ValueError(f"{source}: context has non-finite values{shown}")
+    out = arr.copy()
+    for i, (name, unit, period) in enumerate(zip(dimensions, units, periods, strict=True)):
+        if unit == "rad":
+            check_angle(float(arr[i]), name, source, echo=echo)
+        if period is not None and not -0.5 * period <= arr[i] < 0.5 * period:
+            out[i] = float(PlanarContextMap.wrap_yaw(arr[i], period))
+    return out
+
+
 _YAW_GENERATOR = quat_left_matrix(np.array([0.0, 0.0, 0.0, 1.0]))
 _YAW_GENERATOR.flags.writeable = False
 
@@ -126,40 +216,21 @@ class PlanarContextMap:
             If the value is not three finite numbers, or its yaw lies beyond 2 pi (see
             :meth:`check_radians`), naming ``source``.
         """
-        if isinstance(value, str):
-            parts = [p for p in value.replace(",", " ").split() if p]
-            try:
-                arr = np.array([*map(parse_number, parts[:2]), *map(parse_angle, parts[2:])], dtype=float)
-            except ValueError:
-                shown = f" {value!r}" if echo else ""
-                raise ValueError(f"{source}: cannot parse context{shown}; expected 'x,y,yaw'") from None
-        else:
-            try:
-                arr = np.asarray(value, dtype=float).reshape(-1)
-            except (TypeError, ValueError):
-                raise ValueError(f"{source}: context must be three numbers x,y,yaw") from None
-        if arr.shape != (3,):
-            raise ValueError(f"{source}: context must have 3 values (x, y, yaw), got {arr.size}")
-        if not np.all(np.isfinite(arr)):
-            shown = f" {arr.tolist()}" if echo else ""
-            raise ValueError(f"{source}: context has non-finite values{shown}")
-        yaw = float(arr[2])
-        cls.check_radians(yaw, source, echo=echo)
-        return np.array([arr[0], arr[1], yaw if -math.pi <= yaw < math.pi else float(cls.wrap_yaw(yaw))])
+        return parse_values(
+            value, ("x", "y", "yaw"), ("m", "m", "rad"), (None, None, 2.0 * np.pi), source, echo
+        )
 
     @staticmethod
     def check_radians(yaw: float, source: str = "context", *, echo: bool = True) -> None:
         """Refuse a yaw beyond 2 pi in magnitude: almost surely degrees (34 is 34 degrees, not
-        34 rad wrapped to 2.58 rad); ``echo`` as in :meth:`parse`.
+        34 rad wrapped to 2.58 rad); ``echo`` as in :meth:`parse` (:func:`check_angle`).
 
         Raises
         ------
         ValueError
             Naming ``source`` and, with ``echo``, what the value is in radians.
         """
-        if abs(yaw) > 2 * math.pi + 1e-9:
-            hint = f" ({yaw:g} degrees are {math.radians(yaw):.4g} rad)" if echo else ""
-            raise ValueError(f"{source}: the yaw is beyond 2 pi; yaw is in radians: is it in degrees?{hint}")
+        check_angle(yaw, "yaw", source, echo=echo)
 
     # ------------------------------------------------------------------ the map g
     @staticmethod

@@ -27,19 +27,19 @@ this form (their exact path), and the planar type's trigonometric fast paths whe
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from alpromp._validation import as_finite_array, parse_angle, parse_number
+from alpromp._validation import as_finite_array
 from alpromp.context import (
     REGION_TOLERANCE,
     OutsideRegionError,
     PlanarContextMap,
     TaskRegion,
+    parse_values,
 )
 from alpromp.poses import compose, invert, quat_left_matrix, quat_multiply, quat_to_matrix, yaw_quaternion
 
@@ -94,8 +94,6 @@ class ContextType:
     map_factory, region_factory : callable, optional
         Give the type's own map and region classes (the planar type's fast ones); default
         :class:`FrameMap` and :class:`BoxRegion`.
-    parse_text : callable, optional
-        The type's own parser of a typed context; default :meth:`parse`'s comma list.
     """
 
     name: str
@@ -109,7 +107,6 @@ class ContextType:
     heading_turns_object: bool = True
     map_factory: Callable[[ContextType, float], Any] | None = field(default=None, repr=False)
     region_factory: Callable[[ContextType, dict], Any] | None = field(default=None, repr=False)
-    parse_text: Callable[..., np.ndarray] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.name, str) and self.name):
@@ -182,51 +179,7 @@ class ContextType:
             Naming ``source`` and the dimensions, for anything but ``D`` finite numbers, or an
             angle beyond 2 pi (almost surely degrees).
         """
-        if self.parse_text is not None:
-            return self.parse_text(value, source=source, echo=echo)
-        expected = ",".join(self.dimensions)
-        if isinstance(value, str):
-            parts = [p for p in value.replace(",", " ").split() if p]
-            if len(parts) != self.dim:
-                raise ValueError(
-                    f"{source}: context must have {self.dim} values ({', '.join(self.dimensions)}), "
-                    f"got {len(parts)}"
-                )
-            try:
-                arr = np.array(
-                    [
-                        parse_angle(p) if u == "rad" else parse_number(p)
-                        for p, u in zip(parts, self.units, strict=True)
-                    ],
-                    dtype=float,
-                )
-            except ValueError:
-                shown = f" {value!r}" if echo else ""
-                raise ValueError(f"{source}: cannot parse context{shown}; expected '{expected}'") from None
-        else:
-            try:
-                arr = np.asarray(value, dtype=float).reshape(-1)
-            except (TypeError, ValueError):
-                raise ValueError(f"{source}: context must be {self.dim} numbers {expected}") from None
-        if arr.shape != (self.dim,):
-            raise ValueError(
-                f"{source}: context must have {self.dim} values ({', '.join(self.dimensions)}), "
-                f"got {arr.size}"
-            )
-        if not np.all(np.isfinite(arr)):
-            shown = f" {arr.tolist()}" if echo else ""
-            raise ValueError(f"{source}: context has non-finite values{shown}")
-        for i, unit in enumerate(self.units):
-            if unit == "rad" and abs(arr[i]) > 2 * math.pi + 1e-9:
-                hint = f" ({arr[i]:g} degrees are {math.radians(arr[i]):.4g} rad)" if echo else ""
-                raise ValueError(
-                    f"{source}: {self.dimensions[i]} is beyond 2 pi; angles are in radians: "
-                    f"is it in degrees?{hint}"
-                )
-            period = self.periods[i]
-            if period is not None and not -0.5 * period <= arr[i] < 0.5 * period:
-                arr[i] = float(wrap(arr[i], period))
-        return arr
+        return parse_values(value, self.dimensions, self.units, self.periods, source, echo)
 
     def format(self, context: object) -> str:
         """``x=... y=... z=... yaw=...`` (4 decimals): how the CLI and the page name a context."""
@@ -621,7 +574,6 @@ PLANAR = register_context_type(
         label="an object on the table at (x, y), turned by yaw (the paper's)",
         map_factory=lambda _, height: PlanarContextMap(height),
         region_factory=_planar_region,
-        parse_text=PlanarContextMap.parse,
     )
 )
 

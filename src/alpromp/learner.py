@@ -46,7 +46,7 @@ from alpromp._params import Parameters
 from alpromp._state import json_safe
 from alpromp._validation import check_trajectory_order
 from alpromp.compat import upgrade_learner_params
-from alpromp.context import REGION_TOLERANCE, TaskRegion, check_symmetry, yaw_period
+from alpromp.context import REGION_TOLERANCE, TaskRegion, check_angle, check_symmetry, yaw_period
 from alpromp.context_types import BoxRegion, ContextType, region_from_dict, type_of, wrap
 from alpromp.demonstration import DEFAULT_GRASP_DISTANCE, check_grasp, validate_demonstration
 from alpromp.library import AddResult, ProMPLibrary
@@ -559,22 +559,15 @@ class ActiveLearner(Parameters):
         ctx = self.context_type.check(context, "context")
         if len(ctx) != 1:
             raise ValueError(f"{method} takes exactly one context")
-        self._check_radians(ctx[0])
+        for name, unit, value in zip(
+            self.context_type.dimensions, self.context_type.units, ctx[0], strict=True
+        ):
+            if unit == "rad":
+                check_angle(float(value), name)
         ctx = self.canonical(ctx)
         if not allow_outside:
             self.task_region.check(ctx, REGION_TOLERANCE)
         return ctx
-
-    def _check_radians(self, context: np.ndarray) -> None:
-        """Refuse an angle beyond 2 pi (almost surely degrees), naming its dimension."""
-        kind = self.context_type
-        for name, unit, value in zip(kind.dimensions, kind.units, context, strict=True):
-            if unit == "rad" and abs(value) > 2 * np.pi + 1e-9:
-                word = "the yaw" if name == "yaw" else name
-                raise ValueError(
-                    f"context: {word} is beyond 2 pi; {name} is in radians: is it in degrees? "
-                    f"({value:g} degrees are {np.radians(value):.4g} rad)"
-                )
 
     @property
     def _uses_grasp_model(self) -> bool:
