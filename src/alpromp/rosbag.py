@@ -763,6 +763,20 @@ def _read_tf(
 # --------------------------------------------------------------------------------------------
 
 
+def _check_bag_options(storage: str, frame_id: object) -> None:
+    """Refuse an unknown storage or a frame id that is not a frame's name (a bag writer's)."""
+    if storage not in ("sqlite3", "mcap"):
+        raise ValueError(f"storage must be 'sqlite3' or 'mcap', got {storage!r}")
+    if (
+        not isinstance(frame_id, str)
+        or not frame_id
+        or not all(ch.isprintable() and not ch.isspace() for ch in frame_id)
+    ):
+        raise ValueError(
+            f"the frame id must be a frame's name (no spaces), e.g. 'base_link'; got {frame_id!r}"
+        )
+
+
 def write_rosbag(
     path: str | Path,
     demo: Any,
@@ -813,16 +827,7 @@ def write_rosbag(
     path = Path(path)
     d = Demonstration.from_any(demo)
     d = validate_demonstration(d.times, d.poses, d.context, d.metadata, source=str(path))
-    if storage not in ("sqlite3", "mcap"):
-        raise ValueError(f"storage must be 'sqlite3' or 'mcap', got {storage!r}")
-    if (
-        not isinstance(frame_id, str)
-        or not frame_id
-        or not all(ch.isprintable() and not ch.isspace() for ch in frame_id)
-    ):
-        raise ValueError(
-            f"the frame id must be a frame's name (no spaces), e.g. 'base_link'; got {frame_id!r}"
-        )
+    _check_bag_options(storage, frame_id)
     stamps = int(start_ns) + np.round(d.times * 1e9).astype(np.int64)
     if stamps[0] < 0:
         raise DemoFormatError(f"{path}: time {d.times[0]!r} s gives a negative stamp; pass start_ns")
@@ -953,16 +958,7 @@ def write_joint_rosbag(
     offsets = np.round((times - times[0]) * 1e9).astype(np.int64)
     if np.any(np.diff(offsets) <= 0):
         raise ValueError("the joint trajectory's times must increase by at least 1 ns")
-    if storage not in ("sqlite3", "mcap"):
-        raise ValueError(f"storage must be 'sqlite3' or 'mcap', got {storage!r}")
-    if (
-        not isinstance(frame_id, str)
-        or not frame_id
-        or not all(ch.isprintable() and not ch.isspace() for ch in frame_id)
-    ):
-        raise ValueError(
-            f"the frame id must be a frame's name (no spaces), e.g. 'base_link'; got {frame_id!r}"
-        )
+    _check_bag_options(storage, frame_id)
     if int(start_ns) < 0:
         raise ValueError(f"start_ns must be >= 0, got {start_ns!r}")
     _check_replaceable(path, overwrite)
