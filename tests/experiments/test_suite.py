@@ -179,14 +179,16 @@ def test_the_failure_analysis_counts_executed_plans_and_what_predicts_them():
         "configuration": "default",
         "practice": False,
         "selected": [{"context": c, "demonstrated": True} for c in tests],
-        "sizes": [size, {**size, "n_demos": 12}],
+        "sizes": [size, {**size, "n_demos": 6}],
     }
     practised = {**trial, "practice": True}
     rows = failure_predictability({"trials": [trial, practised], "tests": {"drill": {"contexts": tests}}})
     band = next(r for r in rows if r["task"] == "drill" and r["demos"] == "4-8")
-    assert band["executed"] == 3 and band["failure_share"] == pytest.approx(1 / 3)
+    assert band["executed"] == 6 and band["failure_share"] == pytest.approx(1 / 3)
     assert band["auc_confidence"] == band["auc_p_success"] == 1.0
     assert band["auc_distance"] == 0.5  # every test pose is a demonstrated one: distance 0
+    # the pose that failed failed in its other attempt too: the oracle of its rate separates them
+    assert band["auc_pose_rate"] == 1.0
     assert band["pose_rate_max"] == 1.0 and band["worst10_share"] == 1.0
-    assert [r["demos"] for r in rows if r["task"] == "all"] == ["4-8", "10-20"]
+    assert [r["demos"] for r in rows if r["task"] == "all"] == ["4-8"]
     assert failure_table(rows)[0].startswith("| task | demos | executed | physical failures |")

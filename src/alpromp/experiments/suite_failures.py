@@ -13,6 +13,8 @@ learners without practice trials, per task and band of demonstration counts, thi
   (:attr:`alpromp.learner.Plan.confidence`), the (negated) distance from the test pose to the
   nearest demonstrated context (positions in units of 5 cm, yaw in units of 0.5 rad: the success
   model's kernel length scales), and the predicted chance of success ``p_success``;
+* ``auc_pose_rate``: the AUC of an oracle that knows each test pose's failure rate (from the
+  pose's other attempts: leave one out), the best any prediction from the context can do;
 * ``pose_rate_max``, ``pose_rate_q95`` and ``worst10_share``: how much the failures concentrate
   on test poses. Each test pose is executed many times (trials, strategies and sizes; with a new
   perception error each time). If failures are a property of the pose, some poses fail nearly
@@ -104,6 +106,14 @@ def failure_predictability(episodes: Mapping, configuration: str = "default") ->
                 per_pose.setdefault((r[0], r[2]), []).append(1.0 - r[3])
             rates = np.array([np.mean(v) for v in per_pose.values()])
             failures = np.array([np.sum(v) for v in per_pose.values()])
+            # an oracle of each pose's failure rate, from its other attempts (leave one out)
+            totals = {k: (np.sum(v), len(v)) for k, v in per_pose.items()}
+            oracle = np.array(
+                [
+                    -(totals[(r[0], r[2])][0] - (1.0 - r[3])) / max(totals[(r[0], r[2])][1] - 1, 1)
+                    for r in chosen
+                ]
+            )
             worst = failures[np.argsort(-rates)[:10]].sum() / max(failures.sum(), 1.0)
             out.append(
                 {
@@ -114,6 +124,7 @@ def failure_predictability(episodes: Mapping, configuration: str = "default") ->
                     "auc_confidence": _auc(success, np.array([r[4] for r in chosen])),
                     "auc_distance": _auc(success, -np.array([r[5] for r in chosen])),
                     "auc_p_success": _auc(success, np.array([r[6] for r in chosen])),
+                    "auc_pose_rate": _auc(success, oracle),
                     "pose_rate_max": float(rates.max()),
                     "pose_rate_q95": float(np.quantile(rates, 0.95)),
                     "worst10_share": float(worst) if failures.sum() else None,
@@ -136,6 +147,7 @@ def failure_table(rows: Sequence[Mapping]) -> list[str]:
         "AUC: confidence",
         "AUC: nearest demonstration",
         "AUC: p_success",
+        "AUC: the pose's own failure rate",
         "failure rate of a pose: max / 95%",
         "failures on the 10 worst poses",
     ]
@@ -148,6 +160,7 @@ def failure_table(rows: Sequence[Mapping]) -> list[str]:
             _number(r["auc_confidence"]),
             _number(r["auc_distance"]),
             _number(r["auc_p_success"]),
+            _number(r["auc_pose_rate"]),
             f"{r['pose_rate_max']:.2f} / {r['pose_rate_q95']:.2f}",
             _number(r["worst10_share"], "{:.0%}"),
         ]
