@@ -348,3 +348,18 @@ def test_a_users_type_reaches_the_command_through_a_plugin(tmp_path):
     assert out.exit_code == 0 and "x=0.5000 y=0.0000 z=0.2000" in out.output, out.output
     out = run(main, ["--plugin", str(tmp_path / "missing.py"), "session", "status", session])
     assert out.exit_code != 0 and "no such file" in out.output
+
+
+def test_infeasible_labels_of_shelves_are_told_apart_by_height():
+    """The negative class of Sec. V-C lives in a type's positions: an infeasible label on the top
+    shelf lowers the feasible probability there, not on the table below it."""
+    region = get_context_type("planar-height").region({"x": [0.4, 0.7], "y": [-0.25, 0.25], "z": [0.0, 0.4]})
+    learner = ActiveLearner(region, seed=3, grid_step=0.1, n_yaw=4)
+    rng = np.random.default_rng(5)
+    for ctx in ([0.45, -0.2, 0.05, 0.0], [0.5, 0.2, 0.1, 1.0], [0.65, 0.0, 0.0, -1.0]):
+        ctx = np.array(ctx)
+        learner.add_demonstration(*_approach(rng, _grasp(FrameMap("planar-height"), ctx)), ctx)
+    for z in (0.38, 0.4, 0.36):
+        learner.add_infeasible([0.68, 0.2, z, 0.5])
+    low, high = learner.feasible_probability([[0.68, 0.2, 0.0, 0.5], [0.68, 0.2, 0.39, 0.5]])
+    assert high < 0.5 < low

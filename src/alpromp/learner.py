@@ -13,9 +13,10 @@ same proposal, and replaying the same labels reproduces the same learner exactly
 Strategies are the registered objects of :mod:`alpromp.strategies`, named by ``strategy``.
 
 Feasible / infeasible regions (Sec. V-C): the ProMP mixture is the positive class (Eq. (5) at
-the grasp, mixing weights :math:`\\pi_j = N_j / N`) and a GMM over the *positions* ``(x, y)`` of
-contexts labelled infeasible (:data:`NEGATIVE_GMM`) is the negative class (a uniform density
-over the region until the first label). The two densities are calibrated against each other,
+the grasp, mixing weights :math:`\\pi_j = N_j / N`) and a GMM over the *positions* of the
+contexts labelled infeasible (``(x, y)``; of another context type, its dimensions in metres;
+:data:`NEGATIVE_GMM`) is the negative class (a uniform density over the region until the first
+label). The two densities are calibrated against each other,
 see :meth:`ActiveLearner.feasible_probability`; ``strategy="feasibility"`` proposes where the
 two-class entropy of that probability is highest.
 
@@ -111,8 +112,9 @@ class Plan:
     p_success: float = float("nan")
 
 
-def _features(contexts: np.ndarray) -> np.ndarray:
-    return contexts[:, :2]
+def _positions(kind: ContextType) -> list[int]:
+    """The dimensions of a context type in metres (the planar ``(x, y)``: the negative class's space)."""
+    return [i for i, unit in enumerate(kind.units) if unit == "m"]
 
 
 class ActiveLearner(Parameters):
@@ -597,7 +599,7 @@ class ActiveLearner(Parameters):
         if not getattr(self, "infeasible_", None):
             return None
         if self._negative_fit is None:
-            positions = _features(np.array(self.infeasible_))
+            positions = np.array(self.infeasible_)[:, _positions(self.context_type)]
             self._negative_fit = fit_gmm(positions, **NEGATIVE_GMM, seed=self.seed)
         return self._negative_fit
 
@@ -670,8 +672,8 @@ class ActiveLearner(Parameters):
     def feasible_probability(self, contexts: object) -> np.ndarray:
         """Two-class posterior ``p(feasible | eta)`` (uniform class prior), ``(C,)``.
 
-        The positive-class density lives in the 7-D pose space (Eq. (5)), the
-        negative-class GMM in the 2-D space of positions, so their raw values are not
+        The positive-class density lives in the 7-D pose space (Eq. (5)), the negative-class
+        GMM in the space of positions (``(x, y)`` for planar contexts), so their raw values are not
         comparable (the 7-D density of a tight ProMP is many orders of magnitude larger). The
         negative log-density is therefore shifted by a constant that makes both classes equally
         confident on their own labels: the median positive log-density at the demonstrated
@@ -688,9 +690,9 @@ class ActiveLearner(Parameters):
         else:
             negatives = np.array(self.infeasible_)
             offset = np.median(self._log_feasible_density(np.array(self.contexts_))) - np.median(
-                self.negative_model_.score_samples(_features(negatives))
+                self.negative_model_.score_samples(negatives[:, _positions(self.context_type)])
             )
-            log_neg = self.negative_model_.score_samples(_features(ctx)) + offset
+            log_neg = self.negative_model_.score_samples(ctx[:, _positions(self.context_type)]) + offset
         return np.exp(log_pos - np.logaddexp(log_pos, log_neg))
 
     def region_greatest_mahalanobis(self) -> np.ndarray:
