@@ -58,3 +58,17 @@ def test_contexts_are_parsed_as_everywhere_else(tmp_path) -> None:
     assert res.exit_code == 2 and "cannot parse context" in res.output
     res = CliRunner().invoke(group, ["demonstrate", "--context", "0.55,0.05,6.6", "--out", str(out)])
     assert res.exit_code == 2 and "is it in degrees?" in res.output  # beyond 2 pi
+
+
+def test_the_context_follows_the_tasks_type(tmp_path) -> None:
+    """On shelves, ``--context`` is ``x,y,z,yaw`` (--task is read first, wherever it is typed)."""
+    out = tmp_path / "shelf.csv"
+    args = ["demonstrate", "--context", "0.65,0,0.15,0.3", "--out", str(out), "--task", "shelves"]
+    res = CliRunner().invoke(group, args)
+    assert res.exit_code == 0, res.output
+    ctx = [float(v) for v in out.read_text().splitlines()[0].split(":", 1)[1].split(",")]
+    assert np.allclose(ctx, [0.65, 0.0, 0.15, 0.3])
+    res = CliRunner().invoke(
+        group, ["demonstrate", "--task", "shelves", "--context", "0.6,0,0.3", "--out", "x.csv"]
+    )
+    assert res.exit_code == 2 and "4 values (x, y, z, yaw)" in res.output

@@ -9,11 +9,14 @@ __all__ = ["group"]
 
 
 def _context(ctx: click.Context, param: click.Parameter, value: str) -> np.ndarray:
-    """``--context x,y,yaw`` parsed as everywhere else (:meth:`alpromp.context.PlanarContextMap.parse`)."""
-    from alpromp.context import PlanarContextMap
+    """``--context`` parsed as everywhere else, as the ``--task``'s context type parses one
+    (``x,y,yaw`` for the planar tasks, ``x,y,z,yaw`` on shelves; ``--task`` is read first)."""
+    from alpromp.context_types import get_context_type
+    from alpromp.sim.tasks import get_task
 
+    task = ctx.params.get("task") or "drill"
     try:
-        return PlanarContextMap.parse(value, source="--context")
+        return get_context_type(get_task(task).context_type).parse(value, source="--context")
     except ValueError as exc:
         raise click.BadParameter(str(exc)) from None
 
@@ -33,6 +36,7 @@ _task_option = click.option(
     default="drill",
     show_default=True,
     callback=_task,
+    is_eager=True,  # read before --context, which the task's context type parses
     help="the simulated task (alpromp.sim.tasks)",
 )
 
@@ -44,7 +48,11 @@ def group() -> None:
 
 @group.command()
 @click.option(
-    "--context", "context", required=True, callback=_context, help="object context x,y,yaw (m, m, rad)"
+    "--context",
+    "context",
+    required=True,
+    callback=_context,
+    help="object context, the task's type: x,y,yaw (m, m, rad); on shelves x,y,z,yaw",
 )
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="CSV file")
 @click.option("--seed", default=0, show_default=True, type=int, help="teacher seed")
@@ -65,7 +73,11 @@ def demonstrate(context: np.ndarray, out: str, seed: int, obstacle: bool, task: 
 
 @group.command()
 @click.option(
-    "--context", "context", required=True, callback=_context, help="object context x,y,yaw (m, m, rad)"
+    "--context",
+    "context",
+    required=True,
+    callback=_context,
+    help="object context, the task's type: x,y,yaw (m, m, rad); on shelves x,y,z,yaw",
 )
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="PNG file")
 @click.option("--obstacle", is_flag=True, help="show the obstacle scenario (the task drill-obstacle)")
