@@ -410,3 +410,46 @@ def test_the_page_plans_with_the_sessions_robot(tmp_path):
         else:
             assert res.status_code == 400 and "refused every plan tried" in res.json()["error"]
             assert "hits the table" in res.json()["error"] and cli.exit_code == 1
+
+
+def _tetrahedron_stl(path: Path) -> Path:
+    """A binary STL of a 10 cm tetrahedron."""
+    import struct
+
+    v = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]], dtype=float)
+    faces = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as f:
+        f.write(b"\0" * 80 + struct.pack("<I", len(faces)))
+        for a, b, c in faces:
+            f.write(struct.pack("<12fH", 0, 0, 0, *v[a], *v[b], *v[c], 0))
+    return path
+
+
+PACKAGE_URDF = """<robot name="arm">
+  <link name="base_link"><collision><geometry><mesh filename="package://my_arm/meshes/base.stl"/></geometry>
+  </collision></link>
+  <link name="tool0"><inertial><mass value="0.5"/>
+    <inertia ixx="0.001" iyy="0.001" izz="0.001" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base_link"/><child link="tool0"/><origin xyz="0 0 0.2"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+</robot>
+"""
+
+
+def test_a_ros_urdfs_package_meshes_are_found_without_ros(tmp_path, monkeypatch):
+    """``package://PKG/meshes/x.stl`` resolves in a ROS workspace's layout (the package folder
+    beside the URDF's, or on ROS_PACKAGE_PATH); where it is nowhere, the error says what to do."""
+    urdf = tmp_path / "my_arm" / "urdf" / "arm.urdf"
+    urdf.parent.mkdir(parents=True)
+    urdf.write_text(PACKAGE_URDF)
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    with pytest.raises(ValueError, match="package:// mesh was not found.*ROS_PACKAGE_PATH"):
+        RobotModel(urdf, "tool0")
+    _tetrahedron_stl(tmp_path / "my_arm" / "meshes" / "base.stl")  # the package's own layout
+    assert list(RobotModel(urdf, "tool0").joint_names) == ["j1"]
+    elsewhere = tmp_path / "ws" / "src"
+    _tetrahedron_stl(elsewhere / "my_arm" / "meshes" / "base.stl")
+    (tmp_path / "my_arm" / "meshes" / "base.stl").unlink()
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(elsewhere))
+    assert list(RobotModel(urdf, "tool0").joint_names) == ["j1"]

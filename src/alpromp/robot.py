@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import csv
 import math
+import os
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -154,12 +156,45 @@ def _load_spec(path: Path) -> Any:
     if path.suffix.lower() not in (".xml", ".mjcf", ".urdf"):
         raise ValueError(f"robot model {path}: expected an MJCF (.xml) or URDF (.urdf) file")
     try:
-        spec = mujoco.MjSpec.from_file(str(path))
+        if path.suffix.lower() == ".urdf":
+            text = _resolve_packages(path.read_text(encoding="utf-8"), path)
+            spec = mujoco.MjSpec.from_string(text)
+            spec.modelfiledir = str(path.parent)  # relative mesh files: next to the URDF
+        else:
+            spec = mujoco.MjSpec.from_file(str(path))
         spec.compiler.fusestatic = False  # a URDF's tool link (fixed joint) stays a body
         spec.compile()
     except Exception as exc:  # mujoco raises ValueError with its parser's message
-        raise ValueError(f"robot model {path}: MuJoCo cannot load it: {exc}") from None
+        hint = (
+            "; a package:// mesh was not found next to the URDF, in its parent folders or on "
+            "ROS_PACKAGE_PATH: give its path relative to the URDF, or set ROS_PACKAGE_PATH"
+            if "package:" in str(exc)
+            else ""
+        )
+        raise ValueError(f"robot model {path}: MuJoCo cannot load it: {exc}{hint}") from None
     return spec
+
+
+_PACKAGE = re.compile(r"package://([^/\s\"']+)/([^\s\"']+)")
+
+
+def _resolve_packages(text: str, path: Path) -> str:
+    """A URDF's ``package://PKG/REST`` file names made absolute where the file is found: ``REST``
+    or ``PKG/REST`` under the URDF's folder, its two parent folders or a ``ROS_PACKAGE_PATH``
+    entry (a ROS workspace's layout, without ROS). One not found is left as it is (MuJoCo's error
+    then names it)."""
+    roots = [path.parent, path.parent.parent, path.parent.parent.parent]
+    roots += [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+
+    def found(match: re.Match) -> str:
+        package, rest = match.group(1), match.group(2)
+        for root in roots:
+            for candidate in (root / rest, root / package / rest):
+                if candidate.is_file():
+                    return str(candidate.resolve())
+        return match.group(0)
+
+    return _PACKAGE.sub(found, text)
 
 
 class RobotModel:
