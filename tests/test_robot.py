@@ -166,7 +166,10 @@ def test_a_urdf_arm_reads_its_joints_and_limits(tmp_path):
     np.testing.assert_allclose(arm.velocity_limits, [1, 1, 2, 3, 3, 3])
     # no keyframe: home is the middle of each range (0 for the continuous joint)
     np.testing.assert_allclose(arm.home, [0.0, -0.1, 0.0, 0.0, 0.0, 0.0])
-    assert np.all(RobotModel(tmp_path / "six.urdf", "tool0").velocity_limits == 1.0)  # the default
+    # without max_joint_velocity: the URDF's own <limit velocity="2">, the default 1 rad/s for the
+    # continuous joint, which has no <limit>
+    expected = [1.0 if lim is None else 2.0 for _, _, _, lim in SIX]
+    np.testing.assert_allclose(RobotModel(tmp_path / "six.urdf", "tool0").velocity_limits, expected)
     with pytest.raises(ValueError, match="bodies: .*tool0"):
         RobotModel(tmp_path / "six.urdf", "tool")
 

@@ -175,6 +175,26 @@ def _load_spec(path: Path) -> Any:
     return spec
 
 
+def _urdf_velocities(path: Path) -> dict[str, float]:
+    """``{joint: velocity}`` of a URDF's joints with a positive ``<limit velocity=...>``."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(path.read_text(encoding="utf-8"))
+    except (OSError, ET.ParseError):
+        return {}  # MuJoCo read it; an unreadable limit is simply not there
+    out = {}
+    for joint in root.iter("joint"):
+        limit = joint.find("limit")
+        try:
+            velocity = float(limit.get("velocity")) if limit is not None else math.nan
+        except (TypeError, ValueError):
+            continue
+        if joint.get("name") and math.isfinite(velocity) and velocity > 0:
+            out[joint.get("name")] = velocity
+    return out
+
+
 _PACKAGE = re.compile(r"package://([^/\s\"']+)/([^\s\"']+)")
 
 
@@ -217,9 +237,9 @@ class RobotModel:
         The body whose frame plans are given in (an ancestor of the end effector); default the
         world frame.
     max_joint_velocity : float or sequence of float, optional
-        Speed limit of every arm joint, or one per joint (rad/s or m/s); default
-        :data:`DEFAULT_MAX_JOINT_VELOCITY` for every joint (MJCF and MuJoCo's URDF import keep
-        no velocity limits).
+        Speed limit of every arm joint, or one per joint (rad/s or m/s); default a URDF's own
+        ``<limit velocity=...>`` of each joint (read here: MuJoCo's import keeps none), else
+        :data:`DEFAULT_MAX_JOINT_VELOCITY` (an MJCF has no velocity limits).
     tool_offset : array_like, shape (7,), optional
         Pose of the tool frame in the end-effector frame (default the identity).
     home : sequence of float, optional
@@ -352,8 +372,9 @@ class RobotModel:
 
     def _velocity_limits(self, value: float | Sequence[float] | None) -> np.ndarray:
         n = self.n_joints
-        if value is None:
-            return np.full(n, DEFAULT_MAX_JOINT_VELOCITY)
+        if value is None:  # a URDF's own <limit velocity=...>, else the default
+            own = _urdf_velocities(self.path) if self.path.suffix.lower() == ".urdf" else {}
+            return np.array([own.get(name, DEFAULT_MAX_JOINT_VELOCITY) for name in self.joint_names])
         v = np.asarray(as_finite_array(value, "max_joint_velocity"), dtype=float)
         if v.ndim == 0:
             v = np.full(n, float(v))
