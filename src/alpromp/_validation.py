@@ -40,11 +40,14 @@ def check_times(times: object, n_samples: int, name: str = "times") -> np.ndarra
     return t
 
 
-def check_contexts(contexts: object, name: str = "contexts", dim: int | None = 3) -> np.ndarray:
+def check_contexts(
+    contexts: object, name: str = "contexts", dim: int | None = 3, dimensions: tuple[str, ...] | None = None
+) -> np.ndarray:
     """Validate contexts; returns an array of shape ``(C, dim)`` (a single context is promoted).
 
     ``dim`` 3 (default): planar ``(x, y, yaw)``; None: contexts of any one dimension ``D``
-    (the code that maps them, a context type's, checks ``D``).
+    (the code that maps them, a context type's, checks ``D``). ``dimensions``: their names, for
+    the message (default ``x, y, yaw`` for 3).
     """
     c = as_finite_array(contexts, name)
     if c.ndim == 1:
@@ -53,7 +56,8 @@ def check_contexts(contexts: object, name: str = "contexts", dim: int | None = 3
         if c.ndim != 2 or c.shape[1] < 1:
             raise ValueError(f"{name} must have shape (C, D), got {np.shape(contexts)}")
     elif c.ndim != 2 or c.shape[1] != dim:
-        what = " for (x, y, yaw)" if dim == 3 else ""
+        names = dimensions or (("x", "y", "yaw") if dim == 3 else ())
+        what = f" for ({', '.join(names)})" if names else ""
         raise ValueError(f"{name} must have shape (C, {dim}){what}, got {np.shape(contexts)}")
     return c
 

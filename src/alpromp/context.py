@@ -15,6 +15,7 @@ one as ``planar``; the via-point models that map through a context type are in
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
@@ -558,17 +559,19 @@ class TaskRegion:
             yaws = PlanarContextMap.wrap_yaw(low + np.arange(n_yaw) * period / n_yaw)
         else:
             yaws = np.linspace(low, high, n_yaw)
-        return _product(xs, ys, yaws)
+        return product_grid([xs, ys, yaws])
 
     def raster(self, n: int = 40, n_yaw: int = 8, symmetry: int = 1) -> np.ndarray:
         """A picture's raster of the region, ``(n * n * n_yaw, 3)``: ``n`` values of x and of y
         from edge to edge, ``n_yaw`` yaws evenly over the canonical range
         (:meth:`canonical_yaw_range`) from its low end, the high end excluded."""
         low, high = self.canonical_yaw_range(symmetry)
-        return _product(
-            np.linspace(self.x[0], self.x[1], n),
-            np.linspace(self.y[0], self.y[1], n),
-            np.linspace(low, high, n_yaw, endpoint=False),
+        return product_grid(
+            [
+                np.linspace(self.x[0], self.x[1], n),
+                np.linspace(self.y[0], self.y[1], n),
+                np.linspace(low, high, n_yaw, endpoint=False),
+            ]
         )
 
     @property
@@ -589,8 +592,8 @@ class TaskRegion:
             raise ValueError(f"a task region needs x and y bounds: {exc}") from None
 
 
-def _product(xs: np.ndarray, ys: np.ndarray, yaws: np.ndarray) -> np.ndarray:
-    """Every combination of the values of x, y and yaw, ``(len(xs) * len(ys) * len(yaws), 3)``
-    (x slowest, yaw fastest)."""
-    gx, gy, gyaw = np.meshgrid(xs, ys, yaws, indexing="ij")
-    return np.column_stack([gx.ravel(), gy.ravel(), gyaw.ravel()])
+def product_grid(axes: Sequence[np.ndarray]) -> np.ndarray:
+    """Every combination of the axes' values, ``(prod(len), len(axes))``, the first axis slowest
+    and the last fastest (a region's grid and raster: for the planar ``(x, y, yaw)``, x slowest)."""
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.column_stack([m.ravel() for m in mesh])

@@ -27,19 +27,20 @@ this form (their exact path), and the planar type's trigonometric fast paths whe
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from alpromp._validation import as_finite_array
+from alpromp._validation import check_contexts
 from alpromp.context import (
     REGION_TOLERANCE,
     OutsideRegionError,
     PlanarContextMap,
     TaskRegion,
     parse_values,
+    product_grid,
 )
 from alpromp.poses import compose, invert, quat_left_matrix, quat_multiply, quat_to_matrix, yaw_quaternion
 
@@ -148,15 +149,7 @@ class ContextType:
     def check(self, contexts: object, name: str = "contexts") -> np.ndarray:
         """Contexts as a float array ``(C, D)`` (one context is promoted); a ``ValueError``
         naming the dimensions for any other shape or a non-finite value."""
-        c = as_finite_array(contexts, name)
-        if c.ndim == 1:
-            c = c[None, :]
-        if c.ndim != 2 or c.shape[1] != self.dim:
-            raise ValueError(
-                f"{name} must have shape (C, {self.dim}) for ({', '.join(self.dimensions)}), "
-                f"got {np.shape(contexts)}"
-            )
-        return c
+        return check_contexts(contexts, name, self.dim, self.dimensions)
 
     def context_map(self, object_height: float = 0.0) -> Any:
         """The map ``g`` of this type (:class:`FrameMap`, or the type's own)."""
@@ -336,12 +329,7 @@ class BoxRegion:
             raise ValueError(
                 f"a region must be a mapping of the dimensions {kind.dimensions}, got {bounds!r}"
             )
-        unknown = set(bounds) - set(kind.dimensions)
-        if unknown:
-            raise ValueError(
-                f"unknown region key(s) {sorted(unknown)} for context type {kind.name!r} "
-                f"(the keys are {', '.join(kind.dimensions)})"
-            )
+        _refuse_unknown_keys(kind, bounds)
         low, high = [], []
         for d, period in zip(kind.dimensions, kind.periods, strict=True):
             if d in bounds:
@@ -461,59 +449,63 @@ class BoxRegion:
             )
         return axis
 
+    def _fold(self, symmetry: int) -> tuple[int, float, float] | None:
+        """``(heading, centre, period)`` where an object of symmetry ``n`` folds the heading into
+        one period :math:`P = 2\\pi / n` about ``centre`` (0 for a heading of all values, else
+        its range's middle), None where it does not (``n = 1``, a range narrower than ``P``)."""
+        axis = self._symmetry_axis(symmetry)
+        if axis is None:
+            return None
+        period = 2.0 * np.pi / symmetry
+        wraps = self._wraps(axis)
+        if not wraps and self.high[axis] - self.low[axis] < period:
+            return None
+        return axis, 0.0 if wraps else 0.5 * (self.low[axis] + self.high[axis]), period
+
     def canonical(self, contexts: object, symmetry: int = 1) -> np.ndarray:
         """Contexts ``(C, D)`` with the heading taken modulo :math:`2\\pi / n` for an object of
         symmetry ``n`` (as :meth:`alpromp.context.TaskRegion.canonical` for the yaw)."""
         c = self.kind.check(contexts).copy()
-        axis = self._symmetry_axis(symmetry)
-        if axis is not None:
-            centre = 0.0 if self._wraps(axis) else 0.5 * (self.low[axis] + self.high[axis])
-            period = 2.0 * np.pi / symmetry
-            if self._wraps(axis) or self.high[axis] - self.low[axis] >= period:
-                c[:, axis] = centre + wrap(c[:, axis] - centre, period)
+        fold = self._fold(symmetry)
+        if fold is not None:
+            axis, centre, period = fold
+            c[:, axis] = centre + wrap(c[:, axis] - centre, period)
         return c
 
     def canonical_region(self, symmetry: int = 1) -> BoxRegion:
         """The box of canonical contexts (:meth:`canonical`): this box for ``symmetry=1``."""
-        axis = self._symmetry_axis(symmetry)
-        if axis is None:
+        fold = self._fold(symmetry)
+        if fold is None:
             return self
-        period = 2.0 * np.pi / symmetry
-        if not self._wraps(axis) and self.high[axis] - self.low[axis] < period:
-            return self
-        centre = 0.0 if self._wraps(axis) else 0.5 * (self.low[axis] + self.high[axis])
+        axis, centre, period = fold
         low, high = list(self.low), list(self.high)
         low[axis], high[axis] = centre - 0.5 * period, centre + 0.5 * period
         return BoxRegion(self.context_type, tuple(low), tuple(high))
 
     def canonical_periods(self, symmetry: int = 1) -> tuple[float | None, ...]:
         """The periods of the canonical box's dimensions (:attr:`periods` with the heading's
-        period :math:`2\\pi / n` where its range is a whole period)."""
-        region = self.canonical_region(symmetry)
-        axis = self._symmetry_axis(symmetry)
-        periods = list(region.periods)
-        if axis is not None and region.high[axis] - region.low[axis] >= 2.0 * np.pi / symmetry - 1e-9:
-            periods[axis] = 2.0 * np.pi / symmetry
+        period :math:`2\\pi / n` where the object's symmetry folds it)."""
+        periods = list(self.canonical_region(symmetry).periods)
+        fold = self._fold(symmetry)
+        if fold is not None:
+            periods[fold[0]] = fold[2]
         return tuple(periods)
 
     # ------------------------------------------------------------------ grids
-    def _axis_values(self, i: int, step: float, n_angle: int, symmetry: int) -> np.ndarray:
-        region = self.canonical_region(symmetry)
-        lo, hi = region.low[i], region.high[i]
-        period = self.canonical_periods(symmetry)[i]
-        if self.kind.units[i] == "m":
-            return np.arange(lo, hi + 1e-9, step)
-        if period is not None:
-            return wrap(lo + np.arange(n_angle) * period / n_angle)
-        n = max(2, int(round(n_angle * (hi - lo) / (2 * np.pi))) + 1)
-        return np.linspace(lo, hi, n)
-
     def grid(self, step: float = 0.05, n_yaw: int = 8, symmetry: int = 1) -> np.ndarray:
         """Candidate grid: positions every ``step`` metres; a wrapping angle at ``n_yaw`` values a
         period apart divided by ``n_yaw``; a bounded angle at about as many per radian, end to end
         (at least its two ends). The last dimension varies fastest."""
-        axes = [self._axis_values(i, step, n_yaw, symmetry) for i in range(self.dim)]
-        return _product(axes)
+        region, periods = self.canonical_region(symmetry), self.canonical_periods(symmetry)
+        axes = []
+        for lo, hi, unit, period in zip(region.low, region.high, self.kind.units, periods, strict=True):
+            if unit == "m":
+                axes.append(np.arange(lo, hi + 1e-9, step))
+            elif period is not None:
+                axes.append(wrap(lo + np.arange(n_yaw) * period / n_yaw))
+            else:
+                axes.append(np.linspace(lo, hi, max(2, int(round(n_yaw * (hi - lo) / (2 * np.pi))) + 1)))
+        return product_grid(axes)
 
     def raster(self, n: int = 40, n_yaw: int = 8, symmetry: int = 1) -> np.ndarray:
         """A picture's raster: ``n`` values of each dimension of the type's ``plane`` from edge to
@@ -528,7 +520,7 @@ class BoxRegion:
                 axes.append(np.linspace(region.low[k], region.high[k], 3))
             else:
                 axes.append(np.linspace(region.low[k], region.high[k], n_yaw, endpoint=False))
-        grid = _product(axes)
+        grid = product_grid(axes)
         order = [i, j, *rest]
         out = np.empty_like(grid)
         out[:, order] = grid
@@ -548,19 +540,19 @@ class BoxRegion:
         return region_from_dict(data)
 
 
-def _product(axes: Sequence[np.ndarray]) -> np.ndarray:
-    """Every combination of the axes' values, ``(prod(len), len(axes))``, the last fastest."""
-    mesh = np.meshgrid(*axes, indexing="ij")
-    return np.column_stack([m.ravel() for m in mesh])
-
-
 # ---------------------------------------------------------------------- built-in types
-def _planar_region(context_type: ContextType, bounds: dict) -> TaskRegion:
-    unknown = set(bounds) - {"x", "y", "yaw"}
+def _refuse_unknown_keys(kind: ContextType, bounds: dict) -> None:
+    """Refuse a region bound of a dimension ``kind`` does not have."""
+    unknown = set(bounds) - set(kind.dimensions)
     if unknown:
         raise ValueError(
-            f"unknown region key(s) {sorted(unknown)} for context type 'planar' (the keys are x, y, yaw)"
+            f"unknown region key(s) {sorted(unknown)} for context type {kind.name!r} "
+            f"(the keys are {', '.join(kind.dimensions)})"
         )
+
+
+def _planar_region(context_type: ContextType, bounds: dict) -> TaskRegion:
+    _refuse_unknown_keys(context_type, bounds)
     return TaskRegion.from_dict(bounds)
 
 

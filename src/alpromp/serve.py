@@ -364,11 +364,11 @@ def _status_view(st: dict[str, Any], config: dict[str, Any]) -> list[dict[str, s
 
 def _context_view(params: dict[str, Any]) -> tuple[str, str]:
     """The status row of the context type: its name and dimensions."""
-    kind = type_of_params(params)
+    kind = _type_of_params(params)
     return kind.name, f"({', '.join(kind.dimensions)})" + (f": {kind.label}" if kind.label else "")
 
 
-def type_of_params(params: dict[str, Any]) -> ContextType:
+def _type_of_params(params: dict[str, Any]) -> ContextType:
     """The context type of stored learner parameters (their task region's)."""
     return type_of(region_from_dict(params["task_region"]))
 
@@ -377,7 +377,7 @@ def _yaw_range_view(params: dict[str, Any]) -> tuple[str, str]:
     """The status row of the yaws proposals lie in (degrees), and the object's symmetry."""
     n = symmetry_of(params)
     region = region_from_dict(params["task_region"])
-    heading = type_of_params(params).heading
+    heading = _type_of_params(params).heading
     if heading is None:
         return "no yaw", ""
     canonical = region.canonical_region(n)

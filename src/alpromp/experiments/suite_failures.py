@@ -27,6 +27,7 @@ learners without practice trials, per task and band of demonstration counts, thi
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -59,18 +60,22 @@ def _nearest(tests: np.ndarray, demos: np.ndarray, units: Sequence[str], periods
     return np.sqrt(((diff / scale) ** 2).sum(axis=-1)).min(axis=1)
 
 
-def failure_predictability(episodes: Mapping, configuration: str = "default") -> list[dict]:
-    """Rows (one per task and band, then ``all`` per band) of the analysis in the module docstring.
+class _Attempt(NamedTuple):
+    """One executed test plan of a trial at one size."""
 
-    Parameters
-    ----------
-    episodes : mapping
-        A suite's ``episodes.json``: ``trials`` (records with ``task``, ``configuration``,
-        ``practice``, ``selected``, ``sizes``) and ``tests`` (per task, its ``contexts``).
-    configuration : str
-        Whose learners to analyse.
-    """
-    rows: list[tuple] = []  # (task, n_demos, pose index, success, confidence, distance, p_success)
+    task: str
+    n_demos: int
+    pose: int  # the test pose's index in its task
+    success: bool
+    confidence: float
+    distance: float  # to the nearest demonstrated context, scaled (:data:`SCALES`)
+    p_success: float
+
+
+def _attempts(episodes: Mapping, configuration: str) -> list[_Attempt]:
+    """The executed plans (the check passed, an outcome) of ``configuration``'s learners without
+    practice trials."""
+    out = []
     for t in episodes["trials"]:
         if t["configuration"] != configuration or t["practice"]:
             continue
@@ -82,54 +87,62 @@ def failure_predictability(episodes: Mapping, configuration: str = "default") ->
             distance = _nearest(tests, demos[:n], kind.units, kind.periods)
             for i, (passed, status) in enumerate(zip(size["check_passed"], size["status"], strict=True)):
                 if passed and status in ("success", "failure"):
-                    rows.append(
-                        (
-                            t["task"],
-                            n,
-                            i,
-                            status == "success",
-                            size["confidence"][i],
-                            distance[i],
-                            size["p_success"][i],
-                        )
-                    )
+                    confidence, p = size["confidence"][i], size["p_success"][i]
+                    out.append(_Attempt(t["task"], n, i, status == "success", confidence, distance[i], p))
+    return out
+
+
+def _band_row(task: str, band: str, chosen: Sequence[_Attempt]) -> dict:
+    """The analysis of the attempts ``chosen`` (one task and band, or all tasks)."""
+    success = np.array([a.success for a in chosen], dtype=float)
+    per_pose: dict[tuple[str, int], list[float]] = {}  # (failures, attempts) of each test pose
+    for a in chosen:
+        tally = per_pose.setdefault((a.task, a.pose), [0.0, 0.0])
+        tally[0] += 1.0 - a.success
+        tally[1] += 1.0
+    failures, tries = (np.array(v) for v in zip(*per_pose.values(), strict=True))
+    rates = failures / tries
+    # an oracle of each pose's failure rate, from its other attempts (leave one out)
+    oracle = np.array(
+        [
+            -(per_pose[(a.task, a.pose)][0] - (1.0 - a.success)) / max(per_pose[(a.task, a.pose)][1] - 1, 1)
+            for a in chosen
+        ]
+    )
+    worst = failures[np.argsort(-rates)[:10]].sum() / max(failures.sum(), 1.0)
+    return {
+        "task": task,
+        "demos": band,
+        "executed": len(chosen),
+        "failure_share": float(1.0 - success.mean()),
+        "auc_confidence": _auc(success, np.array([a.confidence for a in chosen])),
+        "auc_distance": _auc(success, -np.array([a.distance for a in chosen])),
+        "auc_p_success": _auc(success, np.array([a.p_success for a in chosen])),
+        "auc_pose_rate": _auc(success, oracle),
+        "pose_rate_max": float(rates.max()),
+        "pose_rate_q95": float(np.quantile(rates, 0.95)),
+        "worst10_share": float(worst) if failures.sum() else None,
+    }
+
+
+def failure_predictability(episodes: Mapping, configuration: str = "default") -> list[dict]:
+    """Rows (one per task and band, then ``all`` per band) of the analysis in the module docstring.
+
+    Parameters
+    ----------
+    episodes : mapping
+        A suite's ``episodes.json``: ``trials`` (records with ``task``, ``configuration``,
+        ``practice``, ``selected``, ``sizes``) and ``tests`` (per task, its ``contexts``).
+    configuration : str
+        Whose learners to analyse.
+    """
+    attempts = _attempts(episodes, configuration)
     out = []
-    tasks = sorted({r[0] for r in rows})
-    for task in [*tasks, "all"]:
+    for task in [*sorted({a.task for a in attempts}), "all"]:
         for lo, hi in BANDS:
-            chosen = [r for r in rows if (task == "all" or r[0] == task) and lo <= r[1] <= hi]
-            if not chosen:
-                continue
-            success = np.array([r[3] for r in chosen], dtype=float)
-            per_pose: dict[tuple, list[float]] = {}
-            for r in chosen:
-                per_pose.setdefault((r[0], r[2]), []).append(1.0 - r[3])
-            rates = np.array([np.mean(v) for v in per_pose.values()])
-            failures = np.array([np.sum(v) for v in per_pose.values()])
-            # an oracle of each pose's failure rate, from its other attempts (leave one out)
-            totals = {k: (np.sum(v), len(v)) for k, v in per_pose.items()}
-            oracle = np.array(
-                [
-                    -(totals[(r[0], r[2])][0] - (1.0 - r[3])) / max(totals[(r[0], r[2])][1] - 1, 1)
-                    for r in chosen
-                ]
-            )
-            worst = failures[np.argsort(-rates)[:10]].sum() / max(failures.sum(), 1.0)
-            out.append(
-                {
-                    "task": task,
-                    "demos": f"{lo}-{hi}",
-                    "executed": len(chosen),
-                    "failure_share": float(1.0 - success.mean()),
-                    "auc_confidence": _auc(success, np.array([r[4] for r in chosen])),
-                    "auc_distance": _auc(success, -np.array([r[5] for r in chosen])),
-                    "auc_p_success": _auc(success, np.array([r[6] for r in chosen])),
-                    "auc_pose_rate": _auc(success, oracle),
-                    "pose_rate_max": float(rates.max()),
-                    "pose_rate_q95": float(np.quantile(rates, 0.95)),
-                    "worst10_share": float(worst) if failures.sum() else None,
-                }
-            )
+            chosen = [a for a in attempts if (task == "all" or a.task == task) and lo <= a.n_demos <= hi]
+            if chosen:
+                out.append(_band_row(task, f"{lo}-{hi}", chosen))
     return out
 
 

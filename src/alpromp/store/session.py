@@ -100,8 +100,8 @@ class AddRecord:
     distance : float
         Mahalanobis distance of the demonstration to the closest ProMP before the update (which
         need not be the ProMP that took it: a new ProMP is created when no threshold admits it).
-    context : ndarray of shape (3,)
-        The context recorded with it.
+    context : ndarray of shape (D,)
+        The context recorded with it (of the session's context type).
     forced : str or None
         Why it would have been refused, where ``force`` added it anyway (else None).
     """
@@ -129,7 +129,7 @@ class PracticeRecord:
     ----------
     event : int
         Sequence number of the logged practice event.
-    context : ndarray of shape (3,)
+    context : ndarray of shape (D,)
         The context the robot practised at.
     success : bool
         Whether the trial succeeded.
