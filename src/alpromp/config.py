@@ -174,9 +174,10 @@ def learner_kwargs_from_config(config: Mapping[str, Any]) -> tuple[dict[str, Any
         ``trim_rest`` and ``grasp_distance`` (metres, > 0: how far a demonstration's grasp may
         lie from the object, see :meth:`alpromp.store.Session.add`), ``robot`` (the robot's
         check of a plan, :func:`robot_options`); ``stop`` (``{success:
-        0.95}``: stop once the predicted success over the region reaches 0.95; ``{max_greatest_
-        mahalanobis: 3.0}``: the paper's rule) sets the learner's ``stop_success`` /
-        ``stop_threshold``.
+        0.95}``: stop once the predicted success over the region reaches 0.95; ``{success: 0.95,
+        confidence: 0.8}``: once it is at least 0.95 with probability 0.8; ``{max_greatest_
+        mahalanobis: 3.0}``: the paper's rule) sets the learner's ``stop_success``,
+        ``stop_confidence`` / ``stop_threshold``.
 
     Returns
     -------
@@ -304,13 +305,20 @@ def _bounds(region: Any, kind: Any) -> dict[str, tuple[float, float]]:
 
 
 #: The keys of ``stop:`` and the learner parameters they set.
-STOP_KEYS = {"success": "stop_success", "max_greatest_mahalanobis": "stop_threshold"}
+STOP_KEYS = {
+    "success": "stop_success",
+    "confidence": "stop_confidence",
+    "max_greatest_mahalanobis": "stop_threshold",
+}
 
 
 def _stop(value: Any) -> dict[str, float]:
     """The ``stop`` option (``{success: 0.95}`` and/or ``{max_greatest_mahalanobis: 3.0}``) as
     learner parameters."""
-    msg = "config: stop must be a mapping such as {success: 0.95} (keys: success, max_greatest_mahalanobis)"
+    msg = (
+        "config: stop must be a mapping such as {success: 0.95} "
+        "(keys: success, confidence, max_greatest_mahalanobis)"
+    )
     if not isinstance(value, Mapping) or not value:
         raise SessionError(msg)
     out = {}
@@ -323,7 +331,11 @@ def _stop(value: Any) -> dict[str, float]:
             raise SessionError(f"config: stop.{key} must be a number, got {number!r}")
         if key == "success" and not 0.0 < number < 1.0:
             raise SessionError(f"config: stop.success must lie strictly between 0 and 1, got {number!r}")
+        if key == "confidence" and not 0.5 <= number < 1.0:
+            raise SessionError(f"config: stop.confidence must lie in [0.5, 1), got {number!r}")
         out[STOP_KEYS[key]] = float(number)
+    if "stop_confidence" in out and "stop_success" not in out:
+        raise SessionError("config: stop.confidence needs stop.success (the success to be confident of)")
     return out
 
 

@@ -63,7 +63,11 @@ def format_region_success(success: Mapping[str, Any] | None) -> str:
     if not success:
         return "n/a (no demonstration yet)"
     interval = f"{format_success(success['low'])} to {format_success(success['high'])}"
-    return f"{format_success(success['estimate'])} ({100 * success['level']:g}% interval {interval})"
+    text = f"{format_success(success['estimate'])} ({100 * success['level']:g}% interval {interval})"
+    if success.get("bound") is not None:
+        bound, confidence = format_success(success["bound"]), 100 * success["confidence"]
+        text += f"; at least {bound} with {confidence:g}% confidence"
+    return text
 
 
 def stop_rules(learner_params: Mapping[str, Any]) -> str:
@@ -73,7 +77,13 @@ def stop_rules(learner_params: Mapping[str, Any]) -> str:
     if learner_params.get("stop_threshold") is not None:
         rules.append(f"the max Greatest Mahalanobis Distance is below {learner_params['stop_threshold']:g}")
     if learner_params.get("stop_success") is not None:
-        rules.append(f"the predicted success reaches {format_success(learner_params['stop_success'])}")
+        target = format_success(learner_params["stop_success"])
+        confidence = learner_params.get("stop_confidence")
+        rules.append(
+            f"the predicted success reaches {target}"
+            if confidence is None
+            else f"the predicted success is at least {target} with {100 * confidence:g}% confidence"
+        )
     return (
         "stops when " + " or ".join(rules) if rules else "no stopping rule configured (stop: in the config)"
     )

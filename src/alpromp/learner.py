@@ -146,6 +146,12 @@ class ActiveLearner(Parameters):
         Stop once the predicted success over the feasible part of the region
         (:meth:`region_success`) reaches it (beyond the paper; ``stop: {success: 0.95}`` in a
         session configuration).
+    stop_confidence : float or None
+        With ``stop_success``: stop only once the region's success is at least ``stop_success``
+        with this probability, the one-sided lower bound of its interval
+        (:meth:`~alpromp.success.SuccessEstimate.lower_bound`), not its mean (``stop: {success:
+        0.95, confidence: 0.8}``). It counts every practice outcome behind the physical rate;
+        without practice the bound stays low and the rule does not stop.
     success_params : dict, optional
         Keyword arguments of :class:`~alpromp.success.SuccessModel` (kernel length scales and
         priors of the predicted chance of success).
@@ -217,6 +223,7 @@ class ActiveLearner(Parameters):
         n_refine: int = 8,
         stop_threshold: float | None = None,
         stop_success: float | None = None,
+        stop_confidence: float | None = None,
         success_params: dict | None = None,
         grasp_phase: float = 1.0,
         library_params: dict | None = None,
@@ -240,6 +247,7 @@ class ActiveLearner(Parameters):
         self.n_refine = n_refine
         self.stop_threshold = stop_threshold
         self.stop_success = stop_success
+        self.stop_confidence = stop_confidence
         self.success_params = success_params
         self.grasp_phase = grasp_phase
         self.library_params = library_params
@@ -311,6 +319,12 @@ class ActiveLearner(Parameters):
             raise ValueError(
                 f"stop_success must be a number strictly between 0 and 1 or None, got {target!r}"
             )
+        confidence = self.stop_confidence
+        number = isinstance(confidence, (int, float)) and not isinstance(confidence, bool)
+        if confidence is not None and not (number and 0.5 <= confidence < 1.0):
+            raise ValueError(f"stop_confidence must be a number in [0.5, 1) or None, got {confidence!r}")
+        if confidence is not None and target is None:
+            raise ValueError("stop_confidence needs stop_success: the success it must be confident of")
         try:
             SuccessModel(**(self.success_params or {}))._validate()
         except TypeError as exc:
@@ -546,6 +560,16 @@ class ActiveLearner(Parameters):
             feasible = self.feasible_probability(grid) >= 0.5
             grid = grid[feasible] if feasible.any() else grid
         return self.success_model_.region_estimate(grid, level=level)
+
+    def success_reached(self, region: SuccessEstimate) -> bool:
+        """Whether ``region`` meets the stop rule by success: its estimate reaches
+        ``stop_success``, or with ``stop_confidence`` its lower bound does (False without
+        ``stop_success``)."""
+        if self.stop_success is None:
+            return False
+        if self.stop_confidence is None:
+            return region.estimate >= self.stop_success
+        return region.lower_bound(self.stop_confidence) >= self.stop_success
 
     def canonical(self, contexts: object) -> np.ndarray:
         """Contexts ``(C, 3)`` at their canonical yaw under the object's ``symmetry``
@@ -794,8 +818,11 @@ class ActiveLearner(Parameters):
             out["coverage"] = float(np.mean(gm <= COVERAGE_RADIUS))
             region = self.region_success()
             out["success"] = region.to_dict()
+            if self.stop_confidence is not None:  # what the stop rule compares with its target
+                out["success"]["confidence"] = float(self.stop_confidence)
+                out["success"]["bound"] = region.lower_bound(self.stop_confidence)
             by_distance = self.stop_threshold is not None and gm.max() < self.stop_threshold
-            by_success = self.stop_success is not None and region.estimate >= self.stop_success
+            by_success = self.stop_success is not None and self.success_reached(region)
             out["stop"] = bool(by_distance or by_success)
         return out
 

@@ -44,6 +44,17 @@ replaces :math:`f r`: the success is then :math:`q` or 0. Before any practice, :
 prior: the share of checked plans that succeed physically is a property of the robot and its
 perception, which only practice (or the user, through ``physical_prior``) can tell.
 
+Over a set of contexts (the task region's grid, or test poses) :meth:`SuccessModel.region_estimate`
+gives the mean :math:`\\bar p` with an interval: the quantiles of
+:math:`w\\, \\mathrm{Beta}(\\bar q\\, n, (1 - \\bar q)\\, n)`, where :math:`w` is the share of the
+contexts whose plan the check passed (1 where the verdicts are unknown), :math:`\\bar q = \\bar p / w`
+and :math:`n` the effective observations behind the estimate (the fewest of its factors', averaged
+over the contexts). For :math:`f` and :math:`r` these are :math:`a + b`; for :math:`q` they are
+:math:`s + n_q`, every outcome so far, since they all stand behind its empirical-Bayes prior mean
+(the local kernel sum :math:`\\sum_i k_i` never exceeds :math:`n_q`). Before any practice, the
+interval of a checked region is that of :math:`q`'s prior alone, as wide as its ``prior_strength``
+makes it: the robot cannot yet know how often its checked plans succeed.
+
 For the teacher, :meth:`SuccessModel.teachable_failure` is the chance :math:`f (1 - r)` that a
 pose is feasible and the robot's check refuses the plan there: a failure a demonstration could
 fix (a physical failure of a checked plan is mostly the perception's, which no demonstration
@@ -53,14 +64,13 @@ removes).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from statistics import NormalDist
 
 import numpy as np
 
 from alpromp.context import PlanarContextMap
 from alpromp.context_types import get_context_type
 
-__all__ = ["SuccessEstimate", "SuccessModel", "calibration_error", "reliability"]
+__all__ = ["SuccessEstimate", "SuccessModel", "calibration_error", "reliability", "success_interval"]
 
 
 @dataclass(frozen=True)
@@ -76,6 +86,10 @@ class SuccessEstimate:
     level : float
     n_contexts : int
         Contexts averaged over.
+    share : float
+        Share of the contexts whose plan the robot's check passed (1 where unchecked).
+    evidence : float
+        Effective observations behind the estimate (see :func:`success_interval`).
     """
 
     estimate: float
@@ -83,6 +97,15 @@ class SuccessEstimate:
     high: float
     level: float
     n_contexts: int
+    share: float = 1.0
+    evidence: float = 0.0
+
+    def lower_bound(self, confidence: float) -> float:
+        """The success the region reaches with probability ``confidence`` (one-sided):
+        :func:`success_interval`'s lower end at the central level ``2 confidence - 1``."""
+        if not 0.5 <= confidence < 1.0:
+            raise ValueError(f"confidence must lie in [0.5, 1), got {confidence!r}")
+        return success_interval(self.estimate, self.share, self.evidence, 2.0 * confidence - 1.0)[0]
 
     def to_dict(self) -> dict:
         """JSON-safe dictionary."""
@@ -92,6 +115,8 @@ class SuccessEstimate:
             "high": self.high,
             "level": self.level,
             "n_contexts": self.n_contexts,
+            "share": self.share,
+            "evidence": self.evidence,
         }
 
 
@@ -252,7 +277,9 @@ class SuccessModel:
         return self._predict(np.asarray(contexts, dtype=float).reshape(-1, self._dim), passed)[0]
 
     def _predict(self, c: np.ndarray, passed: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`predict` and the fewest effective observations (``a + b``) of its factors."""
+        """:meth:`predict` and the fewest effective observations of its factors at each context:
+        ``a + b`` of ``f`` and ``r``, and for ``q`` every outcome behind its empirical-Bayes prior
+        (``prior_strength`` plus their number; see the module docstring)."""
         factors = ("feasible", "check", "outcome") if passed is None else ("outcome",)
         betas = [self._beta(c, factor) for factor in factors]
         p = np.prod([a / (a + b) for a, b in betas], axis=0)
@@ -261,18 +288,21 @@ class SuccessModel:
             if len(verdicts) != len(c):
                 raise ValueError(f"{len(c)} contexts but {len(verdicts)} check verdicts")
             p = verdicts * p
-        return p, np.min([a + b for a, b in betas], axis=0)
+        outcomes = np.full(len(c), self.prior_strength + len(self.outcome_labels_))
+        sizes = [a + b for a, b in betas[:-1]] + [outcomes]
+        return p, np.min(sizes, axis=0)
 
     def region_estimate(
         self, contexts: np.ndarray, passed: np.ndarray | None = None, level: float = 0.9
     ) -> SuccessEstimate:
-        """Mean predicted success over ``contexts`` with a central interval of ``level``.
+        """Mean predicted success over ``contexts`` with a central interval of ``level``
+        (:func:`success_interval`).
 
-        The interval is the normal approximation of a Beta distribution whose mean is the
-        estimate and whose size is the mean effective number of observations behind its factors
-        (the fewest of them) at the contexts (prior pseudo-observations included), clipped to [0, 1]: it
-        narrows as evidence accumulates where the robot is asked to work, and stays wide where
-        there is none.
+        The interval's size is the mean effective number of observations behind the factors
+        (the fewest of them) at the contexts, prior pseudo-observations included: it narrows as
+        evidence accumulates where the robot is asked to work, and stays wide where there is none.
+        With the check's verdicts ``passed``, only the physical factor ``q`` is uncertain, over
+        the contexts whose plan passed.
         """
         if not 0.0 < level < 1.0:
             raise ValueError(f"level must lie strictly between 0 and 1, got {level!r}")
@@ -280,10 +310,31 @@ class SuccessModel:
         if len(c) == 0:
             raise ValueError("no contexts to estimate the success over")
         p, n_eff = self._predict(c, passed)
-        estimate, n = float(np.mean(p)), float(np.mean(n_eff))
-        half = NormalDist().inv_cdf((1.0 + level) / 2.0) * np.sqrt(estimate * (1.0 - estimate) / (n + 1.0))
-        low, high = max(0.0, estimate - half), min(1.0, estimate + half)
-        return SuccessEstimate(estimate, float(low), float(high), float(level), len(c))
+        share = 1.0 if passed is None else float(np.mean(np.asarray(passed, dtype=bool)))
+        estimate, evidence = float(np.mean(p)), float(np.mean(n_eff))
+        low, high = success_interval(estimate, share, evidence, level)
+        return SuccessEstimate(estimate, low, high, float(level), len(c), share, evidence)
+
+
+def success_interval(estimate: float, share: float, evidence: float, level: float) -> tuple[float, float]:
+    """Central interval of ``level`` of the success over a region: the quantiles of
+    :math:`w\\, \\mathrm{Beta}(\\bar q\\, n, (1 - \\bar q)\\, n)` with :math:`w` = ``share``
+    (the contexts whose plan passed the check, where the success is not 0 by the check's own
+    verdict), :math:`\\bar q` = ``estimate / share`` and :math:`n` = ``evidence``, the effective
+    observations behind the estimate (:meth:`SuccessModel.region_estimate`)."""
+    from scipy.stats import beta
+
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must lie strictly between 0 and 1, got {level!r}")
+    if not (0.0 <= share <= 1.0 and 0.0 <= estimate <= share + 1e-12 and evidence > 0.0):
+        raise ValueError(
+            f"need 0 <= estimate <= share <= 1 and evidence > 0, got {estimate!r}, {share!r}, {evidence!r}"
+        )
+    if share == 0.0:
+        return 0.0, 0.0
+    q = min(max(estimate / share, 1e-12), 1.0 - 1e-12)
+    low, high = beta.ppf([(1.0 - level) / 2.0, (1.0 + level) / 2.0], q * evidence, (1.0 - q) * evidence)
+    return float(share * low), float(share * high)
 
 
 def reliability(p: np.ndarray, outcomes: np.ndarray, n_bins: int = 10) -> dict[str, np.ndarray]:

@@ -234,13 +234,16 @@ def _evaluate(learner, job: SuiteTrial, world, executor: dict, check, shared: di
         reason.append(r)
         passed.append(bool(plan.passed) if check is not None else None)
         confidence.append(float(plan.confidence))
-    p_success = learner.plan_success(job.tests, None if check is None else passed)
+    verdicts = None if check is None else np.asarray(passed, dtype=bool)
+    p_success = learner.plan_success(job.tests, verdicts)
+    region = learner.success_model_.region_estimate(learner.canonical(job.tests), verdicts)
     return {
         "status": status,
         "reason": reason,
         "check_passed": passed,
         "confidence": confidence,
         "p_success": [float(p) for p in p_success],
+        "evidence": region.evidence,
     }
 
 
@@ -258,7 +261,9 @@ def run_suite_trial(job: SuiteTrial, shared: dict | None = None) -> dict:
         proposal: ``context``, ``demonstrated``), and ``sizes``: per size reached, ``n_demos``,
         ``n_promps`` and the test episodes' ``status``, ``reason`` (category), ``check_passed``
         (None without a plan check), ``confidence`` and ``p_success`` (the plan's predicted chance
-        of success, :attr:`~alpromp.learner.Plan.p_success`), in test-pose order.
+        of success, :attr:`~alpromp.learner.Plan.p_success`), in test-pose order, and
+        ``evidence``, the effective observations behind the success over the test poses
+        (:meth:`~alpromp.success.SuccessModel.region_estimate`).
     """
     pool = resolve_pool(job.pool)
     learner = job.config.learner(job.strategy, job.seed)

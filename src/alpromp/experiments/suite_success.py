@@ -10,7 +10,10 @@ its outcome. From the trial records this module computes
   (:func:`sklearn.metrics.roc_auc_score`) and the reliability diagram's bins;
 * **the stop rule** per trial: the learner's estimate of its success over the region at each size
   is the mean predicted chance over the test poses (the robot plans and checks there; no outcome
-  is used), it *stops* at the first size where the estimate reaches the target, and the held-out
+  is used), it *stops* at the first size where the estimate reaches the target (with a
+  ``confidence``, where the estimate's one-sided lower bound of that confidence does:
+  :func:`alpromp.success.success_interval` with the effective observations each size records, as
+  the learner's ``stop_confidence``), and the held-out
   success *crosses* at the first size where the measured success does. A trial that never stops
   (or never crosses) within the sizes counts as stopping (crossing) one size step after the last.
   The error is ``|stop - crossing|`` in demonstrations; the *shortfall* is how far the measured
@@ -36,7 +39,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from alpromp.experiments.suite_statistics import PRACTICE_SUFFIX
-from alpromp.success import calibration_error, reliability
+from alpromp.success import calibration_error, reliability, success_interval
 
 __all__ = [
     "STOP_TARGET",
@@ -135,14 +138,34 @@ def short_beyond_noise(trial: Mapping) -> bool:
     return trial["p_short"] is not None and trial["p_short"] < SHORT_TEST_LEVEL
 
 
+def region_success(size: Mapping, confidence: float | None = None) -> float:
+    """What the stop rule compares with its target at one size of a trial record: the mean
+    predicted success over the test poses, or with ``confidence`` its one-sided lower bound of
+    that confidence (the record's ``evidence``; the check's verdicts give the share passed)."""
+    estimate = float(np.mean(size["p_success"]))
+    if confidence is None:
+        return estimate
+    if not 0.5 <= confidence < 1.0:
+        raise ValueError(f"confidence must lie in [0.5, 1), got {confidence!r}")
+    if "evidence" not in size:
+        raise ValueError(
+            "these records hold no success evidence (a suite before it was recorded): run it again"
+        )
+    passed = size["check_passed"]
+    share = 1.0 if passed[0] is None else float(np.mean(passed))
+    return success_interval(min(estimate, share), share, float(size["evidence"]), 2.0 * confidence - 1.0)[0]
+
+
 def stop_rule_errors(
     records: Sequence[Mapping],
     configuration: str = "default",
     target: float = STOP_TARGET,
     practice: bool = False,
+    confidence: float | None = None,
 ) -> dict:
     """The stop rule against the held-out crossing, per trial of ``configuration`` (learners
-    without practice trials, or with them: ``practice=True``).
+    without practice trials, or with them: ``practice=True``); the rule compares
+    :func:`region_success` (of ``confidence``) with the target.
 
     Returns
     -------
@@ -156,7 +179,7 @@ def stop_rule_errors(
         :data:`SHORT_TOLERANCE` below the target), ``noise_floor`` (the mean of
         :func:`short_noise_floor` over the trials that stopped; None if none did),
         ``share_short_beyond_noise`` (trials whose ``p_short`` is below
-        :data:`SHORT_TEST_LEVEL`), ``target``.
+        :data:`SHORT_TEST_LEVEL`), ``share_stopped``, ``target`` and ``confidence``.
     """
     from scipy.stats import binom
 
@@ -165,7 +188,7 @@ def stop_rule_errors(
         if not r["sizes"]:
             continue
         sizes = [int(s["n_demos"]) for s in r["sizes"]]
-        estimate = [float(np.mean(s["p_success"])) for s in r["sizes"]]
+        estimate = [region_success(s, confidence) for s in r["sizes"]]
         success = [float(np.mean([v == "success" for v in s["status"]])) for s in r["sizes"]]
         beyond = sizes[-1] + (sizes[-1] - sizes[-2] if len(sizes) > 1 else 1)
         stop = next((n for n, e in zip(sizes, estimate, strict=True) if e >= target), None)
@@ -202,7 +225,9 @@ def stop_rule_errors(
         "share_short": float(np.mean([s > SHORT_TOLERANCE for s in shortfalls])) if trials else None,
         "noise_floor": float(np.mean(floors)) if floors else None,
         "share_short_beyond_noise": float(np.mean(beyond)) if trials else None,
+        "share_stopped": float(np.mean([t["stop"] is not None for t in trials])) if trials else None,
         "target": target,
+        "confidence": confidence,
     }
 
 
@@ -211,9 +236,10 @@ def stop_rule_by_test_poses(
     n_tests: Sequence[int],
     configuration: str = "default",
     practice: bool = False,
+    confidence: float | None = None,
 ) -> list[dict]:
-    """:func:`stop_rule_errors` on the first ``n`` test poses of every trial, for each ``n`` of
-    ``n_tests``: how much of the stop rule's figures is the test poses' noise.
+    """:func:`stop_rule_errors` (of ``confidence``) on the first ``n`` test poses of every trial,
+    for each ``n`` of ``n_tests``: how much of the stop rule's figures is the test poses' noise.
 
     The test poses are drawn at random, so their first ``n`` are a test set of ``n`` poses; the
     learners, their demonstrations and their predictions are the same for every ``n``.
@@ -222,7 +248,7 @@ def stop_rule_by_test_poses(
     -------
     list of dict
         Per ``n``: ``n_test``, ``trials``, ``median_error``, ``share_short``, ``noise_floor``,
-        ``share_short_beyond_noise`` and ``max_shortfall``.
+        ``share_short_beyond_noise``, ``max_shortfall`` and ``share_stopped``.
     """
     available = min((len(s["status"]) for r in records for s in r["sizes"]), default=0)
     rows = []
@@ -233,12 +259,13 @@ def stop_rule_by_test_poses(
             {
                 **r,
                 "sizes": [
-                    {**s, "status": s["status"][:n], "p_success": s["p_success"][:n]} for s in r["sizes"]
+                    {**s, **{k: s[k][:n] for k in ("status", "p_success", "check_passed") if k in s}}
+                    for s in r["sizes"]
                 ],
             }
             for r in records
         ]
-        stop = stop_rule_errors(cut, configuration, practice=practice)
+        stop = stop_rule_errors(cut, configuration, practice=practice, confidence=confidence)
         rows.append(
             {
                 "n_test": n,
@@ -251,6 +278,7 @@ def stop_rule_by_test_poses(
                         "noise_floor",
                         "share_short_beyond_noise",
                         "max_shortfall",
+                        "share_stopped",
                     )
                 },
             }
