@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from alpromp.success import SuccessModel, calibration_error, reliability
+from alpromp.success import SuccessModel, calibration_error, reliability, success_interval
 
 EMPTY = np.zeros((0, 3))
 
@@ -80,7 +80,7 @@ def test_calibrated_on_a_problem_with_known_success_probability():
     assert calibration_error(p, outcome) <= 0.05
     region = m.region_estimate(test, passed=np.ones(len(test), bool))
     assert region.low <= np.mean(truth(test)) <= region.high
-    assert region.high - region.low < 0.3  # conservative: the local evidence, not all of it
+    assert region.high - region.low < 0.05  # 3000 outcomes stand behind the physical rate
 
 
 def test_the_region_interval_is_wide_without_practice_and_narrows_with_it():
@@ -92,6 +92,45 @@ def test_the_region_interval_is_wide_without_practice_and_narrows_with_it():
     assert before.high - before.low > 0.25
     assert after.high - after.low < before.high - before.low
     assert after.estimate > before.estimate
+
+
+def test_the_region_interval_covers_the_physical_rate_as_often_as_its_confidence_says():
+    # outcomes far from the region (the kernel adds nothing there): the region's success is the
+    # checked share times the robot's rate; Monte-Carlo over practice sessions of a known rate
+    rng = np.random.default_rng(0)
+    far = np.tile([[5.0, 5.0, 0.0]], (40, 1))
+    contexts = np.column_stack([np.linspace(0.3, 0.7, 10), np.zeros(10), np.zeros(10)])
+    passed = np.arange(10) < 8
+    for rate in (0.8, 0.95):
+        below = []
+        for _ in range(400):
+            m = fitted(outcomes=(far, (rng.random(40) < rate).astype(float)))
+            region = m.region_estimate(contexts, passed=passed)
+            assert region.evidence == 40 and region.share == pytest.approx(0.8)
+            below.append(region.lower_bound(0.8) <= 0.8 * rate)
+        assert 0.7 <= np.mean(below) <= 0.92  # a one-sided bound of confidence 0.8
+
+
+def test_the_interval_is_jeffreys_at_the_estimate():
+    from scipy.stats import beta
+
+    low, high = success_interval(0.8 * 0.9, 0.8, 30.0, 0.9)
+    assert low == pytest.approx(0.8 * beta.ppf(0.05, 27.5, 3.5))
+    assert high == pytest.approx(0.8 * beta.ppf(0.95, 27.5, 3.5))
+    # without practice the checked region's bound is that of no evidence at all
+    unpractised = fitted().region_estimate(np.zeros((3, 3)), passed=np.ones(3, bool))
+    assert unpractised.evidence == 0 and unpractised.lower_bound(0.8) == pytest.approx(
+        beta.ppf(0.2, 0.5, 0.5)
+    )
+
+
+def test_the_success_interval_refuses_what_is_not_a_share_and_is_zero_where_nothing_passed():
+    assert success_interval(0.0, 0.0, 5.0, 0.9) == (0.0, 0.0)
+    for bad in ((0.9, 0.5, 5.0, 0.9), (0.5, 1.0, -1.0, 0.9), (0.5, 1.0, 5.0, 1.0)):
+        with pytest.raises(ValueError):
+            success_interval(*bad)
+    with pytest.raises(ValueError, match="confidence must lie in"):
+        fitted().region_estimate(np.zeros((1, 3))).lower_bound(0.3)
 
 
 def test_reliability_and_calibration_error_by_hand():
@@ -165,6 +204,34 @@ def test_status_reports_the_region_success_and_the_stop_rule_fires_on_it():
         _learner(stop_success=1.5)
 
 
+def test_a_confident_stop_needs_practice_outcomes_behind_it():
+    from tests.test_learner import REGION
+
+    from alpromp.learner import ActiveLearner
+
+    mean_rule = _learner(stop_success=0.9, success_params={"physical_prior": 0.95})
+    assert mean_rule.status()["stop"] is False  # the unchecked grid's f r q stays below 0.9
+    confident = _learner(stop_success=0.5, stop_confidence=0.9)
+    status = confident.status()
+    assert (
+        status["success"]["bound"] == pytest.approx(confident.region_success().lower_bound(0.9))
+        and status["success"]["confidence"] == 0.9
+    )
+    assert status["success"]["bound"] < status["success"]["estimate"]
+    # without practice the bound is the priors' alone: the mean reaches 0.5, the bound does not
+    assert status["success"]["estimate"] >= 0.5 and status["stop"] is False
+    ctx = confident.contexts_[0]
+    plan = confident.plan(ctx, check=lambda t, p, c: None)
+    for _ in range(60):  # the robot practises and always succeeds
+        confident.add_outcome(ctx, plan, True)
+    assert confident.status()["success"]["bound"] > status["success"]["bound"]
+    for bad in (0.3, 1.0, True, "0.9"):
+        with pytest.raises(ValueError, match="stop_confidence must be a number in"):
+            ActiveLearner(REGION, stop_success=0.9, stop_confidence=bad).status()
+    with pytest.raises(ValueError, match="stop_confidence needs stop_success"):
+        ActiveLearner(REGION, stop_confidence=0.9).status()
+
+
 def test_the_session_config_stop_key():
     from alpromp.config import learner_kwargs_from_config
     from alpromp.errors import SessionError
@@ -173,3 +240,10 @@ def test_the_session_config_stop_key():
     assert kwargs["stop_success"] == 0.95 and "stop" not in kwargs
     with pytest.raises(SessionError, match="did you mean 'success'"):
         learner_kwargs_from_config({"region": {"x": [0, 1], "y": [0, 1]}, "stop": {"sucess": 0.95}})
+    region = {"x": [0, 1], "y": [0, 1]}
+    kwargs, _ = learner_kwargs_from_config({"region": region, "stop": {"success": 0.95, "confidence": 0.8}})
+    assert kwargs["stop_success"] == 0.95 and kwargs["stop_confidence"] == 0.8
+    with pytest.raises(SessionError, match="stop.confidence must lie in"):
+        learner_kwargs_from_config({"region": region, "stop": {"success": 0.95, "confidence": 1.2}})
+    with pytest.raises(SessionError, match="stop.confidence needs stop.success"):
+        learner_kwargs_from_config({"region": region, "stop": {"confidence": 0.8}})

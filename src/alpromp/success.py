@@ -46,14 +46,17 @@ perception, which only practice (or the user, through ``physical_prior``) can te
 
 Over a set of contexts (the task region's grid, or test poses) :meth:`SuccessModel.region_estimate`
 gives the mean :math:`\\bar p` with an interval: the quantiles of
-:math:`w\\, \\mathrm{Beta}(\\bar q\\, n, (1 - \\bar q)\\, n)`, where :math:`w` is the share of the
+:math:`w\\, \\mathrm{Beta}(\\bar q\\, n + \\tfrac12, (1 - \\bar q)\\, n + \\tfrac12)`, Jeffreys'
+interval of a proportion :math:`\\bar q` seen in :math:`n` trials (Brown, Cai & DasGupta, "Interval
+estimation for a binomial proportion", Statistical Science 16(2), 2001: near its nominal coverage
+even near 0 or 1, where the normal approximation fails). Here :math:`w` is the share of the
 contexts whose plan the check passed (1 where the verdicts are unknown), :math:`\\bar q = \\bar p / w`
-and :math:`n` the effective observations behind the estimate (the fewest of its factors', averaged
-over the contexts). For :math:`f` and :math:`r` these are :math:`a + b`; for :math:`q` they are
-:math:`s + n_q`, every outcome so far, since they all stand behind its empirical-Bayes prior mean
-(the local kernel sum :math:`\\sum_i k_i` never exceeds :math:`n_q`). Before any practice, the
-interval of a checked region is that of :math:`q`'s prior alone, as wide as its ``prior_strength``
-makes it: the robot cannot yet know how often its checked plans succeed.
+and :math:`n` the evidence behind the estimate, the prior's pseudo-observations left out: the
+fewest of its factors', averaged over the contexts. For :math:`f` and :math:`r` it is the kernel
+mass :math:`\\sum_i k_i`; for :math:`q` it is :math:`n_q`, every outcome so far, since they all stand
+behind its empirical-Bayes prior mean (its local kernel mass never exceeds :math:`n_q`). Before any
+practice the interval of a checked region is therefore as wide as it can be: the robot cannot yet
+know how often its checked plans succeed, whatever ``physical_prior`` says.
 
 For the teacher, :meth:`SuccessModel.teachable_failure` is the chance :math:`f (1 - r)` that a
 pose is feasible and the robot's check refuses the plan there: a failure a demonstration could
@@ -89,7 +92,8 @@ class SuccessEstimate:
     share : float
         Share of the contexts whose plan the robot's check passed (1 where unchecked).
     evidence : float
-        Effective observations behind the estimate (see :func:`success_interval`).
+        Trials behind the estimate, the priors' pseudo-observations left out (see
+        :func:`success_interval`).
     """
 
     estimate: float
@@ -277,9 +281,9 @@ class SuccessModel:
         return self._predict(np.asarray(contexts, dtype=float).reshape(-1, self._dim), passed)[0]
 
     def _predict(self, c: np.ndarray, passed: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`predict` and the fewest effective observations of its factors at each context:
-        ``a + b`` of ``f`` and ``r``, and for ``q`` every outcome behind its empirical-Bayes prior
-        (``prior_strength`` plus their number; see the module docstring)."""
+        """:meth:`predict` and the least evidence of its factors at each context: the kernel
+        mass of ``f`` and ``r``, and for ``q`` every outcome behind its empirical-Bayes prior (see
+        the module docstring)."""
         factors = ("feasible", "check", "outcome") if passed is None else ("outcome",)
         betas = [self._beta(c, factor) for factor in factors]
         p = np.prod([a / (a + b) for a, b in betas], axis=0)
@@ -288,8 +292,8 @@ class SuccessModel:
             if len(verdicts) != len(c):
                 raise ValueError(f"{len(c)} contexts but {len(verdicts)} check verdicts")
             p = verdicts * p
-        outcomes = np.full(len(c), self.prior_strength + len(self.outcome_labels_))
-        sizes = [a + b for a, b in betas[:-1]] + [outcomes]
+        outcomes = np.full(len(c), float(len(self.outcome_labels_)))
+        sizes = [a + b - self.prior_strength for a, b in betas[:-1]] + [outcomes]
         return p, np.min(sizes, axis=0)
 
     def region_estimate(
@@ -298,9 +302,9 @@ class SuccessModel:
         """Mean predicted success over ``contexts`` with a central interval of ``level``
         (:func:`success_interval`).
 
-        The interval's size is the mean effective number of observations behind the factors
-        (the fewest of them) at the contexts, prior pseudo-observations included: it narrows as
-        evidence accumulates where the robot is asked to work, and stays wide where there is none.
+        The interval's size is the mean evidence behind the factors (the least of them) at the
+        contexts, prior pseudo-observations left out: it narrows as evidence accumulates where the
+        robot is asked to work, and stays wide where there is none.
         With the check's verdicts ``passed``, only the physical factor ``q`` is uncertain, over
         the contexts whose plan passed.
         """
@@ -317,23 +321,25 @@ class SuccessModel:
 
 
 def success_interval(estimate: float, share: float, evidence: float, level: float) -> tuple[float, float]:
-    """Central interval of ``level`` of the success over a region: the quantiles of
-    :math:`w\\, \\mathrm{Beta}(\\bar q\\, n, (1 - \\bar q)\\, n)` with :math:`w` = ``share``
-    (the contexts whose plan passed the check, where the success is not 0 by the check's own
-    verdict), :math:`\\bar q` = ``estimate / share`` and :math:`n` = ``evidence``, the effective
-    observations behind the estimate (:meth:`SuccessModel.region_estimate`)."""
+    """Central interval of ``level`` (0: the median) of the success over a region: the quantiles
+    of :math:`w\\, \\mathrm{Beta}(\\bar q\\, n + \\tfrac12, (1 - \\bar q)\\, n + \\tfrac12)` with
+    :math:`w` = ``share`` (the contexts whose plan passed the check; the others' success is 0 by
+    the check's own verdict), :math:`\\bar q` = ``estimate / share`` and :math:`n` = ``evidence``
+    (>= 0), the trials behind the estimate (:meth:`SuccessModel.region_estimate`; Jeffreys'
+    interval, see the module docstring)."""
     from scipy.stats import beta
 
-    if not 0.0 < level < 1.0:
-        raise ValueError(f"level must lie strictly between 0 and 1, got {level!r}")
-    if not (0.0 <= share <= 1.0 and 0.0 <= estimate <= share + 1e-12 and evidence > 0.0):
+    if not 0.0 <= level < 1.0:
+        raise ValueError(f"level must lie in [0, 1), got {level!r}")
+    if not (0.0 <= share <= 1.0 and 0.0 <= estimate <= share + 1e-12 and evidence >= 0.0):
         raise ValueError(
-            f"need 0 <= estimate <= share <= 1 and evidence > 0, got {estimate!r}, {share!r}, {evidence!r}"
+            f"need 0 <= estimate <= share <= 1 and evidence >= 0, got {estimate!r}, {share!r}, {evidence!r}"
         )
     if share == 0.0:
         return 0.0, 0.0
-    q = min(max(estimate / share, 1e-12), 1.0 - 1e-12)
-    low, high = beta.ppf([(1.0 - level) / 2.0, (1.0 + level) / 2.0], q * evidence, (1.0 - q) * evidence)
+    q = min(estimate / share, 1.0)
+    a, b = q * evidence + 0.5, (1.0 - q) * evidence + 0.5
+    low, high = beta.ppf([(1.0 - level) / 2.0, (1.0 + level) / 2.0], a, b)
     return float(share * low), float(share * high)
 
 

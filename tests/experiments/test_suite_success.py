@@ -13,6 +13,7 @@ from alpromp.cli import main
 from alpromp.experiments.suite_success import (
     SHORT_TOLERANCE,
     calibration_by_size,
+    region_success,
     short_noise_floor,
     stop_rule_by_test_poses,
     stop_rule_errors,
@@ -141,11 +142,43 @@ def test_the_stop_noise_command_prints_a_row_per_learner_and_number_of_test_pose
     result = CliRunner().invoke(main, ["experiment", "stop-noise", str(tmp_path), "--test-poses", "2,4"])
     assert result.exit_code == 0, result.output
     lines = result.output.splitlines()
-    assert "| no practice | 2 | 1 | 0.000 | 0.000 |" in lines[2]
-    assert "| no practice | 4 | 1 | 2.000 | 1.000 |" in lines[3]
+    assert "| no practice | mean | 2 | 1 | 0.000 | 1.000 | 0.000 |" in lines[2]
+    assert "| no practice | mean | 4 | 1 | 2.000 | 1.000 | 1.000 |" in lines[3]
     # the practising learner never stops (counted at 6) and crosses at 4 on two poses: no noise floor
-    assert lines[4] == "| practice | 2 | 1 | 2.000 | 0.000 | nan | 0.000 |"
+    assert lines[4] == "| practice | mean | 2 | 1 | 2.000 | 0.000 | 0.000 | nan | 0.000 |"
     bad = CliRunner().invoke(main, ["experiment", "stop-noise", str(tmp_path), "--test-poses", "9"])
     assert bad.exit_code != 0 and "9 test poses asked for" in bad.output
     bad = CliRunner().invoke(main, ["experiment", "stop-noise", str(tmp_path), "--test-poses", "a"])
     assert bad.exit_code != 0 and "whole numbers" in bad.output
+    old = CliRunner().invoke(
+        main, ["experiment", "stop-noise", str(tmp_path), "--test-poses", "4", "--confidence", "0.8"]
+    )
+    assert old.exit_code != 0 and "no success evidence" in old.output  # these records predate it
+    bad = CliRunner().invoke(main, ["experiment", "stop-noise", str(tmp_path), "--confidence", "high"])
+    assert bad.exit_code != 0 and "give `mean` or numbers" in bad.output
+
+
+def test_a_confident_stop_rule_waits_for_the_evidence_behind_the_estimate():
+    # both sizes predict 0.97 at each of four test poses whose plans all pass; the confident
+    # rule needs the bound of Jeffreys' Beta(0.97 n + 1/2, 0.03 n + 1/2) to reach 0.95 - 0.03:
+    # with n = 200 it does at confidence 0.9, with n = 4 it does not
+    sizes = {2: ([S] * 4, [0.97] * 4), 4: ([S] * 4, [0.97] * 4)}
+    r = record("a", "gmd", 0, sizes)
+    for size, n in zip(r["sizes"], (4.0, 200.0), strict=True):
+        size["check_passed"], size["evidence"] = [True] * 4, n
+    mean = stop_rule_errors([r])["trials"][0]
+    confident = stop_rule_errors([r], confidence=0.9)
+    assert mean["stop"] == 2 and confident["trials"][0]["stop"] == 4
+    assert confident["confidence"] == 0.9 and confident["share_stopped"] == 1.0
+    from scipy.stats import beta
+
+    assert region_success(r["sizes"][0], 0.9) == pytest.approx(beta.ppf(0.1, 0.97 * 4 + 0.5, 0.03 * 4 + 0.5))
+    assert region_success(r["sizes"][0], 0.9) < 0.92 <= region_success(r["sizes"][1], 0.9)
+    r["sizes"][1]["check_passed"] = [True, True, False, False]  # half the plans refused: p <= share
+    r["sizes"][1]["p_success"] = [0.97, 0.97, 0.0, 0.0]
+    assert region_success(r["sizes"][1], 0.9) == pytest.approx(
+        0.5 * beta.ppf(0.1, 0.97 * 200 + 0.5, 0.03 * 200 + 0.5)
+    )
+    assert region_success(r["sizes"][1]) == pytest.approx(0.485)  # the mean rule's estimate
+    with pytest.raises(ValueError, match="confidence must lie in"):
+        region_success(r["sizes"][1], 0.2)

@@ -302,13 +302,22 @@ def failures(out: str, configuration: str, as_json: bool) -> None:
     metavar="N,N,...",
     help="Comma-separated numbers of test poses: the first N of every trial's.",
 )
+@click.option(
+    "--confidence",
+    "confidences",
+    default="mean",
+    show_default=True,
+    metavar="C,C,...",
+    help="Comma-separated stop rules: `mean` (the estimate reaches the target) or a confidence in "
+    "[0.5, 1) (its lower bound does; the learner's stop_confidence).",
+)
 @click.option("--configuration", default="default", show_default=True, help="Whose learners to analyse.")
 @click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON.")
-def stop_noise(out: str, n_tests: str, configuration: str, as_json: bool) -> None:
+def stop_noise(out: str, n_tests: str, confidences: str, configuration: str, as_json: bool) -> None:
     """The stop rule of a suite (OUT: its output folder, with its episodes.json) on the first N
-    test poses of every trial, without and with practice trials: its median error, the share of
-    trials stopped short, the share the test poses' noise alone would give, and the share short
-    beyond that noise."""
+    test poses of every trial, without and with practice trials, for each rule: its median error,
+    the share of trials stopped, the share stopped short, the share the test poses' noise alone
+    would give, and the share short beyond that noise."""
     from pathlib import Path
 
     from alpromp.experiments.report import markdown_table
@@ -319,18 +328,23 @@ def stop_noise(out: str, n_tests: str, configuration: str, as_json: bool) -> Non
         ns = [int(v) for v in n_tests.split(",")]
     except ValueError:
         raise click.BadParameter(f"give whole numbers such as 50,100, not {n_tests!r}") from None
+    try:
+        rules = [None if v.strip() == "mean" else float(v) for v in confidences.split(",")]
+    except ValueError:
+        raise click.BadParameter(f"give `mean` or numbers such as 0.8,0.9, not {confidences!r}") from None
     path = Path(out) / "episodes.json"
     if not path.is_file():
         raise click.ClickException(f"{out}: no episodes.json (the records of `alpromp experiment suite`)")
     records = json.loads(path.read_text(encoding="utf-8"))["trials"]
     rows = []
     for practice in (False, True):
-        try:
-            for row in stop_rule_by_test_poses(records, ns, configuration, practice):
-                if row["trials"]:
-                    rows.append({"practice": practice, **row})
-        except ValueError as exc:
-            raise click.ClickException(f"{out}: {exc}") from None
+        for confidence in rules:
+            try:
+                for row in stop_rule_by_test_poses(records, ns, configuration, practice, confidence):
+                    if row["trials"]:
+                        rows.append({"practice": practice, "confidence": confidence, **row})
+            except ValueError as exc:
+                raise click.ClickException(f"{out}: {exc}") from None
     if not rows:
         raise click.ClickException(f"{out}: no trials of configuration {configuration!r}")
     if as_json:
@@ -338,9 +352,11 @@ def stop_noise(out: str, n_tests: str, configuration: str, as_json: bool) -> Non
         return
     header = [
         "learners",
+        "rule",
         "test poses",
         "trials",
         "median error",
+        "stopped",
         "short",
         "short from noise alone",
         "short beyond noise",
@@ -348,9 +364,11 @@ def stop_noise(out: str, n_tests: str, configuration: str, as_json: bool) -> Non
     table = [
         [
             "practice" if r["practice"] else "no practice",
+            "mean" if r["confidence"] is None else f"lower bound {r['confidence']:g}",
             r["n_test"],
             r["trials"],
             format_number(r["median_error"]),
+            format_number(r["share_stopped"]),
             format_number(r["share_short"]),
             format_number(r["noise_floor"]),
             format_number(r["share_short_beyond_noise"]),

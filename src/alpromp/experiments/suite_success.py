@@ -10,10 +10,12 @@ its outcome. From the trial records this module computes
   (:func:`sklearn.metrics.roc_auc_score`) and the reliability diagram's bins;
 * **the stop rule** per trial: the learner's estimate of its success over the region at each size
   is the mean predicted chance over the test poses (the robot plans and checks there; no outcome
-  is used), it *stops* at the first size where the estimate reaches the target (with a
-  ``confidence``, where the estimate's one-sided lower bound of that confidence does:
-  :func:`alpromp.success.success_interval` with the effective observations each size records, as
-  the learner's ``stop_confidence``), and the held-out
+  is used), it *stops* at the first size where the estimate reaches the target (the *confident*
+  rule of a ``confidence``: where the estimate's one-sided lower bound of that confidence,
+  :func:`alpromp.success.success_interval` with the evidence each size records, reaches the target
+  less the tolerance :data:`SHORT_TOLERANCE`, i.e. the learner's ``stop: {success: 0.92,
+  confidence: c}``: stop once the success is at least what the target allows with probability
+  ``c``), and the held-out
   success *crosses* at the first size where the measured success does. A trial that never stops
   (or never crosses) within the sizes counts as stopping (crossing) one size step after the last.
   The error is ``|stop - crossing|`` in demonstrations; the *shortfall* is how far the measured
@@ -165,7 +167,8 @@ def stop_rule_errors(
 ) -> dict:
     """The stop rule against the held-out crossing, per trial of ``configuration`` (learners
     without practice trials, or with them: ``practice=True``); the rule compares
-    :func:`region_success` (of ``confidence``) with the target.
+    :func:`region_success` (of ``confidence``) with the target (less :data:`SHORT_TOLERANCE` for a
+    confident rule).
 
     Returns
     -------
@@ -191,7 +194,8 @@ def stop_rule_errors(
         estimate = [region_success(s, confidence) for s in r["sizes"]]
         success = [float(np.mean([v == "success" for v in s["status"]])) for s in r["sizes"]]
         beyond = sizes[-1] + (sizes[-1] - sizes[-2] if len(sizes) > 1 else 1)
-        stop = next((n for n, e in zip(sizes, estimate, strict=True) if e >= target), None)
+        threshold = target if confidence is None else target - SHORT_TOLERANCE
+        stop = next((n for n, e in zip(sizes, estimate, strict=True) if e >= threshold), None)
         crossing = next((n for n, s in zip(sizes, success, strict=True) if s >= target), None)
         shortfall, n_test, successes, p_short = 0.0, None, None, None
         if stop is not None:
