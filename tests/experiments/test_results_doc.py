@@ -144,6 +144,22 @@ def test_the_suite_blocks_hold_the_hand_computed_numbers(suite_summary):
     floor = short_noise_floor(100)
     assert f"| `t1` | no practice | never | 3 | 2 | 0 of 2 | 0.00 | {floor:.1f} of 1 | 0 of 2 |" in noisy_stop
     assert f"| `t2` | no practice | 1 | never | 7 | 1 of 1 | 0.20 | {floor:.1f} of 1 | 1 of 1 |" in noisy_stop
+    # a summary with the confident rule: a row per rule, with how many trials stopped
+    confident = {
+        **noisy,
+        "success_model": {
+            **noisy["success_model"],
+            "stop_confident": {"trials": noisy_trials[:1], "target": 0.95, "confidence": 0.8},
+        },
+    }
+    rules = render_block(SUITE, "stop", confident, "results/small/summary.json")
+    assert "| task | learners | rule | stopped | stop (median) |" in rules
+    assert (
+        f"| `t1` | no practice | mean | 1 of 2 | never | 3 | 2 | 0 of 2 | 0.00 | {floor:.1f} of 1 |" in rules
+    )
+    assert (
+        f"| `t1` | no practice | bound 0.8 | 1 of 1 | 2 | 2 | 0 | 0 of 1 | 0.00 | {floor:.1f} of 1 |" in rules
+    )
     other = {**suite_summary, "settings": {"pose_error": [0.008, 0.05235987755982988]}}
     assert "Pose error (`--pose-error`): 8 mm per axis, 3 deg of yaw" in render_block(
         SUITE, "ceilings", other, "results/small/summary.json"

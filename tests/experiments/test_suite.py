@@ -12,6 +12,7 @@ from click.testing import CliRunner
 
 from alpromp.cli import main
 from alpromp.experiments import suite
+from alpromp.experiments.suite_success import STOP_CONFIDENCE
 
 LINE = re.compile(
     r"^suite: tasks=(\d+) seed=(\d+) trials=(\d+) check_auc=(\S+) physical_failures=(\S+) random_n90=(\S+) "
@@ -44,6 +45,14 @@ def test_last_line_is_machine_readable(tiny):
     stopped = [t for t in model["stop"]["trials"] if t["stop"] is not None]
     assert all(t["n_test"] == 3 and 0 <= t["successes"] <= 3 for t in stopped)
     assert (model["stop"]["noise_floor"] is None) == (not stopped)
+    # the confident rule beside the mean's, on the evidence every size records
+    confident = model["stop_confident"]
+    assert confident["confidence"] == STOP_CONFIDENCE and len(confident["trials"]) == len(
+        model["stop"]["trials"]
+    )
+    sizes = [s for r in json.loads((out / "episodes.json").read_text())["trials"] for s in r["sizes"]]
+    assert all(s["evidence"] >= 0 for s in sizes)
+    assert "The confident rule (stop once the one-sided" in (out / "suite.md").read_text()
     # sizes 1 and 2 only: no size from 4 on, so no headline calibration error
     assert m.group(10) == "nan" and set(model["calibration"]["per_size"]) == {"1", "2"}
     assert "## The predicted chance of success" in (out / "suite.md").read_text()

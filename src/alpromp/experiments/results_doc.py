@@ -214,33 +214,51 @@ def _suite_calibration(summary: Mapping) -> list[str]:
     return markdown_table(["demonstrations", *sizes], rows)
 
 
+def _stop_rules(model: Mapping) -> list[tuple[str, Mapping]]:
+    """A success model's stop rules, named: the mean's and, where the suite computed it, the
+    confident rule's (:func:`~.suite_success.stop_rule_errors` with a ``confidence``)."""
+    rules = [("mean", model["stop"])]
+    if model.get("stop_confident"):
+        confident = model["stop_confident"]
+        rules.append((f"bound {confident['confidence']:g}", confident))
+    return rules
+
+
 def _suite_stop(summary: Mapping) -> list[str]:
-    """The stop rule against the crossing of the target, per task, without and with practice."""
+    """The stop rule against the crossing of the target, per task, without and with practice
+    (and per rule, where the suite computed the confident one)."""
     rows = []
-    # summaries from before the test poses' noise was computed render as they did
+    # summaries from before the test poses' noise (the confident rule) was computed render as they did
     with_noise = "noise_floor" in summary["success_model"]["stop"]
+    with_rules = "stop_confident" in summary["success_model"]
     for learners, model in _success_models(summary):
-        stop = model["stop"]
-        by_task: dict[str, list] = {}
-        for t in stop["trials"]:
-            by_task.setdefault(t["task"], []).append(t)
-        for task, ts in by_task.items():
-            rows.append(
-                [
-                    f"`{task}`",
-                    learners,
-                    format_n_demos(median_size([t["stop"] for t in ts]), "never"),
-                    format_n_demos(median_size([t["crossing"] for t in ts]), "never"),
-                    format_n_demos(float(np.median([t["error"] for t in ts]))),
-                    f"{sum(t['shortfall'] > SHORT_TOLERANCE for t in ts)} of {len(ts)}",
-                    f"{max(t['shortfall'] for t in ts):.2f}",
-                    *(_beyond_noise(ts, stop["target"]) if with_noise else []),
-                ]
-            )
+        for rule, stop in _stop_rules(model):
+            by_task: dict[str, list] = {}
+            for t in stop["trials"]:
+                by_task.setdefault(t["task"], []).append(t)
+            for task, ts in by_task.items():
+                rows.append(
+                    [
+                        f"`{task}`",
+                        learners,
+                        *(
+                            [rule, f"{sum(t['stop'] is not None for t in ts)} of {len(ts)}"]
+                            if with_rules
+                            else []
+                        ),
+                        format_n_demos(median_size([t["stop"] for t in ts]), "never"),
+                        format_n_demos(median_size([t["crossing"] for t in ts]), "never"),
+                        format_n_demos(float(np.median([t["error"] for t in ts]))),
+                        f"{sum(t['shortfall'] > SHORT_TOLERANCE for t in ts)} of {len(ts)}",
+                        f"{max(t['shortfall'] for t in ts):.2f}",
+                        *(_beyond_noise(ts, stop["target"]) if with_noise else []),
+                    ]
+                )
     target = summary["success_model"]["stop"]["target"]
     header = [
         "task",
         "learners",
+        *(["rule", "stopped"] if with_rules else []),
         "stop (median)",
         "crossing (median)",
         "median error",

@@ -51,7 +51,7 @@ from alpromp.experiments.suite_statistics import (
     summarise_suite,
     summary_line,
 )
-from alpromp.experiments.suite_success import calibration_by_size, stop_rule_errors
+from alpromp.experiments.suite_success import STOP_CONFIDENCE, calibration_by_size, stop_rule_errors
 from alpromp.experiments.trials import (
     TrialConfig,
     label_from_pool,
@@ -563,6 +563,7 @@ def run_suite(
     practising = {
         "calibration": calibration_by_size(trial_records, practice=True),
         "stop": stop_rule_errors(trial_records, practice=True),
+        "stop_confident": stop_rule_errors(trial_records, practice=True, confidence=STOP_CONFIDENCE),
     }
     summary = summarise_suite(
         episodes_from_records(episode_rows(trial_records)),
@@ -587,7 +588,11 @@ def run_suite(
                 for name in p.tasks
             },
             "failure_reasons": failure_reasons(trial_records),
-            "success_model": {"calibration": calibration, "stop": stop},
+            "success_model": {
+                "calibration": calibration,
+                "stop": stop,
+                "stop_confident": stop_rule_errors(trial_records, confidence=STOP_CONFIDENCE),
+            },
             "success_model_practice": practising,
             "configuration_details": {
                 c: get_configuration(c).to_dict() for c in ("default", PAPER_CONFIGURATION)

@@ -330,7 +330,7 @@ def _success_model(summary: Mapping, figure: str) -> list[str]:
         "test poses reaches the target, against the first at which the measured success does "
         f"(median over trials). Median error {format_number(stop['median_error'])} demonstrations; "
         f"{format_number(stop['share_short'])} of the trials stopped more than {SHORT_TOLERANCE:g} "
-        f"below the target.{_noise_floor_text(stop)}",
+        f"below the target.{_noise_floor_text(stop)}{_confident_text(model)}",
         "",
         *markdown_table(["task", "trials", "stop", "crossing", "median error", "worst shortfall"], stop_rows),
         "",
@@ -342,6 +342,20 @@ def _simulator_text(summary: Mapping) -> str:
     nothing)."""
     version = summary.get("mujoco_version")
     return f" Simulated with MuJoCo {version}." if version else ""
+
+
+def _confident_text(model: Mapping) -> str:
+    """The confident stop rule's figures (summaries from before it was computed: nothing)."""
+    confident = model.get("stop_confident")
+    if not confident:
+        return ""
+    return (
+        f" The confident rule (stop once the one-sided {confident['confidence']:g} lower bound of the "
+        f"estimate reaches {confident['target'] - SHORT_TOLERANCE:.2f}) stopped in "
+        f"{format_number(confident['share_stopped'])} of the trials, median error "
+        f"{format_number(confident['median_error'])} demonstrations, "
+        f"{format_number(confident['share_short'])} stopped more than {SHORT_TOLERANCE:g} below the target."
+    )
 
 
 def _noise_floor_text(stop: Mapping) -> str:

@@ -44,8 +44,10 @@ from alpromp.experiments.suite_statistics import PRACTICE_SUFFIX
 from alpromp.success import calibration_error, reliability, success_interval
 
 __all__ = [
+    "STOP_CONFIDENCE",
     "STOP_TARGET",
     "calibration_by_size",
+    "region_success",
     "short_beyond_noise",
     "short_noise_floor",
     "stop_rule_by_test_poses",
@@ -59,6 +61,9 @@ STOP_TARGET = 0.95
 SHORT_TOLERANCE = 0.03
 #: Level of the one-sided binomial test of a stop short beyond the test poses' noise.
 SHORT_TEST_LEVEL = 0.05
+#: The confidence of the suite's confident stop rule (chosen on seed 2034's quick suite; see
+#: ``docs/benchmark.md``, "A stop rule that waits for its evidence").
+STOP_CONFIDENCE = 0.8
 
 
 def _auc(y: np.ndarray, p: np.ndarray) -> float:
