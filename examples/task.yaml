@@ -44,6 +44,8 @@ symmetry: 1
 # When to stop: once the predicted chance of success over the (feasible) region reaches 0.95
 # (alpromp.success; practice trials, `session practice`, sharpen the estimate), and/or the
 # paper's rule, max_greatest_mahalanobis: 3.0 (the max Greatest Mahalanobis Distance below it).
+# With practice trials, {success: 0.92, confidence: 0.8} stops only once the success is at least
+# 0.92 with probability 0.8 (it never stops without them).
 stop: {success: 0.95}
 
 # Further ActiveLearner parameters (see alpromp.learner.ActiveLearner); may also be given

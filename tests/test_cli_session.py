@@ -463,3 +463,18 @@ def test_practice_and_the_predicted_success_in_status_next_and_plan(tmp_path):
     res = runner.invoke(group, ["retract", str(sess), "4"])
     assert res.exit_code == 0 and "practice at" in res.output, res.output
     assert "practice:       1 trial\n" in runner.invoke(group, ["status", str(sess)]).output
+
+
+def test_a_confident_stop_rule_shows_its_bound_in_status(tmp_path):
+    """``stop: {success, confidence}``: status gives the lower bound the rule compares and says
+    the rule in words; without practice the bound is far below the estimate and it does not stop."""
+    from test_store import add_demos, config_for
+
+    sess = tmp_path / "sess"
+    with Session.create(sess, {**config_for("real"), "stop": {"success": 0.9, "confidence": 0.8}}) as s:
+        add_demos(s, 2)
+        success = s.status()["success"]
+    assert success["confidence"] == 0.8 and success["bound"] < success["estimate"]
+    status = CliRunner().invoke(group, ["status", str(sess)]).output
+    assert f"at least {display.format_success(success['bound'])} with 80% confidence" in status
+    assert "stops when the predicted success is at least 90.0% with 80% confidence" in status
