@@ -58,7 +58,14 @@ def test_last_line_is_machine_readable(tiny):
     assert "## The predicted chance of success" in (out / "suite.md").read_text()
     # the simulator's version is part of the result: a new MuJoCo can end a grasp otherwise
     assert summary["mujoco_version"] == mujoco.__version__
-    assert f"Simulated with MuJoCo {mujoco.__version__}." in (out / "suite.md").read_text()
+    # and so are the numerical libraries' builds, recorded beside it
+    from importlib.metadata import version
+
+    assert summary["versions"] == {k: version(k) for k in ("mujoco", "numpy", "scipy", "scikit-learn")}
+    assert (
+        f"Simulated with MuJoCo {mujoco.__version__} (numpy {version('numpy')}, scipy {version('scipy')}, "
+        f"scikit-learn {version('scikit-learn')})." in (out / "suite.md").read_text()
+    )
     assert (out / "reliability.png").stat().st_size > 0
     assert (out / "suite.md").read_text().count("## Task `drill`") == 1
 

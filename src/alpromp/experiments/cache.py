@@ -26,6 +26,19 @@ import alpromp
 _ROOT = Path(alpromp.__file__).resolve().parent
 
 
+#: The libraries whose builds decide a run's numbers, beside the package's own code.
+NUMERICAL_LIBRARIES = ("mujoco", "numpy", "scipy", "scikit-learn")
+
+
+def library_versions() -> dict[str, str]:
+    """The installed versions of :data:`NUMERICAL_LIBRARIES`, for a summary to record: a run is
+    reproduced exactly only with the same ones (MuJoCo is pinned; the others are not, and an
+    earlier run's numbers could not be matched to a few thousandths with other builds)."""
+    from importlib.metadata import version
+
+    return {name: version(name) for name in NUMERICAL_LIBRARIES}
+
+
 @lru_cache(maxsize=8)
 def source_digest(*parts: str) -> str:
     """Hash (12 hex digits) of the package's ``.py`` and ``.xml`` files under ``parts`` and of

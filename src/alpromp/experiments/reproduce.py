@@ -32,7 +32,7 @@ from scipy import stats
 from alpromp import __version__, plotting
 from alpromp.configurations import get_configuration
 from alpromp.context import TaskRegion
-from alpromp.experiments.cache import source_digest
+from alpromp.experiments.cache import library_versions, source_digest
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import build_pool, pool_key
 from alpromp.experiments.report import PAPER_TEST_POSES, write_report
@@ -476,6 +476,7 @@ def reproduce(
         "seed": seed,
         "source_digest": source_digest(),
         "mujoco_version": mujoco.__version__,
+        "versions": library_versions(),
         "task_region": region.to_dict(),
         "grid_boundary_share": boundary_share(grid, grid),
         "pool": {

@@ -40,7 +40,7 @@ import numpy as np
 
 from alpromp import __version__
 from alpromp.configurations import get_configuration
-from alpromp.experiments.cache import cached_record, source_digest
+from alpromp.experiments.cache import cached_record, library_versions, source_digest
 from alpromp.experiments.parallel import parallel_map
 from alpromp.experiments.pool import build_pool, pool_key, pose_error_settings
 from alpromp.experiments.reproduce import reason_category
@@ -579,6 +579,7 @@ def run_suite(
             "settings": asdict(p),
             "source_digest": source_digest(),
             "mujoco_version": mujoco.__version__,
+            "versions": library_versions(),
             "task_info": {
                 name: {
                     "description": get_task(name).description,

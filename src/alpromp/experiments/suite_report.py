@@ -338,10 +338,14 @@ def _success_model(summary: Mapping, figure: str) -> list[str]:
 
 
 def _simulator_text(summary: Mapping) -> str:
-    """The MuJoCo version that simulated the run (summaries from before it was recorded:
-    nothing)."""
+    """The MuJoCo version that simulated the run and the numerical libraries' (summaries from
+    before they were recorded: less, or nothing)."""
     version = summary.get("mujoco_version")
-    return f" Simulated with MuJoCo {version}." if version else ""
+    if not version:
+        return ""
+    others = {k: v for k, v in summary.get("versions", {}).items() if k != "mujoco"}
+    libraries = f" ({', '.join(f'{k} {v}' for k, v in others.items())})" if others else ""
+    return f" Simulated with MuJoCo {version}{libraries}."
 
 
 def _confident_text(model: Mapping) -> str:
