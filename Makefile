@@ -20,7 +20,7 @@ EGL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1
 # the same way when missing (ALPROMP_CHROMIUM names another browser binary).
 CHROMIUM ?= /usr/bin/chromium
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	@if ! ldconfig -p | grep -q 'libEGL.so.1'; then \
 	  if command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ]; then \
 	    apt-get update -qq && apt-get install -y -qq $(EGL_PACKAGES) >/dev/null; \
@@ -28,7 +28,7 @@ $(STAMP): pyproject.toml
 	fi
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test]'
 	touch $(STAMP)
 
 venv: $(STAMP)
