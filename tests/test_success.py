@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from alpromp.success import SuccessModel, calibration_error, reliability, success_interval
+from alpromp.success import SuccessModel, beta_quantiles, calibration_error, reliability, success_interval
 
 EMPTY = np.zeros((0, 3))
 
@@ -109,6 +109,19 @@ def test_the_region_interval_covers_the_physical_rate_as_often_as_its_confidence
             assert region.evidence == 40 and region.share == pytest.approx(0.8)
             below.append(region.lower_bound(0.8) <= 0.8 * rate)
         assert 0.7 <= np.mean(below) <= 0.92  # a one-sided bound of confidence 0.8
+
+
+@pytest.mark.parametrize("a", [0.5, 0.7, 1.0, 4.5, 37.5, 600.5, 20000.5])
+@pytest.mark.parametrize("b", [0.5, 0.9, 2.5, 80.5, 20000.5])
+def test_beta_quantiles_agree_with_scipys(a, b):
+    from scipy.stats import beta
+
+    p = np.array([0.0, 0.001, 0.05, 0.2, 0.5, 0.8, 0.95, 0.999, 1.0])
+    assert np.allclose(beta_quantiles(a, b, p), beta.ppf(p, a, b), atol=1e-5, rtol=0)
+    with pytest.raises(ValueError, match="need finite a, b >= 1/2"):
+        beta_quantiles(0.4, b, p)
+    with pytest.raises(ValueError, match="probabilities must lie in"):
+        beta_quantiles(a, b, np.array([1.5]))
 
 
 def test_the_interval_is_jeffreys_at_the_estimate():
