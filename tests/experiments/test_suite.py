@@ -133,6 +133,20 @@ def test_a_group_of_trials_records_what_each_trial_records_alone(tiny):
         assert suite.run_suite_trial(job) == grouped[(job.label, job.trial)]
 
 
+def test_a_trial_with_another_number_of_practice_trials_is_not_a_cached_one(tiny):
+    """The record of a trial is keyed by everything that decides it, --practice-per-size too."""
+    from dataclasses import replace
+
+    out, _ = tiny
+    data = json.loads((out / "episodes.json").read_text())
+    p = suite._checked_preset("quick", dict(tasks=("drill",), n_trials=1, n_test=3, sizes=(1, 2)))
+    pools = {"drill": ("pool.h5", "key")}
+    job = next(j for j in suite._jobs(p, 0, pools, data["tests"], out / "records") if j.practice)
+    assert suite._record_path(out, replace(job, practice=job.practice + 1), "key") != suite._record_path(
+        out, job, "key"
+    )
+
+
 def test_the_memoised_check_runs_once_per_plan_and_context():
     from alpromp.experiments.trials import MemoisedCheck
 

@@ -443,6 +443,7 @@ def _checked_preset(preset: str | SuitePreset, overrides: dict) -> SuitePreset:
 def _record_path(records: Path, job: SuiteTrial, pool_id: str) -> str:
     spec = {
         "job": [job.task, job.configuration, job.label, job.trial, job.seed, job.exec_seed],
+        "practice": job.practice,  # --practice-per-size: another count is another trial
         "sizes": list(job.sizes),
         "config": job.config.to_dict(),
         "pool": pool_id,
