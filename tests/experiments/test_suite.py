@@ -92,6 +92,10 @@ def test_a_practising_learner_practises_before_each_evaluation_and_is_reported_a
     assert len(practising["practice"]) == 10 and all(
         isinstance(p["success"], bool) for p in practising["practice"]
     )
+    # a refused plan was not executed, so it cannot have succeeded; the executed ones are q's evidence
+    assert all(p["passed"] or not p["success"] for p in practising["practice"])
+    executed = sum(p["passed"] for p in practising["practice"])
+    assert practising["sizes"][-1]["evidence"] == executed
     # outcomes are not demonstrations: the same proposals, so the same plans and outcomes
     assert practising["selected"] == plain["selected"]
     assert [s["status"] for s in practising["sizes"]] == [s["status"] for s in plain["sizes"]]

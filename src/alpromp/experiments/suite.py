@@ -324,7 +324,12 @@ def practice(learner, job: SuiteTrial, world, executor: dict, check, plans: dict
             success = out.success
         learner.add_outcome(ctx, plan, bool(success))
         done.append(
-            {"n_demos": learner.n_demos, "context": [float(v) for v in ctx], "success": bool(success)}
+            {
+                "n_demos": learner.n_demos,
+                "context": [float(v) for v in ctx],
+                "passed": bool(plan.passed),  # the check's verdict: executed or refused
+                "success": bool(success),
+            }
         )
     return done
 
