@@ -13,6 +13,7 @@ from alpromp.cli import main
 from alpromp.experiments.suite_success import (
     SHORT_TOLERANCE,
     calibration_by_size,
+    practice_against_tests,
     region_success,
     short_noise_floor,
     stop_rule_by_test_poses,
@@ -182,3 +183,26 @@ def test_a_confident_stop_rule_waits_for_the_evidence_behind_the_estimate():
     assert region_success(r["sizes"][1]) == pytest.approx(0.485)  # the mean rule's estimate
     with pytest.raises(ValueError, match="confidence must lie in"):
         region_success(r["sizes"][1], 0.2)
+
+
+def test_practice_rates_pool_the_executed_practice_and_test_plans_per_size(tmp_path):
+    r = record("a", "gmd+practice", 0, {2: ([S, F, S, I], [0.9] * 4), 4: ([S, S, S, F], [0.9] * 4)})
+    r["sizes"][0]["check_passed"] = [True, True, True, False]  # the refused one is not executed
+    r["sizes"][1]["check_passed"] = [True] * 4
+    r["practice"] = [
+        {"n_demos": 2, "passed": True, "success": True},
+        {"n_demos": 2, "passed": False, "success": False},  # refused: not counted
+        {"n_demos": 4, "passed": True, "success": False},
+        {"n_demos": 4, "passed": True, "success": True},
+    ]
+    two, four = practice_against_tests([r, record("a", "gmd", 0, {2: ([S] * 4, [0.9] * 4)})])
+    assert (two["practice_executed"], two["practice_rate"]) == (1, 1.0)
+    assert (two["test_executed"], two["test_rate"]) == (3, pytest.approx(2 / 3))
+    assert (four["practice_executed"], four["practice_rate"], four["test_rate"]) == (2, 0.5, 0.75)
+    (tmp_path / "episodes.json").write_text(json.dumps({"trials": [r], "tests": {}}))
+    result = CliRunner().invoke(main, ["experiment", "practice-rates", str(tmp_path)])
+    assert result.exit_code == 0 and "| 4 | 2 | 0.500 | 4 | 0.750 |" in result.output, result.output
+    del r["practice"][0]["passed"]  # records from before the verdict was kept
+    (tmp_path / "episodes.json").write_text(json.dumps({"trials": [r], "tests": {}}))
+    old = CliRunner().invoke(main, ["experiment", "practice-rates", str(tmp_path)])
+    assert old.exit_code != 0 and "do not say which practice plans were executed" in old.output

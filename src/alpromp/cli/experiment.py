@@ -292,6 +292,46 @@ def failures(out: str, configuration: str, as_json: bool) -> None:
     click.echo(json.dumps(rows) if as_json else "\n".join(failure_table(rows)))
 
 
+@group.command("practice-rates")
+@click.argument("out", type=click.Path(exists=True, file_okay=False))
+@click.option("--configuration", default="default", show_default=True, help="Whose learners to analyse.")
+@click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON.")
+def practice_rates(out: str, configuration: str, as_json: bool) -> None:
+    """Per size, how often a suite's executed practice plans succeeded beside its checked test
+    plans (OUT: the suite's output folder, with its episodes.json), pooled over the practising
+    trials."""
+    from pathlib import Path
+
+    from alpromp.experiments.report import markdown_table
+    from alpromp.experiments.suite_report import format_number
+    from alpromp.experiments.suite_success import practice_against_tests
+
+    path = Path(out) / "episodes.json"
+    if not path.is_file():
+        raise click.ClickException(f"{out}: no episodes.json (the records of `alpromp experiment suite`)")
+    try:
+        rows = practice_against_tests(json.loads(path.read_text(encoding="utf-8"))["trials"], configuration)
+    except ValueError as exc:
+        raise click.ClickException(f"{out}: {exc}") from None
+    if not rows:
+        raise click.ClickException(f"{out}: no practising trials of configuration {configuration!r}")
+    if as_json:
+        click.echo(json.dumps(rows))
+        return
+    header = ["demos", "practice plans executed", "their success", "test plans executed", "their success"]
+    table = [
+        [
+            r["n_demos"],
+            r["practice_executed"],
+            format_number(r["practice_rate"]),
+            r["test_executed"],
+            format_number(r["test_rate"]),
+        ]
+        for r in rows
+    ]
+    click.echo("\n".join(markdown_table(header, table)))
+
+
 @group.command("stop-noise")
 @click.argument("out", type=click.Path(exists=True, file_okay=False))
 @click.option(

@@ -47,6 +47,7 @@ __all__ = [
     "STOP_CONFIDENCE",
     "STOP_TARGET",
     "calibration_by_size",
+    "practice_against_tests",
     "region_success",
     "short_beyond_noise",
     "short_noise_floor",
@@ -293,3 +294,39 @@ def stop_rule_by_test_poses(
             }
         )
     return rows
+
+
+def practice_against_tests(records: Sequence[Mapping], configuration: str = "default") -> list[dict]:
+    """Per size, pooled over the practising trials of ``configuration``: how often the executed
+    practice plans of that size succeeded, beside the checked test plans: whether the practice
+    outcomes, the physical rate's evidence, sample the success the stop rule estimates.
+
+    Returns
+    -------
+    list of dict
+        Per size: ``n_demos``, ``practice_executed``, ``practice_rate``, ``test_executed`` and
+        ``test_rate`` (NaN where none was executed).
+    """
+    rows: dict[int, list[int]] = {}
+    for r in _chosen(records, configuration, practice=True):
+        if any("passed" not in p for p in r["practice"]):
+            raise ValueError("these records do not say which practice plans were executed: rerun the suite")
+        for size in r["sizes"]:
+            n = int(size["n_demos"])
+            done = [p for p in r["practice"] if p["n_demos"] == n and p["passed"]]
+            executed = [st for st, ok in zip(size["status"], size["check_passed"], strict=True) if ok]
+            row = rows.setdefault(n, [0, 0, 0, 0])
+            row[0] += len(done)
+            row[1] += sum(p["success"] for p in done)
+            row[2] += len(executed)
+            row[3] += sum(st == "success" for st in executed)
+    return [
+        {
+            "n_demos": n,
+            "practice_executed": pe,
+            "practice_rate": ps / pe if pe else float("nan"),
+            "test_executed": te,
+            "test_rate": ts / te if te else float("nan"),
+        }
+        for n, (pe, ps, te, ts) in sorted(rows.items())
+    ]
