@@ -80,6 +80,7 @@ __all__ = [
     "calibration_error",
     "reliability",
     "success_interval",
+    "success_lower_bound",
 ]
 
 
@@ -112,11 +113,9 @@ class SuccessEstimate:
     evidence: float = 0.0
 
     def lower_bound(self, confidence: float) -> float:
-        """The success the region reaches with probability ``confidence`` (one-sided):
-        :func:`success_interval`'s lower end at the central level ``2 confidence - 1``."""
-        if not 0.5 <= confidence < 1.0:
-            raise ValueError(f"confidence must lie in [0.5, 1), got {confidence!r}")
-        return success_interval(self.estimate, self.share, self.evidence, 2.0 * confidence - 1.0)[0]
+        """The success the region reaches with probability ``confidence``
+        (:func:`success_lower_bound`)."""
+        return success_lower_bound(self.estimate, self.share, self.evidence, confidence)
 
     def to_dict(self) -> dict:
         """JSON-safe dictionary."""
@@ -346,6 +345,14 @@ def success_interval(estimate: float, share: float, evidence: float, level: floa
     a, b = q * evidence + 0.5, (1.0 - q) * evidence + 0.5
     low, high = beta_quantiles(a, b, np.array([(1.0 - level) / 2.0, (1.0 + level) / 2.0]))
     return float(share * low), float(share * high)
+
+
+def success_lower_bound(estimate: float, share: float, evidence: float, confidence: float) -> float:
+    """The one-sided lower bound of ``confidence`` (in [0.5, 1)) of the success over a region:
+    :func:`success_interval`'s lower end at the central level ``2 confidence - 1``."""
+    if not 0.5 <= confidence < 1.0:
+        raise ValueError(f"confidence must lie in [0.5, 1), got {confidence!r}")
+    return success_interval(estimate, share, evidence, 2.0 * confidence - 1.0)[0]
 
 
 #: Points of :func:`beta_quantiles`' midpoint rule (its quantiles agree with SciPy's to 1e-5).

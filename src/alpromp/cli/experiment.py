@@ -270,6 +270,16 @@ def suite(
     click.echo(summary["line"])
 
 
+def _suite_records(out: str) -> dict:
+    """A finished suite's ``episodes.json`` (``trials`` and ``tests``), or a clear error."""
+    from pathlib import Path
+
+    path = Path(out) / "episodes.json"
+    if not path.is_file():
+        raise click.ClickException(f"{out}: no episodes.json (the records of `alpromp experiment suite`)")
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
 @group.command()
 @click.argument("out", type=click.Path(exists=True, file_okay=False))
 @click.option("--configuration", default="default", show_default=True, help="Whose learners to analyse.")
@@ -279,14 +289,9 @@ def failures(out: str, configuration: str, as_json: bool) -> None:
     output folder, with its episodes.json): per task and band of demonstrations, the failure
     share, the AUC of the plan's confidence, of the distance to the nearest demonstration and of
     the predicted chance of success, and how much the failures concentrate on test poses."""
-    from pathlib import Path
-
     from alpromp.experiments.suite_failures import failure_predictability, failure_table
 
-    path = Path(out) / "episodes.json"
-    if not path.is_file():
-        raise click.ClickException(f"{out}: no episodes.json (the records of `alpromp experiment suite`)")
-    rows = failure_predictability(json.loads(path.read_text(encoding="utf-8")), configuration)
+    rows = failure_predictability(_suite_records(out), configuration)
     if not rows:
         raise click.ClickException(f"{out}: no executed plans of configuration {configuration!r}")
     click.echo(json.dumps(rows) if as_json else "\n".join(failure_table(rows)))
@@ -300,17 +305,12 @@ def practice_rates(out: str, configuration: str, as_json: bool) -> None:
     """Per size, how often a suite's executed practice plans succeeded beside its checked test
     plans (OUT: the suite's output folder, with its episodes.json), pooled over the practising
     trials."""
-    from pathlib import Path
-
     from alpromp.experiments.report import markdown_table
     from alpromp.experiments.suite_report import format_number
     from alpromp.experiments.suite_success import practice_against_tests
 
-    path = Path(out) / "episodes.json"
-    if not path.is_file():
-        raise click.ClickException(f"{out}: no episodes.json (the records of `alpromp experiment suite`)")
     try:
-        rows = practice_against_tests(json.loads(path.read_text(encoding="utf-8"))["trials"], configuration)
+        rows = practice_against_tests(_suite_records(out)["trials"], configuration)
     except ValueError as exc:
         raise click.ClickException(f"{out}: {exc}") from None
     if not rows:
@@ -358,8 +358,6 @@ def stop_noise(out: str, n_tests: str, confidences: str, configuration: str, as_
     test poses of every trial, without and with practice trials, for each rule: its median error,
     the share of trials stopped, the share stopped short, the share the test poses' noise alone
     would give, and the share short beyond that noise."""
-    from pathlib import Path
-
     from alpromp.experiments.report import markdown_table
     from alpromp.experiments.suite_report import format_number
     from alpromp.experiments.suite_success import stop_rule_by_test_poses
@@ -372,10 +370,7 @@ def stop_noise(out: str, n_tests: str, confidences: str, configuration: str, as_
         rules = [None if v.strip() == "mean" else float(v) for v in confidences.split(",")]
     except ValueError:
         raise click.BadParameter(f"give `mean` or numbers such as 0.8,0.9, not {confidences!r}") from None
-    path = Path(out) / "episodes.json"
-    if not path.is_file():
-        raise click.ClickException(f"{out}: no episodes.json (the records of `alpromp experiment suite`)")
-    records = json.loads(path.read_text(encoding="utf-8"))["trials"]
+    records = _suite_records(out)["trials"]
     rows = []
     for practice in (False, True):
         for confidence in rules:

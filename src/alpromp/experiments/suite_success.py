@@ -12,7 +12,7 @@ its outcome. From the trial records this module computes
   is the mean predicted chance over the test poses (the robot plans and checks there; no outcome
   is used), it *stops* at the first size where the estimate reaches the target (the *confident*
   rule of a ``confidence``: where the estimate's one-sided lower bound of that confidence,
-  :func:`alpromp.success.success_interval` with the evidence each size records, reaches the target
+  :func:`alpromp.success.success_lower_bound` with the evidence each size records, reaches the target
   less the tolerance :data:`SHORT_TOLERANCE`, i.e. the learner's ``stop: {success: 0.92,
   confidence: c}``: stop once the success is at least what the target allows with probability
   ``c``), and the held-out
@@ -41,7 +41,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from alpromp.experiments.suite_statistics import PRACTICE_SUFFIX
-from alpromp.success import calibration_error, reliability, success_interval
+from alpromp.success import calibration_error, reliability, success_lower_bound
 
 __all__ = [
     "STOP_CONFIDENCE",
@@ -153,15 +153,13 @@ def region_success(size: Mapping, confidence: float | None = None) -> float:
     estimate = float(np.mean(size["p_success"]))
     if confidence is None:
         return estimate
-    if not 0.5 <= confidence < 1.0:
-        raise ValueError(f"confidence must lie in [0.5, 1), got {confidence!r}")
     if "evidence" not in size:
         raise ValueError(
             "these records hold no success evidence (a suite before it was recorded): run it again"
         )
     passed = size["check_passed"]
     share = 1.0 if passed[0] is None else float(np.mean(passed))
-    return success_interval(min(estimate, share), share, float(size["evidence"]), 2.0 * confidence - 1.0)[0]
+    return success_lower_bound(min(estimate, share), share, float(size["evidence"]), confidence)
 
 
 def stop_rule_errors(
@@ -192,6 +190,7 @@ def stop_rule_errors(
     """
     from scipy.stats import binom
 
+    threshold = target if confidence is None else target - SHORT_TOLERANCE
     trials = []
     for r in _chosen(records, configuration, practice):
         if not r["sizes"]:
@@ -200,7 +199,6 @@ def stop_rule_errors(
         estimate = [region_success(s, confidence) for s in r["sizes"]]
         success = [float(np.mean([v == "success" for v in s["status"]])) for s in r["sizes"]]
         beyond = sizes[-1] + (sizes[-1] - sizes[-2] if len(sizes) > 1 else 1)
-        threshold = target if confidence is None else target - SHORT_TOLERANCE
         stop = next((n for n, e in zip(sizes, estimate, strict=True) if e >= threshold), None)
         crossing = next((n for n, s in zip(sizes, success, strict=True) if s >= target), None)
         shortfall, n_test, successes, p_short = 0.0, None, None, None
